@@ -1,0 +1,1 @@
+"""analysis: see the open issues; this package is a placeholder until its issue lands."""

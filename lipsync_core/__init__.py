@@ -1,0 +1,11 @@
+"""lipsync_core: constraint-based lip-sync animation (Krejsa & Liarokapis), its baselines, formats and metrics.
+
+Pure library: arrays and dataclasses in and out, no printing, no network. The `lipsync` CLI
+(`lipsync_core.cli`) is the thin edge that reads and writes files.
+"""
+
+from lipsync_core.errors import InputError
+
+__version__ = "0.1.0"
+
+__all__ = ["InputError", "__version__"]

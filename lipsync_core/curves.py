@@ -1,0 +1,178 @@
+"""Piecewise cubic Hermite curves: keys with values and tangents, evaluation and derivatives.
+
+A curve is a sequence of keys (time in s, value in fractions of full travel, in-tangent and
+out-tangent in units per second). Between two keys it is the cubic Hermite of their values and
+of the left key's out-tangent and the right key's in-tangent; before the first key and after the
+last it holds their values.
+
+The tangent rule (`auto_tangents`) gives C1 curves that never overshoot their keys: the
+tangent at an interior key is 0 where the key is a local extremum or a plateau (the neighbouring
+secants differ in sign or one is 0), otherwise the weighted harmonic mean of the two secants
+with Brodlie's weights (the PCHIP rule of Fritsch & Carlson, as Fritsch & Butland refined it).
+End keys get tangent 0, so motion eases in and out of rest. Each segment is then monotone and
+stays between its two key values, and every tangent lies between its neighbouring secants.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Curve:
+    """Keys of one parameter: times ``t`` (s, strictly increasing), values ``v``, tangents
+    ``tin`` and ``tout`` (per second). All four are 1-D float arrays of the same length >= 1."""
+
+    t: np.ndarray
+    v: np.ndarray
+    tin: np.ndarray
+    tout: np.ndarray
+
+    @staticmethod
+    def from_keys(t, v) -> Curve:
+        """A C1 curve through keys (t, v) with tangents from `auto_tangents`."""
+        t = np.asarray(t, dtype=float)
+        v = np.asarray(v, dtype=float)
+        d = auto_tangents(t, v)
+        return Curve(t, v, d, d.copy())
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def rows(self) -> list[list[float]]:
+        """Keys as ``[[t, value, in_tangent, out_tangent], ...]`` (the clip format)."""
+        return np.column_stack([self.t, self.v, self.tin, self.tout]).tolist()
+
+    def __call__(self, x) -> np.ndarray:
+        return evaluate(self, x)
+
+
+def auto_tangents(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Tangents (per second) of the no-overshoot C1 rule described in the module docstring."""
+    n = len(t)
+    d = np.zeros(n)
+    if n < 3:
+        return d
+    h = np.diff(t)
+    delta = np.diff(v) / h
+    h0, h1 = h[:-1], h[1:]
+    s0, s1 = delta[:-1], delta[1:]
+    w1 = 2.0 * h1 + h0
+    w2 = h1 + 2.0 * h0
+    same = (s0 * s1) > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        hm = (w1 + w2) / (w1 / s0 + w2 / s1)
+    d[1:-1] = np.where(same, hm, 0.0)
+    return d
+
+
+def tangent_at(t: list[float], v: list[float], i: int) -> float:
+    """The `auto_tangents` tangent at key ``i`` of plain lists (a scalar fast path for solvers)."""
+    if i <= 0 or i >= len(t) - 1:
+        return 0.0
+    h0 = t[i] - t[i - 1]
+    h1 = t[i + 1] - t[i]
+    s0 = (v[i] - v[i - 1]) / h0
+    s1 = (v[i + 1] - v[i]) / h1
+    if s0 * s1 <= 0.0:
+        return 0.0
+    w1 = 2.0 * h1 + h0
+    w2 = h1 + 2.0 * h0
+    return (w1 + w2) / (w1 / s0 + w2 / s1)
+
+
+def hermite(t0: float, t1: float, v0: float, v1: float, d0: float, d1: float, x: float) -> float:
+    """Value at ``x`` of the cubic Hermite segment from (t0, v0, slope d0) to (t1, v1, slope d1)."""
+    h = t1 - t0
+    s = (x - t0) / h
+    s2 = s * s
+    s3 = s2 * s
+    return ((2 * s3 - 3 * s2 + 1) * v0 + (s3 - 2 * s2 + s) * h * d0
+            + (-2 * s3 + 3 * s2) * v1 + (s3 - s2) * h * d1)
+
+
+def _segments(curve: Curve, x: np.ndarray):
+    t = curve.t
+    i = np.clip(np.searchsorted(t, x, side="right") - 1, 0, len(t) - 2)
+    h = t[i + 1] - t[i]
+    s = (x - t[i]) / h
+    return i, h, s
+
+
+def evaluate(curve: Curve, x, order: int = 0) -> np.ndarray:
+    """Value (``order`` 0) or derivative (1, 2, 3: per second^order) of ``curve`` at times ``x``.
+
+    Outside the keys the value is held and the derivatives are 0. At a key a derivative is taken
+    from the segment that starts there (right-sided).
+    """
+    x = np.asarray(x, dtype=float)
+    if len(curve) == 1:
+        return np.full(x.shape, curve.v[0] if order == 0 else 0.0)
+    i, h, s = _segments(curve, x)
+    v0, v1 = curve.v[i], curve.v[i + 1]
+    m0, m1 = curve.tout[i] * h, curve.tin[i + 1] * h
+    if order == 0:
+        s2 = s * s
+        s3 = s2 * s
+        y = ((2 * s3 - 3 * s2 + 1) * v0 + (s3 - 2 * s2 + s) * m0
+             + (-2 * s3 + 3 * s2) * v1 + (s3 - s2) * m1)
+        y = np.where(x <= curve.t[0], curve.v[0], y)
+        return np.where(x >= curve.t[-1], curve.v[-1], y)
+    if order == 1:
+        y = ((6 * s * s - 6 * s) * (v0 - v1) + (3 * s * s - 4 * s + 1) * m0
+             + (3 * s * s - 2 * s) * m1) / h
+    elif order == 2:
+        y = ((12 * s - 6) * (v0 - v1) + (6 * s - 4) * m0 + (6 * s - 2) * m1) / (h * h)
+    elif order == 3:
+        y = (12 * (v0 - v1) + 6 * m0 + 6 * m1) / (h * h * h)
+    else:
+        raise ValueError(f"order must be 0..3, got {order}")
+    inside = (x >= curve.t[0]) & (x < curve.t[-1])
+    return np.where(inside, y, 0.0)
+
+
+def segment_peak_speed(curve: Curve) -> np.ndarray:
+    """Exact max |derivative| (per second) on each segment, from the quadratic's extremum."""
+    if len(curve) < 2:
+        return np.zeros(0)
+    h = np.diff(curve.t)
+    delta = np.diff(curve.v) / h
+    d0, d1 = curve.tout[:-1], curve.tin[1:]
+    # p'(s) = a s^2 + b s + c on s in [0, 1]
+    a = 3.0 * (d0 + d1) - 6.0 * delta
+    b = 6.0 * delta - 4.0 * d0 - 2.0 * d1
+    peak = np.maximum(np.abs(d0), np.abs(d1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(a != 0.0, -b / (2.0 * a), -1.0)
+    inner = (s > 0.0) & (s < 1.0)
+    val = a * s * s + b * s + d0
+    return np.where(inner, np.maximum(peak, np.abs(val)), peak)
+
+
+def segment_peak_accel(curve: Curve) -> np.ndarray:
+    """Exact max |second derivative| (per second^2) on each segment (it is linear in time)."""
+    if len(curve) < 2:
+        return np.zeros(0)
+    h = np.diff(curve.t)
+    dv = curve.v[:-1] - curve.v[1:]
+    m0, m1 = curve.tout[:-1] * h, curve.tin[1:] * h
+    at0 = (-6 * dv - 4 * m0 - 2 * m1) / (h * h)
+    at1 = (6 * dv + 2 * m0 + 4 * m1) / (h * h)
+    return np.maximum(np.abs(at0), np.abs(at1))
+
+
+def segment_jerk(curve: Curve) -> np.ndarray:
+    """The third derivative (per second^3) on each segment: constant for a cubic."""
+    if len(curve) < 2:
+        return np.zeros(0)
+    h = np.diff(curve.t)
+    dv = curve.v[:-1] - curve.v[1:]
+    return (12 * dv + 6 * (curve.tout[:-1] + curve.tin[1:]) * h) / h**3
+
+
+def sample_times(duration: float, fps: float) -> np.ndarray:
+    """Frame times k / fps for every frame k with k / fps <= duration (seconds)."""
+    n = int(np.floor(duration * fps + 1e-9)) + 1
+    return np.arange(n) / fps

@@ -1,0 +1,202 @@
+"""The paper's constraint-based solver (Krejsa & Liarokapis, section III), made to end with every
+absolute/min/max/range constraint met at its tag time.
+
+Per parameter track:
+1. neutral (0) keys where the motion starts and ends (``ramp`` before the first keyframe and after
+   the last) and around every pause longer than ``pause_threshold``, then the absolute keys;
+2. in time order, each min/max/range keyframe is checked against the curve as it stands and gets
+   a key at the broken bound only where it is violated;
+3. the paper's single pass can leave a bound that held when checked broken by a later insertion
+   (a new key changes its neighbours' tangents), so the whole track is re-checked and keyed until
+   no bound is broken; each round keys a tag that had none, so this ends;
+4. relative keys at curve(t) + d, in time order, then the re-check again;
+5. the max-velocity pass (``paper`` or ``strict``), which may trade constraints for speed: the
+   clip's meta says which constraints still hold.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from dataclasses import dataclass
+
+import numpy as np
+
+from lipsync_core import rig
+from lipsync_core.checks import check_constraints
+from lipsync_core.clip import Clip
+from lipsync_core.constraints import TOLERANCE, Constraint
+from lipsync_core.curves import Curve, evaluate, hermite, tangent_at
+from lipsync_core.methods.options import SolverOptions, split_tracks, start_end_keys
+from lipsync_core.methods.velocity import paper_pass, strict_pass
+from lipsync_core.tags import TagTrack
+from lipsync_core.visemes import VisemeSet, default_visemes
+
+
+@dataclass
+class TrackReport:
+    """What the solver did on one track."""
+
+    keyframes: int = 0         # constraint keyframes on the track
+    keys: int = 0              # keys of the final curve
+    neutral_keys: int = 0
+    bound_keys: int = 0        # keys inserted for broken min/max/range constraints
+    recheck_keys: int = 0      # of those, keys added by the re-check rounds
+    recheck_rounds: int = 0
+    relative_keys: int = 0
+    velocity_keys_moved: int = 0
+    velocity_sweeps: int = 0
+
+
+def _value_at(kt: list[float], kv: list[float], t: float) -> float:
+    """The curve through keys (kt, kv) with the auto tangent rule, at time t (neutral if empty)."""
+    n = len(kt)
+    if n == 0:
+        return 0.0
+    i = bisect_right(kt, t) - 1
+    if i < 0:
+        return kv[0]
+    if i >= n - 1:
+        return kv[-1]
+    return hermite(kt[i], kt[i + 1], kv[i], kv[i + 1], tangent_at(kt, kv, i),
+                   tangent_at(kt, kv, i + 1), t)
+
+
+def _absolute_keys(keyframes: list[tuple[float, Constraint]], duration: float,
+                   opts: SolverOptions) -> tuple[list[float], list[float], int]:
+    """Step 1: neutral keys (start, end, pauses) and absolute keys, in time order."""
+    kt: list[float] = []
+    kv: list[float] = []
+    start, end = start_end_keys(keyframes[0][0], keyframes[-1][0], duration, opts.ramp)
+    neutral = 0
+    if start is not None:
+        kt.append(start)
+        kv.append(0.0)
+        neutral += 1
+    prev = None
+    for t, c in keyframes:
+        if prev is not None and t - prev > opts.pause_threshold:
+            kt += [prev + opts.ramp, t - opts.ramp]
+            kv += [0.0, 0.0]
+            neutral += 2
+        if c.kind == "absolute":
+            kt.append(t)
+            kv.append(c.lo)
+        prev = t
+    if end is not None:
+        kt.append(end)
+        kv.append(0.0)
+        neutral += 1
+    return kt, kv, neutral
+
+
+def _bound_pass(kt: list[float], kv: list[float], bounds: list[tuple[float, Constraint]]
+                ) -> tuple[list[float], list[float], int]:
+    """Step 2: the paper's single pass over min/max/range keyframes in time order.
+
+    All keys after the frontier are absolute ones, so the curve at t depends only on the two keys
+    before t and the two after it: each check costs O(1) and insertions are appends.
+    """
+    out_t: list[float] = []
+    out_v: list[float] = []
+    j, n, added = 0, len(kt), 0
+    for t, c in bounds:
+        while j < n and kt[j] < t:
+            out_t.append(kt[j])
+            out_v.append(kv[j])
+            j += 1
+        value = _value_at(out_t[-2:] + kt[j:j + 2], out_v[-2:] + kv[j:j + 2], t)
+        if c.violation(value) > TOLERANCE:
+            out_t.append(t)
+            out_v.append(c.project(value))
+            added += 1
+    return out_t + kt[j:], out_v + kv[j:], added
+
+
+def _recheck(kt: np.ndarray, kv: np.ndarray, bt: np.ndarray, lo: np.ndarray, hi: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Step 3: key every bound broken on the current curve; repeat until none is broken."""
+    rounds = added = 0
+    while bt.size:
+        values = evaluate(Curve.from_keys(kt, kv), bt)
+        broken = (values < lo - TOLERANCE) | (values > hi + TOLERANCE)
+        if not broken.any():
+            break
+        at = np.searchsorted(kt, bt[broken])
+        kt = np.insert(kt, at, bt[broken])
+        kv = np.insert(kv, at, np.clip(values[broken], lo[broken], hi[broken]))
+        rounds += 1
+        added += int(broken.sum())
+    return kt, kv, rounds, added
+
+
+def solve_track(keyframes: list[tuple[float, Constraint]], duration: float, param: str,
+                opts: SolverOptions, max_velocity: float = math.inf) -> tuple[Curve, TrackReport]:
+    """Solve one parameter track: ``keyframes`` are (time s, constraint) in time order."""
+    rep = TrackReport(keyframes=len(keyframes))
+    if not keyframes:
+        return Curve.from_keys([0.0], [0.0]), TrackReport(keys=1)
+    lo_p, hi_p = rig.value_range(param)
+    kt, kv, rep.neutral_keys = _absolute_keys(keyframes, duration, opts)
+    bounds = [(t, c) for t, c in keyframes if c.is_bound]
+    kt, kv, rep.bound_keys = _bound_pass(kt, kv, bounds)
+
+    bt = np.array([t for t, _ in bounds])
+    blo = np.array([c.lo for _, c in bounds])
+    bhi = np.array([c.hi for _, c in bounds])
+    ta, va, rounds, added = _recheck(np.array(kt), np.array(kv), bt, blo, bhi)
+
+    relatives = [(t, c) for t, c in keyframes if c.kind == "relative"]
+    if relatives:
+        lt, lv = ta.tolist(), va.tolist()
+        for t, c in relatives:
+            value = min(max(_value_at(lt, lv, t) + c.lo, lo_p), hi_p)
+            i = bisect_right(lt, t)
+            lt.insert(i, t)
+            lv.insert(i, value)
+        rep.relative_keys = len(relatives)
+        ta, va, r2, a2 = _recheck(np.array(lt), np.array(lv), bt, blo, bhi)
+        rounds, added = rounds + r2, added + a2
+    rep.recheck_rounds, rep.recheck_keys = rounds, added
+    rep.bound_keys += added
+
+    if math.isfinite(max_velocity):
+        if opts.velocity_mode == "paper":
+            va, rep.velocity_keys_moved = paper_pass(ta, va, max_velocity)
+            rep.velocity_sweeps = 1
+        else:
+            va, rep.velocity_keys_moved, rep.velocity_sweeps = strict_pass(ta, va, max_velocity)
+    va = np.clip(va, lo_p, hi_p)
+    rep.keys = len(ta)
+    return Curve.from_keys(ta, va), rep
+
+
+def solve_constraint(tags: TagTrack, visemes: VisemeSet | None = None,
+                     options: SolverOptions | None = None) -> Clip:
+    """Animate ``tags`` with the constraint method. The clip's ``meta`` holds the options, a
+    per-track report (keys inserted, re-check rounds, keys the velocity pass moved) and which
+    constraints hold on the final curves."""
+    visemes = visemes or default_visemes()
+    opts = options or SolverOptions()
+    velocities = opts.velocities()
+    curves, reports = {}, {}
+    for param, keyframes in split_tracks(tags, visemes).items():
+        curves[param], reports[param] = solve_track(keyframes, tags.duration, param, opts,
+                                                    velocities[param])
+    check = check_constraints(curves, tags, visemes)
+    velocity_on = any(math.isfinite(v) for v in velocities.values())
+    meta = {
+        "options": opts.to_meta(),
+        "visemes_sha256": visemes.sha256,
+        "tracks": {p: vars(r) for p, r in reports.items()},
+        "constraints": check.summary(),
+        "velocity": {
+            "mode": opts.velocity_mode if velocity_on else "off",
+            "keys_moved": sum(r.velocity_keys_moved for r in reports.values()),
+        },
+        "recheck": {
+            "rounds": max(r.recheck_rounds for r in reports.values()),
+            "keys_added": sum(r.recheck_keys for r in reports.values()),
+        },
+    }
+    return Clip("constraint", float(tags.duration), curves, meta)

@@ -1,0 +1,86 @@
+"""Options shared by the lip-sync methods, and the per-parameter split of constraint tracks."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+
+from lipsync_core import rig
+from lipsync_core.constraints import Constraint
+from lipsync_core.tags import TagTrack
+from lipsync_core.visemes import VisemeSet
+
+VELOCITY_MODES = ("paper", "strict")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Settings of the methods (seconds, fractions of full travel per second).
+
+    pause_threshold: a gap between two keyframes of one track longer than this (s) gets neutral
+        keys, so the articulator returns to rest in pauses.
+    ramp: how long (s) before a track's first constraint its motion starts, and after its last it
+        ends; also where the neutral keys of a pause go (this far from the constraints around it).
+    max_velocity: the max articulator speed, one number for every parameter or a mapping
+        parameter -> speed (missing ones: ``math.inf``). ``inf`` switches the velocity pass off.
+        Used by ``constraint`` only (the baseline has no velocity pass).
+    velocity_mode: ``paper`` is the exact pass of the paper's Fig. 5 (key-to-key slopes);
+        ``strict`` guarantees |curve'(t)| <= max velocity at every t of the final curve.
+    dominance: parameters of the dominance model (see `lipsync_core.methods.dominance`).
+    """
+
+    pause_threshold: float = 0.35
+    ramp: float = 0.12
+    max_velocity: float | Mapping[str, float] = math.inf
+    velocity_mode: str = "paper"
+    dominance: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not (self.ramp > 0 and math.isfinite(self.ramp)):
+            raise ValueError(f"ramp must be a positive number of seconds, got {self.ramp}")
+        if not self.pause_threshold >= 2 * self.ramp:
+            raise ValueError(f"pause_threshold ({self.pause_threshold} s) must be at least twice "
+                             f"the ramp ({self.ramp} s) so a pause's neutral keys do not cross")
+        if self.velocity_mode not in VELOCITY_MODES:
+            raise ValueError(f"velocity_mode must be one of {VELOCITY_MODES}, "
+                             f"got {self.velocity_mode!r}")
+        for name, v in self.velocities().items():
+            if not v > 0:
+                raise ValueError(f"max velocity for {name} must be > 0 (or inf), got {v}")
+
+    def velocities(self) -> dict[str, float]:
+        """Max velocity per parameter (units per second; inf = unlimited)."""
+        if isinstance(self.max_velocity, Mapping):
+            unknown = set(self.max_velocity) - set(rig.PARAMETERS)
+            if unknown:
+                raise ValueError(f"max velocity for unknown parameter(s) {sorted(unknown)}")
+            return {p: float(self.max_velocity.get(p, math.inf)) for p in rig.PARAMETERS}
+        return dict.fromkeys(rig.PARAMETERS, float(self.max_velocity))
+
+    def to_meta(self) -> dict:
+        d = asdict(self)
+        d["max_velocity"] = {p: (v if math.isfinite(v) else "inf")
+                             for p, v in self.velocities().items()}
+        d["dominance"] = dict(self.dominance)
+        return d
+
+
+def split_tracks(tags: TagTrack, visemes: VisemeSet) -> dict[str, list[tuple[float, Constraint]]]:
+    """The paper's first step: one keyframe track per parameter, (time, constraint) in time order,
+    holding only the tags whose viseme constrains that parameter."""
+    tracks: dict[str, list[tuple[float, Constraint]]] = {p: [] for p in rig.PARAMETERS}
+    for tag in tags.tags:
+        for param, c in visemes[tag.viseme].constraints.items():
+            tracks[param].append((tag.time, c))
+    return tracks
+
+
+def start_end_keys(first: float, last: float, duration: float, ramp: float
+                   ) -> tuple[float | None, float | None]:
+    """Times of the neutral keys where a track's motion starts (``ramp`` before its first
+    keyframe, not before 0) and ends (``ramp`` after its last, not after the duration).
+    None where that would coincide with the keyframe itself."""
+    start = max(0.0, first - ramp)
+    end = min(max(duration, last), last + ramp)
+    return (start if start < first else None), (end if end > last else None)

@@ -1,0 +1,94 @@
+"""The nine articulator parameters of the paper's rig, their ranges, and their blendshape weights.
+
+Values are fractions of full travel: [-1, 1] for the signed parameters, [0, 1] for
+``mouth_frown``. The definitions live in ``data/rig.toml``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One rig control: its name, travel range and the blendshape(s) it drives."""
+
+    name: str
+    lo: float
+    hi: float
+    positive: str
+    negative: str | None
+    doc: str
+
+
+def _load() -> tuple[dict[str, Parameter], dict[str, dict[str, float]], dict[str, float]]:
+    raw = tomllib.loads(resources.files("lipsync_core").joinpath("data/rig.toml").read_text())
+    params = {
+        name: Parameter(name, float(p["range"][0]), float(p["range"][1]), p["positive"],
+                        p.get("negative"), p.get("doc", ""))
+        for name, p in raw["parameters"].items()
+    }
+    return params, raw["measures"], raw["contacts"]
+
+
+_PARAMS, MEASURES, CONTACTS = _load()
+
+#: Parameter names in their canonical order (the order of CSV columns and plots).
+PARAMETERS: tuple[str, ...] = tuple(_PARAMS)
+#: Blendshape names in canonical order: each parameter's positive then negative target.
+BLENDSHAPES: tuple[str, ...] = tuple(
+    name for p in _PARAMS.values() for name in (p.positive, p.negative) if name
+)
+
+
+def parameter(name: str) -> Parameter:
+    """The `Parameter` called ``name``; KeyError for an unknown name."""
+    return _PARAMS[name]
+
+
+def value_range(name: str) -> tuple[float, float]:
+    """(lo, hi) travel of parameter ``name``, fractions of full travel."""
+    p = _PARAMS[name]
+    return p.lo, p.hi
+
+
+def split_weights(name: str, values: np.ndarray | float) -> dict[str, np.ndarray]:
+    """Split signed values of parameter ``name`` into non-negative blendshape weights.
+
+    ``mouth_open = -0.3`` gives ``{"mouth_open": 0, "mouth_close": 0.3}``; the two weights of a
+    pair are never both non-zero, so they cancel by construction. Values are clipped to the
+    parameter's range first.
+    """
+    p = _PARAMS[name]
+    v = np.clip(np.asarray(values, dtype=float), p.lo, p.hi)
+    out = {p.positive: np.maximum(v, 0.0)}
+    if p.negative:
+        out[p.negative] = np.maximum(-v, 0.0)
+    return out
+
+
+def blendshape_weights(values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Blendshape weights (canonical order) for a mapping parameter name -> signed values."""
+    out: dict[str, np.ndarray] = {}
+    for name in PARAMETERS:
+        out.update(split_weights(name, values[name]))
+    return out
+
+
+def combine_weights(weights: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Inverse of `blendshape_weights`: signed parameter values (positive minus negative)."""
+    out = {}
+    for p in _PARAMS.values():
+        v = np.asarray(weights[p.positive], dtype=float)
+        out[p.name] = v - np.asarray(weights[p.negative], dtype=float) if p.negative else v
+    return out
+
+
+def measure(name: str, values: Mapping[str, np.ndarray]) -> np.ndarray:
+    """A derived measure of ``data/rig.toml`` (e.g. ``lip_aperture``): a weighted sum of parameters."""
+    return sum(w * np.asarray(values[p], dtype=float) for p, w in MEASURES[name].items())

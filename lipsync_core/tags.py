@@ -1,0 +1,202 @@
+"""The ``lipsync.tags`` format: timed viseme tags (JSON, or CSV ``time,viseme[,phoneme,word,end]``).
+
+Times are seconds from the start of the audio. A tag marks the onset of a viseme: the moment its
+constraints must hold.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from lipsync_core.errors import InputError
+from lipsync_core.fileio import check_header, read_json, write_atomic, write_json
+from lipsync_core.visemes import VisemeSet, default_visemes
+
+FORMAT = "lipsync.tags"
+VERSION = 1
+
+
+@dataclass(frozen=True, slots=True)
+class Tag:
+    """A viseme onset at ``time`` seconds; ``phoneme``, ``word`` and ``end`` (s) are optional."""
+
+    time: float
+    viseme: str
+    phoneme: str | None = None
+    word: str | None = None
+    end: float | None = None
+
+
+@dataclass(frozen=True)
+class TagTrack:
+    """Tags sorted by strictly increasing time, and the duration of the audio (s)."""
+
+    duration: float
+    tags: tuple[Tag, ...]
+
+    @property
+    def times(self) -> list[float]:
+        return [t.time for t in self.tags]
+
+    def to_json(self) -> dict:
+        out = []
+        for t in self.tags:
+            d = {"time": t.time, "viseme": t.viseme}
+            for k in ("phoneme", "word", "end"):
+                if getattr(t, k) is not None:
+                    d[k] = getattr(t, k)
+            out.append(d)
+        return {"format": FORMAT, "version": VERSION, "duration": self.duration, "tags": out}
+
+
+def _number(x: object, source: str, where: str, what: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+        raise InputError(f"{what} must be a finite number of seconds, got {x!r}", source, where)
+    return float(x)
+
+
+def build_track(entries: list[dict], duration: float | None, visemes: VisemeSet | None = None,
+                source: str = "tags", label=lambda i: f"tags[{i}]") -> TagTrack:
+    """Validate raw tag entries (dicts with time, viseme|phoneme, ...) into a `TagTrack`.
+
+    Every entry must have a known viseme (or a phoneme the viseme set maps), a finite time >= 0,
+    strictly after the previous entry, and not past ``duration``. ``label(i)`` names entry i in
+    errors (a JSON path or a CSV line). ``duration`` None means the last tag's end or time.
+    """
+    visemes = visemes or default_visemes()
+    tags: list[Tag] = []
+    for i, e in enumerate(entries):
+        where = label(i)
+        if not isinstance(e, dict):
+            raise InputError("expected an object with time and viseme (or phoneme)", source, where)
+        if "time" not in e:
+            raise InputError("missing time", source, where)
+        t = _number(e["time"], source, where, "time")
+        if t < 0:
+            raise InputError(f"time {t} is negative", source, where)
+        if tags and t == tags[-1].time:
+            raise InputError(f"duplicate time {t}: {label(i - 1)} has the same time", source, where)
+        if tags and t < tags[-1].time:
+            raise InputError(f"time {t} is before {label(i - 1)} at {tags[-1].time} "
+                             "(tags must be sorted by time)", source, where)
+        phoneme = e.get("phoneme") or None
+        viseme = e.get("viseme") or None
+        if phoneme is not None and not isinstance(phoneme, str):
+            raise InputError(f"phoneme must be a string, got {phoneme!r}", source, where)
+        if viseme is None:
+            if phoneme is None:
+                raise InputError("needs a viseme or a phoneme", source, where)
+            viseme = visemes.viseme_for_phoneme(phoneme)
+            if viseme is None:
+                raise InputError(f"unknown phoneme {phoneme!r} (not in the viseme set's phoneme table)",
+                                 source, where)
+        elif viseme not in visemes:
+            raise InputError(f"unknown viseme {viseme!r} (expected one of {', '.join(visemes.visemes)})",
+                             source, where)
+        word = e.get("word") or None
+        if word is not None and not isinstance(word, str):
+            raise InputError(f"word must be a string, got {word!r}", source, where)
+        end = e.get("end")
+        if end is not None:
+            end = _number(end, source, where, "end")
+            if end < t:
+                raise InputError(f"end {end} is before time {t}", source, where)
+        tags.append(Tag(t, viseme, phoneme, word, end))
+    if not tags:
+        raise InputError("no tags", source, "tags")
+    last = max(tags[-1].time, tags[-1].end or 0.0)
+    if duration is None:
+        duration = last
+    elif duration < tags[-1].time:
+        raise InputError(f"duration {duration} is before the last tag at {tags[-1].time}", source,
+                         "duration")
+    return TagTrack(duration, tuple(tags))
+
+
+def parse_tags_json(obj: object, source: str = "tags.json", visemes: VisemeSet | None = None
+                    ) -> TagTrack:
+    """Validate a decoded ``lipsync.tags`` JSON document."""
+    check_header(obj, FORMAT, (VERSION,), source)
+    duration = _number(obj.get("duration"), source, "duration", "duration")
+    if duration < 0:
+        raise InputError("duration must not be negative", source, "duration")
+    entries = obj.get("tags")
+    if not isinstance(entries, list):
+        raise InputError("expected a list of tags", source, "tags")
+    return build_track(entries, duration, visemes, source)
+
+
+def parse_tags_csv(text: str, source: str = "tags.csv", visemes: VisemeSet | None = None
+                   ) -> TagTrack:
+    """Parse the CSV form: ``time,viseme`` rows, optionally ``phoneme,word,end`` columns, an
+    optional header row. The duration is the last tag's end (or time)."""
+    rows = list(csv.reader(io.StringIO(text)))
+    columns = ["time", "viseme", "phoneme", "word", "end"]
+    first = 0
+    lines = [i + 1 for i in range(len(rows))]
+    if rows and rows[0] and rows[0][0].strip().lower() == "time":
+        columns = [c.strip().lower() for c in rows[0]]
+        if "viseme" not in columns and "phoneme" not in columns:
+            raise InputError("header needs a viseme or phoneme column", source, "line 1")
+        first = 1
+    entries, entry_lines = [], []
+    for row, line in zip(rows[first:], lines[first:], strict=True):
+        if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
+            continue
+        if len(row) > len(columns):
+            raise InputError(f"{len(row)} fields, expected at most {len(columns)} "
+                             f"({','.join(columns)})", source, f"line {line}")
+        e: dict = {}
+        for col, cell in zip(columns, row, strict=False):
+            cell = cell.strip()
+            if col in ("time", "end") and cell:
+                try:
+                    e[col] = float(cell)
+                except ValueError:
+                    raise InputError(f"{col} {cell!r} is not a number", source, f"line {line}") from None
+            elif cell:
+                e[col] = cell
+        entries.append(e)
+        entry_lines.append(line)
+    return build_track(entries, None, visemes, source, lambda i: f"line {entry_lines[i]}")
+
+
+def read_tags(path: str | Path, visemes: VisemeSet | None = None) -> TagTrack:
+    """Read a tags file: ``.csv`` is the CSV form, anything else ``lipsync.tags`` JSON."""
+    path = Path(path)
+    if path.suffix.lower() == ".csv":
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as e:
+            raise InputError(f"cannot read file ({e.strerror})", str(path)) from None
+        return parse_tags_csv(text, str(path), visemes)
+    return parse_tags_json(read_json(path), str(path), visemes)
+
+
+def write_tags(path: str | Path, track: TagTrack) -> None:
+    """Write ``track`` as ``lipsync.tags`` JSON (or CSV for a ``.csv`` path), atomically."""
+    path = Path(path)
+    if path.suffix.lower() != ".csv":
+        write_json(path, track.to_json())
+        return
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["time", "viseme", "phoneme", "word", "end"])
+    for t in track.tags:
+        w.writerow([repr(t.time), t.viseme, t.phoneme or "", t.word or "",
+                    "" if t.end is None else repr(t.end)])
+    write_atomic(path, buf.getvalue())
+
+
+def tags_from_json_text(text: str, source: str = "tags.json") -> TagTrack:
+    """Parse ``lipsync.tags`` from a JSON string (for servers and editors)."""
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"invalid JSON: {e.msg}", source, f"line {e.lineno} column {e.colno}") from None
+    return parse_tags_json(obj, source)

@@ -1,0 +1,1 @@
+"""study_app: see the open issues; this package is a placeholder until its issue lands."""
