@@ -1,4 +1,4 @@
-"""lipsync_core: constraint-based lip-sync animation (Krejsa & Liarokapis), its baselines, formats and metrics.
+"""lipsync_core: constraint-based lip-sync animation (Krejsa & Liarokapis), baselines, formats, metrics.
 
 Pure library: arrays and dataclasses in and out, no printing, no network. The `lipsync` CLI
 (`lipsync_core.cli`) is the thin edge that reads and writes files.

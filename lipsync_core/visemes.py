@@ -16,10 +16,10 @@ from lipsync_core.constraints import Constraint
 from lipsync_core.errors import InputError
 
 #: The 39 phonemes of the CMU Pronouncing Dictionary (ARPAbet, stress digits removed).
-CMU_PHONEMES = (
+CMU_PHONEMES = tuple(
     "AA AE AH AO AW AY B CH D DH EH ER EY F G HH IH IY JH K L M N NG OW OY P R S SH T TH "
-    "UH UW V W Y Z ZH"
-).split()
+    "UH UW V W Y Z ZH".split()
+)
 
 #: The 15 visemes of the industry-standard set (Oculus / Meta OVR LipSync naming).
 STANDARD_VISEMES = ("sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR",

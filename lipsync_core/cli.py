@@ -1,0 +1,227 @@
+"""The ``lipsync`` command: each subcommand is a thin edge over the library.
+
+Bad input exits with code 2 and a one-line reason on stderr; nothing is half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from importlib import resources
+from pathlib import Path
+
+from lipsync_core import __version__, rig
+from lipsync_core.clip import read_clip, write_clip
+from lipsync_core.errors import InputError
+from lipsync_core.fileio import write_atomic, write_json
+from lipsync_core.methods import METHODS, SolverOptions, animate
+from lipsync_core.methods.options import VELOCITY_MODES
+from lipsync_core.tags import read_tags
+from lipsync_core.visemes import load_visemes
+
+EXAMPLE_TAGS = "data/examples/nice_job.tags.json"
+
+
+def parse_velocity(text: str) -> float | dict[str, float]:
+    """``5``, ``inf``, ``jaw_down=3,mouth_open=6`` or ``5,jaw_down=3`` (a default, then
+    per-parameter overrides), in fractions of full travel per second."""
+    default = math.inf
+    per: dict[str, float] = {}
+    for part in text.split(","):
+        part = part.strip()
+        name, _, value = part.rpartition("=")
+        try:
+            v = float(value)
+        except ValueError:
+            raise InputError(f"{value!r} is not a number (expected e.g. 5, inf or jaw_down=3)",
+                             "--max-velocity") from None
+        if not v > 0:
+            raise InputError(f"velocity must be > 0 (or inf), got {value}", "--max-velocity")
+        if not name:
+            default = v
+        elif name not in rig.PARAMETERS:
+            raise InputError(f"unknown parameter {name!r} (expected one of "
+                             f"{', '.join(rig.PARAMETERS)})", "--max-velocity")
+        else:
+            per[name] = v
+    if not per:
+        return default
+    return {p: per.get(p, default) for p in rig.PARAMETERS}
+
+
+def _options(args) -> SolverOptions:
+    try:
+        return SolverOptions(pause_threshold=args.pause_threshold, ramp=args.ramp,
+                             max_velocity=parse_velocity(args.max_velocity),
+                             velocity_mode=args.velocity_mode)
+    except ValueError as e:
+        if isinstance(e, InputError):
+            raise
+        raise InputError(str(e), "options") from None
+
+
+def cmd_animate(args) -> int:
+    visemes = load_visemes(args.visemes)
+    tags = read_tags(args.tags, visemes)
+    clip = animate(tags, args.method, visemes, _options(args))
+    clip.meta["tags_file"] = str(args.tags)
+    write_clip(args.output, clip, fps=args.fps, weights=args.weights)
+    cons = clip.meta.get("constraints")
+    if cons and not args.quiet:
+        state = "all met" if cons["all_met"] else f"{cons['violated']} violated"
+        print(f"{args.output}: {args.method}, {clip.key_count} keys, "
+              f"{cons['checked']} constraints {state}, "
+              f"velocity pass moved {clip.meta['velocity']['keys_moved']} keys", file=sys.stderr)
+    return 0
+
+
+def _metrics_table(m: dict) -> str:
+    c = m["constraints"]
+    rate = lambda r: "n/a" if r["rate"] is None else f"{r['hits']}/{r['tags']} ({r['rate']:.0%})"  # noqa: E731
+    lines = [
+        f"method               {m['method']}",
+        f"constraints met      {c['met']}/{c['checked']} (max violation {c['max_violation']:.4f})",
+        f"bilabial closure     {rate(m['bilabial_closure'])}",
+        f"labiodental contact  {rate(m['labiodental_contact'])}",
+        f"keys                 {m['key_count']}",
+        f"C1 continuous        {'yes' if m['c1'] else 'no'}",
+        "",
+        f"{'parameter':14} {'keys':>5} {'peak vel/s':>11} {'peak acc/s2':>12} {'rms jerk':>10}",
+    ]
+    for p, d in m["parameters"].items():
+        lines.append(f"{p:14} {d['keys']:5d} {d['peak_velocity']:11.3f} "
+                     f"{d['peak_acceleration']:12.2f} {d['rms_jerk']:10.1f}")
+    return "\n".join(lines)
+
+
+def cmd_metrics(args) -> int:
+    from lipsync_core.metrics import clip_metrics
+
+    visemes = load_visemes(args.visemes)
+    tags = read_tags(args.tags, visemes)
+    clip = read_clip(args.clip)
+    m = clip_metrics(clip, tags, visemes)
+    m["clip_file"] = str(args.clip)
+    out = args.output or Path(args.clip).with_suffix(".metrics.json")
+    write_json(out, m)
+    print(_metrics_table(m))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from lipsync_core.plot import figure_png, plot_curves
+
+    visemes = load_visemes(args.visemes)
+    tags = read_tags(args.tags, visemes) if args.tags else None
+    clips = [read_clip(p) for p in args.clips]
+    write_atomic(args.output, figure_png(plot_curves(clips, tags, visemes)))
+    return 0
+
+
+def cmd_visemes(args) -> int:
+    visemes = load_visemes(args.file)
+    print(f"{visemes.source}: {len(visemes.visemes)} visemes, {len(visemes.phoneme_map)} phonemes, "
+          f"sha256 {visemes.sha256[:12]}")
+    for v in visemes.visemes.values():
+        cons = ", ".join(f"{p} {c.kind} " + (f"[{c.lo}, {c.hi}]" if c.kind == "range" else
+                                           f"{c.hi if c.kind == 'max' else c.lo}")
+                         for p, c in v.constraints.items())
+        print(f"{v.name:4} {' '.join(v.phonemes):22} {cons or '(all free)'}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    """Animate the bundled example phrase with every method; write clips, metrics and a plot."""
+    from lipsync_core.metrics import clip_metrics
+    from lipsync_core.plot import figure_png, plot_curves
+
+    out = Path(args.output)
+    src = resources.files("lipsync_core").joinpath(EXAMPLE_TAGS)
+    tags_path = out / "nice_job.tags.json"
+    write_atomic(tags_path, src.read_text(encoding="utf-8"))
+    tags = read_tags(tags_path)
+    opts = SolverOptions(max_velocity=args.max_velocity)
+    clips = []
+    for method in METHODS:
+        clip = animate(tags, method, options=opts)
+        write_clip(out / f"nice_job.{method}.json", clip)
+        write_clip(out / f"nice_job.{method}.csv", clip, fps=60, weights=True)
+        m = clip_metrics(clip, tags)
+        write_json(out / f"nice_job.{method}.metrics.json", m)
+        clips.append(clip)
+        print(f"{method:10} keys {m['key_count']:4d}  constraints met "
+              f"{m['constraints']['met']:3d}/{m['constraints']['checked']}  bilabial closure "
+              f"{m['bilabial_closure']['hits']}/{m['bilabial_closure']['tags']}  peak velocity "
+              f"{m['peak_velocity']:5.2f}/s  C1 {'yes' if m['c1'] else 'no'}")
+    write_atomic(out / "nice_job.curves.png", figure_png(plot_curves(clips, tags)))
+    print(f"wrote clips, CSVs, metrics and nice_job.curves.png to {out}/")
+    return 0
+
+
+def _add_solver_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--max-velocity", default="inf", metavar="V",
+                   help="max articulator speed in travel/s: a number, inf, or name=V pairs "
+                        "(e.g. 5,jaw_down=3); default inf (no velocity pass)")
+    p.add_argument("--velocity-mode", choices=VELOCITY_MODES, default="paper",
+                   help="paper: the exact pass of the paper's Fig. 5; strict: |curve'| <= V "
+                        "everywhere on the final curve")
+    p.add_argument("--pause-threshold", type=float, default=SolverOptions.pause_threshold,
+                   metavar="S", help="gap (s) that returns a track to neutral (default %(default)s)")
+    p.add_argument("--ramp", type=float, default=SolverOptions.ramp, metavar="S",
+                   help="time (s) a motion starts before its first constraint (default %(default)s)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="lipsync", description="Constraint-based lip-sync toolkit")
+    ap.add_argument("--version", action="version", version=f"lipsync {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("animate", help="tags -> clip (JSON curves or sampled CSV)")
+    p.add_argument("tags", help="lipsync.tags JSON or time,viseme CSV")
+    p.add_argument("--method", choices=METHODS, default="constraint")
+    _add_solver_options(p)
+    p.add_argument("--visemes", help="viseme definitions (default: the bundled visemes.toml)")
+    p.add_argument("--fps", type=float, default=60.0, help="frame rate of CSV output")
+    p.add_argument("--weights", action="store_true", help="CSV: add blendshape weight columns")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("-o", "--output", required=True, help="OUT.json (curves) or OUT.csv (sampled)")
+    p.set_defaults(func=cmd_animate)
+
+    p = sub.add_parser("metrics", help="objective metrics of a clip against its tags")
+    p.add_argument("clip")
+    p.add_argument("--tags", required=True)
+    p.add_argument("--visemes")
+    p.add_argument("-o", "--output", help="JSON path (default CLIP.metrics.json)")
+    p.set_defaults(func=cmd_metrics)
+
+    p = sub.add_parser("plot", help="plot clips' curves with the tags marked")
+    p.add_argument("clips", nargs="+")
+    p.add_argument("--tags")
+    p.add_argument("--visemes")
+    p.add_argument("-o", "--output", required=True, help="PNG path")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("visemes", help="validate and list viseme definitions")
+    p.add_argument("file", nargs="?", help="visemes TOML (default: the bundled one)")
+    p.set_defaults(func=cmd_visemes)
+
+    p = sub.add_parser("demo", help="animate the bundled example with every method")
+    p.add_argument("-o", "--output", default="demo-out")
+    p.add_argument("--max-velocity", type=float, default=5.0)
+    p.set_defaults(func=cmd_demo)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as e:
+        print(f"lipsync {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
