@@ -62,7 +62,7 @@ def auto_tangents(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     w1 = 2.0 * h1 + h0
     w2 = h1 + 2.0 * h0
     same = (s0 * s1) > 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         hm = (w1 + w2) / (w1 / s0 + w2 / s1)
     d[1:-1] = np.where(same, hm, 0.0)
     return d

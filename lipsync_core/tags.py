@@ -20,6 +20,10 @@ from lipsync_core.visemes import VisemeSet, default_visemes
 FORMAT = "lipsync.tags"
 VERSION = 1
 
+#: Tags closer than this (s) count as duplicates: nothing visible happens in a millisecond, and
+#: keys that close would make near-infinite slopes.
+MIN_GAP = 1e-3
+
 
 @dataclass(frozen=True, slots=True)
 class Tag:
@@ -65,7 +69,7 @@ def build_track(entries: list[dict], duration: float | None, visemes: VisemeSet 
     """Validate raw tag entries (dicts with time, viseme|phoneme, ...) into a `TagTrack`.
 
     Every entry must have a known viseme (or a phoneme the viseme set maps), a finite time >= 0,
-    strictly after the previous entry, and not past ``duration``. ``label(i)`` names entry i in
+    at least `MIN_GAP` after the previous entry, and not past ``duration``. ``label(i)`` names entry i in
     errors (a JSON path or a CSV line). ``duration`` None means the last tag's end or time.
     """
     visemes = visemes or default_visemes()
@@ -79,11 +83,12 @@ def build_track(entries: list[dict], duration: float | None, visemes: VisemeSet 
         t = _number(e["time"], source, where, "time")
         if t < 0:
             raise InputError(f"time {t} is negative", source, where)
-        if tags and t == tags[-1].time:
-            raise InputError(f"duplicate time {t}: {label(i - 1)} has the same time", source, where)
         if tags and t < tags[-1].time:
             raise InputError(f"time {t} is before {label(i - 1)} at {tags[-1].time} "
                              "(tags must be sorted by time)", source, where)
+        if tags and t - tags[-1].time < MIN_GAP:
+            raise InputError(f"duplicate time {t}: {label(i - 1)} is at {tags[-1].time} "
+                             f"(tags must be at least {MIN_GAP * 1000:g} ms apart)", source, where)
         phoneme = e.get("phoneme") or None
         viseme = e.get("viseme") or None
         if phoneme is not None and not isinstance(phoneme, str):

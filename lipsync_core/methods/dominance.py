@@ -25,7 +25,7 @@ from lipsync_core.clip import Clip
 from lipsync_core.curves import Curve
 from lipsync_core.methods.baseline import poses
 from lipsync_core.methods.options import SolverOptions, start_end_keys
-from lipsync_core.tags import TagTrack
+from lipsync_core.tags import MIN_GAP, TagTrack
 from lipsync_core.visemes import VisemeSet, default_visemes
 
 DEFAULTS = {
@@ -79,6 +79,14 @@ def _segments(tags: TagTrack, visemes: VisemeSet, opts: SolverOptions, s: dict):
     return times, alpha, targets
 
 
+def _distance_to_nearest(x: np.ndarray, sorted_points: np.ndarray) -> np.ndarray:
+    """Distance from each x to the nearest of ``sorted_points`` (s)."""
+    i = np.searchsorted(sorted_points, x)
+    left = sorted_points[np.clip(i - 1, 0, len(sorted_points) - 1)]
+    right = sorted_points[np.clip(i, 0, len(sorted_points) - 1)]
+    return np.minimum(np.abs(x - left), np.abs(right - x))
+
+
 def solve_dominance(tags: TagTrack, visemes: VisemeSet | None = None,
                     options: SolverOptions | None = None) -> Clip:
     """Animate ``tags`` with the Cohen-Massaro dominance model."""
@@ -90,7 +98,8 @@ def solve_dominance(tags: TagTrack, visemes: VisemeSet | None = None,
 
     t0, t1 = centres[0], centres[-1]
     grid = t0 + np.arange(int(math.floor((t1 - t0) * s["key_rate"])) + 1) / s["key_rate"]
-    keys = np.union1d(grid, centres)
+    # Grid keys closer than MIN_GAP to a tag would make needlessly short segments.
+    keys = np.union1d(grid[_distance_to_nearest(grid, centres) >= MIN_GAP], centres)
     n, m = len(keys), targets.shape[1]
     sd = np.zeros((n, m))   # sum D
     sdt = np.zeros((n, m))  # sum D T

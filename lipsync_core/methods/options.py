@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, field
 
 from lipsync_core import rig
 from lipsync_core.constraints import Constraint
-from lipsync_core.tags import TagTrack
+from lipsync_core.tags import MIN_GAP, TagTrack
 from lipsync_core.visemes import VisemeSet
 
 VELOCITY_MODES = ("paper", "strict")
@@ -80,7 +80,7 @@ def start_end_keys(first: float, last: float, duration: float, ramp: float
                    ) -> tuple[float | None, float | None]:
     """Times of the neutral keys where a track's motion starts (``ramp`` before its first
     keyframe, not before 0) and ends (``ramp`` after its last, not after the duration).
-    None where that would coincide with the keyframe itself."""
+    None where that would fall within `MIN_GAP` of the keyframe itself."""
     start = max(0.0, first - ramp)
     end = min(max(duration, last), last + ramp)
-    return (start if start < first else None), (end if end > last else None)
+    return (start if first - start >= MIN_GAP else None), (end if end - last >= MIN_GAP else None)

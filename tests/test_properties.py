@@ -1,0 +1,88 @@
+"""Hypothesis properties of the methods over random tag sequences."""
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from conftest import tag_tracks
+from lipsync_core import rig
+from lipsync_core.checks import check_constraints
+from lipsync_core.curves import evaluate, segment_peak_speed
+from lipsync_core.methods import SolverOptions, animate
+from lipsync_core.metrics import contact_rates
+from lipsync_core.visemes import default_visemes
+
+VS = default_visemes()
+
+
+def dense(clip, n=3000):
+    return np.linspace(-0.1, clip.duration + 0.1, n)
+
+
+@given(tag_tracks(), st.sampled_from(["constraint", "baseline", "dominance"]))
+def test_finite_and_within_bounds(tags, method):
+    clip = animate(tags, method)
+    x = dense(clip)
+    for p, curve in clip.curves.items():
+        lo, hi = rig.value_range(p)
+        y = evaluate(curve, x)
+        assert np.all(np.isfinite(y))
+        assert np.all(y >= lo - 1e-9) and np.all(y <= hi + 1e-9), p
+        assert np.all(np.diff(curve.t) > 0)
+
+
+@given(tag_tracks(), st.sampled_from(["constraint", "baseline"]))
+def test_c1(tags, method):
+    clip = animate(tags, method, options=SolverOptions(max_velocity=6.0))
+    for curve in clip.curves.values():
+        assert np.array_equal(curve.tin, curve.tout)
+
+
+@given(tag_tracks())
+def test_every_constraint_met_without_velocity_limit(tags):
+    clip = animate(tags, "constraint")
+    check = check_constraints(clip.curves, tags, VS)
+    assert not check.violated.any(), check.summary()
+    assert clip.meta["constraints"]["all_met"]
+    # Independently of the solver's own report: evaluate each bound at its tag time.
+    for tag in tags.tags:
+        for p, c in VS[tag.viseme].constraints.items():
+            if c.kind != "relative":
+                assert c.violation(float(clip.curves[p](tag.time))) <= 1e-9
+
+
+@given(tag_tracks(), st.floats(0.5, 12.0))
+def test_strict_velocity_bound_holds_everywhere(tags, vmax):
+    clip = animate(tags, "constraint", options=SolverOptions(max_velocity=vmax, velocity_mode="strict"))
+    for curve in clip.curves.values():
+        assert segment_peak_speed(curve).max(initial=0.0) <= vmax * (1 + 1e-9)
+        y = evaluate(curve, dense(clip, 4000), 1)
+        assert np.abs(y).max() <= vmax * (1 + 1e-6)
+
+
+@given(tag_tracks())
+def test_bilabial_closure_kept(tags):
+    clip = animate(tags, "constraint")
+    rate = contact_rates(clip, tags, VS)["bilabial_closure"]
+    assert rate["hits"] == rate["tags"]
+
+
+@given(tag_tracks(min_tags=2))
+def test_free_parameters_follow_neighbours(tags):
+    """Co-articulation: a parameter the tag's viseme leaves free is not pulled to neutral there
+    by the constraint method (no key at that tag), unlike the baseline which keys every pose."""
+    clip = animate(tags, "constraint")
+    for tag in tags.tags:
+        free = set(rig.PARAMETERS) - set(VS[tag.viseme].constraints)
+        for p in free:
+            curve = clip.curves[p]
+            on_key = np.isclose(curve.t, tag.time, atol=0, rtol=0)
+            # A key can sit there only as a neutral pause key (value 0), never a pose key.
+            assert np.all(curve.v[on_key] == 0.0)
+
+
+@given(tag_tracks())
+def test_deterministic(tags):
+    a = animate(tags, "constraint", options=SolverOptions(max_velocity=5.0)).to_json()
+    b = animate(tags, "constraint", options=SolverOptions(max_velocity=5.0)).to_json()
+    assert a == b
