@@ -12,7 +12,7 @@ from lipsync_core.methods.constraint import _absolute_keys, _bound_pass, solve_t
 from lipsync_core.methods.velocity import paper_pass, strict_pass
 from lipsync_core.tags import read_tags
 
-OPTS = SolverOptions()  # ramp 0.12 s, pause threshold 0.35 s
+OPTS = SolverOptions(ramp=0.12, pause_threshold=0.35)  # the worked examples' timing
 
 
 def keys(curve: Curve):

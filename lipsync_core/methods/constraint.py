@@ -118,7 +118,8 @@ def _recheck(kt: np.ndarray, kv: np.ndarray, bt: np.ndarray, lo: np.ndarray, hi:
     """Step 3: key every bound broken on the current curve; repeat until none is broken."""
     rounds = added = 0
     while bt.size:
-        values = evaluate(Curve.from_keys(kt, kv), bt)
+        # A track with no keys yet rests at neutral.
+        values = evaluate(Curve.from_keys(kt, kv), bt) if kt.size else np.zeros(bt.size)
         broken = (values < lo - TOLERANCE) | (values > hi + TOLERANCE)
         if not broken.any():
             break
@@ -167,6 +168,8 @@ def solve_track(keyframes: list[tuple[float, Constraint]], duration: float, para
         else:
             va, rep.velocity_keys_moved, rep.velocity_sweeps = strict_pass(ta, va, max_velocity)
     va = np.clip(va, lo_p, hi_p)
+    if not ta.size:  # only bounds that neutral already meets, and no room for start/end keys
+        ta, va = np.array([keyframes[0][0]]), np.zeros(1)
     rep.keys = len(ta)
     return Curve.from_keys(ta, va), rep
 

@@ -30,8 +30,8 @@ class SolverOptions:
     dominance: parameters of the dominance model (see `lipsync_core.methods.dominance`).
     """
 
-    pause_threshold: float = 0.35
-    ramp: float = 0.12
+    pause_threshold: float = 0.45
+    ramp: float = 0.2
     max_velocity: float | Mapping[str, float] = math.inf
     velocity_mode: str = "paper"
     dominance: Mapping[str, float] = field(default_factory=dict)

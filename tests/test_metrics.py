@@ -1,0 +1,62 @@
+import math
+
+import numpy as np
+import pytest
+
+from lipsync_core.clip import Clip
+from lipsync_core.curves import Curve
+from lipsync_core.methods import SolverOptions, animate
+from lipsync_core.metrics import clip_metrics, curve_dynamics
+from lipsync_core.rig import PARAMETERS
+from lipsync_core.tags import build_track, read_tags
+
+
+def flat_clip(duration, **curves):
+    c = {p: Curve.from_keys([0.0], [0.0]) for p in PARAMETERS}
+    c.update(curves)
+    return Clip("test", duration, c)
+
+
+def test_single_segment_dynamics_exact():
+    # 0 -> 1 over 1 s with zero tangents: v(s) = 6 s (1 - s), peak 1.5 at s = 0.5;
+    # a(s) = 6 - 12 s, peak 6; jerk -12 all along; RMS jerk over 2 s = sqrt(144 * 1 / 2).
+    d = curve_dynamics(Curve.from_keys([0.0, 1.0], [0.0, 1.0]), 2.0)
+    assert d["peak_velocity"] == pytest.approx(1.5)
+    assert d["peak_acceleration"] == pytest.approx(6.0)
+    assert d["rms_jerk"] == pytest.approx(math.sqrt(72))
+    assert d["keys"] == 2 and d["c1"]
+
+
+def test_c1_detects_a_kink():
+    kink = Curve(np.array([0, 0.5, 1.0]), np.array([0, 0.5, 0]), np.array([0, 1.0, 0]),
+                 np.array([0, -1.0, 0]))
+    d = curve_dynamics(kink, 1.0)
+    assert not d["c1"] and d["max_tangent_mismatch"] == pytest.approx(2.0)
+
+
+def test_closure_and_labiodental_rates():
+    tags = build_track([{"time": 0.2, "viseme": "PP"}, {"time": 0.5, "viseme": "PP"},
+                        {"time": 0.8, "viseme": "FF"}], 1.0)
+    # Lips sealed at 0.2 only; lower lip tucked at 0.8.
+    mo = Curve.from_keys([0.2, 0.5, 0.8], [-0.3, 0.4, 0.0])
+    lli = Curve.from_keys([0.5, 0.8], [0.0, 0.7])
+    m = clip_metrics(flat_clip(1.0, mouth_open=mo, lower_lip_in=lli), tags)
+    assert m["bilabial_closure"] == {"tags": 2, "hits": 1, "rate": 0.5}
+    assert m["labiodental_contact"]["rate"] == 1.0
+    assert m["constraints"]["violated"] > 0
+
+
+def test_methods_compared_on_example(example_path):
+    tags = read_tags(example_path)
+    con = clip_metrics(animate(tags, "constraint"), tags)
+    base = clip_metrics(animate(tags, "baseline"), tags)
+    dom = clip_metrics(animate(tags, "dominance"), tags)
+    assert con["constraints"]["all_met"] and base["constraints"]["all_met"]
+    assert not dom["constraints"]["all_met"]
+    assert con["c1"] and base["c1"] and not dom["c1"]
+    # Co-articulation moves less than full poses: slower peak speed, fewer keys' worth of jerk.
+    assert con["peak_velocity"] <= base["peak_velocity"]
+    assert con["rms_jerk"] < base["rms_jerk"]
+    strict = clip_metrics(animate(tags, "constraint", options=SolverOptions(
+        max_velocity=3.0, velocity_mode="strict")), tags)
+    assert strict["peak_velocity"] <= 3.0 + 1e-9
