@@ -68,19 +68,24 @@ def auto_tangents(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     return d
 
 
-def tangent_at(t: list[float], v: list[float], i: int) -> float:
-    """The `auto_tangents` tangent at key ``i`` of plain lists (a scalar fast path for solvers)."""
-    if i <= 0 or i >= len(t) - 1:
-        return 0.0
-    h0 = t[i] - t[i - 1]
-    h1 = t[i + 1] - t[i]
-    s0 = (v[i] - v[i - 1]) / h0
-    s1 = (v[i + 1] - v[i]) / h1
+def pchip_tangent(t0: float, v0: float, t1: float, v1: float, t2: float, v2: float) -> float:
+    """The `auto_tangents` tangent at the middle of three keys (a scalar fast path for solvers)."""
+    h0 = t1 - t0
+    h1 = t2 - t1
+    s0 = (v1 - v0) / h0
+    s1 = (v2 - v1) / h1
     if s0 * s1 <= 0.0:
         return 0.0
     w1 = 2.0 * h1 + h0
     w2 = h1 + 2.0 * h0
     return (w1 + w2) / (w1 / s0 + w2 / s1)
+
+
+def tangent_at(t: list[float], v: list[float], i: int) -> float:
+    """The `auto_tangents` tangent at key ``i`` of plain lists."""
+    if i <= 0 or i >= len(t) - 1:
+        return 0.0
+    return pchip_tangent(t[i - 1], v[i - 1], t[i], v[i], t[i + 1], v[i + 1])
 
 
 def hermite(t0: float, t1: float, v0: float, v1: float, d0: float, d1: float, x: float) -> float:

@@ -83,8 +83,9 @@ def test_recheck_repairs_what_the_single_pass_breaks():
     """max 0.2 at 0.25 holds when checked (the curve is 0 there); the min 0.6 key at 0.37 then
     lifts the curve at 0.25 to 0.3. The paper's pass stops there; ours keys 0.2 at 0.25."""
     kf = [(0.25, C.maximum(0.2)), (0.37, C.minimum(0.6))]
-    kt, kv, _ = _absolute_keys(kf, 1.0, OPTS)
-    st, sv, _ = _bound_pass(kt, kv, kf)
+    times, cons = [t for t, _ in kf], [c for _, c in kf]
+    kt, kv, _ = _absolute_keys(times, cons, 1.0, OPTS)
+    st, sv, _ = _bound_pass(kt, kv, times, cons)
     assert (st, sv) == ([0.13, 0.37, 0.49], [0.0, 0.6, 0.0])
     # Zero tangents on 0.13..0.37 (ends of a rise to a peak), s = 0.5: 0.6 * 0.5 = 0.3.
     assert evaluate(Curve.from_keys(st, sv), [0.25])[0] == pytest.approx(0.3)

@@ -1,3 +1,4 @@
+import contextlib
 import json
 
 import pytest
@@ -103,10 +104,8 @@ json_values = st.recursive(
                        json_values, max_size=5), json_values)
 def test_fuzz_tag_entries_fail_only_with_input_error(entry, duration):
     """Arbitrary JSON in the tags: either a valid track or an InputError, never a crash."""
-    try:
+    with contextlib.suppress(InputError):
         parse_tags_json(doc([entry], duration))
-    except InputError:
-        pass
 
 
 @given(st.text(alphabet="0123456789.,-eE \n#aPSMilnfx", max_size=80))

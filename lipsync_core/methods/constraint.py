@@ -26,7 +26,7 @@ from lipsync_core import rig
 from lipsync_core.checks import check_constraints
 from lipsync_core.clip import Clip
 from lipsync_core.constraints import TOLERANCE, Constraint
-from lipsync_core.curves import Curve, evaluate, hermite, tangent_at
+from lipsync_core.curves import Curve, evaluate, hermite, pchip_tangent, tangent_at
 from lipsync_core.methods.options import SolverOptions, split_tracks, start_end_keys
 from lipsync_core.methods.velocity import paper_pass, strict_pass
 from lipsync_core.tags import TagTrack
@@ -62,19 +62,19 @@ def _value_at(kt: list[float], kv: list[float], t: float) -> float:
                    tangent_at(kt, kv, i + 1), t)
 
 
-def _absolute_keys(keyframes: list[tuple[float, Constraint]], duration: float,
+def _absolute_keys(times: list[float], cons: list[Constraint], duration: float,
                    opts: SolverOptions) -> tuple[list[float], list[float], int]:
     """Step 1: neutral keys (start, end, pauses) and absolute keys, in time order."""
     kt: list[float] = []
     kv: list[float] = []
-    start, end = start_end_keys(keyframes[0][0], keyframes[-1][0], duration, opts.ramp)
+    start, end = start_end_keys(times[0], times[-1], duration, opts.ramp)
     neutral = 0
     if start is not None:
         kt.append(start)
         kv.append(0.0)
         neutral += 1
     prev = None
-    for t, c in keyframes:
+    for t, c in zip(times, cons, strict=True):
         if prev is not None and t - prev > opts.pause_threshold:
             kt += [prev + opts.ramp, t - opts.ramp]
             kv += [0.0, 0.0]
@@ -90,7 +90,7 @@ def _absolute_keys(keyframes: list[tuple[float, Constraint]], duration: float,
     return kt, kv, neutral
 
 
-def _bound_pass(kt: list[float], kv: list[float], bounds: list[tuple[float, Constraint]]
+def _bound_pass(kt: list[float], kv: list[float], times: list[float], cons: list[Constraint]
                 ) -> tuple[list[float], list[float], int]:
     """Step 2: the paper's single pass over min/max/range keyframes in time order.
 
@@ -100,15 +100,26 @@ def _bound_pass(kt: list[float], kv: list[float], bounds: list[tuple[float, Cons
     out_t: list[float] = []
     out_v: list[float] = []
     j, n, added = 0, len(kt), 0
-    for t, c in bounds:
+    for t, c in zip(times, cons, strict=True):
+        if not c.is_bound:
+            continue
         while j < n and kt[j] < t:
             out_t.append(kt[j])
             out_v.append(kv[j])
             j += 1
-        value = _value_at(out_t[-2:] + kt[j:j + 2], out_v[-2:] + kv[j:j + 2], t)
-        if c.violation(value) > TOLERANCE:
+        m = len(out_t)
+        if m == 0:
+            value = kv[j] if j < n else 0.0
+        elif j == n:
+            value = out_v[-1]
+        else:
+            t1, v1, t2, v2 = out_t[-1], out_v[-1], kt[j], kv[j]
+            d1 = pchip_tangent(out_t[-2], out_v[-2], t1, v1, t2, v2) if m > 1 else 0.0
+            d2 = pchip_tangent(t1, v1, t2, v2, kt[j + 1], kv[j + 1]) if j + 1 < n else 0.0
+            value = hermite(t1, t2, v1, v2, d1, d2, t)
+        if value < c.lo - TOLERANCE or value > c.hi + TOLERANCE:
             out_t.append(t)
-            out_v.append(c.project(value))
+            out_v.append(c.lo if value < c.lo else c.hi)
             added += 1
     return out_t + kt[j:], out_v + kv[j:], added
 
@@ -134,27 +145,34 @@ def _recheck(kt: np.ndarray, kv: np.ndarray, bt: np.ndarray, lo: np.ndarray, hi:
 def solve_track(keyframes: list[tuple[float, Constraint]], duration: float, param: str,
                 opts: SolverOptions, max_velocity: float = math.inf) -> tuple[Curve, TrackReport]:
     """Solve one parameter track: ``keyframes`` are (time s, constraint) in time order."""
-    rep = TrackReport(keyframes=len(keyframes))
-    if not keyframes:
+    times = [t for t, _ in keyframes]
+    return _solve(times, [c for _, c in keyframes], duration, param, opts, max_velocity)
+
+
+def _solve(times: list[float], cons: list[Constraint], duration: float, param: str,
+           opts: SolverOptions, max_velocity: float) -> tuple[Curve, TrackReport]:
+    rep = TrackReport(keyframes=len(times))
+    if not times:
         return Curve.from_keys([0.0], [0.0]), TrackReport(keys=1)
     lo_p, hi_p = rig.value_range(param)
-    kt, kv, rep.neutral_keys = _absolute_keys(keyframes, duration, opts)
-    bounds = [(t, c) for t, c in keyframes if c.is_bound]
-    kt, kv, rep.bound_keys = _bound_pass(kt, kv, bounds)
+    kt, kv, rep.neutral_keys = _absolute_keys(times, cons, duration, opts)
+    kt, kv, rep.bound_keys = _bound_pass(kt, kv, times, cons)
 
-    bt = np.array([t for t, _ in bounds])
-    blo = np.array([c.lo for _, c in bounds])
-    bhi = np.array([c.hi for _, c in bounds])
+    bound = np.array([c.is_bound for c in cons], dtype=bool)
+    bt = np.array(times)[bound]
+    blo = np.array([c.lo for c in cons])[bound]
+    bhi = np.array([c.hi for c in cons])[bound]
     ta, va, rounds, added = _recheck(np.array(kt), np.array(kv), bt, blo, bhi)
 
-    relatives = [(t, c) for t, c in keyframes if c.kind == "relative"]
+    relatives = [i for i, c in enumerate(cons) if c.kind == "relative"]
     if relatives:
         lt, lv = ta.tolist(), va.tolist()
-        for t, c in relatives:
-            value = min(max(_value_at(lt, lv, t) + c.lo, lo_p), hi_p)
-            i = bisect_right(lt, t)
-            lt.insert(i, t)
-            lv.insert(i, value)
+        for i in relatives:
+            t = times[i]
+            value = min(max(_value_at(lt, lv, t) + cons[i].lo, lo_p), hi_p)
+            at = bisect_right(lt, t)
+            lt.insert(at, t)
+            lv.insert(at, value)
         rep.relative_keys = len(relatives)
         ta, va, r2, a2 = _recheck(np.array(lt), np.array(lv), bt, blo, bhi)
         rounds, added = rounds + r2, added + a2
@@ -169,7 +187,7 @@ def solve_track(keyframes: list[tuple[float, Constraint]], duration: float, para
             va, rep.velocity_keys_moved, rep.velocity_sweeps = strict_pass(ta, va, max_velocity)
     va = np.clip(va, lo_p, hi_p)
     if not ta.size:  # only bounds that neutral already meets, and no room for start/end keys
-        ta, va = np.array([keyframes[0][0]]), np.zeros(1)
+        ta, va = np.array([times[0]]), np.zeros(1)
     rep.keys = len(ta)
     return Curve.from_keys(ta, va), rep
 
@@ -183,9 +201,9 @@ def solve_constraint(tags: TagTrack, visemes: VisemeSet | None = None,
     opts = options or SolverOptions()
     velocities = opts.velocities()
     curves, reports = {}, {}
-    for param, keyframes in split_tracks(tags, visemes).items():
-        curves[param], reports[param] = solve_track(keyframes, tags.duration, param, opts,
-                                                    velocities[param])
+    for param, (times, cons) in split_tracks(tags, visemes).items():
+        curves[param], reports[param] = _solve(times, cons, tags.duration, param, opts,
+                                               velocities[param])
     check = check_constraints(curves, tags, visemes)
     velocity_on = any(math.isfinite(v) for v in velocities.values())
     meta = {

@@ -66,13 +66,16 @@ class SolverOptions:
         return d
 
 
-def split_tracks(tags: TagTrack, visemes: VisemeSet) -> dict[str, list[tuple[float, Constraint]]]:
-    """The paper's first step: one keyframe track per parameter, (time, constraint) in time order,
-    holding only the tags whose viseme constrains that parameter."""
-    tracks: dict[str, list[tuple[float, Constraint]]] = {p: [] for p in rig.PARAMETERS}
+def split_tracks(tags: TagTrack, visemes: VisemeSet
+                 ) -> dict[str, tuple[list[float], list[Constraint]]]:
+    """The paper's first step: one keyframe track per parameter, holding only the tags whose
+    viseme constrains that parameter, as parallel lists (times in s, constraints) in time order."""
+    tracks: dict[str, tuple[list[float], list[Constraint]]] = {p: ([], []) for p in rig.PARAMETERS}
     for tag in tags.tags:
         for param, c in visemes[tag.viseme].constraints.items():
-            tracks[param].append((tag.time, c))
+            times, cons = tracks[param]
+            times.append(tag.time)
+            cons.append(c)
     return tracks
 
 

@@ -1,0 +1,120 @@
+"""The `lipsync` command, run as a real process."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import EXAMPLE
+
+LIPSYNC = shutil.which("lipsync", path=str(Path(sys.executable).parent)) or "lipsync"
+
+
+def run(*args, cwd=None):
+    return subprocess.run([LIPSYNC, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=120)
+
+
+def test_animate_json_and_csv(tmp_path):
+    r = run("animate", EXAMPLE, "--max-velocity", "5,jaw_down=3", "--velocity-mode", "strict",
+            "-o", tmp_path / "c.json")
+    assert r.returncode == 0, r.stderr
+    clip = json.loads((tmp_path / "c.json").read_text())
+    assert clip["method"] == "constraint"
+    assert clip["meta"]["options"]["max_velocity"]["jaw_down"] == 3.0
+    assert clip["meta"]["options"]["velocity_mode"] == "strict"
+    assert "constraints" in r.stderr
+    r = run("animate", EXAMPLE, "--method", "baseline", "--fps", "25", "--weights",
+            "-o", tmp_path / "c.csv")
+    assert r.returncode == 0, r.stderr
+    lines = (tmp_path / "c.csv").read_text().splitlines()
+    assert lines[0].startswith("time,mouth_open") and "w_mouth_close" in lines[0]
+    assert len(lines) == 1 + 26
+
+
+def one_line_error(r, *needles):
+    assert r.returncode == 2
+    err = r.stderr.strip()
+    assert "\n" not in err and "Traceback" not in err, err
+    for n in needles:
+        assert n in err, err
+
+
+def test_bad_tags_exit_2_and_write_nothing(tmp_path):
+    bad = tmp_path / "bad.json"
+    obj = json.loads(EXAMPLE.read_text())
+    obj["tags"][3]["viseme"] = "XX"
+    bad.write_text(json.dumps(obj))
+    out = tmp_path / "out.json"
+    r = run("animate", bad, "-o", out)
+    one_line_error(r, "bad.json", "tags[3]", "unknown viseme 'XX'")
+    assert not out.exists()
+    out.write_text("keep me")
+    run("animate", bad, "-o", out)
+    assert out.read_text() == "keep me"
+
+
+def test_malformed_json_and_missing_file(tmp_path):
+    bad = tmp_path / "broken.json"
+    bad.write_text('{"format": ')
+    one_line_error(run("animate", bad, "-o", tmp_path / "o.json"), "broken.json", "line 1")
+    one_line_error(run("animate", tmp_path / "nope.json", "-o", tmp_path / "o.json"), "nope.json")
+
+
+@pytest.mark.parametrize("value,needle", [("fast", "not a number"), ("0", "must be > 0"),
+                                          ("jaw=3", "unknown parameter 'jaw'")])
+def test_bad_velocity_option(tmp_path, value, needle):
+    one_line_error(run("animate", EXAMPLE, "--max-velocity", value, "-o", tmp_path / "o.json"),
+                   "--max-velocity", needle)
+
+
+def test_bad_pause_threshold(tmp_path):
+    one_line_error(run("animate", EXAMPLE, "--pause-threshold", "0.1", "-o", tmp_path / "o.json"),
+                   "twice the ramp")
+
+
+def test_custom_visemes_file(tmp_path):
+    from importlib import resources
+    text = resources.files("lipsync_core").joinpath("data/visemes.toml").read_text()
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text.replace("constraints.jaw_down = { min = 0.55 }",
+                                 "constraints.jaw_down = { min = 0.9 }"))
+    r = run("animate", EXAMPLE, "--visemes", mine, "-o", tmp_path / "c.json")
+    assert r.returncode == 0, r.stderr
+    keys = json.loads((tmp_path / "c.json").read_text())["parameters"]["jaw_down"]
+    assert [0.2, 0.9] in [k[:2] for k in keys]
+    broken = tmp_path / "broken.toml"
+    broken.write_text(text.replace('phonemes = ["F", "V"]', 'phonemes = ["F"]'))
+    one_line_error(run("animate", EXAMPLE, "--visemes", broken, "-o", tmp_path / "d.json"),
+                   "broken.toml", "not mapped to any viseme: V")
+    one_line_error(run("visemes", broken), "broken.toml")
+    r = run("visemes")
+    assert r.returncode == 0 and "PP" in r.stdout and "15 visemes" in r.stdout
+
+
+def test_metrics_and_plot(tmp_path):
+    for m in ("constraint", "baseline"):
+        assert run("animate", EXAMPLE, "--method", m, "-o", tmp_path / f"{m}.json").returncode == 0
+    r = run("metrics", tmp_path / "constraint.json", "--tags", EXAMPLE)
+    assert r.returncode == 0, r.stderr
+    assert "bilabial closure     1/1" in r.stdout
+    m = json.loads((tmp_path / "constraint.metrics.json").read_text())
+    assert m["format"] == "lipsync.metrics" and m["constraints"]["all_met"]
+    r = run("plot", tmp_path / "constraint.json", tmp_path / "baseline.json", "--tags", EXAMPLE,
+            "-o", tmp_path / "curves.png")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    one_line_error(run("metrics", EXAMPLE, "--tags", EXAMPLE), "expected \"format\": \"lipsync.clip\"")
+
+
+def test_demo(tmp_path):
+    r = run("demo", "-o", tmp_path / "d")
+    assert r.returncode == 0, r.stderr
+    names = {p.name for p in (tmp_path / "d").iterdir()}
+    for m in ("constraint", "baseline", "dominance"):
+        assert {f"nice_job.{m}.json", f"nice_job.{m}.csv", f"nice_job.{m}.metrics.json"} <= names
+    assert "nice_job.curves.png" in names
+    assert not [n for n in names if n.endswith(".tmp")]
