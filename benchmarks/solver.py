@@ -18,6 +18,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import math  # noqa: E402
 import random  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -89,6 +90,21 @@ def best_time(fn, budget: float = 1.0, min_runs: int = 3, max_runs: int = 50) ->
     return min(times)
 
 
+def _check_peer_cli(tmp: Path) -> None:
+    """Run the peer's own command once on the 10 s TextGrid, to show the in-process timing measures
+    the same job its users run (`openfacefx mfa --textgrid`)."""
+    exe = Path(sys.executable).with_name("openfacefx")
+    tg = tmp / "10.TextGrid"
+    out = tmp / "10.openfacefx.json"
+    t0 = time.perf_counter()
+    r = subprocess.run([str(exe), "mfa", "--textgrid", str(tg), "-o", str(out)],
+                       capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    state = "ok" if r.returncode == 0 and out.exists() else f"failed ({r.stderr.strip()[:120]})"
+    print(f"  openfacefx mfa --textgrid (10 s line, whole command incl. start-up): {state}, "
+          f"{wall:.2f} s", file=sys.stderr)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="stop at 10 min of speech")
@@ -131,6 +147,9 @@ def main() -> int:
                                           min_runs=3)
         rows.append(row)
         print(f"  {label}: done", file=sys.stderr)
+
+    if generate_from_alignment is not None:
+        _check_peer_cli(tmp)
 
     names = list(methods) + (["openfacefx"] if generate_from_alignment else [])
     head = f"{'speech':>7} {'tags':>6} " + " ".join(f"{n:>21}" for n in names)

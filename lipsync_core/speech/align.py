@@ -1,0 +1,236 @@
+"""Forced alignment of a transcript to a recording with pocketsphinx 5 (en-us model, CMU dict).
+
+Two passes, as pocketsphinx requires: a word-level alignment (`set_align_text`), whose words are
+checked against the transcript, then the phone-level one (`set_alignment`, `get_alignment`).
+Words missing from the dictionary get espeak-ng's pronunciation mapped to ARPAbet (listed in the
+result's ``oov`` so callers can warn); a user dictionary overrides both. Recordings of several
+minutes align in one pass (4 minutes of speech take about 15 s here).
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lipsync_core.errors import InputError
+from lipsync_core.speech.audio import read_audio, to_int16, to_mono
+from lipsync_core.speech.espeak import text_to_phonemes
+from lipsync_core.speech.normalize import Token, normalize
+from lipsync_core.speech.phonemes import espeak_to_arpabet
+from lipsync_core.tags import MIN_GAP, TagTrack, build_track
+from lipsync_core.visemes import CMU_PHONEMES, VisemeSet, default_visemes
+
+FRAME = 0.01  # s, pocketsphinx's frame shift
+#: Silences at least this long (s) become sil tags.
+MIN_SILENCE = 0.08
+#: Beam settings tried in turn: pocketsphinx's defaults prune correct paths on some utterances.
+BEAMS = ({"beam": 1e-120, "wbeam": 1e-100, "pbeam": 1e-120},
+         {"beam": 1e-200, "wbeam": 1e-160, "pbeam": 1e-200})
+_FILLERS = {"<sil>", "<s>", "</s>", "[NOISE]", "sil"}
+#: A transcript that does not match squeezes many phones to the HMM's 3-frame minimum; correct
+#: ones stay under ~20% on our test set (wrong ones over 45%).
+MAX_MIN_DURATION_SHARE = 0.35
+#: An aligned silence this long (s) that is this loud relative to the speech is untranscribed speech.
+LOUD_SILENCE = (0.3, 0.35)
+
+
+@dataclass(frozen=True)
+class AlignedPhone:
+    phoneme: str
+    start: float  # s
+    end: float    # s
+    word: str | None
+
+
+@dataclass
+class Alignment:
+    """Phones with times (s), the tags built from them, and the words that needed a
+    pronunciation from espeak-ng (``oov``: word -> ARPAbet)."""
+
+    phones: list[AlignedPhone]
+    tags: TagTrack
+    words: list[tuple[str, float, float]]
+    oov: dict[str, str] = field(default_factory=dict)
+
+
+def parse_dictionary(text: str, source: str = "dictionary") -> dict[str, str]:
+    """A CMU-format pronunciation dictionary: ``word PH PH ...`` per line (``;;;`` comments,
+    ``word(2)`` variants). Phonemes are ARPAbet with optional stress digits."""
+    out: dict[str, str] = {}
+    valid = set(CMU_PHONEMES)
+    for n, line in enumerate(text.splitlines(), 1):
+        line = line.split("#")[0].strip()
+        if not line or line.startswith(";;;"):
+            continue
+        parts = line.split()
+        if len(parts) < 2:
+            raise InputError("expected a word and its phonemes", source, f"line {n}")
+        word = re.sub(r"\(\d+\)$", "", parts[0]).lower()
+        phones = [p.upper().rstrip("012") for p in parts[1:]]
+        bad = [p for p in phones if p not in valid]
+        if bad:
+            raise InputError(f"unknown ARPAbet phoneme(s) {' '.join(bad)} for {word!r}", source,
+                             f"line {n}")
+        out.setdefault(word, " ".join(phones))
+    return out
+
+
+def espeak_pronunciation(word: str) -> str:
+    """ARPAbet pronunciation of ``word`` from espeak-ng's letter-to-sound rules."""
+    phones = [p for m in text_to_phonemes(word) for p in (espeak_to_arpabet(m) or []) if p != "SIL"]
+    return " ".join(phones)
+
+
+class _Aligner:
+    """One pocketsphinx decoder per beam setting, created on first use (loading takes ~0.3 s)."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.decoders: dict[int, object] = {}
+
+    def decoder(self, i: int):
+        if i not in self.decoders:
+            import pocketsphinx
+
+            self.decoders[i] = pocketsphinx.Decoder(lm=None, bestpath=False, loglevel="FATAL",
+                                                    **BEAMS[i])
+        return self.decoders[i]
+
+
+_ALIGNER = _Aligner()
+
+
+def _run(dec, pcm: bytes, words: list[str]):
+    """Word pass, check, phone pass. Returns the phone alignment or None when it fails."""
+    dec.set_align_text(" ".join(words))
+    dec.start_utt()
+    dec.process_raw(pcm, full_utt=True)
+    dec.end_utt()
+    if dec.hyp() is None:
+        return None, None
+    got = [re.sub(r"\(\d+\)$", "", s.word) for s in dec.seg() if s.word not in _FILLERS]
+    if got != words:
+        return None, got
+    dec.set_alignment()
+    dec.start_utt()
+    dec.process_raw(pcm, full_utt=True)
+    dec.end_utt()
+    # Never hyp() from here on: it crashes pocketsphinx after set_alignment.
+    return dec.get_alignment(), got
+
+
+def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str, str] | None = None,
+          visemes: VisemeSet | None = None, source: str = "audio") -> Alignment:
+    """Align ``text`` to audio ``samples`` (float, frames x channels or mono, any rate).
+
+    Raises `InputError` (naming ``source``) when the transcript has no words, the alignment fails,
+    or the aligned words differ from the transcript: never returns partial tags.
+    """
+    visemes = visemes or default_visemes()
+    tokens = normalize(text)
+    if not tokens:
+        raise InputError("the transcript has no words to align", "--text")
+    x = to_mono(samples, sample_rate, 16000)
+    duration = len(x) / 16000
+    pcm = to_int16(x).tobytes()
+    owner: list[Token] = [t for t in tokens for _ in t.words]
+    words = [w for t in tokens for w in t.words]
+    dictionary = dictionary or {}
+
+    with _ALIGNER.lock:
+        oov: dict[str, str] = {}
+        result, got = None, None
+        for i in range(len(BEAMS)):
+            dec = _ALIGNER.decoder(i)
+            for w in dict.fromkeys(words):
+                if w in dictionary:
+                    dec.add_word(w, dictionary[w], True)
+                elif dec.lookup_word(w) is None:
+                    pron = oov.get(w) or espeak_pronunciation(w)
+                    if not pron:
+                        raise InputError(f"no pronunciation for {w!r} (add it with --dict)", "--text")
+                    oov[w] = pron
+                    dec.add_word(w, pron, True)
+            result, got = _run(dec, pcm, words)
+            if result is not None:
+                break
+        if result is None:
+            if got:
+                raise InputError(f"aligned words differ from the transcript: got {' '.join(got)!r}, "
+                                 f"expected {' '.join(words)!r}", source)
+            raise InputError(f"alignment failed: the transcript ({len(words)} words) could not be "
+                             f"matched to {duration:.2f} s of audio (wrong transcript or audio?)",
+                             source)
+        aligned = [(w.name, w.start, w.duration, [(p.name, p.start, p.duration) for p in w])
+                   for w in result]
+
+    phones: list[AlignedPhone] = []
+    word_times: list[tuple[str, float, float]] = []
+    k = 0
+    for name, start, dur, ph in aligned:
+        if name in _FILLERS or not ph:
+            if dur * FRAME >= MIN_SILENCE:
+                phones.append(AlignedPhone("SIL", start * FRAME, (start + dur) * FRAME, None))
+            continue
+        token = owner[k].text
+        k += 1
+        word_times.append((token, start * FRAME, (start + dur) * FRAME))
+        for pname, pstart, pdur in ph:
+            if pname == "SIL":
+                continue
+            phones.append(AlignedPhone(pname, pstart * FRAME, (pstart + pdur) * FRAME, token))
+    _check_plausible(phones, x, source)
+    return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov)
+
+
+def _check_plausible(phones: list[AlignedPhone], x: np.ndarray, source: str) -> None:
+    """Forced alignment always 'succeeds' when the search reaches the end; reject the two ways a
+    mismatched transcript shows: phones squeezed to the minimum, or speech left in a silence."""
+    speech = [p for p in phones if p.phoneme != "SIL"]
+    short = sum(1 for p in speech if p.end - p.start <= 3 * FRAME + 1e-9)
+    if len(speech) >= 8 and short / len(speech) > MAX_MIN_DURATION_SHARE:
+        raise InputError(f"alignment is implausible: {short} of {len(speech)} phones squeezed to the "
+                         "30 ms minimum (does the transcript match the audio?)", source)
+
+    def rms(a: float, b: float) -> float:
+        seg = x[int(a * 16000):int(b * 16000)]
+        return float(np.sqrt(np.mean(seg * seg))) if seg.size else 0.0
+
+    level = np.median([rms(p.start, p.end) for p in speech]) if speech else 0.0
+    min_len, ratio = LOUD_SILENCE
+    for p in phones:
+        if p.phoneme == "SIL" and p.end - p.start >= min_len and rms(p.start, p.end) > ratio * level:
+            raise InputError(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript "
+                             "(it aligned as silence)", source)
+
+
+def tags_from_phones(phones: list, duration: float, visemes: VisemeSet | None = None,
+                     source: str = "alignment") -> TagTrack:
+    """Tags from timed phones (objects with phoneme, start, end, word): a sil tag at 0 when the
+    speech starts later, phones shorter than 1 ms merged into their neighbour."""
+    entries: list[dict] = []
+    if not phones or phones[0].start >= MIN_GAP:
+        entries.append({"time": 0.0, "viseme": "sil", "phoneme": "SIL",
+                        "end": round(phones[0].start if phones else duration, 6)})
+    for p in phones:
+        t = round(p.start, 6)
+        if entries and t - entries[-1]["time"] < MIN_GAP:
+            continue
+        e = {"time": t, "phoneme": p.phoneme, "end": round(p.end, 6)}
+        if p.phoneme == "SIL":
+            e["viseme"] = "sil"
+        if p.word:
+            e["word"] = p.word
+        entries.append(e)
+    return build_track(entries, max(duration, entries[-1]["end"]), visemes, source=source)
+
+
+def align_file(audio_path: str | Path, text: str, dictionary: dict[str, str] | None = None,
+               visemes: VisemeSet | None = None) -> Alignment:
+    """`align` on an audio file (WAV, FLAC, OGG, ...)."""
+    data, sr = read_audio(audio_path)
+    return align(data, sr, text, dictionary, visemes, source=str(audio_path))

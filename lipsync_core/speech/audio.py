@@ -1,0 +1,48 @@
+"""Reading and writing audio: any WAV/FLAC/OGG (libsndfile via soundfile), resampled to mono."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import soundfile as sf
+from scipy.signal import resample_poly
+
+from lipsync_core.errors import InputError
+from lipsync_core.fileio import write_atomic
+
+
+def read_audio(path: str | Path) -> tuple[np.ndarray, int]:
+    """Samples as float64 in [-1, 1] (frames x channels) and the sample rate (Hz)."""
+    try:
+        data, sr = sf.read(str(path), dtype="float64", always_2d=True)
+    except (sf.LibsndfileError, RuntimeError, OSError) as e:
+        raise InputError(f"cannot read audio ({e})", str(path)) from None
+    if data.shape[0] == 0:
+        raise InputError("the audio has no samples", str(path))
+    return data, int(sr)
+
+
+def to_mono(data: np.ndarray, sr: int, target: int = 16000) -> np.ndarray:
+    """Mix channels down and resample to ``target`` Hz (polyphase, anti-aliased). float64."""
+    x = data.mean(axis=1) if data.ndim == 2 else np.asarray(data, dtype=np.float64)
+    if sr != target:
+        g = np.gcd(int(sr), int(target))
+        x = resample_poly(x, target // g, sr // g)
+    return x
+
+
+def to_int16(x: np.ndarray, seed: int = 0) -> np.ndarray:
+    """Float samples in [-1, 1] to int16 with +-1 LSB triangular dither, so digital silence is
+    never exactly zero (pocketsphinx's feature extraction misbehaves on all-zero frames)."""
+    rng = np.random.default_rng(seed)
+    d = rng.uniform(-0.5, 0.5, x.shape) + rng.uniform(-0.5, 0.5, x.shape)
+    return np.clip(np.round(x * 32767.0 + d), -32768, 32767).astype(np.int16)
+
+
+def write_wav(path: str | Path, audio: np.ndarray, sample_rate: int) -> None:
+    """Write 16-bit PCM WAV atomically (int16 samples, or floats in [-1, 1])."""
+    buf = io.BytesIO()
+    sf.write(buf, audio, sample_rate, format="WAV", subtype="PCM_16")
+    write_atomic(path, buf.getvalue())

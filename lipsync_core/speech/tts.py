@@ -1,0 +1,142 @@
+"""TTS with exact timing: espeak-ng's audio and the phonemes it produced, as `lipsync.tags`.
+
+espeak-ng reports a stop consonant at its release; the closure silence before it (20-50 ms) is
+part of the stop, and for P/B/M the lips are already shut there, so a stop's tag starts where
+that silence starts (found in the audio, `closure_onset`).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import resample_poly
+
+from lipsync_core.speech.espeak import synthesize
+from lipsync_core.speech.phonemes import espeak_split, espeak_to_arpabet
+from lipsync_core.tags import MIN_GAP, TagTrack, build_track
+from lipsync_core.visemes import VisemeSet, default_visemes
+
+#: Phonemes whose onset is a closure: oral stops and affricates.
+STOPS = frozenset("P B T D K G CH JH".split())
+#: Longest closure searched for before a stop's release (s).
+MAX_CLOSURE = 0.08
+#: A frame is closure silence below this fraction of the utterance's loud-frame RMS.
+SILENCE_RATIO = 0.06
+_FRAME = 0.005  # s
+
+
+@dataclass(frozen=True)
+class Phone:
+    """An ARPAbet phone with its onset and end (s), and the transcript word it belongs to."""
+
+    phoneme: str
+    start: float
+    end: float
+    word: str | None
+
+
+@dataclass
+class Speech:
+    """Synthesized speech: int16 mono audio at ``sample_rate``, its phones and its tags."""
+
+    audio: np.ndarray
+    sample_rate: int
+    phones: list[Phone]
+    tags: TagTrack
+    unknown: list[str] = field(default_factory=list)  # espeak mnemonics with no ARPAbet mapping
+
+
+def _frame_rms(audio: np.ndarray, sr: int) -> np.ndarray:
+    n = max(1, int(round(_FRAME * sr)))
+    frames = len(audio) // n
+    x = audio[: frames * n].astype(np.float64).reshape(frames, n)
+    return np.sqrt((x * x).mean(axis=1))
+
+
+def closure_onset(rms: np.ndarray, sr_frames: float, release: float, floor: float,
+                  earliest: float) -> float:
+    """Start (s) of the low-energy run that ends at a stop's ``release`` (s): frames of ``rms``
+    (one per 1 / ``sr_frames`` s) below ``floor``, at most `MAX_CLOSURE` back and not before
+    ``earliest``. The release itself when no silent frame precedes it."""
+    k = int(release * sr_frames)  # the frame holding the release
+    lo = max(int(np.ceil(earliest * sr_frames)), int((release - MAX_CLOSURE) * sr_frames), 0)
+    j = k
+    while j - 1 >= lo and j - 1 < len(rms) and rms[j - 1] < floor:
+        j -= 1
+    return release if j == k else j / sr_frames
+
+
+def _token_spans(text: str) -> list[tuple[int, int, str]]:
+    return [(m.start(), m.end(), m.group().strip(".,;:!?\"()[]{}“”‘’…")) for m in re.finditer(r"\S+", text)]
+
+
+def say(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50,
+        sample_rate: int = 16000, visemes: VisemeSet | None = None) -> Speech:
+    """Speak ``text`` with espeak-ng and return the audio (resampled to ``sample_rate`` Hz) and
+    tags with the exact phoneme onsets and ends, each with its transcript word."""
+    visemes = visemes or default_visemes()
+    syn = synthesize(text, voice, rate, pitch)
+    sr = syn.sample_rate
+    duration = len(syn.audio) / sr
+    rms = _frame_rms(syn.audio, sr)
+    loud = np.percentile(rms, 90) if rms.size else 0.0
+    floor = SILENCE_RATIO * loud
+    spans = _token_spans(text)
+    words = sorted(syn.words, key=lambda w: w.sample)
+
+    def word_at(sample: int) -> str | None:
+        best = None
+        for w in words:
+            if w.sample <= sample:
+                best = w
+            else:
+                break
+        if best is None:
+            return None
+        for a, b, tok in spans:
+            if a <= best.start < b:
+                return tok or None
+        return None
+
+    phones: list[Phone] = []
+    unknown: list[str] = []
+    events = syn.phonemes
+    for i, ev in enumerate(events):
+        start = ev.sample / sr
+        end = events[i + 1].sample / sr if i + 1 < len(events) else duration
+        arpa = espeak_to_arpabet(ev.mnemonic)
+        if arpa is None:
+            unknown.append(ev.mnemonic)
+            arpa = ["AH"]
+        if not arpa or end - start < MIN_GAP:
+            continue
+        word = None if arpa == ["SIL"] else word_at(ev.sample)
+        if arpa[0] in STOPS:
+            earliest = (phones[-1].start + MIN_GAP) if phones else 0.0
+            start = closure_onset(rms, 1 / _FRAME, start, floor, earliest)
+            if phones and phones[-1].end > start:
+                phones[-1] = Phone(phones[-1].phoneme, phones[-1].start, start, phones[-1].word)
+        if len(arpa) == 2:
+            cut = start + espeak_split() * (end - start)
+            phones += [Phone(arpa[0], start, cut, word), Phone(arpa[1], cut, end, word)]
+        else:
+            phones.append(Phone(arpa[0], start, end, word))
+
+    entries = []
+    if not phones or phones[0].start >= MIN_GAP:
+        entries.append({"time": 0.0, "viseme": "sil", "phoneme": "SIL",
+                        "end": phones[0].start if phones else duration})
+    for p in phones:
+        e = {"time": round(p.start, 6), "phoneme": p.phoneme, "end": round(p.end, 6)}
+        if p.word:
+            e["word"] = p.word
+        entries.append(e)
+    tags = build_track(entries, duration, visemes, source="espeak-ng")
+    audio = syn.audio
+    if sample_rate != sr:
+        g = np.gcd(sample_rate, sr)
+        audio = resample_poly(audio.astype(np.float64), sample_rate // g, sr // g)
+        audio = np.clip(np.round(audio), -32768, 32767).astype(np.int16)
+    return Speech(audio, sample_rate, phones, tags, unknown)
