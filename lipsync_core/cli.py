@@ -159,6 +159,61 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_say(args) -> int:
+    from lipsync_core.speech.audio import write_wav
+    from lipsync_core.speech.espeak import EspeakError
+    from lipsync_core.speech.tts import say
+    from lipsync_core.tags import write_tags
+
+    try:
+        speech = say(args.text, voice=args.voice, rate=args.speed, pitch=args.pitch,
+                     sample_rate=args.rate, visemes=load_visemes(args.visemes))
+    except EspeakError as e:
+        raise InputError(str(e), "espeak-ng") from None
+    if speech.unknown:
+        print(f"lipsync say: warning: espeak phonemes without an ARPAbet mapping (taken as AH): "
+              f"{' '.join(sorted(set(speech.unknown)))}", file=sys.stderr)
+    write_wav(args.output, speech.audio, speech.sample_rate)
+    if args.tags:
+        write_tags(args.tags, speech.tags)
+    return 0
+
+
+def cmd_align(args) -> int:
+    from lipsync_core.speech.align import align_file, parse_dictionary
+    from lipsync_core.tags import write_tags
+
+    if args.text_file:
+        try:
+            text = Path(args.text_file).read_text(encoding="utf-8")
+        except OSError as e:
+            raise InputError(f"cannot read transcript ({e.strerror})", args.text_file) from None
+    else:
+        text = args.text
+    dictionary = None
+    if args.dict:
+        try:
+            dictionary = parse_dictionary(Path(args.dict).read_text(encoding="utf-8"), args.dict)
+        except OSError as e:
+            raise InputError(f"cannot read dictionary ({e.strerror})", args.dict) from None
+    result = align_file(args.audio, text, dictionary, load_visemes(args.visemes))
+    if result.oov:
+        listed = ", ".join(f"{w} ({p})" for w, p in result.oov.items())
+        print(f"lipsync align: warning: not in the dictionary, pronounced by espeak-ng rules: {listed}"
+              " (add a --dict entry to override)", file=sys.stderr)
+    write_tags(args.output, result.tags)
+    return 0
+
+
+def cmd_import(args) -> int:
+    from lipsync_core.importers import import_file
+    from lipsync_core.tags import write_tags
+
+    tags = import_file(args.file, args.format, load_visemes(args.visemes), args.tier)
+    write_tags(args.output, tags)
+    return 0
+
+
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-velocity", default="inf", metavar="V",
                    help="max articulator speed in travel/s: a number, inf, or name=V pairs "
@@ -205,6 +260,37 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("visemes", help="validate and list viseme definitions")
     p.add_argument("file", nargs="?", help="visemes TOML (default: the bundled one)")
     p.set_defaults(func=cmd_visemes)
+
+    p = sub.add_parser("say", help="text -> speech WAV (espeak-ng) and its exact tags")
+    p.add_argument("text")
+    p.add_argument("-o", "--output", required=True, help="WAV path (16-bit mono)")
+    p.add_argument("--tags", help="tags JSON path")
+    p.add_argument("--voice", default="en-us", help="espeak-ng voice (default %(default)s)")
+    p.add_argument("--speed", type=int, default=160, help="words per minute (default %(default)s)")
+    p.add_argument("--pitch", type=int, default=50, help="0-100 (default %(default)s)")
+    p.add_argument("--rate", type=int, default=16000, help="sample rate, Hz (default %(default)s)")
+    p.add_argument("--visemes")
+    p.set_defaults(func=cmd_say)
+
+    p = sub.add_parser("align", help="audio + transcript -> tags (pocketsphinx forced alignment)")
+    p.add_argument("audio", help="WAV, FLAC or OGG, any rate and channel count")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--text")
+    src.add_argument("--text-file")
+    p.add_argument("--dict", help="extra pronunciations, CMU format: WORD PH PH ...")
+    p.add_argument("--visemes")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_align)
+
+    from lipsync_core.importers import FORMATS
+
+    p = sub.add_parser("import", help="TextGrid / Rhubarb / Audacity / CSV timing -> tags")
+    p.add_argument("file")
+    p.add_argument("--format", choices=FORMATS, required=True)
+    p.add_argument("--tier", help="TextGrid tier holding the phones (default: 'phones')")
+    p.add_argument("--visemes")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_import)
 
     p = sub.add_parser("demo", help="animate the bundled example with every method")
     p.add_argument("-o", "--output", default="demo-out")

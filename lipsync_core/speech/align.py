@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 import threading
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -79,6 +80,7 @@ def parse_dictionary(text: str, source: str = "dictionary") -> dict[str, str]:
     return out
 
 
+@lru_cache(maxsize=4096)
 def espeak_pronunciation(word: str) -> str:
     """ARPAbet pronunciation of ``word`` from espeak-ng's letter-to-sound rules."""
     phones = [p for m in text_to_phonemes(word) for p in (espeak_to_arpabet(m) or []) if p != "SIL"]
@@ -86,19 +88,22 @@ def espeak_pronunciation(word: str) -> str:
 
 
 class _Aligner:
-    """One pocketsphinx decoder per beam setting, created on first use (loading takes ~0.3 s)."""
+    """One pocketsphinx decoder per beam setting, created on first use (loading takes ~0.3 s),
+    and the words this module added to each (pocketsphinx can add words but not remove them)."""
 
     def __init__(self):
         self.lock = threading.Lock()
         self.decoders: dict[int, object] = {}
+        self.added: dict[int, dict[str, str]] = {}
 
-    def decoder(self, i: int):
-        if i not in self.decoders:
+    def decoder(self, i: int, fresh: bool = False):
+        if fresh or i not in self.decoders:
             import pocketsphinx
 
             self.decoders[i] = pocketsphinx.Decoder(lm=None, bestpath=False, loglevel="FATAL",
                                                     **BEAMS[i])
-        return self.decoders[i]
+            self.added[i] = {}
+        return self.decoders[i], self.added[i]
 
 
 _ALIGNER = _Aligner()
@@ -123,6 +128,17 @@ def _run(dec, pcm: bytes, words: list[str]):
     return dec.get_alignment(), got
 
 
+def _add_alternative(dec, word: str, pron: str) -> None:
+    """Add ``pron`` as the next alternative ``word(k)`` of a dictionary word, unless it is one
+    already; the aligner then picks the variant that fits (a CMU entry cannot be replaced)."""
+    k = 1
+    while (have := dec.lookup_word(word if k == 1 else f"{word}({k})")) is not None:
+        if have.split() == pron.split():
+            return
+        k += 1
+    dec.add_word(f"{word}({k})", pron, True)
+
+
 def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str, str] | None = None,
           visemes: VisemeSet | None = None, source: str = "audio") -> Alignment:
     """Align ``text`` to audio ``samples`` (float, frames x channels or mono, any rate).
@@ -145,16 +161,27 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
         oov: dict[str, str] = {}
         result, got = None, None
         for i in range(len(BEAMS)):
-            dec = _ALIGNER.decoder(i)
+            dec, added = _ALIGNER.decoder(i)
+            desired = {}
             for w in dict.fromkeys(words):
                 if w in dictionary:
-                    dec.add_word(w, dictionary[w], True)
-                elif dec.lookup_word(w) is None:
-                    pron = oov.get(w) or espeak_pronunciation(w)
-                    if not pron:
-                        raise InputError(f"no pronunciation for {w!r} (add it with --dict)", "--text")
+                    desired[w] = dictionary[w]
+                elif w in added or dec.lookup_word(w) is None:
+                    desired[w] = espeak_pronunciation(w)
+            if any(w in added and added[w] != p for w, p in desired.items()):
+                dec, added = _ALIGNER.decoder(i, fresh=True)
+            for w, pron in desired.items():
+                if not pron:
+                    raise InputError(f"no pronunciation for {w!r} (add it with --dict)", "--text")
+                if w not in dictionary:
                     oov[w] = pron
+                if w in added:
+                    continue
+                if dec.lookup_word(w) is None:
                     dec.add_word(w, pron, True)
+                    added[w] = pron
+                else:
+                    _add_alternative(dec, w, pron)
             result, got = _run(dec, pcm, words)
             if result is not None:
                 break

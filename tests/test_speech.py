@@ -1,0 +1,149 @@
+"""Speech front end: normalisation, espeak-ng TTS timing, pocketsphinx alignment, accuracy."""
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from conftest import ROOT
+from lipsync_core.errors import InputError
+from lipsync_core.speech.accuracy import evaluate_sentence, match_phones, summarize
+from lipsync_core.speech.align import align, align_file, parse_dictionary
+from lipsync_core.speech.espeak import synthesize
+from lipsync_core.speech.normalize import normalize, number_words, ordinal_words, words_of
+from lipsync_core.speech.tts import STOPS, say
+
+
+def sentences():
+    lines = (ROOT / "benchmarks" / "sentences.txt").read_text().splitlines()
+    return [s for s in lines if s.strip() and not s.startswith("#")]
+
+
+def test_sentence_set_is_big_enough():
+    assert len(sentences()) >= 40
+
+
+@pytest.mark.parametrize("n,words", [(0, "zero"), (15, "fifteen"), (42, "forty two"),
+                                     (100, "one hundred"), (1250, "one thousand two hundred fifty"),
+                                     (2000000, "two million")])
+def test_number_words(n, words):
+    assert " ".join(number_words(n)) == words
+
+
+def test_ordinals_and_normalisation():
+    assert ordinal_words(21) == ["twenty", "first"]
+    assert ordinal_words(12) == ["twelfth"] and ordinal_words(40) == ["fortieth"]
+    toks = normalize("Dr. Krejsa's 42 cats—can’t they? 3.5% of 1,000 in the 2nd row")
+    assert words_of(toks) == ["doctor", "krejsa's", "forty", "two", "cats", "can't", "they",
+                              "three", "point", "five", "percent", "of", "one", "thousand", "in",
+                              "the", "second", "row"]
+    assert toks[2].text == "42" and toks[2].words == ("forty", "two")
+
+
+def test_say_exact_timing_and_words():
+    text = "Please bring my brother a bowl of soup."
+    sp = say(text)
+    syn = synthesize(text)
+    assert sp.sample_rate == 16000 and sp.audio.dtype == np.int16
+    assert sp.tags.duration == pytest.approx(len(sp.audio) / 16000, abs=1e-3)
+    assert sp.unknown == []
+    # A second synthesis of the same text can start a few samples apart: compare within 2 ms.
+    releases = np.array([e.sample / syn.sample_rate for e in syn.phonemes])
+    for p in sp.phones:
+        if p.phoneme in STOPS:
+            # The tag starts at the closure: before the release, by at most 80 ms.
+            later = releases[releases >= p.start - 0.002]
+            assert later.size and later.min() - p.start <= 0.08 + 0.002
+        elif p.phoneme not in ("R",):  # r-coloured diphthongs split their second half
+            assert np.abs(releases - p.start).min() <= 0.002
+    words = [t.word for t in sp.tags.tags if t.word]
+    assert words[0] == "Please" and "brother" in words and words[-1] == "soup"
+    ms = [t for t in sp.tags.tags if t.phoneme in ("P", "B", "M")]
+    assert len(ms) == 6 and all(t.viseme == "PP" for t in ms)
+
+
+def test_stop_closure_is_silent():
+    sp = say("Keep a tap.")
+    x = sp.audio.astype(float)
+    loud = np.sqrt(np.mean(x**2))
+    for p in sp.phones:
+        if p.phoneme == "P":
+            closure = x[int(p.start * 16000): int(p.start * 16000) + 160]  # first 10 ms
+            assert np.sqrt(np.mean(closure**2)) < 0.2 * loud
+
+
+def test_say_options():
+    slow = say("Hello there, Anna.", rate=110, sample_rate=22050)
+    fast = say("Hello there, Anna.", rate=250)
+    assert slow.sample_rate == 22050
+    assert slow.tags.duration > 1.5 * fast.tags.duration
+
+
+@pytest.fixture(scope="module")
+def accuracy():
+    subset = sentences()[::5]  # 9 sentences, short to long
+    return subset, [evaluate_sentence(s, snr_db=30.0, seed=i) for i, s in enumerate(subset)]
+
+
+def test_alignment_accuracy_targets(accuracy):
+    subset, results = accuracy
+    s = summarize(results)
+    assert s["recovery_rate"] >= 0.95, [r.error for r in results]
+    assert s["onset_mae"] <= 0.030
+    assert s["onset_p95"] <= 0.060
+    assert s["phones_matched"] >= 0.9 * s["phones_truth"]
+
+
+def test_match_phones():
+    assert match_phones(list("ABCD"), list("AXCD")) == [(0, 0), (2, 2), (3, 3)]
+    assert match_phones(list("ABC"), list("ABBC")) in ([(0, 0), (1, 1), (2, 3)], [(0, 0), (1, 2), (2, 3)])
+
+
+@pytest.fixture(scope="module")
+def secret():
+    text = "Can you keep a secret? Doctor Krejsa has 42 cats!"
+    sp = say(text)
+    return text, sp.audio / 32768.0
+
+
+def test_align_reports_oov_and_user_dict(secret):
+    text, audio = secret
+    a = align(audio, 16000, text)
+    assert "krejsa" in a.oov
+    assert [w for w, _, _ in a.words][:3] == ["Can", "you", "keep"]
+    b = align(audio, 16000, text, {"krejsa": "K R EY JH S AH"})
+    assert "krejsa" not in b.oov
+    assert [t.phoneme for t in b.tags.tags if t.word == "Krejsa"][:4] == ["K", "R", "EY", "JH"]
+
+
+@pytest.mark.parametrize("wrong", ["Nothing like what was said at all, really.",
+                                   "Can you keep a secret?",
+                                   "Can you keep a secret? Doctor Krejsa has 42 cats and 7 dogs!"])
+def test_align_mismatch_is_loud(secret, wrong):
+    _, audio = secret
+    with pytest.raises(InputError, match="transcript|implausible|failed"):
+        align(audio, 16000, wrong, source="x.wav")
+
+
+def test_align_any_format_rate_and_channels(tmp_path, secret):
+    text, audio = secret
+    from scipy.signal import resample_poly
+    up = resample_poly(audio, 441, 160)  # 44.1 kHz
+    stereo = np.column_stack([up, 0.5 * up])
+    for name in ("a.flac", "a.ogg", "a.wav"):
+        sf.write(tmp_path / name, stereo, 44100)
+        result = align_file(tmp_path / name, text)
+        assert [w for w, _, _ in result.words][-1] == "cats!"
+
+
+def test_unreadable_audio(tmp_path):
+    bad = tmp_path / "x.wav"
+    bad.write_bytes(b"RIFF0000WAVEjunk")
+    with pytest.raises(InputError, match="x.wav: cannot read audio"):
+        align_file(bad, "hello")
+
+
+def test_dictionary_parse():
+    d = parse_dictionary(";;; comment\nKREJSA  K R EY1 S AH0\nkrejsa(2) K R EH S AH\n")
+    assert d == {"krejsa": "K R EY S AH"}
+    with pytest.raises(InputError, match="line 2: unknown ARPAbet"):
+        parse_dictionary("a AH\nb QQ\n", "my.dict")
