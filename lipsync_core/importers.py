@@ -117,7 +117,7 @@ def parse_textgrid(text: str, source: str = "file.TextGrid", tier: str | None = 
             if cls == "IntervalTier":
                 a, b = take(i, float, "an interval's xmin"), take(i + 1, float, "an interval's xmax")
                 label = take(i + 2, str, "an interval's text")
-                line = toks[i][1]
+                line = toks[i + 2][1]  # the label's line
                 if b < a:
                     raise InputError(f"interval ends ({b}) before it starts ({a})", source, f"line {line}")
                 items.append((a, b, label, line))

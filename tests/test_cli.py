@@ -118,3 +118,57 @@ def test_demo(tmp_path):
         assert {f"nice_job.{m}.json", f"nice_job.{m}.csv", f"nice_job.{m}.metrics.json"} <= names
     assert "nice_job.curves.png" in names
     assert not [n for n in names if n.endswith(".tmp")]
+
+
+def test_say_align_import_round_trip(tmp_path):
+    wav, truth = tmp_path / "s.wav", tmp_path / "s.tags.json"
+    r = run("say", "Oh yeah, everything's fine.", "-o", wav, "--tags", truth, "--rate", "22050")
+    assert r.returncode == 0, r.stderr
+    import soundfile as sf
+    info = sf.info(str(wav))
+    assert info.samplerate == 22050 and info.channels == 1 and info.subtype == "PCM_16"
+    tags = json.loads(truth.read_text())
+    assert tags["format"] == "lipsync.tags" and tags["tags"][0]["word"] == "Oh"
+    out = tmp_path / "a.tags.json"
+    r = run("align", wav, "--text", "Oh yeah, everything's fine.", "-o", out)
+    assert r.returncode == 0, r.stderr
+    aligned = json.loads(out.read_text())
+    assert [t.get("word") for t in aligned["tags"] if t.get("word")][-1] == "fine"
+    assert all({"phoneme", "end"} <= set(t) for t in aligned["tags"])
+    # The aligned tags animate like any others.
+    assert run("animate", out, "-o", tmp_path / "c.json").returncode == 0
+
+
+def test_align_failure_writes_nothing(tmp_path):
+    wav = tmp_path / "s.wav"
+    assert run("say", "Can you keep a secret?", "-o", wav).returncode == 0
+    out = tmp_path / "a.json"
+    one_line_error(run("align", wav, "--text", "Nothing like this at all, honestly.", "-o", out),
+                   "s.wav")
+    assert not out.exists()
+    bad = tmp_path / "my.dict"
+    bad.write_text("secret S IY K R AH T\nfoo QX\n")
+    one_line_error(run("align", wav, "--text", "Can you keep a secret?", "--dict", bad, "-o", out),
+                   "my.dict", "line 2")
+    one_line_error(run("align", tmp_path / "none.wav", "--text", "x", "-o", out), "none.wav")
+
+
+def test_align_warns_about_oov(tmp_path):
+    wav = tmp_path / "s.wav"
+    assert run("say", "Krejsa is here.", "-o", wav).returncode == 0
+    r = run("align", wav, "--text", "Krejsa is here.", "-o", tmp_path / "a.json")
+    assert r.returncode == 0, r.stderr
+    assert "warning" in r.stderr and "krejsa" in r.stderr
+
+
+def test_import_cli(tmp_path):
+    tg = tmp_path / "x.TextGrid"
+    from test_importers import LONG
+    tg.write_text(LONG)
+    out = tmp_path / "t.json"
+    r = run("import", tg, "--format", "textgrid", "-o", out)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text())["tags"][1]["viseme"] == "PP"
+    bad = tmp_path / "c.tsv"
+    bad.write_text("0.0\tX\n0.1\tZ\n")
+    one_line_error(run("import", bad, "--format", "rhubarb", "-o", out), "c.tsv", "line 2")
