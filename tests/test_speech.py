@@ -132,7 +132,7 @@ def test_align_any_format_rate_and_channels(tmp_path, secret):
     for name in ("a.flac", "a.ogg", "a.wav"):
         sf.write(tmp_path / name, stereo, 44100)
         result = align_file(tmp_path / name, text)
-        assert [w for w, _, _ in result.words][-1] == "cats!"
+        assert [w for w, _, _ in result.words][-1] == "cats"
 
 
 def test_unreadable_audio(tmp_path):

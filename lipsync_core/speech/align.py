@@ -20,7 +20,7 @@ import numpy as np
 from lipsync_core.errors import InputError
 from lipsync_core.speech.audio import read_audio, to_int16, to_mono
 from lipsync_core.speech.espeak import text_to_phonemes
-from lipsync_core.speech.normalize import Token, normalize
+from lipsync_core.speech.normalize import Token, bare_word, normalize
 from lipsync_core.speech.phonemes import espeak_to_arpabet
 from lipsync_core.tags import MIN_GAP, TagTrack, build_track
 from lipsync_core.visemes import CMU_PHONEMES, VisemeSet, default_visemes
@@ -203,7 +203,7 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
             if dur * FRAME >= MIN_SILENCE:
                 phones.append(AlignedPhone("SIL", start * FRAME, (start + dur) * FRAME, None))
             continue
-        token = owner[k].text
+        token = bare_word(owner[k].text) or owner[k].text
         k += 1
         word_times.append((token, start * FRAME, (start + dur) * FRAME))
         for pname, pstart, pdur in ph:

@@ -66,6 +66,7 @@ def ordinal_words(n: int) -> list[str]:
 
 _NUMBER = re.compile(r"^(\d{1,3}(?:,\d{3})+|\d+)(?:\.(\d+))?$")
 _ORD = re.compile(r"^(\d+)(st|nd|rd|th)$", re.IGNORECASE)
+_PUNCTUATION = ".,;:!?\"()[]{}«»“”‘’…-–—"
 _WORD_CHARS = re.compile(r"[^\w']+", re.UNICODE)
 
 
@@ -74,7 +75,7 @@ def _spoken(piece: str) -> list[str]:
     low = piece.lower()
     if low in tables["abbreviations"]:
         return tables["abbreviations"][low].split()
-    core = piece.strip(".,;:!?\"()[]{}«»“”‘’…-–—")
+    core = piece.strip(_PUNCTUATION)
     if not core:
         return []
     if core in tables["symbols"]:
@@ -110,6 +111,11 @@ def normalize(text: str) -> list[Token]:
             if words:
                 tokens.append(Token(sub, tuple(words)))
     return tokens
+
+
+def bare_word(text: str) -> str:
+    """A transcript word without the punctuation around it: ``"fine."`` -> ``"fine"``."""
+    return text.strip(_PUNCTUATION)
 
 
 def words_of(tokens: list[Token]) -> list[str]:

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.signal import resample_poly
 
 from lipsync_core.speech.espeak import synthesize
+from lipsync_core.speech.normalize import bare_word
 from lipsync_core.speech.phonemes import espeak_split, espeak_to_arpabet
 from lipsync_core.tags import MIN_GAP, TagTrack, build_track
 from lipsync_core.visemes import VisemeSet, default_visemes
@@ -69,7 +70,7 @@ def closure_onset(rms: np.ndarray, sr_frames: float, release: float, floor: floa
 
 
 def _token_spans(text: str) -> list[tuple[int, int, str]]:
-    return [(m.start(), m.end(), m.group().strip(".,;:!?\"()[]{}“”‘’…")) for m in re.finditer(r"\S+", text)]
+    return [(m.start(), m.end(), bare_word(m.group())) for m in re.finditer(r"\S+", text)]
 
 
 def say(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50,
