@@ -147,3 +147,18 @@ def test_dictionary_parse():
     assert d == {"krejsa": "K R EY S AH"}
     with pytest.raises(InputError, match="line 2: unknown ARPAbet"):
         parse_dictionary("a AH\nb QQ\n", "my.dict")
+
+
+def test_long_recording_aligns_in_one_pass():
+    """About 40 s of speech, many sentences, pauses between them."""
+    text = " ".join(sentences()[:16])
+    sp = say(text)
+    assert sp.tags.duration > 30
+    result = align(sp.audio / 32768.0, 16000, text)
+    words = [w for w, _, _ in result.words]
+    assert len(words) == len(words_of(normalize(text)))
+    truth = [p for p in sp.phones if p.phoneme != "SIL"]
+    hyp = [p for p in result.phones if p.phoneme != "SIL"]
+    pairs = match_phones([p.phoneme for p in truth], [p.phoneme for p in hyp])
+    err = np.array([abs(hyp[j].start - truth[i].start) for i, j in pairs])
+    assert len(pairs) > 0.9 * len(truth) and err.mean() < 0.03
