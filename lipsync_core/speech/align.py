@@ -35,8 +35,10 @@ _FILLERS = {"<sil>", "<s>", "</s>", "[NOISE]", "sil"}
 #: A transcript that does not match squeezes many phones to the HMM's 3-frame minimum; correct
 #: ones stay under ~20% on our test set (wrong ones over 45%).
 MAX_MIN_DURATION_SHARE = 0.35
-#: An aligned silence this long (s) that is this loud relative to the speech is untranscribed speech.
-LOUD_SILENCE = (0.3, 0.35)
+#: Untranscribed speech: a run of at least this many seconds of 10 ms frames, inside an aligned
+#: silence, each louder than this fraction of the median speech phone's RMS. A stop's burst or
+#: a nasal's murmur at a silence's edge is far shorter.
+LOUD_SILENCE = (0.15, 0.35)
 
 
 @dataclass(frozen=True)
@@ -228,9 +230,18 @@ def _check_plausible(phones: list[AlignedPhone], x: np.ndarray, source: str) -> 
         return float(np.sqrt(np.mean(seg * seg))) if seg.size else 0.0
 
     level = np.median([rms(p.start, p.end) for p in speech]) if speech else 0.0
-    min_len, ratio = LOUD_SILENCE
+    min_run, ratio = LOUD_SILENCE
     for p in phones:
-        if p.phoneme == "SIL" and p.end - p.start >= min_len and rms(p.start, p.end) > ratio * level:
+        if p.phoneme != "SIL" or p.end - p.start < min_run:
+            continue
+        seg = x[int(p.start * 16000):int(p.end * 16000)]
+        frames = seg[: len(seg) // 160 * 160].reshape(-1, 160)
+        loud = np.sqrt((frames * frames).mean(axis=1)) > ratio * level
+        run = best = 0
+        for flag in loud:
+            run = run + 1 if flag else 0
+            best = max(best, run)
+        if best * FRAME >= min_run:
             raise InputError(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript "
                              "(it aligned as silence)", source)
 
