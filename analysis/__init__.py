@@ -1,1 +1,3 @@
-"""analysis: see the open issues; this package is a placeholder until its issue lands."""
+"""analysis: from the study export (the CSV contract of study_app/contract.toml) to the paper's
+statistics: ratings and the overall rating, tests between methods, weighted NASA-TLX, VR UX
+components, correlations, and a report."""

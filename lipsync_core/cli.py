@@ -214,6 +214,34 @@ def cmd_import(args) -> int:
     return 0
 
 
+def cmd_analyze(args) -> int:
+    from analysis.load import load_export
+    from analysis.report import write_outputs
+    from analysis.run import analyze
+
+    data = load_export(args.export)
+    stats, tables = analyze(data, args.adjust)
+    write_outputs(stats, tables, args.output, html_report=not args.no_html)
+    r = stats["ratings"]
+    print(f"{stats['participants']['analysed']} participants analysed, "
+          f"{len(stats['participants']['excluded'])} excluded; overall rating "
+          + ", ".join(f"{m} {r[m]['overall']['mean']:.2f}% (SD {r[m]['overall']['sd']:.2f})"
+                      for m in stats["methods"]) + f"; wrote {args.output}/stats.json, report.html")
+    for e in stats["participants"]["excluded"] + stats["flags"]:
+        print(f"  excluded {e['participant_id']} ({e['scope']}): {e['reason']}", file=sys.stderr)
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from analysis.simulate import simulate_export
+
+    if args.n < 2:
+        raise InputError("need at least 2 participants", "-n")
+    simulate_export(args.output, args.n, args.seed, args.effect)
+    print(f"wrote a simulated export of {args.n} participants to {args.output}/")
+    return 0
+
+
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-velocity", default="inf", metavar="V",
                    help="max articulator speed in travel/s: a number, inf, or name=V pairs "
@@ -292,6 +320,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_import)
 
+    p = sub.add_parser("analyze", help="study export -> stats.json, tables, report.html "
+                                       "(`lipsync analyze simulate ...` makes an export)")
+    p.add_argument("export", help="study export folder (the CSV contract)")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--adjust", choices=["holm", "fdr_bh"], help="correct correlation p-values")
+    p.add_argument("--no-html", action="store_true", help="skip report.html")
+    p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("analyze-simulate", help=argparse.SUPPRESS)
+    p.add_argument("-n", type=int, default=30, help="participants")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--effect", type=float, default=0.8, help="constraint method's gain, scale points")
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_simulate)
+
     p = sub.add_parser("demo", help="animate the bundled example with every method")
     p.add_argument("-o", "--output", default="demo-out")
     p.add_argument("--max-velocity", type=float, default=5.0)
@@ -300,6 +343,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:2] == ["analyze", "simulate"]:
+        argv = ["analyze-simulate", *argv[2:]]
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,64 @@
+"""Tests between methods, per aspect and overall.
+
+Two methods: paired t-test (t, df, p, Cohen's d as pingouin computes it for paired samples, 95%
+CI of the mean difference) and Wilcoxon signed-rank (W, p, rank-biserial correlation), with Holm's
+correction across the aspects (overall excluded from the family). More methods: repeated-measures
+ANOVA and Friedman per aspect, with Holm-corrected paired post hoc tests.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import pandas as pd
+import pingouin as pg
+
+from study_app.contract import aspects
+
+
+def _pair(scores: pd.DataFrame, a: str, b: str, col: str):
+    wide = scores.pivot(index="participant_id", columns="method", values=col).dropna()
+    return wide[b].to_numpy(), wide[a].to_numpy()
+
+
+def two_methods(scores: pd.DataFrame, first: str, second: str) -> dict:
+    """``{aspect: {t, df, p, cohen_d, ci95, w, p_wilcoxon, rbc, p_holm, p_wilcoxon_holm, n}}``,
+    differences taken as ``second - first`` (positive: ``second`` rated higher)."""
+    out = {}
+    for a in [*aspects(), "overall"]:
+        x, y = _pair(scores, first, second, a)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t = pg.ttest(x, y, paired=True).iloc[0]
+            w = pg.wilcoxon(x, y).iloc[0]
+        out[a] = {"t": float(t["T"]), "df": float(t["dof"]), "p": float(t["p_val"]),
+                  "cohen_d": float(t["cohen_d"]), "ci95": [float(v) for v in t["CI95"]],
+                  "w": float(w["W_val"]), "p_wilcoxon": float(w["p_val"]), "rbc": float(w["RBC"]),
+                  "n": int(len(x)), "difference": f"{second} - {first}"}
+    family = aspects()
+    for key, src in (("p_holm", "p"), ("p_wilcoxon_holm", "p_wilcoxon")):
+        _, corrected = pg.multicomp([out[a][src] for a in family], method="holm")
+        for a, pc in zip(family, corrected, strict=True):
+            out[a][key] = float(pc)
+        out["overall"][key] = out["overall"][src]
+    return out
+
+
+def many_methods(scores: pd.DataFrame) -> dict:
+    """Per aspect: repeated-measures ANOVA, Friedman, and Holm-corrected pairwise t-tests."""
+    out = {}
+    for a in [*aspects(), "overall"]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            an = pg.rm_anova(data=scores, dv=a, within="method", subject="participant_id").iloc[0]
+            fr = pg.friedman(data=scores, dv=a, within="method", subject="participant_id").iloc[0]
+            post = pg.pairwise_tests(data=scores, dv=a, within="method", subject="participant_id",
+                                     padjust="holm")
+        out[a] = {
+            "anova": {"F": float(an["F"]), "df1": float(an["ddof1"]), "df2": float(an["ddof2"]),
+                      "p": float(an["p_unc"])},
+            "friedman": {"q": float(fr["Q"]), "df": float(fr["ddof1"]), "p": float(fr["p_unc"])},
+            "post_hoc": [{"a": r["A"], "b": r["B"], "t": float(r["T"]), "p": float(r["p_unc"]),
+                          "p_holm": float(r["p_corr"])} for _, r in post.iterrows()],
+        }
+    return out

@@ -1,0 +1,55 @@
+"""The whole analysis: an export in, the statistics (stats.json's structure) out."""
+
+from __future__ import annotations
+
+import platform
+
+from analysis.compare import many_methods, two_methods
+from analysis.correlations import correlate, planned_pairs, variables
+from analysis.load import StudyData
+from analysis.paper import paper_checks
+from analysis.ratings import method_summary, participant_scores
+from analysis.tlx import tlx_scores, tlx_summary
+from analysis.vrux import component_scores, vrux_summary
+
+
+def method_order(methods: list[str]) -> list[str]:
+    """Baseline first (the reference), then the others in name order."""
+    return sorted(methods, key=lambda m: (m != "baseline", m))
+
+
+def analyze(data: StudyData, adjust: str | None = None) -> tuple[dict, dict]:
+    """(stats, tables): the JSON-ready statistics and the DataFrames behind them."""
+    import pandas
+    import pingouin
+    import scipy
+
+    methods = method_order(data.methods)
+    scores = participant_scores(data.ratings)
+    merged, tlx_per, tlx_flags = tlx_scores(data.tlx, data.tlx_pairs)
+    vr = component_scores(data.questionnaire)
+    table = variables(scores, vr, tlx_per, data.participants)
+    stats = {
+        "format": "lipsync.stats",
+        "version": 1,
+        "methods": methods,
+        "participants": {"analysed": int(scores["participant_id"].nunique()),
+                         "excluded": [e for e in data.exclusions if e["scope"] == "all"]},
+        "ratings": method_summary(scores),
+        "tests": (two_methods(scores, methods[0], methods[1]) if len(methods) == 2
+                  else many_methods(scores) if len(methods) > 2 else {}),
+        "tlx": tlx_summary(merged, tlx_per) if len(tlx_per) else {},
+        "vrux": vrux_summary(vr) if len(vr) else {},
+        "correlations": correlate(table, planned_pairs(table, methods), adjust),
+        "correlation_adjustment": adjust,
+        "flags": tlx_flags,
+        "notes": data.notes,
+        "paper_checks": paper_checks(),
+        "provenance": {
+            "manifest": data.manifest,
+            "versions": {"python": platform.python_version(), "pandas": pandas.__version__,
+                         "pingouin": pingouin.__version__, "scipy": scipy.__version__},
+        },
+    }
+    tables = {"scores": scores, "tlx_long": merged, "tlx": tlx_per, "vrux": vr, "variables": table}
+    return stats, tables

@@ -1,0 +1,133 @@
+"""Simulated study exports: a generative model of participants, in the export's exact format.
+
+Each participant has a personal standard (shifting every rating), a response to each method
+(the constraint method better by ``effect`` scale points on average), a presence trait that makes
+the constraint method look better to those who feel present, and TLX workload traits. Used by the
+tests (the whole chain against independent computations) and for planning a study's power.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from lipsync_core.fileio import write_atomic
+from study_app.contract import aspects, reversed_aspects, tlx_dimensions, vrux_components
+
+PHRASES = ("secret", "fine", "believe")
+METHODS = ("baseline", "constraint")
+VRUX_ITEMS = 3  # items per component in the simulated questionnaire
+
+
+def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
+             phrases=PHRASES, scale_points: int = 7) -> dict[str, pd.DataFrame]:
+    """Tables of a complete study with ``n`` participants (all completed)."""
+    rng = np.random.default_rng(seed)
+    top = scale_points - 1
+    pids = [f"P{i + 1:03d}" for i in range(n)]
+    standard = rng.normal(0, 0.8, n)
+    presence = rng.normal(0, 1, n)
+    emotion = 0.5 * presence + rng.normal(0, 0.85, n)
+    method_gain = {m: (effect if m == "constraint" else 0.0) for m in methods}
+    rev = set(reversed_aspects())
+
+    participants, ratings = [], []
+    for k, pid in enumerate(pids):
+        order_seed = int(rng.integers(0, 2**31))
+        trials = [(ph, m) for ph in phrases for m in methods]
+        order = [trials[i] for i in np.random.default_rng(order_seed).permutation(len(trials))]
+        participants.append({
+            "participant_id": pid, "age": int(rng.integers(19, 46)),
+            "gender": str(rng.choice(["female", "male", "non-binary"], p=[0.47, 0.5, 0.03])),
+            "daily_computer_use": int(rng.integers(3, 8)), "order_scheme": "random",
+            "order_seed": order_seed,
+            "order": ";".join(["practice"] + [f"{ph}/{m}" for ph, m in order]),
+            "started_at": f"2026-12-01T{9 + k % 8:02d}:00:00Z",
+            "finished_at": f"2026-12-01T{9 + k % 8:02d}:40:00Z", "completed": True})
+        for t, (ph, m) in enumerate([("practice", methods[0])] + order):
+            base = 3.2 + standard[k] + method_gain[m] + (0.3 * presence[k] if m == "constraint" else 0)
+            for a in aspects():
+                latent = base + rng.normal(0, 0.7)
+                if a == "sync":
+                    latent += 0.8
+                value = top - latent if a in rev else latent
+                resp = int(np.clip(np.round(value * top / 6), 0, top))
+                ratings.append({
+                    "participant_id": pid, "trial_index": t, "phrase_id": ph, "method": m,
+                    "aspect": a, "response": resp, "scale_points": scale_points,
+                    "percent": resp / top * 100, "touched": True,
+                    "replays": int(rng.poisson(1.2)), "trial_seconds": round(float(rng.uniform(15, 70)), 2),
+                    "practice": ph == "practice"})
+
+    trait = {"presence": presence, "emotion": emotion}
+    questionnaire = []
+    for k, pid in enumerate(pids):
+        for comp in vrux_components():
+            level = trait.get(comp, rng.normal(0, 1, n))[k]
+            for j in range(VRUX_ITEMS):
+                reverse = j == VRUX_ITEMS - 1
+                x = int(np.clip(np.round(4.6 + 1.1 * level + rng.normal(0, 0.8)), 1, 7))
+                questionnaire.append({
+                    "participant_id": pid, "instrument": "vrux", "component": comp,
+                    "item_id": f"{comp}_{j + 1}", "response": 8 - x if reverse else x,
+                    "scale_min": 1, "scale_max": 7, "reverse_keyed": reverse})
+
+    dims = tlx_dimensions()
+    importance = {"mental": 4.0, "physical": 0.7, "temporal": 1.9, "performance": 2.9,
+                  "effort": 4.0, "frustration": 1.4}
+    level = {"mental": 7.4, "physical": 1.1, "temporal": 1.4, "performance": 3.5, "effort": 6.2,
+             "frustration": 1.4}
+    tlx, pairs = [], []
+    for pid in pids:
+        imp = {d: importance[d] + rng.normal(0, 1.0) for d in dims}
+        combos = list(combinations(dims, 2))
+        rng.shuffle(combos)
+        counts = dict.fromkeys(dims, 0)
+        for i, (a, b) in enumerate(combos):
+            if rng.random() < 0.5:
+                a, b = b, a
+            chosen = a if imp[a] + rng.normal(0, 0.5) > imp[b] else b
+            counts[chosen] += 1
+            pairs.append({"participant_id": pid, "pair_index": i, "left": a, "right": b,
+                          "chosen": chosen})
+        for d in dims:
+            r = int(np.clip(np.round(level[d] + rng.normal(0, 2.5)), 0, 20))
+            tlx.append({"participant_id": pid, "dimension": d, "rating": r, "weight": counts[d]})
+
+    comments = [{"participant_id": pids[0], "field": "lipsync", "text": "The second voice looked smoother."}]
+    return {
+        "participants": pd.DataFrame(participants), "ratings": pd.DataFrame(ratings),
+        "questionnaire": pd.DataFrame(questionnaire), "tlx": pd.DataFrame(tlx),
+        "tlx_pairs": pd.DataFrame(pairs), "comments": pd.DataFrame(comments),
+    }
+
+
+def write_export(tables: dict[str, pd.DataFrame], folder: str | Path, manifest: dict) -> None:
+    """Write tables as the export's CSV files (each atomically) and its manifest.json."""
+    from study_app.contract import contract
+
+    folder = Path(folder)
+    for name, df in tables.items():
+        spec = contract()["tables"][name]
+        buf = io.StringIO()
+        out = df[[c for c, _ in spec["columns"]]].copy()
+        for c in out.columns:
+            if out[c].dtype == bool:
+                out[c] = out[c].map({True: "true", False: "false"})
+        out.to_csv(buf, index=False, lineterminator="\n")
+        write_atomic(folder / spec["file"], buf.getvalue())
+    write_atomic(folder / "manifest.json", json.dumps(manifest, indent=1) + "\n")
+
+
+def simulate_export(folder: str | Path, n: int = 30, seed: int = 0, effect: float = 0.8) -> None:
+    """`simulate` and `write_export` in one step, with a manifest saying so."""
+    tables = simulate(n, seed, effect)
+    manifest = {"format": "lipsync.study-export", "version": 1, "generator": "lipsync analyze simulate",
+                "seed": seed, "participants": n, "effect": effect, "methods": list(METHODS),
+                "phrases": list(PHRASES), "protocol_sha256": None, "stimuli_sha256": None}
+    write_export(tables, folder, manifest)
