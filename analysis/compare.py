@@ -1,7 +1,8 @@
 """Tests between methods, per aspect and overall.
 
 Two methods: paired t-test (t, df, p, Cohen's d as pingouin computes it for paired samples, 95%
-CI of the mean difference) and Wilcoxon signed-rank (W, p, rank-biserial correlation), with Holm's
+CI of the mean difference) and Wilcoxon signed-rank (W, p with the continuity correction when the
+normal approximation is used, rank-biserial correlation), with Holm's
 correction across the aspects (overall excluded from the family). More methods: repeated-measures
 ANOVA and Friedman per aspect, with Holm-corrected paired post hoc tests.
 """

@@ -29,7 +29,9 @@ def participant_scores(ratings: pd.DataFrame) -> pd.DataFrame:
     adjusted = wide.copy()
     adjusted[rev] = 100.0 - adjusted[rev]
     wide["overall"] = adjusted.mean(axis=1)
-    return wide.reset_index()
+    # Means of percents are exact fractions; float noise in their last bits would break the ties
+    # rank tests depend on, so round it away.
+    return wide.round(9).reset_index()
 
 
 def method_summary(scores: pd.DataFrame) -> dict:

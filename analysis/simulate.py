@@ -115,7 +115,7 @@ def write_export(tables: dict[str, pd.DataFrame], folder: str | Path, manifest: 
     for name, df in tables.items():
         spec = contract()["tables"][name]
         buf = io.StringIO()
-        out = df[[c for c, _ in spec["columns"]]].copy()
+        out = df[[c for c, _ in spec["columns"] if c in df.columns]].copy()
         for c in out.columns:
             if out[c].dtype == bool:
                 out[c] = out[c].map({True: "true", False: "false"})
