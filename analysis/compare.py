@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import warnings
 
+import numpy as np
 import pandas as pd
 import pingouin as pg
+from scipy import stats
 
 from study_app.contract import aspects
 
@@ -20,6 +22,23 @@ from study_app.contract import aspects
 def _pair(scores: pd.DataFrame, a: str, b: str, col: str):
     wide = scores.pivot(index="participant_id", columns="method", values=col).dropna()
     return wide[b].to_numpy(), wide[a].to_numpy()
+
+
+def wilcoxon(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    """Wilcoxon signed-rank of x - y: (W, two-sided p, matched-pairs rank-biserial correlation).
+
+    scipy's test with the continuity correction, as pingouin runs it; the rank-biserial is computed
+    here because pingouin's wilcoxon also computes an O(n^2) effect size we do not report.
+    """
+    d = x - y
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = stats.wilcoxon(x, y, correction=True)
+    nz = d[d != 0]
+    ranks = stats.rankdata(np.abs(nz))
+    total = ranks.sum()
+    rbc = float((ranks[nz > 0].sum() - ranks[nz < 0].sum()) / total) if total else 0.0
+    return float(res.statistic), float(res.pvalue), rbc
 
 
 def two_methods(scores: pd.DataFrame, first: str, second: str) -> dict:
@@ -31,10 +50,10 @@ def two_methods(scores: pd.DataFrame, first: str, second: str) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             t = pg.ttest(x, y, paired=True).iloc[0]
-            w = pg.wilcoxon(x, y).iloc[0]
+        w, p_w, rbc = wilcoxon(x, y)
         out[a] = {"t": float(t["T"]), "df": float(t["dof"]), "p": float(t["p_val"]),
                   "cohen_d": float(t["cohen_d"]), "ci95": [float(v) for v in t["CI95"]],
-                  "w": float(w["W_val"]), "p_wilcoxon": float(w["p_val"]), "rbc": float(w["RBC"]),
+                  "w": w, "p_wilcoxon": p_w, "rbc": rbc,
                   "n": int(len(x)), "difference": f"{second} - {first}"}
     family = aspects()
     for key, src in (("p_holm", "p"), ("p_wilcoxon_holm", "p_wilcoxon")):

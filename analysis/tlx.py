@@ -18,19 +18,30 @@ from study_app.contract import tlx_dimensions
 def weights_from_pairs(pairs: pd.DataFrame) -> tuple[pd.DataFrame, list[dict]]:
     """Per participant and dimension the weight (count of choices); flags for bad pair sets."""
     dims = tlx_dimensions()
-    expected = {frozenset(p) for p in combinations(dims, 2)}
-    flags, rows = [], []
-    for pid, g in pairs.groupby("participant_id", sort=False):
-        seen = [frozenset((a, b)) for a, b in zip(g["left"], g["right"], strict=True)]
-        bad_choice = (~((g["chosen"] == g["left"]) | (g["chosen"] == g["right"]))).any()
-        if len(seen) != 15 or set(seen) != expected or bad_choice:
-            why = ("a choice is neither of its pair" if bad_choice else
-                   f"{len(seen)} comparisons, {len(set(seen) & expected)} of the 15 distinct pairs")
-            flags.append({"participant_id": pid, "scope": "tlx", "reason": why})
-            continue
-        counts = g["chosen"].value_counts()
-        rows += [{"participant_id": pid, "dimension": d, "weight": int(counts.get(d, 0))} for d in dims]
-    return pd.DataFrame(rows, columns=["participant_id", "dimension", "weight"]), flags
+    expected = {"|".join(sorted(p)) for p in combinations(dims, 2)}
+    key = pd.Series(["|".join(sorted(ab)) for ab in zip(pairs["left"], pairs["right"], strict=True)],
+                    index=pairs.index)
+    stat = pd.DataFrame({
+        "participant_id": pairs["participant_id"],
+        "valid_pair": key.isin(expected),
+        "bad_choice": ~((pairs["chosen"] == pairs["left"]) | (pairs["chosen"] == pairs["right"])),
+        "key": key,
+    }).groupby("participant_id", sort=False).agg(
+        rows=("key", "size"), distinct=("key", "nunique"), valid=("valid_pair", "sum"),
+        bad_choice=("bad_choice", "any"))
+    ok = (stat["rows"] == 15) & (stat["distinct"] == 15) & (stat["valid"] == 15) & ~stat["bad_choice"]
+    flags = []
+    for pid, row in stat[~ok].iterrows():
+        why = ("a choice is neither of its pair" if row["bad_choice"] else
+               f"{row['rows']} comparisons, {row['valid']} valid, {row['distinct']} distinct "
+               "(expected the 15 distinct pairs once each)")
+        flags.append({"participant_id": pid, "scope": "tlx", "reason": why})
+    good = pairs[pairs["participant_id"].isin(stat.index[ok])]
+    counts = good.groupby(["participant_id", "chosen"]).size().unstack(fill_value=0)
+    counts = counts.reindex(columns=dims, fill_value=0)
+    weights = counts.stack().rename("weight").reset_index().rename(columns={"chosen": "dimension"})
+    weights["weight"] = weights["weight"].astype(int)
+    return weights[["participant_id", "dimension", "weight"]], flags
 
 
 def tlx_scores(tlx: pd.DataFrame, pairs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, list[dict]]:

@@ -249,7 +249,8 @@ def test_cli_analyze(tmp_path):
     assert r.returncode == 0, r.stderr
     r = subprocess.run([exe, "analyze", tmp_path / "e", "-o", tmp_path / "o", "--adjust", "holm"],
                        capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr and "20 participants analysed" in r.stdout
+    assert r.returncode == 0, r.stderr
+    assert "20 participants analysed" in r.stdout
     assert all("p_adjusted" in c for c in json.loads((tmp_path / "o/stats.json").read_text())["correlations"]
                if c["p"] is not None)
     (tmp_path / "e/tlx.csv").write_text("participant_id,dimension\nP001,mental\n")
@@ -263,3 +264,14 @@ def test_simulated_pairs_are_the_15_distinct_pairs():
     for _, g in t.groupby("participant_id"):
         assert {frozenset(p) for p in zip(g["left"], g["right"], strict=True)} == {
             frozenset(p) for p in combinations(tlx_dimensions(), 2)}
+
+
+def test_wilcoxon_matches_pingouin():
+    import pingouin as pg
+
+    from analysis.compare import wilcoxon
+    rng = np.random.default_rng(4)
+    x, y = np.round(rng.normal(5, 2, 25)), np.round(rng.normal(4, 2, 25))
+    w, p, rbc = wilcoxon(x, y)
+    ref = pg.wilcoxon(x, y).iloc[0]
+    assert (w, p, rbc) == pytest.approx((ref["W_val"], ref["p_val"], ref["RBC"]))
