@@ -1,7 +1,8 @@
 """Tests between methods, per aspect and overall.
 
-Two methods: paired t-test (t, df, p, Cohen's d as pingouin computes it for paired samples, 95%
-CI of the mean difference) and Wilcoxon signed-rank (W, p with the continuity correction when the
+Two methods: paired t-test (t, df, p, 95% CI of the mean difference, and Cohen's d as pingouin
+gives it: |mean difference| / root mean square of the two SDs, "d_av"; the signed d_z, mean
+difference / SD of the differences, is reported beside it for power planning) and Wilcoxon signed-rank (W, p with the continuity correction when the
 normal approximation is used, rank-biserial correlation), with Holm's
 correction across the aspects (overall excluded from the family). More methods: repeated-measures
 ANOVA and Friedman per aspect, with Holm-corrected paired post hoc tests.
@@ -53,6 +54,7 @@ def two_methods(scores: pd.DataFrame, first: str, second: str) -> dict:
         w, p_w, rbc = wilcoxon(x, y)
         out[a] = {"t": float(t["T"]), "df": float(t["dof"]), "p": float(t["p_val"]),
                   "cohen_d": float(t["cohen_d"]), "ci95": [float(v) for v in t["CI95"]],
+                  "cohen_dz": float(np.mean(x - y) / np.std(x - y, ddof=1)) if len(x) > 1 else None,
                   "w": w, "p_wilcoxon": p_w, "rbc": rbc,
                   "n": int(len(x)), "difference": f"{second} - {first}"}
     family = aspects()
