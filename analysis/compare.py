@@ -2,10 +2,11 @@
 
 Two methods: paired t-test (t, df, p, 95% CI of the mean difference, and Cohen's d as pingouin
 gives it: |mean difference| / root mean square of the two SDs, "d_av"; the signed d_z, mean
-difference / SD of the differences, is reported beside it for power planning) and Wilcoxon signed-rank (W, p with the continuity correction when the
-normal approximation is used, rank-biserial correlation), with Holm's
-correction across the aspects (overall excluded from the family). More methods: repeated-measures
-ANOVA and Friedman per aspect, with Holm-corrected paired post hoc tests.
+difference / SD of the differences, beside it for power planning) and Wilcoxon signed-rank (W,
+p with the continuity correction when the normal approximation is used, rank-biserial
+correlation), with Holm's correction across the seven aspects (overall is not in the family).
+More methods: repeated-measures ANOVA and Friedman per aspect, with Holm-corrected paired post
+hoc tests.
 """
 
 from __future__ import annotations
