@@ -73,10 +73,3 @@ class Constraint:
             return 0.5 * (self.lo + self.hi)
         return previous + self.lo
 
-    def to_toml_value(self) -> dict:
-        """The inline-table form used in visemes.toml."""
-        if self.kind == "range":
-            return {"range": [self.lo, self.hi]}
-        if self.kind == "max":
-            return {"max": self.hi}
-        return {self.kind: self.lo}

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -197,11 +196,3 @@ def write_tags(path: str | Path, track: TagTrack) -> None:
                     "" if t.end is None else repr(t.end)])
     write_atomic(path, buf.getvalue())
 
-
-def tags_from_json_text(text: str, source: str = "tags.json") -> TagTrack:
-    """Parse ``lipsync.tags`` from a JSON string (for servers and editors)."""
-    try:
-        obj = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"invalid JSON: {e.msg}", source, f"line {e.lineno} column {e.colno}") from None
-    return parse_tags_json(obj, source)

@@ -150,8 +150,8 @@ def text_to_phonemes(text: str, voice: str = "en-us") -> list[str]:
         e.set_voice(voice)
         buf = ctypes.c_char_p(text.encode("utf-8"))
         out: list[str] = []
-        # Mode 0x1 | separator '_' << 8: mnemonics separated by '_'? Simpler: mode 0 joins them,
-        # so ask for a separator: bits 8-23 hold it (here a space).
+        # phonememode: bits 0-3 = 0 for mnemonics; bits 8-23 hold a separator character, here a
+        # space, so the mnemonics come out one by one instead of run together.
         mode = ord(" ") << 8
         while buf.value:
             res = e.lib.espeak_TextToPhonemes(ctypes.byref(buf), _CHARS_UTF8, mode)
