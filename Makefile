@@ -7,7 +7,13 @@ OUT    ?= demo-out
 
 .PHONY: demo test lint bench bench-align lock clean
 
-$(STAMP): pyproject.toml requirements.lock
+$(STAMP): pyproject.toml requirements.lock package.json package-lock.json
+	@# EGL (Mesa) for offscreen rendering: install the Debian packages when root and missing.
+	@if ! ldconfig -p | grep -q libEGL_mesa; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1; \
+	  else echo "warning: Mesa EGL not found; rendering needs libegl1 libegl-mesa0 libgl1-mesa-dri"; fi; fi
+	npm ci --no-audit --no-fund --silent
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.lock

@@ -242,6 +242,68 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_character(args) -> int:
+    from stimuli.export import write_character
+
+    write_character(args.output)
+    return 0
+
+
+def cmd_visemes_sheet(args) -> int:
+    from stimuli.video import png_bytes, visemes_sheet
+
+    write_atomic(args.output, png_bytes(visemes_sheet(load_visemes(args.visemes))))
+    return 0
+
+
+def cmd_export(args) -> int:
+    from stimuli.arkit import livelink_csv
+    from stimuli.export import export_clips
+
+    clips = [read_clip(p) for p in args.clips]
+    if args.output.lower().endswith(".csv"):
+        if len(clips) != 1:
+            raise InputError("a Live Link CSV holds one clip; give one", "-o")
+        write_atomic(args.output, livelink_csv(clips[0], args.fps))
+        return 0
+    if not args.character:
+        raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`)",
+                         "--character")
+    export_clips(clips, args.character, args.output, audio=args.audio)
+    return 0
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"expected WIDTHxHEIGHT, got {text!r}", "--size") from None
+    return w, h
+
+
+def cmd_render(args) -> int:
+    from stimuli.video import render_video
+
+    clip = read_clip(args.clip)
+    other = read_clip(args.compare) if args.compare else None
+    if not Path(args.audio).exists():
+        raise InputError("audio file not found", args.audio)
+    bar = _progress_bar(f"render {Path(args.output).name}")
+    n = render_video(clip, args.audio, args.output, _size(args.size), args.fps, other,
+                     progress=bar)
+    print(f"\r{args.output}: {n} frames at {args.fps:g} fps", file=sys.stderr)
+    return 0
+
+
+def _progress_bar(title: str):
+    def update(done: int, total: int) -> None:
+        if done == total or done % 10 == 0:
+            filled = int(30 * done / total)
+            print(f"\r{title} [{'#' * filled}{'.' * (30 - filled)}] {done}/{total}", end="",
+                  file=sys.stderr, flush=True)
+    return update
+
+
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-velocity", default="inf", metavar="V",
                    help="max articulator speed in travel/s: a number, inf, or name=V pairs "
@@ -334,6 +396,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--effect", type=float, default=0.8, help="constraint method's gain, scale points")
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("character", help="write the character (glTF 2.0 binary with morph targets)")
+    p.add_argument("-o", "--output", required=True, help="head.glb")
+    p.set_defaults(func=cmd_character)
+
+    p = sub.add_parser("visemes-sheet", help="contact sheet of every viseme's full pose")
+    p.add_argument("--visemes")
+    p.add_argument("-o", "--output", required=True, help="PNG path")
+    p.set_defaults(func=cmd_visemes_sheet)
+
+    p = sub.add_parser("export", help="clips -> character glb with one animation per clip, or a "
+                                      "Live Link Face CSV (-o x.csv)")
+    p.add_argument("clips", nargs="+")
+    p.add_argument("--character", help="the character glb (`lipsync character`)")
+    p.add_argument("--audio", help="audio file to reference in each animation's extras")
+    p.add_argument("--fps", type=float, default=60.0, help="Live Link CSV frame rate")
+    p.add_argument("-o", "--output", required=True, help="anim.glb or livelink.csv")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("render", help="clip + audio -> mp4 (H.264 + AAC)")
+    p.add_argument("clip")
+    p.add_argument("--audio", required=True)
+    p.add_argument("--compare", help="a second clip, rendered beside the first")
+    p.add_argument("--size", default="1280x720")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("demo", help="animate the bundled example with every method")
     p.add_argument("-o", "--output", default="demo-out")

@@ -33,10 +33,10 @@ MATERIALS = {
     "hair": Material("hair", (0.20, 0.13, 0.08, 1.0), 0.7),
 }
 
-MOUTH_Y = -0.035          # height of the lip line (m)
+MOUTH_Y = -0.035  # height of the lip line (m)
 MOUTH_HALF_WIDTH = 0.024  # corner to centre (m)
 JAW_PIVOT = np.array([0.0, -0.005, -0.015])
-JAW_ANGLE = 0.36          # rad of jaw_down at full weight
+JAW_ANGLE = 0.36  # rad of jaw_down at full weight
 EYE_R = 0.0118
 EYES = (np.array([0.031, 0.028, 0.066]), np.array([-0.031, 0.028, 0.066]))
 
@@ -49,8 +49,8 @@ class Part:
     vertices: np.ndarray
     faces: np.ndarray
     material: str
-    role: str = "face"    # face | lips | upper_teeth | lower_teeth | tongue | eye | lid | fixed
-    side: float = 0.0     # x sign of an eye or lid
+    role: str = "face"  # face | lips | upper_teeth | lower_teeth | tongue | eye | lid | fixed
+    side: float = 0.0  # x sign of an eye or lid
     lower_share: np.ndarray | None = None  # lips: how much each vertex belongs to the lower lip
     deltas: dict[str, np.ndarray] = field(default_factory=dict)
 
@@ -90,15 +90,19 @@ def _head_radius(t, p):
     lowerness = _smoothstep(-0.1, -0.75, y_dir)  # narrower jaw and chin
     r *= 1 - 0.16 * lowerness * np.abs(x_dir) ** 1.2
     r *= 1 - 0.05 * lowerness * (1 - z_dir) * 0.5
-    chin = np.exp(-((y_dir + 0.62) / 0.12) ** 2 - (x_dir / 0.3) ** 2) * np.clip(z_dir, 0, 1)
+    chin = np.exp(-(((y_dir + 0.62) / 0.12) ** 2) - (x_dir / 0.3) ** 2) * np.clip(z_dir, 0, 1)
     r *= 1 + 0.06 * chin
-    cheek = np.exp(-((y_dir + 0.15) / 0.2) ** 2 - ((np.abs(x_dir) - 0.55) / 0.2) ** 2) * np.clip(z_dir, 0, 1)
+    cheek = np.exp(-(((y_dir + 0.15) / 0.2) ** 2) - ((np.abs(x_dir) - 0.55) / 0.2) ** 2) * np.clip(
+        z_dir, 0, 1
+    )
     r *= 1 + 0.035 * cheek
-    flat = np.exp(-((y_dir + 0.2) / 0.45) ** 2 - (x_dir / 0.4) ** 2) * np.clip(z_dir, 0, 1)
+    flat = np.exp(-(((y_dir + 0.2) / 0.45) ** 2) - (x_dir / 0.4) ** 2) * np.clip(z_dir, 0, 1)
     r *= 1 - 0.03 * flat
     # Eye sockets: a little recess for the eyes to sit in.
     for s in (1, -1):
-        sock = np.exp(-((y_dir - 0.27) / 0.11) ** 2 - ((x_dir - s * 0.40) / 0.15) ** 2) * np.clip(z_dir, 0, 1)
+        sock = np.exp(-(((y_dir - 0.27) / 0.11) ** 2) - ((x_dir - s * 0.40) / 0.15) ** 2) * np.clip(
+            z_dir, 0, 1
+        )
         r *= 1 - 0.05 * sock
     return r
 
@@ -124,7 +128,7 @@ def _lip_shape(a):
     s = np.sin(a)
     upper = s >= 0
     thick = np.where(upper, 0.0038, 0.0046) * np.abs(s) ** 0.7 + 0.0011
-    cupid = np.where(upper, -0.0009 * np.exp(-(np.cos(a) / 0.18) ** 2), 0.0)
+    cupid = np.where(upper, -0.0009 * np.exp(-((np.cos(a) / 0.18) ** 2)), 0.0)
     off = np.where(upper, 1, -1) * (thick * 0.98) + cupid * np.abs(s)
     return off, thick
 
@@ -144,7 +148,11 @@ def build_parts(resolution: int = 1) -> list[Part]:
     # The opening follows the lips' own outline, a little inside it, so the lips cover its edge.
     a_of_x = np.arccos(np.clip(cx[:, 0] / MOUTH_HALF_WIDTH, -1, 1))
     half = 0.75 * 2 * _lip_shape(np.where(cx[:, 1] >= MOUTH_Y, a_of_x, -a_of_x))[1]
-    hole = (np.abs(cx[:, 0]) < MOUTH_HALF_WIDTH - 0.0012) & (np.abs(cx[:, 1] - MOUTH_Y) < half) & (cx[:, 2] > 0.04)
+    hole = (
+        (np.abs(cx[:, 0]) < MOUTH_HALF_WIDTH - 0.0012)
+        & (np.abs(cx[:, 1] - MOUTH_Y) < half)
+        & (cx[:, 2] > 0.04)
+    )
     parts.append(Part("skin", v, f[~hole], "skin"))
 
     # Neck.
@@ -165,11 +173,14 @@ def build_parts(resolution: int = 1) -> list[Part]:
     cr = np.linspace(0, 2 * np.pi, n_c, endpoint=False)
     A, C = np.meshgrid(np.arange(n_a), cr, indexing="ij")
     # Cross-section in the (y, z) plane around each centre point: round, a little flattened.
-    lv = np.stack([
-        cxl[A] + 0.0 * C,
-        cyl[A] + thick[A] * np.sin(C),
-        czl[A] + thick[A] * 0.85 * np.cos(C),
-    ], -1).reshape(-1, 3)
+    lv = np.stack(
+        [
+            cxl[A] + 0.0 * C,
+            cyl[A] + thick[A] * np.sin(C),
+            czl[A] + thick[A] * 0.85 * np.cos(C),
+        ],
+        -1,
+    ).reshape(-1, 3)
     share = _smoothstep(0.12, -0.12, np.sin(al))[A].reshape(-1)
     parts.append(Part("lips", lv, _grid_faces(n_a, n_c)[:, ::-1], "lips", role="lips", lower_share=share))
 
@@ -178,14 +189,16 @@ def build_parts(resolution: int = 1) -> list[Part]:
     parts.append(Part("cavity", cv, cf, "cavity"))
 
     # Teeth: curved slabs along the dental arch.
-    for name, y0, y1, role in (("upper_teeth", MOUTH_Y + 0.007, MOUTH_Y - 0.0025, "upper_teeth"),
-                               ("lower_teeth", MOUTH_Y - 0.0035, MOUTH_Y - 0.0115, "lower_teeth")):
+    for name, y0, y1, role in (
+        ("upper_teeth", MOUTH_Y + 0.007, MOUTH_Y - 0.0025, "upper_teeth"),
+        ("lower_teeth", MOUTH_Y - 0.0035, MOUTH_Y - 0.0115, "lower_teeth"),
+    ):
         b = np.linspace(-1.15, 1.15, 28)
         R = 0.026
         front = _face_z(0, MOUTH_Y) - 0.0075
         xs, zs = R * np.sin(b), front - R * (1 - np.cos(b))
         ring = []
-        for (yy_, dz) in ((y0, 0.0), (y1, 0.0), (y1, -0.0035), (y0, -0.0035)):
+        for yy_, dz in ((y0, 0.0), (y1, 0.0), (y1, -0.0035), (y0, -0.0035)):
             ring.append(np.stack([xs * (1 + dz / R), np.full_like(xs, yy_), zs + dz * np.cos(b)], -1))
         tv = np.stack(ring, axis=1).reshape(-1, 3)  # 28 x 4
         tf = _grid_faces(len(b), 4)[:, ::-1]
@@ -207,10 +220,20 @@ def build_parts(resolution: int = 1) -> list[Part]:
         lp = np.linspace(-1.7, 1.7, 24)
         T, P = np.meshgrid(lt, lp, indexing="ij")
         rr = EYE_R * 1.12
-        lidv = np.stack([rr * np.sin(T) * np.sin(P), rr * np.cos(T), rr * np.sin(T) * np.cos(P)], -1).reshape(-1, 3)
+        lidv = np.stack([rr * np.sin(T) * np.sin(P), rr * np.cos(T), rr * np.sin(T) * np.cos(P)], -1).reshape(
+            -1, 3
+        )
         lidv = lidv @ _rot_x(-0.35).T + c
-        parts.append(Part(f"lid_{'l' if s > 0 else 'r'}", lidv, _grid_faces(len(lt), len(lp), wrap=False), "skin",
-                          role="lid", side=s))
+        parts.append(
+            Part(
+                f"lid_{'l' if s > 0 else 'r'}",
+                lidv,
+                _grid_faces(len(lt), len(lp), wrap=False),
+                "skin",
+                role="lid",
+                side=s,
+            )
+        )
         # Brow: a tube along an arc above the eye.
         u = np.linspace(-1, 1, 20)
         bx = c[0] + s * 0.0 + u * 0.017
@@ -220,13 +243,20 @@ def build_parts(resolution: int = 1) -> list[Part]:
         U, G = np.meshgrid(np.arange(len(u)), ang, indexing="ij")
         br = 0.0022 * (1 - 0.5 * u[U] ** 2)
         bv = np.stack([bx[U], by[U] + br * np.sin(G), bz[U] + 0.6 * br * np.cos(G)], -1).reshape(-1, 3)
-        parts.append(Part(f"brow_{'l' if s > 0 else 'r'}", bv, _grid_faces(len(u), len(ang))[:, ::-1], "brows",
-                          role="fixed"))
+        parts.append(
+            Part(
+                f"brow_{'l' if s > 0 else 'r'}",
+                bv,
+                _grid_faces(len(u), len(ang))[:, ::-1],
+                "brows",
+                role="fixed",
+            )
+        )
 
     # Nose: an elongated ellipsoid set into the face.
     nz = _face_z(0, -0.002)
     nv, nf = _ellipsoid((0, -0.004, nz - 0.004), (0.0105, 0.021, 0.016), 20, 28)
-    tipw = np.exp(-((nv[:, 1] + 0.016) / 0.012) ** 2)
+    tipw = np.exp(-(((nv[:, 1] + 0.016) / 0.012) ** 2))
     nv[:, 2] += 0.005 * tipw
     nv[:, 0] *= 1 + 0.35 * tipw
     parts.append(Part("nose", nv, nf, "skin", role="fixed"))
@@ -238,9 +268,24 @@ def build_parts(resolution: int = 1) -> list[Part]:
 
     # Hair: a cap over the top and back.
     hv, hf = _ellipsoid((0, 0.006, -0.006), (0.079, 0.105, 0.094), 30, 48)
-    keep = (hv[hf].mean(axis=1)[:, 1] > 0.045) | ((hv[hf].mean(axis=1)[:, 2] < -0.02) & (hv[hf].mean(axis=1)[:, 1] > -0.03))
+    keep = (hv[hf].mean(axis=1)[:, 1] > 0.045) | (
+        (hv[hf].mean(axis=1)[:, 2] < -0.02) & (hv[hf].mean(axis=1)[:, 1] > -0.03)
+    )
     parts.append(Part("hair", hv, hf[keep], "hair", role="fixed"))
+    for part in parts:
+        _compact(part)
     return parts
+
+
+def _compact(part: Part) -> None:
+    """Drop vertices no triangle uses (cut-outs leave them), renumbering the triangles."""
+    used = np.unique(part.faces)
+    remap = np.full(len(part.vertices), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    part.vertices = part.vertices[used]
+    part.faces = remap[part.faces]
+    if part.lower_share is not None:
+        part.lower_share = part.lower_share[used]
 
 
 def _rot_x(a: float) -> np.ndarray:
@@ -250,6 +295,7 @@ def _rot_x(a: float) -> np.ndarray:
 
 # --- morph targets -------------------------------------------------------------------------
 
+
 def _weights(v: np.ndarray, role: str, lower_share: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Region weights (0..1) of vertices ``v``: jaw, lower lip, upper lip, corners, mouth area.
     Lip vertices belong to their lip by ``lower_share`` (the tube's half), not by height, so a
@@ -257,21 +303,21 @@ def _weights(v: np.ndarray, role: str, lower_share: np.ndarray | None = None) ->
     x, y, z = v[:, 0], v[:, 1], v[:, 2]
     front = _smoothstep(0.0, 0.05, z)
     below = lower_share if lower_share is not None else _smoothstep(MOUTH_Y + 0.002, MOUTH_Y - 0.004, y)
-    jaw_reach = np.exp(-np.maximum(0, np.abs(x) - 0.03) ** 2 / 0.025**2) * _smoothstep(-0.02, 0.03, z)
+    jaw_reach = np.exp(-(np.maximum(0, np.abs(x) - 0.03) ** 2) / 0.025**2) * _smoothstep(-0.02, 0.03, z)
     neck = _smoothstep(-0.075, -0.095, y)
     jaw = below * jaw_reach * (1 - neck)
     if role == "lower_teeth" or role == "tongue":
         jaw = np.ones(len(v))
     if role in ("upper_teeth", "eye", "lid", "fixed"):
         jaw = np.zeros(len(v))
-    mouth = np.exp(-(x / 0.038) ** 2 - ((y - MOUTH_Y) / 0.022) ** 2) * front
-    lipzone = np.exp(-(x / 0.03) ** 2 - ((y - MOUTH_Y) / 0.011) ** 2) * front
+    mouth = np.exp(-((x / 0.038) ** 2) - ((y - MOUTH_Y) / 0.022) ** 2) * front
+    lipzone = np.exp(-((x / 0.03) ** 2) - ((y - MOUTH_Y) / 0.011) ** 2) * front
     if role == "lips":
-        lipzone = np.exp(-(x / 0.034) ** 2 * 0.5) * np.ones(len(v))
+        lipzone = np.exp(-((x / 0.034) ** 2) * 0.5) * np.ones(len(v))
     lower = lipzone * below
     upper = lipzone * (1 - below)
     mid = np.clip(1 - (x / (MOUTH_HALF_WIDTH * 1.05)) ** 2, 0, 1)
-    corner = np.exp(-((np.abs(x) - MOUTH_HALF_WIDTH) / 0.012) ** 2 - ((y - MOUTH_Y) / 0.012) ** 2) * front
+    corner = np.exp(-(((np.abs(x) - MOUTH_HALF_WIDTH) / 0.012) ** 2) - ((y - MOUTH_Y) / 0.012) ** 2) * front
     if role in ("upper_teeth", "lower_teeth", "tongue", "eye", "lid", "fixed"):
         mouth = lipzone = lower = upper = corner = np.zeros(len(v))
     return {"jaw": jaw, "mouth": mouth, "lower": lower, "upper": upper, "mid": mid, "corner": corner}
@@ -342,8 +388,14 @@ def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     for k in range(3):
         np.add.at(n, f[:, k], fn)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return n / np.where(length > 0, length, 1)
+    length = np.linalg.norm(n, axis=1)
+    # Poles of lat-long grids touch only zero-area triangles: point those outward.
+    flat = length < 1e-12
+    if flat.any():
+        out = v[flat] - v.mean(axis=0)
+        n[flat] = out
+        length[flat] = np.linalg.norm(out, axis=1)
+    return n / np.where(length > 0, length, 1)[:, None]
 
 
 @dataclass

@@ -77,6 +77,36 @@ class GlbBuilder:
         self.doc["accessors"].append(acc)
         return len(self.doc["accessors"]) - 1
 
+    def sparse_vec3(self, dense: np.ndarray, bounds: bool = False) -> int:
+        """A VEC3 float accessor holding only the rows of ``dense`` that are not zero (a sparse
+        accessor over implicit zeros): morph targets move few of a part's vertices."""
+        dense = np.asarray(dense, dtype=np.float32)
+        rows = np.flatnonzero(np.any(dense != 0, axis=1))
+        acc: dict = {"componentType": _FLOAT, "count": int(len(dense)), "type": "VEC3"}
+        if rows.size:
+            acc["sparse"] = {
+                "count": int(rows.size),
+                "indices": {"bufferView": self._view(rows.astype(np.uint32).tobytes()),
+                            "componentType": _UINT32},
+                "values": {"bufferView": self._view(np.ascontiguousarray(dense[rows]).tobytes())}}
+        if bounds:
+            full = np.vstack([dense[rows], np.zeros((1, 3), np.float32)]) if rows.size < len(dense) else dense
+            acc["min"] = [float(v) for v in full.min(axis=0)]
+            acc["max"] = [float(v) for v in full.max(axis=0)]
+        self.doc["accessors"].append(acc)
+        return len(self.doc["accessors"]) - 1
+
+    @classmethod
+    def from_glb(cls, doc: dict, binary: bytes) -> GlbBuilder:
+        """Continue an existing GLB (e.g. add animations to a character file)."""
+        b = cls(doc.get("asset", {}).get("generator", "lipsync-kit"))
+        b.doc = json.loads(json.dumps(doc))
+        for key in ("accessors", "bufferViews", "materials", "meshes", "nodes"):
+            b.doc.setdefault(key, [])
+        b.bin = bytearray(binary)
+        b._materials = {m.get("name"): i for i, m in enumerate(b.doc["materials"])}
+        return b
+
     def material(self, m: Material) -> int:
         if m.name not in self._materials:
             self.doc["materials"].append({"name": m.name, "pbrMetallicRoughness": {
@@ -97,8 +127,8 @@ class GlbBuilder:
                                          _ELEMENT_ARRAY_BUFFER),
                 "material": self.material(materials[p.material]), "mode": 4}
             if p.target_positions:
-                prim["targets"] = [{"POSITION": self.accessor(dp, "VEC3", _ARRAY_BUFFER, bounds=True),
-                                    "NORMAL": self.accessor(dn, "VEC3", _ARRAY_BUFFER)}
+                prim["targets"] = [{"POSITION": self.sparse_vec3(dp, bounds=True),
+                                    "NORMAL": self.sparse_vec3(dn)}
                                    for dp, dn in zip(p.target_positions, p.target_normals, strict=True)]
             prims.append(prim)
         mesh = {"name": name, "primitives": prims}

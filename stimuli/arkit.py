@@ -1,0 +1,58 @@
+"""Retargeting to ARKit's 52 blendshapes (``arkit.toml``) and Unreal Live Link Face CSV."""
+
+from __future__ import annotations
+
+import io
+import tomllib
+from functools import lru_cache
+from importlib import resources
+
+import numpy as np
+
+from lipsync_core import rig
+from lipsync_core.clip import Clip
+from lipsync_core.curves import sample_times
+
+
+@lru_cache(maxsize=1)
+def table() -> dict:
+    return tomllib.loads(resources.files("stimuli").joinpath("arkit.toml").read_text())
+
+
+def arkit_weights(weights: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """ARKit blendshape values (all 52, clipped to 0..1) from our blendshape weights."""
+    t = table()
+    n = len(next(iter(weights.values())))
+    out = {name: np.zeros(n) for name in t["arkit"]}
+    for ours, targets in t["map"].items():
+        if ours in weights:
+            for name, factor in targets.items():
+                out[name] += factor * np.asarray(weights[ours], dtype=float)
+    return {k: np.clip(v, 0.0, 1.0) for k, v in out.items()}
+
+
+def _timecode(seconds: float, fps: float) -> str:
+    frames = seconds * fps
+    whole = int(np.floor(frames + 1e-9))
+    total_s, ff = divmod(whole, int(round(fps)))
+    hh, rem = divmod(total_s, 3600)
+    mm, ss = divmod(rem, 60)
+    sub = int(round((frames - whole) * 1000)) % 1000
+    return f"{hh:02d}:{mm:02d}:{ss:02d}:{ff:02d}.{sub:03d}"
+
+
+def livelink_csv(clip: Clip, fps: float = 60.0) -> str:
+    """Unreal Live Link Face CSV: ``Timecode,BlendShapeCount`` then the 52 ARKit shapes in the
+    app's order (capitalised as it writes them) and its 9 head/eye rotations (0 here)."""
+    t = table()
+    times = sample_times(clip.duration, fps)
+    ours = rig.blendshape_weights(clip.evaluate(times))
+    ark = arkit_weights(ours)
+    names = [n[0].upper() + n[1:] for n in t["arkit"]] + list(t["rotations"])
+    buf = io.StringIO()
+    buf.write(",".join(["Timecode", "BlendShapeCount", *names]) + "\n")
+    for i, s in enumerate(times):
+        row = [_timecode(float(s), fps), str(len(names))]
+        row += [f"{ark[n][i]:.6f}" for n in t["arkit"]] + ["0"] * len(t["rotations"])
+        buf.write(",".join(row) + "\n")
+    return buf.getvalue()
