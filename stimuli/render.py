@@ -27,6 +27,22 @@ def _look_at(eye, target, up=(0, 1, 0)) -> np.ndarray:
     return m
 
 
+_RENDERER = None
+
+
+def _offscreen(width: int, height: int):
+    """The process's one offscreen renderer, resized as asked: several EGL contexts in one
+    process fail to make themselves current with Mesa."""
+    import pyrender
+
+    global _RENDERER
+    if _RENDERER is None:
+        _RENDERER = pyrender.OffscreenRenderer(width, height)
+    else:
+        _RENDERER.viewport_width, _RENDERER.viewport_height = width, height
+    return _RENDERER
+
+
 class FaceRenderer:
     """Renders ``character`` posed by target weights to RGB frames (height x width x 3, uint8)."""
 
@@ -57,13 +73,14 @@ class FaceRenderer:
                                             ((0.0, 0.6, -1.0), 2.5, (1.0, 1.0, 1.0))):     # rim
             light = pyrender.DirectionalLight(color=color, intensity=intensity)
             self.scene.add(light, pose=_look_at(target + np.array(direction), target))
-        self.renderer = pyrender.OffscreenRenderer(width, height)
+        self.renderer = _offscreen(width, height)
         self.width, self.height = width, height
 
     def render(self, weights: dict[str, float]) -> np.ndarray:
         """One frame with the morph target ``weights`` (name -> 0..1)."""
         from OpenGL import GL
 
+        self.renderer.viewport_width, self.renderer.viewport_height = self.width, self.height
         self.renderer._platform.make_current()
         for part, prim, moves in self.prims:
             if not moves:
@@ -79,4 +96,7 @@ class FaceRenderer:
         return np.ascontiguousarray(color)
 
     def close(self) -> None:
-        self.renderer.delete()
+        """Release the scene's GPU buffers (the GL context itself is shared and stays)."""
+        for _, prim, _ in self.prims:
+            if prim._in_context():
+                prim._remove_from_context()

@@ -1,0 +1,221 @@
+"""stimuli/: the character, its glTF, retargeting, rendering and video."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import EXAMPLE
+from lipsync_core import rig
+from lipsync_core.methods import animate
+from lipsync_core.tags import read_tags
+from stimuli.arkit import arkit_weights, livelink_csv, table
+from stimuli.character import MOUTH_Y, TARGETS, build_character, pose_vertices
+from stimuli.export import export_clips, weight_keys, write_character
+from stimuli.gltf import accessor_array, read_glb
+from stimuli.validate import validate_gltf
+
+LIPSYNC = Path(sys.executable).with_name("lipsync")
+
+
+@pytest.fixture(scope="module")
+def character():
+    return build_character()
+
+
+@pytest.fixture(scope="module")
+def head(tmp_path_factory, character):
+    path = tmp_path_factory.mktemp("glb") / "head.glb"
+    write_character(path, character)
+    return path
+
+
+def test_character_glb_validates(head):
+    report = validate_gltf(head)
+    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"][:5]
+    assert report["issues"]["numWarnings"] == 0
+    info = report["info"]
+    assert info["hasMorphTargets"] and 20000 <= info["totalTriangleCount"] <= 60000
+
+
+def test_target_names_match_the_rig(head):
+    doc, binary = read_glb(head)
+    names = doc["meshes"][0]["extras"]["targetNames"]
+    assert names == [*rig.BLENDSHAPES, "blink"] and len(names) == 18
+    for prim in doc["meshes"][0]["primitives"]:
+        assert len(prim["targets"]) == 18
+    mats = {m["name"] for m in doc["materials"]}
+    assert {"skin", "lips", "teeth", "tongue", "cavity", "sclera", "iris", "brows"} <= mats
+
+
+def test_targets_move_only_their_region(character):
+    moved = {name: {p.name for p in character.parts if np.any(p.deltas[name])} for name in TARGETS}
+    assert moved["blink"] == {"lid_l", "lid_r"}
+    assert moved["tongue_up"] == {"tongue"} and moved["tongue_down"] == {"tongue"}
+    for name in TARGETS:
+        if name != "blink":
+            assert not moved[name] & {"brow_l", "brow_r", "sclera_l", "iris_l", "hair", "nose", "lid_l"}, name
+    assert "lower_teeth" in moved["jaw_down"] and "upper_teeth" not in moved["jaw_down"]
+    # Mouth targets stay below the eyes (nothing above y = 12 mm moves by 0.2 mm or more).
+    for name in ("mouth_wide", "mouth_narrow", "mouth_up", "mouth_open", "lower_lip_in", "jaw_down"):
+        for p in character.parts:
+            d = np.linalg.norm(p.deltas[name], axis=1)
+            if d.max() > 2e-4:
+                assert p.vertices[d > 2e-4, 1].max() < 0.012, (name, p.name)
+
+
+def lip_gap(character, weights) -> float:
+    """Vertical gap (m) between the lips at the middle of the mouth (negative: pressed)."""
+    lips = next(p for p in character.parts if p.name == "lips")
+    v = pose_vertices(lips, weights)
+    mid = np.abs(lips.vertices[:, 0]) < 0.004
+    upper = v[mid & (lips.lower_share < 0.5)]
+    lower = v[mid & (lips.lower_share >= 0.5)]
+    return float(upper[:, 1].min() - lower[:, 1].max())
+
+
+def test_lips_seal_with_the_jaw_partly_open(character):
+    assert lip_gap(character, {}) < 0.0005                                 # rest: together
+    assert lip_gap(character, {"jaw_down": 0.6}) > 0.01                    # aa: open
+    assert lip_gap(character, {"jaw_down": 0.2, "mouth_close": 0.25}) < 0  # PP: pressed
+    # Opposing targets cancel.
+    lips = next(p for p in character.parts if p.name == "lips")
+    both = pose_vertices(lips, {"jaw_down": 0.5, "mouth_close": 0.5})
+    assert np.allclose(both[lips.lower_share > 0.99], lips.vertices[lips.lower_share > 0.99], atol=2e-3)
+
+
+def test_animation_export_is_exact_and_validates(tmp_path, head):
+    tags = read_tags(EXAMPLE)
+    clips = [animate(tags, m) for m in ("baseline", "constraint")]
+    out = tmp_path / "anim.glb"
+    export_clips(clips, head, out, audio="nice_job.wav")
+    report = validate_gltf(out)
+    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"][:5]
+    doc, binary = read_glb(out)
+    assert [a["name"] for a in doc["animations"]] == ["baseline", "constraint"]
+    assert doc["animations"][1]["extras"]["audio"] == "nice_job.wav"
+    sampler = doc["animations"][1]["samplers"][0]
+    assert sampler["interpolation"] == "CUBICSPLINE"
+    t = accessor_array(doc, binary, sampler["input"]).astype(float)
+    vals = accessor_array(doc, binary, sampler["output"]).astype(float).reshape(len(t), 3, len(TARGETS))
+    x = np.linspace(0, 0.999, 1500)
+    i = np.clip(np.searchsorted(t, x, "right") - 1, 0, len(t) - 2)
+    h = t[i + 1] - t[i]
+    s = (x - t[i]) / h
+    w = rig.blendshape_weights(clips[1].evaluate(x))
+    for k, name in enumerate(TARGETS[:-1]):
+        p0, p1 = vals[i, 1, k], vals[i + 1, 1, k]
+        m0, m1 = vals[i, 2, k] * h, vals[i + 1, 0, k] * h
+        y = (2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0 + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1
+        assert np.abs(y - w[name]).max() < 1e-5, name  # float32 storage
+
+
+def test_weight_keys_split_at_zero_crossings():
+    from lipsync_core.clip import Clip
+    from lipsync_core.curves import Curve
+    curves = {p: Curve.from_keys([0.0], [0.0]) for p in rig.PARAMETERS}
+    curves["mouth_open"] = Curve.from_keys([0.0, 1.0], [-0.5, 0.5])
+    times, vals = weight_keys(Clip("x", 1.0, curves))
+    assert np.any(np.isclose(times, 0.5))  # the crossing
+    j_open, j_close = TARGETS.index("mouth_open"), TARGETS.index("mouth_close")
+    k = int(np.flatnonzero(np.isclose(times, 0.5))[0])
+    assert vals[k, 1, j_open] == 0 and vals[k, 0, j_open] == 0 and vals[k, 2, j_open] > 0
+    assert vals[k, 0, j_close] < 0 and vals[k, 2, j_close] == 0
+
+
+def test_arkit_table_and_livelink():
+    t = table()
+    assert len(t["arkit"]) == 52
+    covered = set(t["map"]) | set(t["unmapped"])
+    assert covered == set(TARGETS)
+    assert all(name in t["arkit"] for targets in t["map"].values() for name in targets)
+    w = arkit_weights({"jaw_down": np.array([0.5]), "mouth_close": np.array([0.25])})
+    assert w["jawOpen"][0] == 0.5 and w["mouthClose"][0] == 0.25
+    csv = livelink_csv(animate(read_tags(EXAMPLE), "constraint"), 30).splitlines()
+    header = csv[0].split(",")
+    assert header[:3] == ["Timecode", "BlendShapeCount", "EyeBlinkLeft"] and len(header) == 2 + 61
+    assert "JawOpen" in header and len(csv) == 1 + 31
+    row = csv[6].split(",")
+    assert row[0] == "00:00:00:05.000" and row[1] == "61"
+
+
+@pytest.fixture(scope="module")
+def renderer(character):
+    from stimuli.render import FaceRenderer
+    r = FaceRenderer(character, 320, 240, distance=0.25, target=(0, -0.03, 0.04))
+    yield r
+    r.close()
+
+
+def test_pp_and_aa_frames_differ_only_in_the_mouth(renderer):
+    rest = renderer.render({}).astype(int)
+    pp = renderer.render({"jaw_down": 0.2, "mouth_close": 0.25}).astype(int)
+    aa = renderer.render({"jaw_down": 0.6, "mouth_open": 0.1}).astype(int)
+    diff = np.abs(aa - pp).sum(axis=2) > 30
+    ys, xs = np.nonzero(diff)
+    assert diff.sum() > 300
+    # The changed pixels sit in the lower middle of the frame (the mouth and chin), none up
+    # where the eyes are.
+    assert ys.min() > 240 * 0.35 and 320 * 0.2 < xs.mean() < 320 * 0.8
+    # A sealed mouth shows no dark cavity; an open one does.
+    def cavity(img):  # the mouth interior's dark red, lit: about (97, 64, 68)
+        r, g, b = img[..., 0], img[..., 1], img[..., 2]
+        return int(((r > 60) & (r < 135) & (g < 85) & (b < 90) & (r - g > 15)).sum())
+    # Sealed (PP) shows no more of the interior than the closed rest pose; open (aa) shows it.
+    assert cavity(pp) <= cavity(rest) + 30 and cavity(aa) > cavity(rest) + 800
+
+
+def test_render_video_streams_and_length(tmp_path):
+    from lipsync_core.speech.audio import write_wav
+    from stimuli.video import render_video
+    sr = 16000
+    audio = (0.1 * np.sin(np.linspace(0, 600, int(0.9 * sr)))).astype(np.float32)
+    wav = tmp_path / "a.wav"
+    write_wav(wav, audio, sr)
+    clip = animate(read_tags(EXAMPLE), "constraint")
+    out = tmp_path / "v.mp4"
+    n = render_video(clip, wav, out, (160, 120), 25.0, compare=animate(read_tags(EXAMPLE), "baseline"))
+    assert n == round(0.9 * 25)
+    import imageio_ffmpeg
+    ffmpeg = imageio_ffmpeg.get_ffmpeg_exe()
+    info = subprocess.run([ffmpeg, "-i", str(out)], capture_output=True, text=True).stderr
+    assert info.count("Stream #") == 2 and "Video: h264" in info and "Audio: aac" in info
+    frames, secs = imageio_ffmpeg.count_frames_and_secs(str(out))
+    assert frames == n
+    pcm = subprocess.run([ffmpeg, "-loglevel", "error", "-i", str(out), "-map", "0:a", "-f", "s16le", "-ac", "1",
+                          "-ar", str(sr), "-"], capture_output=True).stdout
+    audio_secs = len(pcm) / 2 / sr
+    assert abs(audio_secs - 0.9) < 1 / 25 + 0.03  # AAC pads a little at the edges
+    assert abs(frames / 25 - 0.9) <= 1 / 25
+
+
+def test_cli_character_export_render_errors(tmp_path):
+    def run(*a):
+        return subprocess.run([LIPSYNC, *map(str, a)], capture_output=True, text=True, timeout=300)
+    assert run("character", "-o", tmp_path / "h.glb").returncode == 0
+    assert run("animate", EXAMPLE, "-o", tmp_path / "c.json").returncode == 0
+    r = run("export", tmp_path / "c.json", "--character", tmp_path / "h.glb", "-o", tmp_path / "a.glb")
+    assert r.returncode == 0, r.stderr
+    r = run("export", tmp_path / "c.json", "-o", tmp_path / "ll.csv")
+    assert r.returncode == 0 and (tmp_path / "ll.csv").read_text().startswith("Timecode,BlendShapeCount")
+    # A clip for another rig.
+    other = json.loads((tmp_path / "c.json").read_text())
+    other["parameters"]["brow_raise"] = other["parameters"].pop("mouth_frown")
+    (tmp_path / "other.json").write_text(json.dumps(other))
+    r = run("render", tmp_path / "other.json", "--audio", tmp_path / "none.wav", "-o", tmp_path / "v.mp4")
+    assert r.returncode == 2 and "unknown parameter" in r.stderr and "\n" not in r.stderr.strip()
+    r = run("render", tmp_path / "c.json", "--audio", tmp_path / "none.wav", "-o", tmp_path / "v.mp4")
+    assert r.returncode == 2 and "none.wav" in r.stderr
+    assert not (tmp_path / "v.mp4").exists()
+    r = run("export", tmp_path / "c.json", "--character", tmp_path / "c.json", "-o", tmp_path / "b.glb")
+    assert r.returncode == 2 and "not a binary glTF" in r.stderr
+    r = run("visemes-sheet", "-o", tmp_path / "sheet.png")
+    assert r.returncode == 0 and (tmp_path / "sheet.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_mouth_line_is_where_the_lips_meet(character):
+    lips = next(p for p in character.parts if p.name == "lips")
+    assert abs(np.median(lips.vertices[:, 1]) - MOUTH_Y) < 0.004
