@@ -274,7 +274,33 @@ def build_parts(resolution: int = 1) -> list[Part]:
     parts.append(Part("hair", hv, hf[keep], "hair", role="fixed"))
     for part in parts:
         _compact(part)
+        _orient(part)
     return parts
+
+
+#: Parts whose surface is open: oriented away from the head's centre instead of by volume.
+_OPEN = ("skin", "hair", "lid_l", "lid_r", "neck", "sclera_l", "sclera_r", "iris_l", "iris_r")
+
+
+def _orient(part: Part) -> None:
+    """Wind every part's triangles counter-clockwise seen from outside (normals outward), and
+    the mouth cavity's inward, so back-face culling keeps what should be seen."""
+    v, f = part.vertices, part.faces
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    n = np.cross(b - a, c - a)
+    if part.name.startswith(_OPEN):
+        centre = np.array([0.0, 0.0, 0.0])
+        if part.name.startswith(("sclera", "iris", "lid")):
+            centre = EYES[0] if part.name.endswith("_l") else EYES[1]
+        if part.name == "neck":
+            centre = np.array([0.0, v[:, 1].mean(), -0.012])
+            n = n * np.array([1.0, 0.0, 1.0])
+        outward = float(np.sum(n * ((a + b + c) / 3 - centre)))
+    else:
+        m = v.mean(axis=0)
+        outward = float(np.sum(np.einsum("ij,ij->i", a - m, np.cross(b - m, c - m))))
+    if (outward < 0) != (part.name == "cavity"):
+        part.faces = f[:, ::-1].copy()
 
 
 def _compact(part: Part) -> None:

@@ -58,7 +58,7 @@ class FaceRenderer:
             m = MATERIALS[part.material]
             mat = pyrender.MetallicRoughnessMaterial(baseColorFactor=list(m.color),
                                                      metallicFactor=m.metallic,
-                                                     roughnessFactor=m.roughness, doubleSided=True)
+                                                     roughnessFactor=m.roughness, doubleSided=False)
             v = part.vertices.astype(np.float32)
             prim = pyrender.Primitive(positions=v, normals=vertex_normals(v, part.faces).astype(np.float32),
                                       indices=part.faces.astype(np.uint32), material=mat)
