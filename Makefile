@@ -21,6 +21,8 @@ $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	touch $(STAMP)
 
 demo: $(STAMP)
+	$(VENV)/bin/lipsync stimuli build -o $(OUT)/stimuli
+	$(VENV)/bin/lipsync stimuli check $(OUT)/stimuli
 	$(VENV)/bin/lipsync demo -o $(OUT)
 
 test: $(STAMP)

@@ -304,6 +304,29 @@ def _progress_bar(title: str):
     return update
 
 
+def cmd_stimuli_build(args) -> int:
+    from stimuli.build import build_set
+
+    bar = _progress_bar("stimuli")
+    m = build_set(args.spec, args.output, force=args.force, render=not args.no_video, size=args.size,
+                  progress=lambda done, total, label: bar(done, total))
+    print(f"\n{args.output}: {len(m['phrases'])} phrases x {len(m['methods'])} methods; built "
+          f"{m['_built']} files, {m['_skipped']} up to date", file=sys.stderr)
+    return 0
+
+
+def cmd_stimuli_check(args) -> int:
+    from stimuli.build import check_set
+
+    problems = check_set(args.folder)
+    if problems:
+        for p in problems:
+            print(f"lipsync stimuli check: {p}", file=sys.stderr)
+        return 2
+    print(f"{args.folder}: every file matches the manifest")
+    return 0
+
+
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-velocity", default="inf", metavar="V",
                    help="max articulator speed in travel/s: a number, inf, or name=V pairs "
@@ -423,6 +446,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("stimuli", help="build or check the study's stimulus set")
+    ssub = p.add_subparsers(dest="stimuli_command", required=True)
+    q = ssub.add_parser("build", help="build the set (incremental; --force rebuilds)")
+    q.add_argument("spec", nargs="?", help="stimuli spec TOML (default: stimuli/paper.toml)")
+    q.add_argument("-o", "--output", required=True)
+    q.add_argument("--force", action="store_true")
+    q.add_argument("--size", help="render size, e.g. 640x360 (default: the spec's)")
+    q.add_argument("--no-video", action="store_true", help="skip the mp4 previews")
+    q.set_defaults(func=cmd_stimuli_build)
+    q = ssub.add_parser("check", help="verify a set against its manifest")
+    q.add_argument("folder")
+    q.set_defaults(func=cmd_stimuli_check)
 
     p = sub.add_parser("demo", help="animate the bundled example with every method")
     p.add_argument("-o", "--output", default="demo-out")

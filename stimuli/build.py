@@ -1,0 +1,303 @@
+"""The study's stimulus set, built reproducibly and incrementally from a spec (``paper.toml``).
+
+Per phrase: its audio and tags (synthesized with exact timing, or a supplied recording aligned
+to its transcript, or hand-corrected tags), shared by all methods. Per phrase and method: the
+clip, a glb (the character with that animation), an mp4 preview and a curves plot. Once for the
+set: the character. ``manifest.json`` lists every file with its SHA-256 and the hash of what it
+was made from, so an unchanged input is not rebuilt and `check_set` can verify a set.
+
+Bit-stable (identical across builds): wav, tags, clips, glbs, the character, the manifest's
+entries for them. The mp4s and PNG plots are not promised bit-stable (encoder and font
+rasteriser versions); their content is rebuilt from bit-stable inputs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import shutil
+import subprocess
+import sys
+import tomllib
+from collections.abc import Callable
+from importlib import metadata, resources
+from pathlib import Path
+
+from lipsync_core import __version__
+from lipsync_core.errors import InputError
+from lipsync_core.fileio import write_atomic, write_json
+
+FORMAT = "lipsync.stimuli"
+SPEC_FORMAT = "lipsync.stimuli-spec"
+BIT_STABLE = {"wav", "tags", "clip", "glb", "character"}
+_PACKAGES = ("numpy", "scipy", "pyrender", "imageio-ffmpeg", "espeakng-loader", "pocketsphinx",
+             "matplotlib")
+
+
+def default_spec_path() -> Path:
+    return Path(str(resources.files("stimuli").joinpath("paper.toml")))
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _hash(*parts) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def code_sha() -> str:
+    """Hash of the kit's own source: a change of code rebuilds what it makes."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent
+    for pkg in ("lipsync_core", "stimuli"):
+        for p in sorted((root / pkg).rglob("*")):
+            if p.suffix in (".py", ".toml", ".mjs") and "__pycache__" not in p.parts:
+                h.update(p.relative_to(root).as_posix().encode())
+                h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
+    """The validated spec and the folder its relative paths are resolved against."""
+    path = Path(path) if path else default_spec_path()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise InputError(f"cannot read stimuli spec ({e.strerror})", str(path)) from None
+    try:
+        spec = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"invalid TOML: {e}", str(path)) from None
+    src = str(path)
+    if spec.get("format") != SPEC_FORMAT or spec.get("version") != 1:
+        raise InputError(f'expected format = "{SPEC_FORMAT}", version = 1', src, "format")
+    from lipsync_core.methods import METHODS
+    methods = spec.get("methods")
+    if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods):
+        raise InputError(f"methods must be a list of {', '.join(METHODS)}", src, "methods")
+    phrases = spec.get("phrases")
+    if not isinstance(phrases, list) or not phrases:
+        raise InputError("expected [[phrases]] with id and text", src, "phrases")
+    seen = set()
+    for i, ph in enumerate(phrases):
+        where = f"phrases[{i}]"
+        pid = ph.get("id")
+        if not isinstance(pid, str) or not pid.isidentifier():
+            raise InputError(f"id must be an identifier, got {pid!r}", src, where)
+        if pid in seen:
+            raise InputError(f"duplicate phrase id {pid!r}", src, where)
+        seen.add(pid)
+        if not isinstance(ph.get("text"), str) or not ph["text"].strip():
+            raise InputError("text is required (the transcript)", src, where)
+        for key in ("audio", "tags"):
+            if key in ph and not (path.parent / ph[key]).exists():
+                raise InputError(f"{key} file not found: {ph[key]}", src, where)
+        if "tags" in ph and "audio" not in ph:
+            raise InputError("hand-corrected tags need the recording they time (audio = ...)", src, where)
+    spec.setdefault("seed", 0)
+    spec.setdefault("solver", {})
+    spec.setdefault("voice", {})
+    spec.setdefault("render", {})
+    return spec, path.parent
+
+
+class _Builder:
+    def __init__(self, spec: dict, base: Path, out: Path, force: bool, render: bool,
+                 size: str | None, progress):
+        self.spec, self.base, self.out, self.force, self.render = spec, base, out, force, render
+        self.size = size or spec["render"].get("size", "1280x720")
+        self.fps = float(spec["render"].get("fps", 30))
+        self.progress = progress or (lambda done, total, label: None)
+        old = out / "manifest.json"
+        self.old = json.loads(old.read_text())["files"] if old.exists() else {}
+        self.files: dict[str, dict] = {}
+        self.code = code_sha()
+        self.built = self.skipped = 0
+
+    def fresh(self, rel: str, key: str) -> bool:
+        """True when ``rel`` exists, matches the old manifest, and was made from ``key``."""
+        entry = self.old.get(rel)
+        path = self.out / rel
+        return (not self.force and entry is not None and entry.get("inputs_sha256") == key
+                and path.exists() and sha256_file(path) == entry["sha256"])
+
+    def record(self, rel: str, kind: str, key: str) -> str:
+        path = self.out / rel
+        digest = sha256_file(path)
+        self.files[rel] = {"sha256": digest, "bytes": path.stat().st_size, "kind": kind,
+                           "inputs_sha256": key, "bit_stable": kind in BIT_STABLE}
+        return digest
+
+    def make(self, rel: str, kind: str, key: str, action: Callable[[Path], None]) -> str:
+        if self.fresh(rel, key):
+            self.skipped += 1
+            self.files[rel] = dict(self.old[rel])
+            return self.files[rel]["sha256"]
+        path = self.out / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        action(path)
+        self.built += 1
+        return self.record(rel, kind, key)
+
+
+def _say_fresh_process(text: str, voice: dict, wav: Path, tags: Path) -> None:
+    """`lipsync say` in a new process: espeak-ng carries state from one utterance to the next,
+    so only the first utterance of a process is reproducible to the sample."""
+    cmd = [sys.executable, "-m", "lipsync_core.cli", "say", text, "-o", str(wav), "--tags", str(tags),
+           "--voice", str(voice.get("name", "en-us")), "--speed", str(voice.get("speed", 160)),
+           "--pitch", str(voice.get("pitch", 50)), "--rate", str(voice.get("rate", 16000))]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise InputError(f"speech synthesis failed: {r.stderr.strip()[:300]}", "voice")
+
+
+def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False, render: bool = True,
+              size: str | None = None, progress=None) -> dict:
+    """Build (or bring up to date) the stimulus set in ``out``; returns the manifest."""
+    from lipsync_core.clip import read_clip, write_clip
+    from lipsync_core.methods import SolverOptions, animate
+    from lipsync_core.plot import figure_png, plot_curves
+    from lipsync_core.speech.align import align_file
+    from lipsync_core.tags import read_tags, write_tags
+    from lipsync_core.visemes import default_visemes
+    from stimuli.export import export_clips, write_character
+
+    spec, base = load_spec(spec_path)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    b = _Builder(spec, base, out, force, render, size, progress)
+    visemes = default_visemes()
+    solver = spec["solver"]
+    options = SolverOptions(max_velocity=float(solver.get("max_velocity", float("inf"))),
+                            velocity_mode=solver.get("velocity_mode", "paper"))
+    methods = spec["methods"]
+    phrases = spec["phrases"]
+    steps = 1 + len(phrases) * (2 + len(methods) * (3 + (1 if render else 0)))
+    done = 0
+
+    def tick(label: str) -> None:
+        nonlocal done
+        done += 1
+        b.progress(done, steps, label)
+
+    char_sha = b.make("character.glb", "character", _hash("character", b.code),
+                      lambda p: write_character(p))
+    tick("character")
+    entries = []
+    for ph in phrases:
+        pid = ph["id"]
+        wav_rel, tags_rel = f"{pid}/{pid}.wav", f"{pid}/{pid}.tags.json"
+        if "audio" in ph:
+            src_audio = base / ph["audio"]
+            audio_key = _hash("audio", sha256_file(src_audio))
+            wav_sha = b.make(wav_rel, "wav", audio_key, lambda p, s=src_audio: shutil.copyfile(s, p))
+            tick(f"{pid}: audio")
+            if "tags" in ph:
+                src_tags = base / ph["tags"]
+                tags_key = _hash("hand tags", sha256_file(src_tags))
+
+                def copy_tags(p, s=src_tags):
+                    write_tags(p, read_tags(s, visemes))
+            else:
+                tags_key = _hash("align", wav_sha, ph["text"], b.code)
+
+                def copy_tags(p, w=wav_rel, text=ph["text"]):
+                    write_tags(p, align_file(out / w, text, None, visemes).tags)
+            tags_sha = b.make(tags_rel, "tags", tags_key, copy_tags)
+        else:
+            key = _hash("say", ph["text"], spec["voice"], b.code)
+            if b.fresh(wav_rel, key) and b.fresh(tags_rel, key):
+                b.files[wav_rel], b.files[tags_rel] = dict(b.old[wav_rel]), dict(b.old[tags_rel])
+                b.skipped += 2
+            else:
+                (out / pid).mkdir(parents=True, exist_ok=True)
+                _say_fresh_process(ph["text"], spec["voice"], out / wav_rel, out / tags_rel)
+                b.built += 2
+                b.record(wav_rel, "wav", key)
+                b.record(tags_rel, "tags", key)
+            wav_sha, tags_sha = b.files[wav_rel]["sha256"], b.files[tags_rel]["sha256"]
+            tick(f"{pid}: audio")
+        tick(f"{pid}: tags")
+        tags = read_tags(out / tags_rel, visemes)
+        entry = {"id": pid, "text": ph["text"], "practice": bool(ph.get("practice", False)),
+                 "audio": wav_rel, "tags": tags_rel, "duration": tags.duration, "methods": {}}
+        for m in methods:
+            clip_rel = f"{pid}/{m}.clip.json"
+            clip_key = _hash("clip", tags_sha, m, options.to_meta(), visemes.sha256, b.code)
+            clip_sha = b.make(clip_rel, "clip", clip_key,
+                              lambda p, m=m, t=tags: write_clip(p, animate(t, m, visemes, options)))
+            tick(f"{pid}: {m} clip")
+            clip = read_clip(out / clip_rel)
+            glb_rel = f"{pid}/{m}.glb"
+            b.make(glb_rel, "glb", _hash("glb", char_sha, clip_sha, wav_rel),
+                   lambda p, c=clip, w=wav_rel: export_clips([c], out / "character.glb", p,
+                                                            audio=Path(w).name))
+            tick(f"{pid}: {m} glb")
+            plot_rel = f"{pid}/{m}.curves.png"
+            b.make(plot_rel, "plot", _hash("plot", clip_sha, tags_sha, b.code),
+                   lambda p, c=clip, t=tags: write_atomic(p, figure_png(plot_curves([c], t, visemes))))
+            tick(f"{pid}: {m} plot")
+            files = {"clip": clip_rel, "glb": glb_rel, "plot": plot_rel}
+            if render:
+                from stimuli.video import render_video
+
+                mp4_rel = f"{pid}/{m}.mp4"
+                b.make(mp4_rel, "video", _hash("mp4", clip_sha, wav_sha, b.size, b.fps, b.code),
+                       lambda p, c=clip, w=wav_rel: render_video(c, out / w, p, _parse_size(b.size),
+                                                                 b.fps))
+                tick(f"{pid}: {m} video")
+                files["video"] = mp4_rel
+            entry["methods"][m] = files
+        entries.append(entry)
+    versions = {}
+    for name in _PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    manifest = {
+        "format": FORMAT, "version": 1, "seed": spec["seed"], "spec": spec,
+        "spec_sha256": _hash(spec), "visemes_sha256": visemes.sha256, "code_sha256": b.code,
+        "lipsync_version": __version__, "python": platform.python_version(), "packages": versions,
+        "methods": methods, "phrases": entries, "render": {"size": b.size, "fps": b.fps} if render else None,
+        "bit_stable": sorted(BIT_STABLE), "files": dict(sorted(b.files.items())),
+    }
+    write_json(out / "manifest.json", manifest)
+    manifest["_built"], manifest["_skipped"] = b.built, b.skipped
+    return manifest
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise InputError(f"expected WIDTHxHEIGHT, got {text!r}", "render.size") from None
+    return w, h
+
+
+def check_set(folder: str | Path) -> list[str]:
+    """Problems with a stimulus set against its manifest (empty when it is intact)."""
+    folder = Path(folder)
+    path = folder / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except OSError:
+        return [f"{path}: no manifest"]
+    except json.JSONDecodeError as e:
+        return [f"{path}: invalid JSON ({e.msg})"]
+    if manifest.get("format") != FORMAT:
+        return [f"{path}: not a stimulus manifest"]
+    problems = []
+    for rel, entry in manifest.get("files", {}).items():
+        p = folder / rel
+        if not p.exists():
+            problems.append(f"{rel}: missing")
+        elif sha256_file(p) != entry["sha256"]:
+            problems.append(f"{rel}: modified (SHA-256 differs from the manifest)")
+    return problems

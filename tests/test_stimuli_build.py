@@ -1,0 +1,136 @@
+"""stimuli build / check: the study's stimulus set, reproducible and incremental."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from lipsync_core.errors import InputError
+from stimuli.build import build_set, check_set, default_spec_path, load_spec
+from stimuli.gltf import read_glb
+
+LIPSYNC = Path(sys.executable).with_name("lipsync")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    out = tmp_path_factory.mktemp("set")
+    manifest = build_set(None, out, size="160x120")
+    return out, manifest
+
+
+def test_manifest_lists_every_file(built):
+    out, m = built
+    assert m["format"] == "lipsync.stimuli" and m["methods"] == ["baseline", "constraint"]
+    assert [p["id"] for p in m["phrases"]] == ["practice", "secret", "fine", "believe"]
+    assert m["phrases"][0]["practice"] and not m["phrases"][1]["practice"]
+    assert m["phrases"][1]["text"] == "Can you keep a secret?"
+    assert len(m["visemes_sha256"]) == 64 and m["seed"] == 1 and m["packages"]["numpy"]
+    on_disk = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()} - {"manifest.json"}
+    assert on_disk == set(m["files"])
+    kinds = {e["kind"] for e in m["files"].values()}
+    assert kinds == {"character", "wav", "tags", "clip", "glb", "plot", "video"}
+    assert all(e["bit_stable"] == (e["kind"] not in ("plot", "video")) for e in m["files"].values())
+    assert check_set(out) == []
+
+
+def test_only_the_curves_differ_between_methods(built):
+    out, m = built
+    for ph in m["phrases"]:
+        b, c = ph["methods"]["baseline"], ph["methods"]["constraint"]
+        # One audio and one tags file per phrase, used by both clips.
+        for name in ("clip",):
+            for meth in (b, c):
+                clip = json.loads((out / meth[name]).read_text())
+                assert clip["duration"] == ph["duration"]
+        gb, gc = read_glb(out / b["glb"]), read_glb(out / c["glb"])
+        strip = lambda doc: {k: v for k, v in doc.items() if k not in ("animations", "accessors", "bufferViews", "buffers")}  # noqa: E731
+        assert strip(gb[0]) == strip(gc[0])  # same character, materials, nodes
+        assert gb[0]["animations"][0]["extras"]["audio"] == gc[0]["animations"][0]["extras"]["audio"] == Path(ph["audio"]).name
+        assert gb[0]["animations"][0]["name"] == "baseline" and gc[0]["animations"][0]["name"] == "constraint"
+        # Same mesh data: the character's buffer is a common prefix of both files' buffers.
+        char = read_glb(out / "character.glb")[1]
+        assert gb[1][: len(char)] == char and gc[1][: len(char)] == char
+        cb = json.loads((out / b["clip"]).read_text())["parameters"]
+        cc = json.loads((out / c["clip"]).read_text())["parameters"]
+        assert cb != cc
+
+
+def test_rebuild_is_deterministic_and_incremental(built, tmp_path):
+    out, m = built
+    again = build_set(None, tmp_path / "b", render=False)
+    for rel, e in again["files"].items():
+        assert e["sha256"] == m["files"][rel]["sha256"], rel
+    # Up to date: nothing rebuilt.
+    m2 = build_set(None, out, size="160x120")
+    assert m2["_built"] == 0 and m2["_skipped"] == len(m["files"])
+    # One phrase changed: only its files.
+    spec = default_spec_path().read_text().replace("Oh yeah, everything's fine.", "Oh yes, all is well.")
+    (tmp_path / "spec.toml").write_text(spec)
+    copy = tmp_path / "c"
+    shutil.copytree(out, copy)
+    m3 = build_set(tmp_path / "spec.toml", copy, size="160x120")
+    changed = {rel for rel, e in m3["files"].items() if e["sha256"] != m["files"][rel]["sha256"]}
+    assert changed and all(rel.startswith("fine/") for rel in changed)
+    assert m3["_built"] == 2 + 2 * 4  # wav, tags, and per method clip, glb, plot, video
+    m4 = build_set(tmp_path / "spec.toml", copy, size="160x120", force=True)
+    assert m4["_skipped"] == 0
+
+
+def test_check_catches_a_modified_or_missing_file(built, tmp_path):
+    out, _ = built
+    copy = tmp_path / "set"
+    shutil.copytree(out, copy)
+    clip = copy / "secret" / "constraint.clip.json"
+    clip.write_text(clip.read_text().replace('"constraint"', '"constrain"', 1))
+    (copy / "fine" / "fine.wav").unlink()
+    problems = check_set(copy)
+    assert any("secret/constraint.clip.json: modified" in p for p in problems)
+    assert any("fine/fine.wav: missing" in p for p in problems)
+    r = subprocess.run([LIPSYNC, "stimuli", "check", copy], capture_output=True, text=True)
+    assert r.returncode == 2 and "modified" in r.stderr
+    r = subprocess.run([LIPSYNC, "stimuli", "check", out], capture_output=True, text=True)
+    assert r.returncode == 0
+
+
+def test_recorded_audio_and_hand_tags(tmp_path):
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    assert subprocess.run([LIPSYNC, "say", "Can you keep a secret?", "-o", rec / "secret.wav",
+                           "--tags", rec / "hand.tags.json"]).returncode == 0
+    spec = '''format = "lipsync.stimuli-spec"
+version = 1
+methods = ["constraint"]
+[[phrases]]
+id = "recorded"
+text = "Can you keep a secret?"
+audio = "rec/secret.wav"
+[[phrases]]
+id = "hand"
+text = "Can you keep a secret?"
+audio = "rec/secret.wav"
+tags = "rec/hand.tags.json"
+'''
+    (tmp_path / "s.toml").write_text(spec)
+    m = build_set(tmp_path / "s.toml", tmp_path / "out", render=False)
+    aligned = json.loads((tmp_path / "out/recorded/recorded.tags.json").read_text())
+    hand = json.loads((tmp_path / "out/hand/hand.tags.json").read_text())
+    assert [t["word"] for t in aligned["tags"] if t.get("word")][0] == "Can"
+    assert hand["tags"] == json.loads((rec / "hand.tags.json").read_text())["tags"]
+    assert m["files"]["recorded/recorded.wav"]["sha256"] == m["files"]["hand/hand.wav"]["sha256"]
+
+
+@pytest.mark.parametrize("edit,needle", [
+    (lambda s: s.replace('methods = ["baseline", "constraint"]', 'methods = ["magic"]'), "methods"),
+    (lambda s: s.replace('id = "fine"', 'id = "secret"'), "duplicate phrase id"),
+    (lambda s: s.replace('text = "Can you keep a secret?"', 'text = ""'), "text is required"),
+    (lambda s: s.replace('id = "secret"', 'id = "secret"\naudio = "nope.wav"'), "audio file not found"),
+])
+def test_bad_specs(tmp_path, edit, needle):
+    p = tmp_path / "spec.toml"
+    p.write_text(edit(default_spec_path().read_text()))
+    with pytest.raises(InputError, match=needle):
+        load_spec(p)
