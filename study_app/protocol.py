@@ -1,0 +1,119 @@
+"""The study protocol (``protocols/*.toml``) and its questionnaires, validated on load."""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from lipsync_core.errors import InputError
+from study_app.contract import aspects, contract, tlx_dimensions, vrux_components
+from study_app.design import SCHEMES
+
+STEPS = ("consent", "demographics", "practice", "trials", "vrux", "tlx", "comments", "debrief", "done")
+SCALES = {"likert7": 7, "slider": 101}
+
+
+@dataclass
+class Protocol:
+    name: str
+    steps: list[str]
+    scheme: str
+    scale: str
+    scale_points: int
+    labels: list[str]
+    practice: str | None
+    aspects: list[str]
+    statements: dict[str, str]
+    questionnaires: dict[str, dict] = field(default_factory=dict)
+    sha256: str = ""
+    source: str = ""
+
+
+def _read_toml(path: Path, what: str) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise InputError(f"cannot read {what} ({e.strerror})", str(path)) from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"invalid TOML: {e}", str(path)) from None
+
+
+def _questionnaire(path: Path, expect: str) -> dict:
+    q = _read_toml(path, "questionnaire")
+    src = str(path)
+    if q.get("format") != "lipsync.questionnaire" or q.get("id") != expect:
+        raise InputError(f'expected format = "lipsync.questionnaire" and id = "{expect}"', src, "format")
+    if expect == "vrux":
+        comps = set(vrux_components())
+        items = q.get("items", [])
+        for i, it in enumerate(items):
+            if it.get("component") not in comps:
+                raise InputError(f"unknown component {it.get('component')!r}", src, f"items[{i}]")
+            if not isinstance(it.get("reverse"), bool):
+                raise InputError("reverse must be true or false", src, f"items[{i}]")
+        missing = comps - {it["component"] for it in items}
+        if missing:
+            raise InputError(f"no items for component(s) {', '.join(sorted(missing))}", src, "items")
+    if expect == "tlx":
+        ids = [d.get("id") for d in q.get("dimensions", [])]
+        if ids != tlx_dimensions():
+            raise InputError(f"dimensions must be {', '.join(tlx_dimensions())} in that order", src,
+                             "dimensions")
+    if expect == "demographics":
+        ids = {it.get("id") for it in q.get("items", [])}
+        if not {"age", "gender", "daily_computer_use"} <= ids:
+            raise InputError("items must include age, gender and daily_computer_use", src, "items")
+    return q
+
+
+def load_protocol(path: str | Path | None = None) -> Protocol:
+    """Load and validate a protocol (default: the bundled ``protocols/paper.toml``)."""
+    path = Path(path) if path else Path(str(resources.files("study_app").joinpath("protocols/paper.toml")))
+    raw_bytes = path.read_bytes() if path.exists() else b""
+    raw = _read_toml(path, "protocol")
+    src = str(path)
+    if raw.get("format") != "lipsync.protocol" or raw.get("version") != 1:
+        raise InputError('expected format = "lipsync.protocol", version = 1', src, "format")
+    steps = raw.get("steps", list(STEPS))
+    if not isinstance(steps, list) or steps[-1:] != ["done"] or any(s not in STEPS for s in steps):
+        raise InputError(f"steps must be drawn from {', '.join(STEPS)} and end with done", src, "steps")
+    if "trials" not in steps:
+        raise InputError("steps must include trials", src, "steps")
+    scheme = raw.get("ordering", {}).get("scheme", "random")
+    if scheme not in SCHEMES:
+        raise InputError(f"unknown scheme {scheme!r} (expected one of {', '.join(SCHEMES)})", src,
+                         "ordering.scheme")
+    rating = raw.get("rating", {})
+    scale = rating.get("scale", "likert7")
+    if scale not in SCALES:
+        raise InputError(f"unknown scale {scale!r} (expected likert7 or slider)", src, "rating.scale")
+    labels = rating.get("labels", [])
+    if scale == "likert7" and len(labels) != 7:
+        raise InputError("a likert7 scale needs 7 labels", src, "rating.labels")
+    qs = {}
+    qdir = Path(str(resources.files("study_app").joinpath("questionnaires")))
+    for key, fname in raw.get("questionnaires", {}).items():
+        if key.endswith("_wording"):
+            continue
+        qpath = (path.parent / fname) if (path.parent / fname).exists() else qdir / fname
+        qs[key] = _questionnaire(qpath, key)
+        wording = raw["questionnaires"].get(f"{key}_wording")
+        if wording:  # the experimenter's licensed wording, by item id
+            texts = _read_toml(path.parent / wording, "wording").get("items", {})
+            known = {it["id"] for it in qs[key].get("items", [])}
+            unknown = set(texts) - known
+            if unknown:
+                raise InputError(f"wording for unknown item(s) {', '.join(sorted(unknown))}",
+                                 str(path.parent / wording), "items")
+            for it in qs[key].get("items", []):
+                it["text"] = texts.get(it["id"], it["text"])
+    for needed in ("demographics", "vrux", "tlx"):
+        if needed in steps and needed not in qs:
+            raise InputError(f"step {needed} needs questionnaires.{needed}", src, "questionnaires")
+    statements = {a: d["statement"] for a, d in contract()["aspects"].items()}
+    return Protocol(raw.get("name", path.stem), steps, scheme, scale, SCALES[scale], labels,
+                    raw.get("practice"), aspects(), statements, qs,
+                    hashlib.sha256(raw_bytes).hexdigest(), src)

@@ -1,0 +1,247 @@
+"""Participants' sessions: the state machine the server owns.
+
+A session is a list of units: consent, demographics, the practice trial, each trial, the VR UX
+questionnaire, the TLX ratings, the TLX pairs, comments, debrief. The next unit is the first
+without a submission, so a reload or a server crash resumes exactly there. A submission names its
+unit and carries a client-made id: the same id again returns the same acknowledgement; an answer
+for a unit already done, or not yet reached, is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import secrets
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+
+from study_app.contract import tlx_dimensions
+from study_app.design import trial_order
+from study_app.protocol import Protocol
+from study_app.store import Store, now
+
+
+class StudyError(Exception):
+    """A refused request: ``status`` is the HTTP status the server answers with."""
+
+    def __init__(self, message: str, status: int = 400):
+        super().__init__(message)
+        self.status = status
+
+
+@dataclass(frozen=True)
+class Unit:
+    name: str  # e.g. "consent", "trial:3", "tlx_pairs"
+    kind: str  # consent | questionnaire | trial | tlx_ratings | tlx_pairs | text | debrief
+    payload: dict  # what the client needs to show it (no method names: blinding)
+
+
+class Study:
+    """Sessions of one protocol and one stimulus set, stored in ``store``."""
+
+    def __init__(
+        self,
+        protocol: Protocol,
+        store: Store,
+        conditions: list[tuple[str, str]],
+        stimuli_sha256: str | None = None,
+    ):
+        self.protocol, self.store, self.conditions = protocol, store, conditions
+        self.stimuli_sha256 = stimuli_sha256
+
+    # --- enrolment -------------------------------------------------------------------------
+    def enrol(self, participant_id: str | None = None) -> dict:
+        """Create a participant (P001, P002, ... unless given) with its order and token."""
+        with self.store.transaction() as db:
+            index = db.execute("SELECT COALESCE(MAX(enrolment_index) + 1, 0) FROM participants").fetchone()[0]
+            pid = participant_id or f"P{index + 1:03d}"
+            if db.execute("SELECT 1 FROM participants WHERE participant_id = ?", (pid,)).fetchone():
+                raise StudyError(f"participant {pid} exists", 409)
+            seed = secrets.randbits(31)
+            order = trial_order(self.conditions, self.protocol.scheme, seed, index)
+            rng = np.random.default_rng(seed)
+            pairs = [list(p) for p in combinations(tlx_dimensions(), 2)]
+            pairs = [pairs[i][::-1] if rng.random() < 0.5 else pairs[i] for i in rng.permutation(len(pairs))]
+            token = secrets.token_urlsafe(24)
+            db.execute(
+                "INSERT INTO participants VALUES (?,?,?,?,?,?,?,?,?,?,NULL,NULL)",
+                (
+                    pid,
+                    index,
+                    token,
+                    self.protocol.scheme,
+                    None if self.protocol.scheme == "latin_square" else seed,
+                    json.dumps(order),
+                    json.dumps(pairs),
+                    self.protocol.sha256,
+                    self.stimuli_sha256,
+                    now(),
+                ),
+            )
+        return {"participant_id": pid, "token": token, "enrolment_index": index}
+
+    def participant(self, token: str) -> dict:
+        rows = self.store.query("SELECT * FROM participants WHERE token = ?", (token,))
+        if not rows:
+            raise StudyError("unknown session token", 401)
+        return dict(rows[0])
+
+    # --- units -----------------------------------------------------------------------------
+    def units(self, p: dict) -> list[Unit]:
+        proto = self.protocol
+        order = [tuple(x) for x in json.loads(p["trial_order"])]
+        out: list[Unit] = []
+        for step in proto.steps:
+            if step == "consent":
+                out.append(Unit("consent", "consent", {}))
+            elif step in ("demographics", "vrux"):
+                q = proto.questionnaires[step]
+                out.append(
+                    Unit(
+                        step,
+                        "questionnaire",
+                        {"items": q.get("items", []), "scale": q.get("scale"), "anchors": q.get("anchors")},
+                    )
+                )
+            elif step == "practice" and proto.practice:
+                out.append(Unit("practice", "trial", self._trial_payload(proto.practice, None, -1)))
+            elif step == "trials":
+                out += [
+                    Unit(f"trial:{i}", "trial", self._trial_payload(ph, m, i))
+                    for i, (ph, m) in enumerate(order)
+                ]
+            elif step == "tlx":
+                q = proto.questionnaires["tlx"]
+                out.append(
+                    Unit("tlx_ratings", "tlx_ratings", {"dimensions": q["dimensions"], "scale": q["scale"]})
+                )
+                out.append(Unit("tlx_pairs", "tlx_pairs", {"pairs": json.loads(p["tlx_pairs"])}))
+            elif step == "comments":
+                out.append(Unit("comments", "text", {"fields": ["lipsync", "experiment"]}))
+            elif step == "debrief":
+                methods = sorted({m for _, m in self.conditions})
+                out.append(Unit("debrief", "debrief", {"methods": len(methods)}))
+        return out
+
+    def _trial_payload(self, phrase: str, method: str | None, index: int) -> dict:
+        # Blinding: the client sees an opaque stimulus id, never the method.
+        digest = hashlib.sha256(f"{self.protocol.sha256}:{phrase}:{method}".encode()).hexdigest()[:12]
+        opaque = f"s{digest}" if method else f"practice-{phrase}"
+        return {
+            "trial_index": index,
+            "stimulus": opaque,
+            "phrase": phrase,
+            "aspects": [{"id": a, "statement": self.protocol.statements[a]} for a in self.protocol.aspects],
+            "scale_points": self.protocol.scale_points,
+            "labels": self.protocol.labels,
+        }
+
+    def next_unit(self, token: str) -> Unit | None:
+        p = self.participant(token)
+        done = self.store.done_units(p["participant_id"])
+        return next((u for u in self.units(p) if u.name not in done), None)
+
+    # --- answers ---------------------------------------------------------------------------
+    def submit(self, token: str, submission_id: str, unit: str, answer: dict) -> dict:
+        """Store one unit's answer (validated) and acknowledge it with what comes next."""
+        p = self.participant(token)
+        pid = p["participant_id"]
+        prior = self.store.submission(submission_id)
+        if prior is not None:
+            if (
+                prior["participant_id"] != pid
+                or prior["unit"] != unit
+                or json.loads(prior["payload"]) != answer
+            ):
+                raise StudyError("this submission id was used for another answer", 409)
+            return self._ack(token, duplicate=True)
+        units = self.units(p)
+        done = self.store.done_units(pid)
+        current = next((u for u in units if u.name not in done), None)
+        target = next((u for u in units if u.name == unit), None)
+        if target is None:
+            raise StudyError(f"unknown step {unit!r}", 404)
+        if unit in done:
+            raise StudyError(f"{unit} is already answered", 409)
+        if current is None or current.name != unit:
+            raise StudyError(f"{unit} is not the next step ({current.name if current else 'done'} is)", 409)
+        self._validate(target, answer, p)
+        with self.store.transaction() as db:
+            db.execute(
+                "INSERT INTO submissions VALUES (?,?,?,?,?)",
+                (submission_id, pid, unit, json.dumps(answer, sort_keys=True), now()),
+            )
+            if units[0].name == unit:
+                db.execute("UPDATE participants SET started_at = ? WHERE participant_id = ?", (now(), pid))
+            if units[-1].name == unit:
+                db.execute("UPDATE participants SET finished_at = ? WHERE participant_id = ?", (now(), pid))
+        return self._ack(token)
+
+    def _ack(self, token: str, duplicate: bool = False) -> dict:
+        nxt = self.next_unit(token)
+        return {"ok": True, "duplicate": duplicate, "next": nxt.name if nxt else "done"}
+
+    def _validate(self, u: Unit, a: dict, p: dict) -> None:
+        def need(cond: bool, msg: str) -> None:
+            if not cond:
+                raise StudyError(f"{u.name}: {msg}", 422)
+
+        def number(x) -> bool:
+            return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+        if u.kind == "consent":
+            need(a.get("consent") is True, "consent must be given (true)")
+        elif u.kind == "trial":
+            ratings = a.get("ratings")
+            need(isinstance(ratings, dict), "ratings must be an object of aspect -> {value, touched}")
+            need(
+                set(ratings) == set(self.protocol.aspects),
+                f"ratings for exactly {', '.join(self.protocol.aspects)}",
+            )
+            top = self.protocol.scale_points - 1
+            for k, r in ratings.items():
+                need(
+                    isinstance(r, dict)
+                    and number(r.get("value"))
+                    and 0 <= r["value"] <= top
+                    and float(r["value"]).is_integer(),
+                    f"{k}: value must be an integer 0-{top}",
+                )
+                need(r.get("touched") is True, f"{k}: an answer counts only if the participant set it")
+            for key in ("replays", "trial_seconds"):
+                need(number(a.get(key, 0)) and a.get(key, 0) >= 0, f"{key} must be a number >= 0")
+        elif u.kind == "questionnaire":
+            items = {it["id"]: it for it in u.payload["items"]}
+            ans = a.get("answers")
+            need(
+                isinstance(ans, dict) and set(ans) == set(items),
+                "answers for exactly the questionnaire's items",
+            )
+            for k, v in ans.items():
+                it = items[k]
+                kind = it.get("kind", "scale")
+                if kind == "choice":
+                    need(v in it["options"], f"{k}: one of {it['options']}")
+                else:
+                    lo = it.get("min", (u.payload.get("scale") or {}).get("min"))
+                    hi = it.get("max", (u.payload.get("scale") or {}).get("max"))
+                    need(number(v) and lo <= v <= hi, f"{k}: a number {lo}-{hi}")
+        elif u.kind == "tlx_ratings":
+            r = a.get("ratings")
+            need(
+                isinstance(r, dict) and set(r) == set(tlx_dimensions()), "ratings for the six TLX dimensions"
+            )
+            need(all(number(v) and 0 <= v <= 20 for v in r.values()), "TLX ratings are 0-20")
+        elif u.kind == "tlx_pairs":
+            pairs = json.loads(p["tlx_pairs"])
+            c = a.get("chosen")
+            need(isinstance(c, list) and len(c) == len(pairs), f"{len(pairs)} choices, one per pair")
+            need(all(x in pr for x, pr in zip(c, pairs, strict=True)), "each choice is one of its pair")
+        elif u.kind == "text":
+            need(
+                all(isinstance(v, str) and len(v) <= 10000 for v in a.values()),
+                "text fields (at most 10,000 characters)",
+            )

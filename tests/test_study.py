@@ -1,0 +1,151 @@
+"""study_app: protocol, ordering, sessions, crash-safe storage, export to the analysis."""
+
+import json
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from study_driver import CONDITIONS, answer_for, run
+
+from lipsync_core.errors import InputError
+from study_app.protocol import load_protocol
+from study_app.sessions import Study, StudyError
+from study_app.store import Store
+
+HERE = Path(__file__).resolve().parent
+
+
+@pytest.fixture
+def study(tmp_path):
+    s = Study(load_protocol(), Store(tmp_path), CONDITIONS, "abc")
+    yield s
+    s.store.close()
+
+
+def test_protocol_loads():
+    p = load_protocol()
+    assert p.scheme == "random_no_repeat" and p.scale_points == 7 and p.practice == "practice"
+    assert p.statements["robotic"] == "The lip motion seemed robotic."
+    assert len(p.questionnaires["vrux"]["items"]) == 30 and len(p.sha256) == 64
+
+
+@pytest.mark.parametrize("edit,needle", [
+    (lambda s: s.replace('scheme = "random_no_repeat"', 'scheme = "shuffle"'), "unknown scheme"),
+    (lambda s: s.replace('scale = "likert7"', 'scale = "stars"'), "unknown scale"),
+    (lambda s: s.replace('"debrief", "done"]', '"debrief"]'), "end with done"),
+    (lambda s: s.replace('vrux = "vrux.toml"\n', ''), "needs questionnaires.vrux"),
+])
+def test_bad_protocols(tmp_path, edit, needle):
+    src = Path(load_protocol().source).read_text()
+    p = tmp_path / "p.toml"
+    p.write_text(edit(src))
+    with pytest.raises(InputError, match=needle):
+        load_protocol(p)
+
+
+def test_whole_session_and_export(study, tmp_path):
+    from analysis.load import load_export
+    from analysis.run import analyze
+    from study_app.export import write_export
+    for _ in range(3):
+        token = study.enrol()["token"]
+        units = study.units(study.participant(token))
+        assert [u.name for u in units][:4] == ["consent", "demographics", "practice", "trial:0"]
+        assert len([u for u in units if u.name.startswith("trial:")]) == 6
+        for u in units:
+            text = json.dumps(u.payload)
+            assert "baseline" not in text and "constraint" not in text  # blinding
+            assert study.next_unit(token).name == u.name
+            ack = study.submit(token, f"{token}-{u.name}", u.name, answer_for(u, random.randint(0, 6)))
+            assert ack["ok"]
+        assert study.next_unit(token) is None
+    write_export(study, tmp_path / "export")
+    data = load_export(tmp_path / "export")
+    assert len(data.ratings) == 3 * 6 * 7 and not data.exclusions
+    stats, _ = analyze(data)
+    assert set(stats["ratings"]) == {"baseline", "constraint"} and stats["tlx"]["overall"]["n"] == 3
+
+
+def test_idempotent_and_ordered(study):
+    token = study.enrol()["token"]
+    consent = {"consent": True}
+    assert study.submit(token, "s1", "consent", consent) == {"ok": True, "duplicate": False, "next": "demographics"}
+    assert study.submit(token, "s1", "consent", consent)["duplicate"]  # a retry
+    with pytest.raises(StudyError) as e:
+        study.submit(token, "s2", "consent", consent)
+    assert e.value.status == 409 and "already answered" in str(e.value)
+    with pytest.raises(StudyError) as e:
+        study.submit(token, "s1", "consent", {"consent": False})
+    assert e.value.status == 409
+    u = study.next_unit(token)
+    with pytest.raises(StudyError, match="not the next step"):
+        study.submit(token, "s3", "trial:0", {})
+    with pytest.raises(StudyError) as e:
+        study.submit("nope", "s4", "consent", consent)
+    assert e.value.status == 401
+    study.submit(token, "s5", u.name, answer_for(u))
+    practice = study.next_unit(token)
+    bad = answer_for(practice)
+    bad["ratings"]["natural"]["touched"] = False
+    with pytest.raises(StudyError, match="only if the participant set it") as e:
+        study.submit(token, "s6", practice.name, bad)
+    assert e.value.status == 422
+    bad = answer_for(practice)
+    del bad["ratings"]["sync"]
+    with pytest.raises(StudyError, match="ratings for exactly"):
+        study.submit(token, "s7", practice.name, bad)
+
+
+def test_orders_are_reproducible_from_the_store(study):
+    from study_app.design import trial_order
+    for _ in range(4):
+        study.enrol()
+    for p in study.store.query("SELECT * FROM participants"):
+        order = [tuple(x) for x in json.loads(p["trial_order"])]
+        assert order == trial_order(CONDITIONS, p["order_scheme"], p["order_seed"], p["enrolment_index"])
+        assert all(a[0] != b[0] for a, b in zip(order, order[1:], strict=False))
+
+
+def test_no_acknowledged_answer_lost_on_kill_9(tmp_path):
+    """A participant process killed at random points, many times: everything it was told was
+    stored is there, and it resumes at the first unanswered step."""
+    data = tmp_path / "data"
+    token, acked, kills = None, [], 0
+    rng = random.Random(5)
+    for _ in range(30):
+        cmd = [sys.executable, str(HERE / "study_driver.py"), str(data), token or "-", "0.04"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=HERE)
+        # Wait for the first acknowledgement of this run, then kill after a random while.
+        first = proc.stdout.readline()
+        lines = [first]
+        time.sleep(rng.uniform(0.0, 0.12))
+        proc.kill()
+        kills += 1
+        out, _ = proc.communicate()
+        out = "".join(lines) + out
+        for line in out.splitlines():
+            if line.startswith("TOKEN"):
+                token = line.split()[1]
+            elif line.startswith("ACK"):
+                acked.append(line.split()[1])
+        if "DONE" in out:
+            break
+    assert token and acked and kills >= 3
+    study = Study(load_protocol(), Store(data), CONDITIONS)
+    done = study.store.done_units(study.participant(token)["participant_id"])
+    assert set(acked) <= set(done)
+    names = [u.name for u in study.units(study.participant(token))]
+    nxt = study.next_unit(token)
+    if nxt is not None:
+        assert all(n in done for n in names[: names.index(nxt.name)])
+    run(str(data), token)  # finish the session
+    assert study.next_unit(token) is None
+
+
+def test_store_is_wal_and_full_sync(tmp_path):
+    s = Store(tmp_path)
+    assert s.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert s.db.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL
