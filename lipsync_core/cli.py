@@ -6,6 +6,7 @@ Bad input exits with code 2 and a one-line reason on stderr; nothing is half-wri
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from importlib import resources
@@ -327,6 +328,41 @@ def cmd_stimuli_check(args) -> int:
     return 0
 
 
+def cmd_study_serve(args) -> int:
+    import uvicorn
+
+    from study_app.server import create_app
+
+    if args.host not in ("127.0.0.1", "localhost", "::1") and not args.tls:
+        raise InputError("serving beyond this machine needs --tls (WebXR needs a secure context); "
+                         "for a Quest over USB use `adb reverse tcp:PORT tcp:PORT` and 127.0.0.1",
+                         "--host")
+    if args.tls:
+        raise InputError("--tls is not implemented yet; use 127.0.0.1 with adb reverse", "--tls")
+    app = create_app(args.data, args.stimuli, args.protocol, args.experimenter_token)
+    print(f"study server on http://{args.host}:{args.port}/  dashboard: /dashboard  "
+          f"experimenter token: {app.state.experimenter_token}", flush=True)
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    return 0
+
+
+def cmd_study_export(args) -> int:
+    from study_app.export import write_export
+    from study_app.protocol import load_protocol
+    from study_app.sessions import Study
+    from study_app.store import Store
+
+    cfg_path = Path(args.data) / "study.json"
+    if not cfg_path.exists():
+        raise InputError("not a study data folder (no study.json; was it served?)", args.data)
+    cfg = json.loads(cfg_path.read_text())
+    study = Study(load_protocol(cfg["protocol"]), Store(args.data),
+                  [tuple(c) for c in cfg["conditions"]], cfg["stimuli_sha256"])
+    write_export(study, args.output)
+    print(f"wrote the study export to {args.output}/")
+    return 0
+
+
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-velocity", default="inf", metavar="V",
                    help="max articulator speed in travel/s: a number, inf, or name=V pairs "
@@ -459,6 +495,22 @@ def build_parser() -> argparse.ArgumentParser:
     q = ssub.add_parser("check", help="verify a set against its manifest")
     q.add_argument("folder")
     q.set_defaults(func=cmd_stimuli_check)
+
+    p = sub.add_parser("study", help="run the A/B study (server) and export its data")
+    ssub = p.add_subparsers(dest="study_command", required=True)
+    q = ssub.add_parser("serve", help="the study server (participants, experimenter, dashboard)")
+    q.add_argument("--protocol", help="protocol TOML (default: study_app/protocols/paper.toml)")
+    q.add_argument("--stimuli", required=True, help="a stimulus set (`lipsync stimuli build`)")
+    q.add_argument("--data", required=True, help="folder for the SQLite store")
+    q.add_argument("--host", default="127.0.0.1")
+    q.add_argument("--port", type=int, default=8765)
+    q.add_argument("--tls", action="store_true")
+    q.add_argument("--experimenter-token", help="default: a new random token, printed")
+    q.set_defaults(func=cmd_study_serve)
+    q = ssub.add_parser("export", help="the study's data -> export CSVs (the analysis's input)")
+    q.add_argument("--data", required=True)
+    q.add_argument("-o", "--output", required=True)
+    q.set_defaults(func=cmd_study_export)
 
     p = sub.add_parser("demo", help="animate the bundled example with every method")
     p.add_argument("-o", "--output", default="demo-out")

@@ -1,0 +1,210 @@
+"""The study server (FastAPI): participants' sessions, the experimenter's calls, stimuli by
+opaque id. Routes only; the state machine lives in `study_app.sessions`.
+
+Participant calls carry their session token (``Authorization: Bearer ...``); experimenter calls
+the experimenter token printed at start. Stimuli are served by opaque ids from the stimulus
+set's manifest, never by path, so no request can reach another file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import secrets
+import zipfile
+from pathlib import Path
+
+from fastapi import Depends, FastAPI, Header, HTTPException, Request
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
+from pydantic import BaseModel, Field
+
+from lipsync_core.errors import InputError
+from study_app.protocol import load_protocol
+from study_app.sessions import Study, StudyError
+from study_app.store import Store, now
+
+
+class Submission(BaseModel):
+    submission_id: str = Field(min_length=1, max_length=128)
+    unit: str = Field(min_length=1, max_length=64)
+    answer: dict
+
+
+class Batch(BaseModel):
+    unit: str = Field(min_length=1, max_length=64)
+    items: list[dict] = Field(max_length=2000)
+
+
+class Enrolment(BaseModel):
+    participant_id: str | None = Field(default=None, pattern=r"^P[0-9]{3,6}$")
+
+
+def load_stimuli(folder: Path) -> tuple[list[tuple[str, str]], dict, str]:
+    """Conditions, the manifest and its hash, after checking every file against the manifest."""
+    from stimuli.build import check_set
+
+    problems = check_set(folder)
+    if problems:
+        raise InputError(
+            f"the stimulus set fails its manifest ({len(problems)} problems, first: {problems[0]})",
+            str(folder),
+        )
+    manifest = json.loads((folder / "manifest.json").read_text())
+    conditions = [
+        (ph["id"], m) for ph in manifest["phrases"] if not ph.get("practice") for m in manifest["methods"]
+    ]
+    digest = hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()
+    return conditions, manifest, digest
+
+
+def create_app(
+    data: str | Path,
+    stimuli: str | Path,
+    protocol_path: str | Path | None = None,
+    experimenter_token: str | None = None,
+) -> FastAPI:
+    data, stimuli = Path(data), Path(stimuli)
+    protocol = load_protocol(protocol_path)
+    conditions, manifest, stimuli_sha = load_stimuli(stimuli)
+    store = Store(data)
+    study = Study(protocol, store, conditions, stimuli_sha)
+    token = experimenter_token or secrets.token_urlsafe(18)
+    (data / "study.json").write_text(
+        json.dumps(
+            {
+                "protocol": str(Path(protocol.source).resolve()),
+                "stimuli": str(stimuli.resolve()),
+                "conditions": conditions,
+                "protocol_sha256": protocol.sha256,
+                "stimuli_sha256": stimuli_sha,
+            },
+            indent=1,
+        )
+    )
+    files = {}
+    for ph in manifest["phrases"]:
+        for m, f in ph["methods"].items():
+            digest = hashlib.sha256(f"{protocol.sha256}:{ph['id']}:{m}".encode()).hexdigest()[:12]
+            key = f"s{digest}"
+            files[key] = {"audio": ph["audio"], "clip": f["clip"], "glb": f["glb"]}
+            if ph.get("practice"):
+                files[f"practice-{ph['id']}"] = files[key]
+
+    app = FastAPI(title="lipsync study", version="1")
+    app.state.study, app.state.experimenter_token = study, token
+
+    @app.exception_handler(StudyError)
+    async def study_error(_: Request, e: StudyError):
+        return JSONResponse({"detail": str(e)}, status_code=e.status)
+
+    def participant_token(authorization: str | None = Header(default=None)) -> str:
+        if not authorization or not authorization.startswith("Bearer "):
+            raise HTTPException(401, "missing session token")
+        return authorization[7:]
+
+    def experimenter(authorization: str | None = Header(default=None)) -> None:
+        if authorization != f"Bearer {token}":
+            raise HTTPException(403, "experimenter token required")
+
+    @app.get("/api/session/next")
+    def session_next(t: str = Depends(participant_token)) -> dict:
+        u = study.next_unit(t)
+        return (
+            {"unit": None, "kind": "done"}
+            if u is None
+            else {"unit": u.name, "kind": u.kind, "payload": u.payload}
+        )
+
+    @app.post("/api/session/submit")
+    def session_submit(s: Submission, t: str = Depends(participant_token)) -> dict:
+        return study.submit(t, s.submission_id, s.unit, s.answer)
+
+    @app.post("/api/session/events")
+    def session_events(b: Batch, t: str = Depends(participant_token)) -> dict:
+        pid = study.participant(t)["participant_id"]
+        with store.transaction() as db:
+            db.executemany(
+                "INSERT INTO events VALUES (?,?,?,?,?,?)",
+                [
+                    (pid, b.unit, str(e.get("kind", ""))[:32], e.get("t"), json.dumps(e), now())
+                    for e in b.items
+                ],
+            )
+        return {"ok": True, "stored": len(b.items)}
+
+    @app.post("/api/session/poses")
+    def session_poses(b: Batch, t: str = Depends(participant_token)) -> dict:
+        pid = study.participant(t)["participant_id"]
+        with store.transaction() as db:
+            db.executemany(
+                "INSERT INTO poses VALUES (?,?,?,?,?,?)",
+                [
+                    (
+                        pid,
+                        b.unit,
+                        float(p.get("t", 0)),
+                        json.dumps(p.get("head")),
+                        json.dumps(p.get("left")),
+                        json.dumps(p.get("right")),
+                    )
+                    for p in b.items
+                ],
+            )
+        return {"ok": True, "stored": len(b.items)}
+
+    @app.get("/api/stimulus/{key}/{kind}")
+    def stimulus(key: str, kind: str, t: str = Depends(participant_token)):
+        study.participant(t)
+        entry = files.get(key)
+        if entry is None or kind not in entry:
+            raise HTTPException(404, "no such stimulus")
+        return FileResponse(stimuli / entry[kind])
+
+    @app.post("/api/participants", dependencies=[Depends(experimenter)])
+    def enrol(e: Enrolment) -> dict:
+        return study.enrol(e.participant_id)
+
+    @app.get("/api/participants", dependencies=[Depends(experimenter)])
+    def progress() -> list[dict]:
+        out = []
+        for p in store.query("SELECT * FROM participants ORDER BY enrolment_index"):
+            p = dict(p)
+            units = study.units(p)
+            done = study.store.done_units(p["participant_id"])
+            out.append(
+                {
+                    "participant_id": p["participant_id"],
+                    "done": sum(u.name in done for u in units),
+                    "total": len(units),
+                    "started_at": p["started_at"],
+                    "finished_at": p["finished_at"],
+                }
+            )
+        return out
+
+    @app.get("/api/export", dependencies=[Depends(experimenter)])
+    def export() -> Response:
+        import tempfile
+
+        from study_app.export import write_export
+
+        with tempfile.TemporaryDirectory() as tmp:
+            write_export(study, tmp)
+            buf = io.BytesIO()
+            with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+                for p in sorted(Path(tmp).iterdir()):
+                    z.write(p, p.name)
+        return Response(
+            buf.getvalue(),
+            media_type="application/zip",
+            headers={"Content-Disposition": "attachment; filename=study-export.zip"},
+        )
+
+    dashboard_html = (Path(__file__).parent / "web" / "dashboard.html").read_text(encoding="utf-8")
+
+    @app.get("/dashboard", response_class=HTMLResponse)
+    def dashboard() -> str:
+        return dashboard_html
+
+    return app

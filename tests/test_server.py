@@ -1,0 +1,179 @@
+"""The study server as a real process on loopback: a whole session over HTTP, auth, blinding,
+stimuli by opaque id, the dashboard, export, and a kill -9 of the server mid-session."""
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+import zipfile
+from io import BytesIO
+from pathlib import Path
+
+import pytest
+from study_driver import answer_for
+
+LIPSYNC = Path(sys.executable).with_name("lipsync")
+TOKEN = "experimenter-secret"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def stimuli_set(tmp_path_factory):
+    from stimuli.build import build_set
+    out = tmp_path_factory.mktemp("stimuli")
+    build_set(None, out, render=False)
+    return out
+
+
+class Server:
+    def __init__(self, stimuli, data):
+        self.stimuli, self.data, self.port, self.proc = stimuli, data, free_port(), None
+
+    def start(self):
+        self.proc = subprocess.Popen([LIPSYNC, "study", "serve", "--stimuli", self.stimuli, "--data", self.data,
+                                      "--port", str(self.port), "--experimenter-token", TOKEN],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for _ in range(200):
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{self.port}/openapi.json", timeout=1)
+                return self
+            except (urllib.error.URLError, ConnectionError):
+                time.sleep(0.05)
+        raise RuntimeError(self.proc.stdout.read())
+
+    def kill(self):
+        self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait()
+
+    def call(self, method, path, token=None, body=None, raw=False):
+        req = urllib.request.Request(f"http://127.0.0.1:{self.port}{path}", method=method,
+                                     data=None if body is None else json.dumps(body).encode(),
+                                     headers={"Content-Type": "application/json",
+                                              **({"Authorization": f"Bearer {token}"} if token else {})})
+        try:
+            with urllib.request.urlopen(req, timeout=10) as r:
+                data = r.read()
+                return r.status, (data if raw else json.loads(data))
+        except urllib.error.HTTPError as e:
+            return e.code, json.loads(e.read() or b"{}")
+
+
+@pytest.fixture
+def server(stimuli_set, tmp_path):
+    s = Server(stimuli_set, tmp_path / "data").start()
+    yield s
+    if s.proc.poll() is None:
+        s.kill()
+
+
+class U:  # the driver's answer_for wants .kind and .payload
+    def __init__(self, d):
+        self.kind, self.payload, self.name = d["kind"], d["payload"], d["unit"]
+
+
+def test_whole_session_over_http(server, tmp_path):
+    code, p = server.call("POST", "/api/participants", TOKEN, {})
+    assert code == 200 and p["participant_id"] == "P001"
+    token = p["token"]
+    seen_methods = set()
+    while True:
+        code, nxt = server.call("GET", "/api/session/next", token)
+        assert code == 200
+        if nxt["kind"] == "done":
+            break
+        text = json.dumps(nxt)
+        assert "baseline" not in text and "constraint" not in text
+        if nxt["kind"] == "trial":
+            stim = nxt["payload"]["stimulus"]
+            code, clip = server.call("GET", f"/api/stimulus/{stim}/clip", token)
+            assert code == 200 and clip["format"] == "lipsync.clip"
+            seen_methods.add(clip["method"])
+            code, wav = server.call("GET", f"/api/stimulus/{stim}/audio", token, raw=True)
+            assert code == 200 and wav[:4] == b"RIFF"
+            assert server.call("POST", "/api/session/events", token,
+                               {"unit": nxt["unit"], "items": [{"kind": "play", "t": 1.0}]})[0] == 200
+            assert server.call("POST", "/api/session/poses", token,
+                               {"unit": nxt["unit"], "items": [{"t": 0.1, "head": [0, 1.6, 0]}] * 10})[0] == 200
+        body = {"submission_id": f"x-{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))}
+        code, ack = server.call("POST", "/api/session/submit", token, body)
+        assert code == 200, ack
+        assert server.call("POST", "/api/session/submit", token, body)[1]["duplicate"]  # retry
+    assert seen_methods == {"baseline", "constraint"}
+    code, prog = server.call("GET", "/api/participants", TOKEN)
+    assert prog[0]["done"] == prog[0]["total"]
+    code, z = server.call("GET", "/api/export", TOKEN, raw=True)
+    names = zipfile.ZipFile(BytesIO(z)).namelist()
+    assert {"participants.csv", "ratings.csv", "tlx.csv", "tlx_pairs.csv", "questionnaire.csv", "manifest.json"} <= set(names)
+    zipfile.ZipFile(BytesIO(z)).extractall(tmp_path / "export")
+    from analysis.load import load_export
+    assert len(load_export(tmp_path / "export").ratings) == 6 * 7
+
+
+def test_auth(server):
+    assert server.call("GET", "/api/session/next")[0] == 401
+    assert server.call("GET", "/api/session/next", "forged")[0] == 401
+    assert server.call("POST", "/api/participants", "not-the-token", {})[0] == 403
+    assert server.call("GET", "/api/export")[0] == 403
+    a = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
+    server.call("POST", "/api/participants", TOKEN, {})
+    # A participant cannot act as the experimenter, nor reach stimuli outside the set.
+    assert server.call("GET", "/api/participants", a)[0] == 403
+    assert server.call("GET", "/api/stimulus/..%2F..%2Fetc%2Fpasswd/clip", a)[0] == 404
+    assert server.call("GET", "/api/stimulus/sdeadbeef0000/clip", a)[0] == 404
+    code, html = server.call("GET", "/dashboard", raw=True)
+    assert code == 200 and b"Study dashboard" in html
+
+
+def test_kill_9_server_loses_nothing(server):
+    token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
+    acked = []
+    for _round in range(3):
+        for _ in range(4):
+            code, nxt = server.call("GET", "/api/session/next", token)
+            if nxt["kind"] == "done":
+                break
+            code, ack = server.call("POST", "/api/session/submit", token,
+                                    {"submission_id": f"k-{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))})
+            assert code == 200
+            acked.append(nxt["unit"])
+        server.kill()
+        server.start()
+    code, nxt = server.call("GET", "/api/session/next", token)
+    assert code == 200 and nxt["unit"] not in acked
+    import sqlite3
+    db = sqlite3.connect(server.data / "study.sqlite")
+    stored = {r[0] for r in db.execute("SELECT unit FROM submissions")}
+    assert set(acked) <= stored and len(acked) == 12
+
+
+def test_refuses_a_bad_stimulus_set(stimuli_set, tmp_path):
+    import shutil
+    bad = tmp_path / "bad"
+    shutil.copytree(stimuli_set, bad)
+    (bad / "secret" / "constraint.clip.json").write_text("{}")
+    r = subprocess.run([LIPSYNC, "study", "serve", "--stimuli", bad, "--data", tmp_path / "d"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "fails its manifest" in r.stderr
+    r = subprocess.run([LIPSYNC, "study", "serve", "--stimuli", bad, "--data", tmp_path / "d", "--host", "0.0.0.0"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--tls" in r.stderr
+
+
+def test_study_export_cli(server, tmp_path):
+    token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
+    nxt = server.call("GET", "/api/session/next", token)[1]
+    server.call("POST", "/api/session/submit", token, {"submission_id": "c", "unit": nxt["unit"], "answer": {"consent": True}})
+    r = subprocess.run([LIPSYNC, "study", "export", "--data", server.data, "-o", tmp_path / "e"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "P001" in (tmp_path / "e" / "participants.csv").read_text()
+
