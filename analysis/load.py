@@ -142,14 +142,13 @@ def _check_ranges(d: StudyData, folder: Path, methods: set[str] | None) -> None:
 
 
 def load_export(folder: str | Path) -> StudyData:
-    """Read a study export folder (see study_app/contract.toml). A data folder holding the study's
-    SQLite store instead needs the study runner's exporter (`lipsync study export`)."""
+    """Read a study export folder (see study_app/contract.toml), or a study's data folder (its
+    SQLite store and study.json), which is exported on the fly the same way."""
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError("not a folder", str(folder))
-    if not (folder / "participants.csv").exists() and any(folder.glob("*.sqlite*")):
-        raise InputError("this is a study data folder (SQLite); export it first with "
-                         "`lipsync study export --data DIR -o EXPORT_DIR`", str(folder))
+    if not (folder / "participants.csv").exists() and (folder / "study.sqlite").exists():
+        return _load_data_folder(folder)
     manifest = {}
     if (folder / "manifest.json").exists():
         try:
@@ -163,6 +162,29 @@ def load_export(folder: str | Path) -> StudyData:
     _check_ranges(d, folder, methods)
     _exclude(d)
     return d
+
+
+def _load_data_folder(folder: Path) -> StudyData:
+    import tempfile
+
+    from study_app.export import write_export
+    from study_app.protocol import load_protocol
+    from study_app.sessions import Study
+    from study_app.store import Store
+
+    cfg_path = folder / "study.json"
+    if not cfg_path.exists():
+        raise InputError("a study.sqlite without study.json (the server writes it at start)", str(folder))
+    cfg = json.loads(cfg_path.read_text())
+    store = Store(folder)
+    try:
+        study = Study(load_protocol(cfg["protocol"]), store, [tuple(c) for c in cfg["conditions"]],
+                      cfg.get("stimuli_sha256"))
+        with tempfile.TemporaryDirectory() as tmp:
+            write_export(study, tmp)
+            return load_export(tmp)
+    finally:
+        store.close()
 
 
 def _exclude(d: StudyData) -> None:

@@ -177,3 +177,18 @@ def test_study_export_cli(server, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "P001" in (tmp_path / "e" / "participants.csv").read_text()
 
+
+
+def test_analyze_reads_the_data_folder_directly(server, tmp_path):
+    for _ in range(2):
+        token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
+        while (nxt := server.call("GET", "/api/session/next", token)[1])["kind"] != "done":
+            server.call("POST", "/api/session/submit", token,
+                        {"submission_id": f"{token[:6]}{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))})
+    token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]  # enrolled, never finished
+    r = subprocess.run([LIPSYNC, "analyze", server.data, "-o", tmp_path / "out", "--no-html"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    stats = json.loads((tmp_path / "out" / "stats.json").read_text())
+    assert stats["participants"]["analysed"] == 2
+    assert [e["participant_id"] for e in stats["participants"]["excluded"]] == ["P003"]
