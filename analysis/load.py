@@ -28,6 +28,8 @@ class StudyData:
     tlx: pd.DataFrame
     tlx_pairs: pd.DataFrame
     comments: pd.DataFrame | None = None
+    events: pd.DataFrame | None = None
+    poses: pd.DataFrame | None = None
     manifest: dict = field(default_factory=dict)
     exclusions: list[dict] = field(default_factory=list)  # {participant_id, scope, reason}
     notes: list[str] = field(default_factory=list)

@@ -104,7 +104,11 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
             if row["participant_id"] == pid:
                 row["weight"] = int(counts.get(row["dimension"], 0))
     spec = contract()["tables"]
+    events = [dict(r) for r in study.store.query("SELECT * FROM events ORDER BY rowid")]
+    poses = [dict(r) for r in study.store.query("SELECT * FROM poses ORDER BY rowid")]
     frames = {
+        "events": events,
+        "poses": poses,
         "participants": parts,
         "ratings": ratings,
         "questionnaire": quest,

@@ -112,10 +112,33 @@ def test_whole_session_over_http(server, tmp_path):
     assert prog[0]["done"] == prog[0]["total"]
     code, z = server.call("GET", "/api/export", TOKEN, raw=True)
     names = zipfile.ZipFile(BytesIO(z)).namelist()
-    assert {"participants.csv", "ratings.csv", "tlx.csv", "tlx_pairs.csv", "questionnaire.csv", "manifest.json"} <= set(names)
+    assert {"participants.csv", "ratings.csv", "tlx.csv", "tlx_pairs.csv", "questionnaire.csv", "manifest.json",
+            "events.csv", "poses.csv"} <= set(names)
+    poses = zipfile.ZipFile(BytesIO(z)).read("poses.csv").decode().splitlines()
+    assert len(poses) == 1 + 7 * 10  # practice + 6 trials, 10 samples each
     zipfile.ZipFile(BytesIO(z)).extractall(tmp_path / "export")
     from analysis.load import load_export
     assert len(load_export(tmp_path / "export").ratings) == 6 * 7
+
+
+def test_fifty_participants_at_once(server):
+    from concurrent.futures import ThreadPoolExecutor
+    tokens = [server.call("POST", "/api/participants", TOKEN, {})[1]["token"] for _ in range(50)]
+
+    def session(token):
+        n = 0
+        while (nxt := server.call("GET", "/api/session/next", token)[1])["kind"] != "done":
+            code, _ = server.call("POST", "/api/session/submit", token,
+                                  {"submission_id": f"{token[:10]}{nxt['unit']}", "unit": nxt["unit"],
+                                   "answer": answer_for(U(nxt))})
+            assert code == 200
+            n += 1
+        return n
+
+    with ThreadPoolExecutor(50) as pool:
+        counts = list(pool.map(session, tokens))
+    prog = server.call("GET", "/api/participants", TOKEN)[1]
+    assert all(p["done"] == p["total"] for p in prog) and len(prog) == 50 and set(counts) == {prog[0]["total"]}
 
 
 def test_auth(server):

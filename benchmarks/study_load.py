@@ -1,0 +1,94 @@
+"""Answers per second and submit latency of the study server with durability on, 1 to 200
+concurrent participants on loopback (target: 200 at once with p99 under 100 ms, nothing lost).
+
+    .venv/bin/python benchmarks/study_load.py
+
+Builds a stimulus set without videos, starts `lipsync study serve` as a real process, and runs
+each participant's whole session (what-next + submit per step) in its own thread.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from study_driver import answer_for  # noqa: E402
+
+TOKEN = "bench"
+
+
+class U:
+    def __init__(self, d):
+        self.kind, self.payload, self.name = d["kind"], d["payload"], d["unit"]
+
+
+def call(port, method, path, token=None, body=None):
+    req = urllib.request.Request(f"http://127.0.0.1:{port}{path}", method=method,
+                                 data=None if body is None else json.dumps(body).encode(),
+                                 headers={"Content-Type": "application/json",
+                                          **({"Authorization": f"Bearer {token}"} if token else {})})
+    with urllib.request.urlopen(req, timeout=30) as r:
+        return json.loads(r.read())
+
+
+def main() -> int:
+    from stimuli.build import build_set
+
+    tmp = Path(tempfile.mkdtemp(prefix="lipsync-load-"))
+    build_set(None, tmp / "stimuli", render=False)
+    exe = Path(sys.executable).with_name("lipsync")
+    print(f"{'participants':>12} {'answers':>8} {'answers/s':>10} {'p50 ms':>8} {'p99 ms':>8} {'lost':>5}")
+    for n in (1, 10, 50, 100, 200):
+        data = tmp / f"data{n}"
+        port = 18700 + n
+        proc = subprocess.Popen([exe, "study", "serve", "--stimuli", tmp / "stimuli", "--data", data,
+                                 "--port", str(port), "--experimenter-token", TOKEN],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for _ in range(200):
+            try:
+                call(port, "GET", "/openapi.json")
+                break
+            except OSError:
+                time.sleep(0.05)
+        tokens = [call(port, "POST", "/api/participants", TOKEN, {})["token"] for _ in range(n)]
+        lat, lock, acked = [], threading.Lock(), [0]
+
+        def session(token, port=port, lat=lat, lock=lock, acked=acked):
+            while (nxt := call(port, "GET", "/api/session/next", token))["kind"] != "done":
+                body = {"submission_id": f"{token[:12]}{nxt['unit']}", "unit": nxt["unit"],
+                        "answer": answer_for(U(nxt))}
+                t0 = time.perf_counter()
+                call(port, "POST", "/api/session/submit", token, body)
+                dt = time.perf_counter() - t0
+                with lock:
+                    lat.append(dt)
+                    acked[0] += 1
+
+        t0 = time.perf_counter()
+        with ThreadPoolExecutor(n) as pool:
+            list(pool.map(session, tokens))
+        wall = time.perf_counter() - t0
+        proc.kill()
+        proc.wait()
+        db = sqlite3.connect(data / "study.sqlite")
+        stored = db.execute("SELECT COUNT(*) FROM submissions").fetchone()[0]
+        ms = np.array(lat) * 1000
+        print(f"{n:12d} {acked[0]:8d} {acked[0] / wall:10.1f} {np.percentile(ms, 50):8.1f} "
+              f"{np.percentile(ms, 99):8.1f} {acked[0] - stored:5d}")
+    print("target: 200 participants at once, p99 under 100 ms, 0 lost (durability on: WAL, synchronous=FULL)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
