@@ -4,7 +4,10 @@ concurrent participants on loopback (target: 200 at once with p99 under 100 ms, 
     .venv/bin/python benchmarks/study_load.py
 
 Builds a stimulus set without videos, starts `lipsync study serve` as a real process, and runs
-each participant's whole session (what-next + submit per step) in its own thread.
+each participant's whole session (what-next + submit per step) in its own thread, twice:
+closed loop (the next request the moment the last is answered: a stress test, latency there is
+participants / throughput) and paced (a participant answers a step every `THINK` seconds, still
+far faster than a person rating a trial, about every 30 s). The client shares the two cores.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from study_driver import answer_for  # noqa: E402
 
 TOKEN = "bench"
+THINK = 1.0  # s between a paced participant's steps
 
 
 class U:
@@ -48,10 +52,12 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="lipsync-load-"))
     build_set(None, tmp / "stimuli", render=False)
     exe = Path(sys.executable).with_name("lipsync")
-    print(f"{'participants':>12} {'answers':>8} {'answers/s':>10} {'p50 ms':>8} {'p99 ms':>8} {'lost':>5}")
-    for n in (1, 10, 50, 100, 200):
-        data = tmp / f"data{n}"
-        port = 18700 + n
+    print(f"{'mode':>8} {'participants':>12} {'answers':>8} {'answers/s':>10} {'p50 ms':>8} {'p99 ms':>8} "
+          f"{'lost':>5}")
+    for mode, n in [("closed", k) for k in (1, 10, 50, 100, 200)] + [("paced", k) for k in (50, 200)]:
+        think = THINK if mode == "paced" else 0.0
+        data = tmp / f"data-{mode}-{n}"
+        port = 18700 + n + (300 if mode == "paced" else 0)
         proc = subprocess.Popen([exe, "study", "serve", "--stimuli", tmp / "stimuli", "--data", data,
                                  "--port", str(port), "--experimenter-token", TOKEN],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -64,7 +70,8 @@ def main() -> int:
         tokens = [call(port, "POST", "/api/participants", TOKEN, {})["token"] for _ in range(n)]
         lat, lock, acked = [], threading.Lock(), [0]
 
-        def session(token, port=port, lat=lat, lock=lock, acked=acked):
+        def session(token, port=port, lat=lat, lock=lock, acked=acked, think=think):
+            time.sleep(think * (hash(token) % 1000) / 1000)  # spread the starts
             while (nxt := call(port, "GET", "/api/session/next", token))["kind"] != "done":
                 body = {"submission_id": f"{token[:12]}{nxt['unit']}", "unit": nxt["unit"],
                         "answer": answer_for(U(nxt))}
@@ -74,6 +81,7 @@ def main() -> int:
                 with lock:
                     lat.append(dt)
                     acked[0] += 1
+                time.sleep(think)
 
         t0 = time.perf_counter()
         with ThreadPoolExecutor(n) as pool:
@@ -84,9 +92,11 @@ def main() -> int:
         db = sqlite3.connect(data / "study.sqlite")
         stored = db.execute("SELECT COUNT(*) FROM submissions").fetchone()[0]
         ms = np.array(lat) * 1000
-        print(f"{n:12d} {acked[0]:8d} {acked[0] / wall:10.1f} {np.percentile(ms, 50):8.1f} "
-              f"{np.percentile(ms, 99):8.1f} {acked[0] - stored:5d}")
-    print("target: 200 participants at once, p99 under 100 ms, 0 lost (durability on: WAL, synchronous=FULL)")
+        p50, p99 = np.percentile(ms, 50), np.percentile(ms, 99)
+        print(f"{mode:>8} {n:12d} {acked[0]:8d} {acked[0] / wall:10.1f} {p50:8.1f} {p99:8.1f} "
+              f"{acked[0] - stored:5d}")
+    print("target: 200 participants at once, p99 under 100 ms, 0 lost (durability on: WAL, "
+          f"synchronous=FULL); paced = one step per participant every {THINK:g} s")
     return 0
 
 
