@@ -337,12 +337,20 @@ def cmd_study_serve(args) -> int:
         raise InputError("serving beyond this machine needs --tls (WebXR needs a secure context); "
                          "for a Quest over USB use `adb reverse tcp:PORT tcp:PORT` and 127.0.0.1",
                          "--host")
-    if args.tls:
-        raise InputError("--tls is not implemented yet; use 127.0.0.1 with adb reverse", "--tls")
     app = create_app(args.data, args.stimuli, args.protocol, args.experimenter_token)
-    print(f"study server on http://{args.host}:{args.port}/  dashboard: /dashboard  "
+    tls = {}
+    scheme = "http"
+    if args.tls:
+        from study_app.tls import self_signed
+
+        names = [args.host, "localhost", "127.0.0.1", *(args.tls_name or [])]
+        cert, key = self_signed(args.data, names)
+        tls = {"ssl_certfile": str(cert), "ssl_keyfile": str(key)}
+        scheme = "https"
+        print(f"TLS: self-signed certificate {cert} (accept it once in the headset's browser)")
+    print(f"study server on {scheme}://{args.host}:{args.port}/  dashboard: /dashboard  "
           f"experimenter token: {app.state.experimenter_token}", flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning", **tls)
     return 0
 
 
@@ -504,7 +512,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--data", required=True, help="folder for the SQLite store")
     q.add_argument("--host", default="127.0.0.1")
     q.add_argument("--port", type=int, default=8765)
-    q.add_argument("--tls", action="store_true")
+    q.add_argument("--tls", action="store_true", help="HTTPS with a self-signed certificate (made in --data)")
+    q.add_argument("--tls-name", action="append", help="another host name or IP the certificate covers")
     q.add_argument("--experimenter-token", help="default: a new random token, printed")
     q.set_defaults(func=cmd_study_serve)
     q = ssub.add_parser("export", help="the study's data -> export CSVs (the analysis's input)")
