@@ -178,6 +178,63 @@ def test_kill_9_server_loses_nothing(server):
     assert set(acked) <= stored and len(acked) == 12
 
 
+def test_kill_9_at_random_points_across_sessions(server):
+    """Eight scripted participants answer concurrently while the server is killed at random
+    moments and restarted: every acknowledged answer is stored, every session resumes."""
+    import random
+    import threading
+    rng = random.Random(3)
+    tokens = [server.call("POST", "/api/participants", TOKEN, {})[1]["token"] for _ in range(8)]
+    acked, lock = [], threading.Lock()
+
+    def participant(token, stop):
+        while not stop.is_set():
+            try:
+                code, nxt = server.call("GET", "/api/session/next", token)
+                if nxt.get("kind") == "done":
+                    return
+                unit = nxt["unit"]
+                code, ack = server.call("POST", "/api/session/submit", token,
+                                        {"submission_id": f"{token[:10]}{unit}", "unit": unit, "answer": answer_for(U(nxt))})
+                if code == 200:
+                    with lock:
+                        acked.append((token, unit))
+            except OSError:
+                time.sleep(0.02)  # the server is down: retry, as the client does
+
+    for _round in range(4):
+        stop = threading.Event()
+        threads = [threading.Thread(target=participant, args=(t, stop)) for t in tokens]
+        for t in threads:
+            t.start()
+        time.sleep(rng.uniform(0.2, 0.8))
+        server.kill()
+        stop.set()
+        for t in threads:
+            t.join()
+        server.start()
+    import sqlite3
+    db = sqlite3.connect(server.data / "study.sqlite")
+    tok2pid = dict(db.execute("SELECT token, participant_id FROM participants"))
+    stored = set(db.execute("SELECT participant_id, unit FROM submissions"))
+    assert acked and {(tok2pid[t], u) for t, u in acked} <= stored
+    for t in tokens:  # each resumes at its first unanswered step and can finish
+        while (nxt := server.call("GET", "/api/session/next", t)[1])["kind"] != "done":
+            assert (tok2pid[t], nxt["unit"]) not in stored
+            code, _ = server.call("POST", "/api/session/submit", t,
+                                  {"submission_id": f"{t[:10]}{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))})
+            assert code == 200
+
+
+def test_out_of_order_over_http(server):
+    token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
+    code, body = server.call("POST", "/api/session/submit", token,
+                             {"submission_id": "a", "unit": "trial:2", "answer": {}})
+    assert code == 409 and "not the next step" in body["detail"]
+    code, body = server.call("POST", "/api/session/submit", token, {"submission_id": "a", "unit": "nope", "answer": {}})
+    assert code == 404
+
+
 def test_refuses_a_bad_stimulus_set(stimuli_set, tmp_path):
     import shutil
     bad = tmp_path / "bad"
