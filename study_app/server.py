@@ -87,7 +87,7 @@ def create_app(
         for m, f in ph["methods"].items():
             digest = hashlib.sha256(f"{protocol.sha256}:{ph['id']}:{m}".encode()).hexdigest()[:12]
             key = f"s{digest}"
-            files[key] = {"audio": ph["audio"], "clip": f["clip"], "glb": f["glb"]}
+            files[key] = {"audio": ph["audio"], "clip": f["clip"]}
             if ph.get("practice"):
                 files[f"practice-{ph['id']}"] = files[key]
 
@@ -161,7 +161,16 @@ def create_app(
         entry = files.get(key)
         if entry is None or kind not in entry:
             raise HTTPException(404, "no such stimulus")
+        if kind == "clip":  # blinded: the method's name and the solver's notes stay on the server
+            clip = json.loads((stimuli / entry["clip"]).read_text())
+            clip["method"], clip["meta"] = key, {}
+            return JSONResponse(clip)
         return FileResponse(stimuli / entry[kind])
+
+    @app.get("/api/character")
+    def character(t: str = Depends(participant_token)):
+        study.participant(t)
+        return FileResponse(stimuli / "character.glb", media_type="model/gltf-binary")
 
     @app.post("/api/participants", dependencies=[Depends(experimenter)])
     def enrol(e: Enrolment) -> dict:

@@ -96,7 +96,8 @@ def test_whole_session_over_http(server, tmp_path):
             stim = nxt["payload"]["stimulus"]
             code, clip = server.call("GET", f"/api/stimulus/{stim}/clip", token)
             assert code == 200 and clip["format"] == "lipsync.clip"
-            seen_methods.add(clip["method"])
+            assert clip["method"] == stim and clip["meta"] == {}  # blinded
+            seen_methods.add(json.dumps(clip["parameters"])[:2000])
             code, wav = server.call("GET", f"/api/stimulus/{stim}/audio", token, raw=True)
             assert code == 200 and wav[:4] == b"RIFF"
             assert server.call("POST", "/api/session/events", token,
@@ -107,7 +108,9 @@ def test_whole_session_over_http(server, tmp_path):
         code, ack = server.call("POST", "/api/session/submit", token, body)
         assert code == 200, ack
         assert server.call("POST", "/api/session/submit", token, body)[1]["duplicate"]  # retry
-    assert seen_methods == {"baseline", "constraint"}
+    assert len(seen_methods) == 7  # practice + six different clips
+    code, glb = server.call("GET", "/api/character", token, raw=True)
+    assert code == 200 and glb[:4] == b"glTF"
     code, prog = server.call("GET", "/api/participants", TOKEN)
     assert prog[0]["done"] == prog[0]["total"]
     code, z = server.call("GET", "/api/export", TOKEN, raw=True)
