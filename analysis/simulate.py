@@ -8,16 +8,13 @@ tests (the whole chain against independent computations) and for planning a stud
 
 from __future__ import annotations
 
-import io
-import json
 from itertools import combinations
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from lipsync_core.fileio import write_atomic
-from study_app.contract import aspects, reversed_aspects, tlx_dimensions, vrux_components
+from study_app.contract import aspects, reversed_aspects, tlx_dimensions, vrux_components, write_tables
 
 PHRASES = ("secret", "fine", "believe")
 METHODS = ("baseline", "constraint")
@@ -107,27 +104,10 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
     }
 
 
-def write_export(tables: dict[str, pd.DataFrame], folder: str | Path, manifest: dict) -> None:
-    """Write tables as the export's CSV files (each atomically) and its manifest.json."""
-    from study_app.contract import contract
-
-    folder = Path(folder)
-    for name, df in tables.items():
-        spec = contract()["tables"][name]
-        buf = io.StringIO()
-        out = df[[c for c, _ in spec["columns"] if c in df.columns]].copy()
-        for c in out.columns:
-            if out[c].dtype == bool:
-                out[c] = out[c].map({True: "true", False: "false"})
-        out.to_csv(buf, index=False, lineterminator="\n")
-        write_atomic(folder / spec["file"], buf.getvalue())
-    write_atomic(folder / "manifest.json", json.dumps(manifest, indent=1) + "\n")
-
-
 def simulate_export(folder: str | Path, n: int = 30, seed: int = 0, effect: float = 0.8) -> None:
-    """`simulate` and `write_export` in one step, with a manifest saying so."""
+    """`simulate` and `study_app.contract.write_tables` in one step, with a manifest saying so."""
     tables = simulate(n, seed, effect)
     manifest = {"format": "lipsync.study-export", "version": 1, "generator": "lipsync analyze simulate",
                 "seed": seed, "participants": n, "effect": effect, "methods": list(METHODS),
                 "phrases": list(PHRASES), "protocol_sha256": None, "stimuli_sha256": None}
-    write_export(tables, folder, manifest)
+    write_tables(tables, folder, manifest)

@@ -3,9 +3,12 @@
 
 from __future__ import annotations
 
+import io
+import json
 import tomllib
 from functools import lru_cache
 from importlib import resources
+from pathlib import Path
 
 
 @lru_cache(maxsize=1)
@@ -28,3 +31,21 @@ def tlx_dimensions() -> list[str]:
 
 def vrux_components() -> list[str]:
     return list(contract()["enums"]["vrux_component"])
+
+
+def write_tables(tables: dict, folder: str | Path, manifest: dict) -> None:
+    """Write DataFrames as the export's CSV files (contract column order, booleans as
+    true/false; each file atomically) and its manifest.json."""
+    from lipsync_core.fileio import write_atomic
+
+    folder = Path(folder)
+    for name, df in tables.items():
+        spec = contract()["tables"][name]
+        out = df[[c for c, _ in spec["columns"] if c in df.columns]].copy()
+        for c in out.columns:
+            if out[c].dtype == bool:
+                out[c] = out[c].map({True: "true", False: "false"})
+        buf = io.StringIO()
+        out.to_csv(buf, index=False, lineterminator="\n")
+        write_atomic(folder / spec["file"], buf.getvalue())
+    write_atomic(folder / "manifest.json", json.dumps(manifest, indent=1) + "\n")

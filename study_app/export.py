@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from study_app.contract import contract
+from study_app.contract import contract, write_tables
 from study_app.sessions import Study
 
 
@@ -121,8 +121,6 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
 
 def write_export(study: Study, folder: str | Path) -> None:
     """Write the export's CSV files and manifest.json into ``folder`` (each atomically)."""
-    from analysis.simulate import write_export as write_tables
-
     tables = export_tables(study)
     methods = sorted({m for _, m in study.conditions})
     manifest = {

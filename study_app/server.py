@@ -31,9 +31,27 @@ class Submission(BaseModel):
     answer: dict
 
 
-class Batch(BaseModel):
+class Event(BaseModel):
+    kind: str = Field(min_length=1, max_length=32)
+    t: float | None = None  # client clock, s
+    data: dict = Field(default_factory=dict)
+
+
+class Pose(BaseModel):
+    t: float  # s on the client's clock
+    head: list[float] | None = Field(default=None, max_length=7)  # position xyz + quaternion
+    left: list[float] | None = Field(default=None, max_length=7)
+    right: list[float] | None = Field(default=None, max_length=7)
+
+
+class Events(BaseModel):
     unit: str = Field(min_length=1, max_length=64)
-    items: list[dict] = Field(max_length=2000)
+    items: list[Event] = Field(max_length=2000)
+
+
+class Poses(BaseModel):
+    unit: str = Field(min_length=1, max_length=64)
+    items: list[Pose] = Field(max_length=2000)
 
 
 class Enrolment(BaseModel):
@@ -122,38 +140,25 @@ def create_app(
     async def session_submit(s: Submission, t: str = Depends(participant_token)) -> dict:
         return study.submit(t, s.submission_id, s.unit, s.answer)
 
-    @app.post("/api/session/events")
-    def session_events(b: Batch, t: str = Depends(participant_token)) -> dict:
+    def store_batch(t: str, table: str, rows) -> dict:
         pid = study.participant(t)["participant_id"]
-        with store.transaction() as db:
-            db.executemany(
-                "INSERT INTO events VALUES (?,?,?,?,?,?)",
-                [
-                    (pid, b.unit, str(e.get("kind", ""))[:32], e.get("t"), json.dumps(e), now())
-                    for e in b.items
-                ],
-            )
-        return {"ok": True, "stored": len(b.items)}
+        rows = [(pid, *r) for r in rows]
+        if rows:
+            with store.transaction() as db:
+                db.executemany(f"INSERT INTO {table} VALUES ({','.join('?' * len(rows[0]))})", rows)
+        return {"ok": True, "stored": len(rows)}
+
+    @app.post("/api/session/events")
+    def session_events(b: Events, t: str = Depends(participant_token)) -> dict:
+        return store_batch(t, "events", [(b.unit, e.kind, e.t, json.dumps(e.data), now()) for e in b.items])
 
     @app.post("/api/session/poses")
-    def session_poses(b: Batch, t: str = Depends(participant_token)) -> dict:
-        pid = study.participant(t)["participant_id"]
-        with store.transaction() as db:
-            db.executemany(
-                "INSERT INTO poses VALUES (?,?,?,?,?,?)",
-                [
-                    (
-                        pid,
-                        b.unit,
-                        float(p.get("t", 0)),
-                        json.dumps(p.get("head")),
-                        json.dumps(p.get("left")),
-                        json.dumps(p.get("right")),
-                    )
-                    for p in b.items
-                ],
-            )
-        return {"ok": True, "stored": len(b.items)}
+    def session_poses(b: Poses, t: str = Depends(participant_token)) -> dict:
+        return store_batch(
+            t,
+            "poses",
+            [(b.unit, p.t, json.dumps(p.head), json.dumps(p.left), json.dumps(p.right)) for p in b.items],
+        )
 
     @app.get("/api/stimulus/{key}/{kind}")
     def stimulus(key: str, kind: str, t: str = Depends(participant_token)):

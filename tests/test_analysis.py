@@ -15,9 +15,10 @@ from analysis.paper import PAPER_ASPECT_MEANS, PAPER_OVERALL, p_from_r, paper_ch
 from analysis.ratings import overall_rating
 from analysis.report import write_outputs
 from analysis.run import analyze
-from analysis.simulate import simulate, simulate_export, write_export
+from analysis.simulate import simulate, simulate_export
 from lipsync_core.errors import InputError
 from study_app.contract import aspects, reversed_aspects, tlx_dimensions
+from study_app.contract import write_tables as write_export
 
 ASPECTS = aspects()
 

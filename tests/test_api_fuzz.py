@@ -37,7 +37,7 @@ def test_no_server_errors(live):
         @given(case=op.as_strategy())
         @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), database=None)
         def run(case):
-            response = case.call(headers={**(case.headers or {}), "Authorization": f"Bearer {auth}"})
+            response = case.call(headers={**(case.headers or {}), "Authorization": f"Bearer {auth}"}, timeout=20)
             assert response.status_code < 500, (op.path, case.body, response.text[:200])
 
         run()

@@ -39,16 +39,20 @@ class Server:
         self.stimuli, self.data, self.port, self.proc = stimuli, data, free_port(), None
 
     def start(self):
-        self.proc = subprocess.Popen([LIPSYNC, "study", "serve", "--stimuli", self.stimuli, "--data", self.data,
-                                      "--port", str(self.port), "--experimenter-token", TOKEN],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        # The server's output goes to a file: an undrained pipe would block its logging, and so it.
+        Path(self.data).mkdir(parents=True, exist_ok=True)
+        self.log = Path(self.data) / "server.log"
+        with open(self.log, "a") as log:  # the child keeps its own copy of the descriptor
+            self.proc = subprocess.Popen([LIPSYNC, "study", "serve", "--stimuli", self.stimuli, "--data", self.data,
+                                          "--port", str(self.port), "--experimenter-token", TOKEN],
+                                         stdout=log, stderr=subprocess.STDOUT, text=True)
         for _ in range(200):
             try:
                 urllib.request.urlopen(f"http://127.0.0.1:{self.port}/openapi.json", timeout=1)
                 return self
             except (urllib.error.URLError, ConnectionError):
                 time.sleep(0.05)
-        raise RuntimeError(self.proc.stdout.read())
+        raise RuntimeError(self.log.read_text())
 
     def kill(self):
         self.proc.send_signal(signal.SIGKILL)
@@ -103,6 +107,8 @@ def test_whole_session_over_http(server, tmp_path):
             assert server.call("POST", "/api/session/events", token,
                                {"unit": nxt["unit"], "items": [{"kind": "play", "t": 1.0}]})[0] == 200
             assert server.call("POST", "/api/session/poses", token,
+                               {"unit": nxt["unit"], "items": [{"t": "soon"}]})[0] == 422
+            assert server.call("POST", "/api/session/poses", token,
                                {"unit": nxt["unit"], "items": [{"t": 0.1, "head": [0, 1.6, 0]}] * 10})[0] == 200
         body = {"submission_id": f"x-{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))}
         code, ack = server.call("POST", "/api/session/submit", token, body)
@@ -155,6 +161,13 @@ def test_auth(server):
     assert server.call("GET", "/api/participants", a)[0] == 403
     assert server.call("GET", "/api/stimulus/..%2F..%2Fetc%2Fpasswd/clip", a)[0] == 404
     assert server.call("GET", "/api/stimulus/sdeadbeef0000/clip", a)[0] == 404
+    # Another participant's submission id cannot be reused to write as someone else.
+    b = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
+    assert server.call("POST", "/api/session/submit", a, {"submission_id": "same", "unit": "consent",
+                                                          "answer": {"consent": True}})[0] == 200
+    code, body = server.call("POST", "/api/session/submit", b, {"submission_id": "same", "unit": "consent",
+                                                                "answer": {"consent": True}})
+    assert code == 409 and "another answer" in body["detail"]
     code, html = server.call("GET", "/dashboard", raw=True)
     assert code == 200 and b"Study dashboard" in html
 
