@@ -52,9 +52,11 @@ def test_tls(tmp_path):
     from stimuli.build import build_set
     build_set(None, tmp_path / "stimuli", render=False)
     port = 18999
-    proc = subprocess.Popen([LIPSYNC, "study", "serve", "--stimuli", tmp_path / "stimuli", "--data", tmp_path / "data",
-                             "--port", str(port), "--tls", "--experimenter-token", TOKEN],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log = tmp_path / "server.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen([LIPSYNC, "study", "serve", "--stimuli", tmp_path / "stimuli", "--data", tmp_path / "data",
+                                 "--port", str(port), "--tls", "--experimenter-token", TOKEN],
+                                stdout=out, stderr=subprocess.STDOUT, text=True)
     try:
         ctx = ssl.create_default_context(cafile=None)
         for _ in range(200):
@@ -71,7 +73,7 @@ def test_tls(tmp_path):
             except OSError:
                 time.sleep(0.05)
         else:
-            raise AssertionError(proc.stdout.read())
+            raise AssertionError(log.read_text())
     finally:
         proc.kill()
         proc.wait()
