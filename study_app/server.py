@@ -106,8 +106,8 @@ def create_app(
             digest = hashlib.sha256(f"{protocol.sha256}:{ph['id']}:{m}".encode()).hexdigest()[:12]
             key = f"s{digest}"
             files[key] = {"audio": ph["audio"], "clip": f["clip"]}
-            if ph.get("practice"):
-                files[f"practice-{ph['id']}"] = files[key]
+            if ph.get("practice"):  # the practice trial shows the first method, as the export records
+                files.setdefault(f"practice-{ph['id']}", files[key])
 
     app = FastAPI(title="lipsync study", version="1")
     app.state.study, app.state.experimenter_token = study, token
