@@ -133,6 +133,33 @@ def _lip_shape(a):
     return off, thick
 
 
+PATCH_RX, PATCH_RY = 0.040, 0.030  # the mouth patch's outer ellipse (m)
+
+
+def _mouth_patch(n_a: int = 96, n_r: int = 14) -> Part:
+    """Skin around the mouth as rings from just under the lips' outer edge out to an ellipse that
+    overlaps the surrounding skin. Each ring vertex belongs to the upper or lower lip's side by
+    its angle, like the lips, so the patch never stretches across the opening."""
+    a = np.linspace(0, 2 * np.pi, n_a, endpoint=False)
+    off, thick = _lip_shape(a)
+    # Inner ring: 80% of the way out to the lip tube's outer edge (the lip covers it).
+    edge_y = off + np.where(np.sin(a) >= 0, 1, -1) * thick * 0.8
+    ix = MOUTH_HALF_WIDTH * np.cos(a) * 0.97
+    iy = MOUTH_Y + edge_y
+    ox = PATCH_RX * np.cos(a)
+    oy = MOUTH_Y + PATCH_RY * np.sin(a)
+    k = np.linspace(0.0, 1.0, n_r)[:, None] ** 1.6  # denser near the lips
+    x = ix[None, :] * (1 - k) + ox[None, :] * k
+    y = iy[None, :] * (1 - k) + oy[None, :] * k
+    z = _face_z(x, y) + 0.0002 * (1 - k)  # a hair in front of the skin it overlaps
+    v = np.stack([x, y, z], -1).reshape(-1, 3)
+    f = _grid_faces(n_r, n_a)
+    angular = _smoothstep(0.12, -0.12, np.sin(a))[None, :] * np.ones((n_r, 1))
+    by_height = _smoothstep(MOUTH_Y + 0.002, MOUTH_Y - 0.004, y)
+    share = (angular * (1 - k) + by_height * k).reshape(-1)
+    return Part("mouth_skin", v, f, "skin", lower_share=share)
+
+
 def build_parts(resolution: int = 1) -> list[Part]:
     """All parts of the character at rest (``resolution`` scales the head grid)."""
     parts = []
@@ -153,7 +180,13 @@ def build_parts(resolution: int = 1) -> list[Part]:
         & (np.abs(cx[:, 1] - MOUTH_Y) < half)
         & (cx[:, 2] > 0.04)
     )
-    parts.append(Part("skin", v, f[~hole], "skin"))
+    # The lat-long skin leaves an elliptical hole around the mouth; the mouth patch below fills
+    # it with rings that follow the lips, so the opening's edge is smooth.
+    patch_hole = ((cx[:, 0] / PATCH_RX) ** 2 + ((cx[:, 1] - MOUTH_Y) / PATCH_RY) ** 2 < 0.8) & (
+        cx[:, 2] > 0.04
+    )
+    parts.append(Part("skin", v, f[~(hole | patch_hole)], "skin"))
+    parts.append(_mouth_patch())
 
     # Neck.
     a = np.linspace(0, 2 * np.pi, 40, endpoint=False)
@@ -185,7 +218,7 @@ def build_parts(resolution: int = 1) -> list[Part]:
     parts.append(Part("lips", lv, _grid_faces(n_a, n_c)[:, ::-1], "lips", role="lips", lower_share=share))
 
     # Mouth cavity: the inside of an ellipsoid behind the lips.
-    cv, cf = _ellipsoid((0, MOUTH_Y - 0.006, 0.044), (0.027, 0.02, 0.031), 24, 32, inside=True)
+    cv, cf = _ellipsoid((0, MOUTH_Y - 0.006, 0.046), (0.033, 0.021, 0.031), 24, 32, inside=True)
     parts.append(Part("cavity", cv, cf, "cavity"))
 
     # Teeth: curved slabs along the dental arch.
@@ -279,7 +312,7 @@ def build_parts(resolution: int = 1) -> list[Part]:
 
 
 #: Parts whose surface is open: oriented away from the head's centre instead of by volume.
-_OPEN = ("skin", "hair", "lid_l", "lid_r", "neck", "sclera_l", "sclera_r", "iris_l", "iris_r")
+_OPEN = ("skin", "mouth_skin", "hair", "lid_l", "lid_r", "neck", "sclera_l", "sclera_r", "iris_l", "iris_r")
 
 
 def _orient(part: Part) -> None:
