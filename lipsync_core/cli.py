@@ -274,23 +274,15 @@ def cmd_export(args) -> int:
     return 0
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise InputError(f"expected WIDTHxHEIGHT, got {text!r}", "--size") from None
-    return w, h
-
-
 def cmd_render(args) -> int:
-    from stimuli.video import render_video
+    from stimuli.video import parse_size, render_video
 
     clip = read_clip(args.clip)
     other = read_clip(args.compare) if args.compare else None
     if not Path(args.audio).exists():
         raise InputError("audio file not found", args.audio)
     bar = _progress_bar(f"render {Path(args.output).name}")
-    n = render_video(clip, args.audio, args.output, _size(args.size), args.fps, other,
+    n = render_video(clip, args.audio, args.output, parse_size(args.size), args.fps, other,
                      progress=bar)
     print(f"\r{args.output}: {n} frames at {args.fps:g} fps", file=sys.stderr)
     return 0

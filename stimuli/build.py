@@ -172,6 +172,10 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     b = _Builder(spec, base, out, force, render, size, progress)
+    if render:
+        from stimuli.video import parse_size
+
+        frame_size = parse_size(b.size, "render.size")  # checked once, before any work
     visemes = default_visemes()
     solver = spec["solver"]
     options = SolverOptions(max_velocity=float(solver.get("max_velocity", float("inf"))),
@@ -249,8 +253,7 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
 
                 mp4_rel = f"{pid}/{m}.mp4"
                 b.make(mp4_rel, "video", _hash("mp4", clip_sha, wav_sha, b.size, b.fps, b.code),
-                       lambda p, c=clip, w=wav_rel: render_video(c, out / w, p, _parse_size(b.size),
-                                                                 b.fps))
+                       lambda p, c=clip, w=wav_rel: render_video(c, out / w, p, frame_size, b.fps))
                 tick(f"{pid}: {m} video")
                 files["video"] = mp4_rel
             entry["methods"][m] = files
@@ -271,14 +274,6 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
     write_json(out / "manifest.json", manifest)
     manifest["_built"], manifest["_skipped"] = b.built, b.skipped
     return manifest
-
-
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in str(text).lower().split("x"))
-    except ValueError:
-        raise InputError(f"expected WIDTHxHEIGHT, got {text!r}", "render.size") from None
-    return w, h
 
 
 def check_set(folder: str | Path) -> list[str]:

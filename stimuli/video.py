@@ -45,6 +45,15 @@ def label(img: np.ndarray, text: str, size: int = 28) -> np.ndarray:
     return np.asarray(im)
 
 
+def parse_size(text: str, source: str = "--size") -> tuple[int, int]:
+    """``"1280x720"`` -> (1280, 720)."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise InputError(f"expected WIDTHxHEIGHT, got {text!r}", source) from None
+    return w, h
+
+
 def audio_duration(path: str | Path) -> float:
     import soundfile as sf
 
