@@ -5,6 +5,9 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= demo-out
 
+CLIENT := study_app/web/dist/client.js
+SERVE  ?= 1
+
 .PHONY: demo test lint bench bench-align lock clean
 
 $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
@@ -13,6 +16,11 @@ $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	    apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1; \
 	  else echo "warning: Mesa EGL not found; rendering needs libegl1 libegl-mesa0 libgl1-mesa-dri"; fi; fi
+	@# Chromium for the study client's browser tests (playwright-core drives the system build).
+	@if ! command -v chromium >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && apt-get install -y -qq chromium; \
+	  else echo "warning: chromium not found; the client's end-to-end tests need it"; fi; fi
 	npm ci --no-audit --no-fund --silent
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
@@ -20,12 +28,19 @@ $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-demo: $(STAMP)
+# The participant's client: three.js and our modules bundled by esbuild (no CDN at run time).
+$(CLIENT): $(STAMP) $(wildcard study_app/web/client/* study_app/web/editor/*) study_app/web/build.mjs
+	npm run --silent build
+
+demo: $(STAMP) $(CLIENT)
 	$(VENV)/bin/lipsync stimuli build -o $(OUT)/stimuli
 	$(VENV)/bin/lipsync stimuli check $(OUT)/stimuli
 	$(VENV)/bin/lipsync demo -o $(OUT)
+	@# The study itself, with one demo participant (SERVE=0 stops before this).
+	@if [ "$(SERVE)" = 1 ]; then $(VENV)/bin/lipsync study serve --stimuli $(OUT)/stimuli \
+	  --data $(OUT)/study --demo-participant; fi
 
-test: $(STAMP)
+test: $(STAMP) $(CLIENT)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest
 
@@ -45,4 +60,4 @@ lock:
 	  && /tmp/lipsync-lock/bin/pip freeze --all --exclude-editable | grep -v "^pip==" > requirements.lock.new && mv requirements.lock.new requirements.lock
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache .hypothesis study_app/web/dist test-artifacts

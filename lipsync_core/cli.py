@@ -340,9 +340,33 @@ def cmd_study_serve(args) -> int:
         tls = {"ssl_certfile": str(cert), "ssl_keyfile": str(key)}
         scheme = "https"
         print(f"TLS: self-signed certificate {cert} (accept it once in the headset's browser)")
-    print(f"study server on {scheme}://{args.host}:{args.port}/  dashboard: /dashboard  "
+    base = f"{scheme}://{args.host}:{args.port}"
+    print(f"study server on {base}/  dashboard: {base}/dashboard  "
           f"experimenter token: {app.state.experimenter_token}", flush=True)
+    if args.demo_participant:
+        p = app.state.study.enrol()
+        url = f"{base}/study/#token={p['token']}"
+        print(f"\ndemo participant {p['participant_id']}:\n  desktop: open {url}\n"
+              f"    (mouse: point and click, drag to look, WASD to walk, F face close-up)\n"
+              f"  headset: Quest over USB: `adb reverse tcp:{args.port} tcp:{args.port}`, open the same "
+              f"URL in the Quest Browser, press Enter VR;\n"
+              f"    over the network: serve with --tls --host 0.0.0.0 and open "
+              f"https://<this machine>:{args.port}/study/#token={p['token']}\n"
+              f"  Ctrl-C stops the server; answers are in {args.data}/study.sqlite", flush=True)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning", **tls)
+    return 0
+
+
+def cmd_edit(args) -> int:
+    import uvicorn
+
+    from study_app.editor import create_editor_app
+
+    audio = Path(args.audio)
+    tags = Path(args.tags) if args.tags else audio.with_name(audio.stem + ".tags.json")
+    app = create_editor_app(audio, tags, args.text, args.visemes, args.character)
+    print(f"lipsync edit: http://127.0.0.1:{args.port}/edit/  (tags: {tags}; Ctrl-C stops)", flush=True)
+    uvicorn.run(app, host="127.0.0.1", port=args.port, log_level="warning")
     return 0
 
 
@@ -496,6 +520,15 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("folder")
     q.set_defaults(func=cmd_stimuli_check)
 
+    p = sub.add_parser("edit", help="the viseme tagging editor: waveform, tags, live curves, 3D preview")
+    p.add_argument("audio", help="the line's audio (wav)")
+    p.add_argument("--tags", help="tags file to edit and save (default: AUDIO's name .tags.json)")
+    p.add_argument("--text", help="the transcript, for Auto-tag")
+    p.add_argument("--visemes", help="visemes TOML (default: the bundled set)")
+    p.add_argument("--character", help="character glb for the preview (default: `lipsync character`'s)")
+    p.add_argument("--port", type=int, default=8770)
+    p.set_defaults(func=cmd_edit)
+
     p = sub.add_parser("study", help="run the A/B study (server) and export its data")
     ssub = p.add_subparsers(dest="study_command", required=True)
     q = ssub.add_parser("serve", help="the study server (participants, experimenter, dashboard)")
@@ -507,6 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--tls", action="store_true", help="HTTPS with a self-signed certificate (made in --data)")
     q.add_argument("--tls-name", action="append", help="another host name or IP the certificate covers")
     q.add_argument("--experimenter-token", help="default: a new random token, printed")
+    q.add_argument("--demo-participant", action="store_true",
+                   help="enrol one participant at start and print the link to open")
     q.set_defaults(func=cmd_study_serve)
     q = ssub.add_parser("export", help="the study's data -> export CSVs (the analysis's input)")
     q.add_argument("--data", required=True)

@@ -57,6 +57,11 @@ def value_range(name: str) -> tuple[float, float]:
     return p.lo, p.hi
 
 
+def blendshape_table() -> dict[str, dict[str, str | None]]:
+    """Parameter -> its ``positive`` and ``negative`` blendshape names (JSON-ready)."""
+    return {n: {"positive": p.positive, "negative": p.negative} for n, p in _PARAMS.items()}
+
+
 def split_weights(name: str, values: np.ndarray | float) -> dict[str, np.ndarray]:
     """Split signed values of parameter ``name`` into non-negative blendshape weights.
 

@@ -22,10 +22,11 @@ from stimuli.gltf import GlbBuilder, Primitive, read_glb
 
 
 def character_builder(character: Character | None = None) -> GlbBuilder:
-    """A GLB builder holding the character: one mesh ``head``, a primitive per part, every
-    primitive with the `TARGETS` (position and normal deltas, sparse)."""
+    """A GLB builder holding the character: one mesh ``head``, one primitive per material (one
+    draw call each: parts that share a material are merged), every primitive with the
+    `TARGETS` (position and normal deltas, sparse)."""
     character = character or build_character()
-    prims = []
+    groups: dict[str, list] = {}
     for part in character.parts:
         base_n = vertex_normals(part.vertices, part.faces)
         tp, tn = [], []
@@ -38,7 +39,18 @@ def character_builder(character: Character | None = None) -> GlbBuilder:
                 tn.append(dn)
             else:
                 tn.append(np.zeros_like(dv))
-        prims.append(Primitive(part.vertices, base_n, part.faces, part.material, tp, tn))
+        groups.setdefault(part.material, []).append((part, base_n, tp, tn))
+    prims = []
+    for material, members in groups.items():
+        offsets = np.cumsum([0] + [len(p.vertices) for p, *_ in members])
+        prims.append(Primitive(
+            np.concatenate([p.vertices for p, *_ in members]),
+            np.concatenate([n for _, n, *_ in members]),
+            np.concatenate([p.faces + o for (p, *_), o in zip(members, offsets, strict=False)]),
+            material,
+            [np.concatenate([tp[k] for _, _, tp, _ in members]) for k in range(len(TARGETS))],
+            [np.concatenate([tn[k] for *_, tn in members]) for k in range(len(TARGETS))],
+        ))
     b = GlbBuilder()
     b.mesh("head", prims, MATERIALS, list(TARGETS))
     b.doc["extras"] = {"rig": list(rig.PARAMETERS), "units": "metres", "generator": "lipsync character"}

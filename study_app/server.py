@@ -16,13 +16,15 @@ import zipfile
 from pathlib import Path
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Request
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse, Response
 from pydantic import BaseModel, Field
 
 from lipsync_core.errors import InputError
 from study_app.protocol import load_protocol
 from study_app.sessions import Study, StudyError
 from study_app.store import Store, now
+
+CLIENT_DIR = Path(__file__).parent / "web" / "dist"
 
 
 class Submission(BaseModel):
@@ -129,12 +131,11 @@ def create_app(
     # them on the event loop instead of a thread pool doubles throughput.
     @app.get("/api/session/next")
     async def session_next(t: str = Depends(participant_token)) -> dict:
-        u = study.next_unit(t)
-        return (
-            {"unit": None, "kind": "done"}
-            if u is None
-            else {"unit": u.name, "kind": u.kind, "payload": u.payload}
-        )
+        pos = study.position(t)
+        u = pos.pop("unit")
+        head = {"unit": None, "kind": "done", "payload": {}} if u is None else {
+            "unit": u.name, "kind": u.kind, "payload": u.payload}
+        return head | pos
 
     @app.post("/api/session/submit")
     async def session_submit(s: Submission, t: str = Depends(participant_token)) -> dict:
@@ -176,6 +177,13 @@ def create_app(
     def character(t: str = Depends(participant_token)):
         study.participant(t)
         return FileResponse(stimuli / "character.glb", media_type="model/gltf-binary")
+
+    @app.get("/api/rig")
+    def rig_table() -> dict:
+        """Which two blendshapes each signed rig parameter drives (the client splits curves)."""
+        from lipsync_core import rig
+
+        return {"parameters": rig.blendshape_table()}
 
     @app.post("/api/participants", dependencies=[Depends(experimenter)])
     def enrol(e: Enrolment) -> dict:
@@ -222,5 +230,24 @@ def create_app(
     @app.get("/dashboard", response_class=HTMLResponse)
     def dashboard() -> str:
         return dashboard_html
+
+    # The participant's client: the built bundle and its page, by name from one folder only.
+    client = {p.name: p for p in CLIENT_DIR.iterdir() if p.is_file()} if CLIENT_DIR.is_dir() else {}
+
+    @app.get("/", include_in_schema=False)
+    def root() -> Response:
+        return RedirectResponse("/study/")
+
+    @app.get("/study/", include_in_schema=False)
+    def client_page() -> Response:
+        if "index.html" not in client:
+            raise HTTPException(503, "the study client is not built (run `make` or `npm run build`)")
+        return FileResponse(client["index.html"], headers={"Cache-Control": "no-cache"})
+
+    @app.get("/study/{name}", include_in_schema=False)
+    def client_file(name: str) -> Response:
+        if name not in client:
+            raise HTTPException(404, "no such file")
+        return FileResponse(client[name], headers={"Cache-Control": "no-cache"})
 
     return app

@@ -118,7 +118,13 @@ class Study:
                 out.append(
                     Unit("tlx_ratings", "tlx_ratings", {"dimensions": q["dimensions"], "scale": q["scale"]})
                 )
-                out.append(Unit("tlx_pairs", "tlx_pairs", {"pairs": json.loads(p["tlx_pairs"])}))
+                out.append(
+                    Unit(
+                        "tlx_pairs",
+                        "tlx_pairs",
+                        {"pairs": json.loads(p["tlx_pairs"]), "dimensions": q["dimensions"]},
+                    )
+                )
             elif step == "comments":
                 out.append(Unit("comments", "text", {"fields": ["lipsync", "experiment"]}))
             elif step == "debrief":
@@ -140,9 +146,21 @@ class Study:
         }
 
     def next_unit(self, token: str) -> Unit | None:
+        return self.position(token)["unit"]
+
+    def position(self, token: str) -> dict:
+        """The next unit (None when done), its index among the session's units, their count, and
+        the number of rated trials (the client's progress indicator)."""
         p = self.participant(token)
         done = self.store.done_units(p["participant_id"])
-        return next((u for u in self.units(p) if u.name not in done), None)
+        units = self.units(p)
+        step = next((i for i, u in enumerate(units) if u.name not in done), len(units))
+        return {
+            "unit": units[step] if step < len(units) else None,
+            "step": step,
+            "steps": len(units),
+            "trials": sum(u.kind == "trial" and u.name != "practice" for u in units),
+        }
 
     # --- answers ---------------------------------------------------------------------------
     def submit(self, token: str, submission_id: str, unit: str, answer: dict) -> dict:

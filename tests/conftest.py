@@ -39,3 +39,13 @@ def tag_tracks(draw, min_tags: int = 1, max_tags: int = 40, min_gap: float = 0.0
 @pytest.fixture
 def example_path() -> Path:
     return EXAMPLE
+
+
+@pytest.fixture(scope="session")
+def stimuli_set(tmp_path_factory):
+    """The paper's stimulus set without videos (wav, tags, clips, character, manifest)."""
+    from stimuli.build import build_set
+
+    out = tmp_path_factory.mktemp("stimuli")
+    build_set(None, out, render=False)
+    return out

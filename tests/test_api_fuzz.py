@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
-from test_server import TOKEN, Server
+from study_server import TOKEN, Server
 
 LIPSYNC = Path(sys.executable).with_name("lipsync")
 

@@ -2,73 +2,14 @@
 stimuli by opaque id, the dashboard, export, and a kill -9 of the server mid-session."""
 
 import json
-import signal
-import socket
 import subprocess
-import sys
 import time
-import urllib.error
-import urllib.request
 import zipfile
 from io import BytesIO
-from pathlib import Path
 
 import pytest
 from study_driver import answer_for
-
-LIPSYNC = Path(sys.executable).with_name("lipsync")
-TOKEN = "experimenter-secret"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def stimuli_set(tmp_path_factory):
-    from stimuli.build import build_set
-    out = tmp_path_factory.mktemp("stimuli")
-    build_set(None, out, render=False)
-    return out
-
-
-class Server:
-    def __init__(self, stimuli, data):
-        self.stimuli, self.data, self.port, self.proc = stimuli, data, free_port(), None
-
-    def start(self):
-        # The server's output goes to a file: an undrained pipe would block its logging, and so it.
-        Path(self.data).mkdir(parents=True, exist_ok=True)
-        self.log = Path(self.data) / "server.log"
-        with open(self.log, "a") as log:  # the child keeps its own copy of the descriptor
-            self.proc = subprocess.Popen([LIPSYNC, "study", "serve", "--stimuli", self.stimuli, "--data", self.data,
-                                          "--port", str(self.port), "--experimenter-token", TOKEN],
-                                         stdout=log, stderr=subprocess.STDOUT, text=True)
-        for _ in range(200):
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{self.port}/openapi.json", timeout=1)
-                return self
-            except (urllib.error.URLError, ConnectionError):
-                time.sleep(0.05)
-        raise RuntimeError(self.log.read_text())
-
-    def kill(self):
-        self.proc.send_signal(signal.SIGKILL)
-        self.proc.wait()
-
-    def call(self, method, path, token=None, body=None, raw=False):
-        req = urllib.request.Request(f"http://127.0.0.1:{self.port}{path}", method=method,
-                                     data=None if body is None else json.dumps(body).encode(),
-                                     headers={"Content-Type": "application/json",
-                                              **({"Authorization": f"Bearer {token}"} if token else {})})
-        try:
-            with urllib.request.urlopen(req, timeout=10) as r:
-                data = r.read()
-                return r.status, (data if raw else json.loads(data))
-        except urllib.error.HTTPError as e:
-            return e.code, json.loads(e.read() or b"{}")
+from study_server import LIPSYNC, TOKEN, Server
 
 
 @pytest.fixture

@@ -1,0 +1,56 @@
+// The study client's frame budget: JavaScript time per frame (update + draw submission, not the
+// software rasterizer behind it), triangles and draw calls, while a trial's phrase plays on a
+// loop, in VR (IWER's Quest 3, both eyes) and on the desktop. Targets for a Quest-class headset
+// at 72-90 Hz: median under 2 ms, triangles under 100k, draw calls under 50.
+//
+//   node benchmarks/client_frame.mjs BASE_URL TOKEN_VR TOKEN_DESKTOP [SECONDS]
+// (benchmarks/client_frame.py starts a server and two participants and calls this.)
+import { build } from 'esbuild';
+import { mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { chromium } from 'playwright-core';
+
+const [base, tokenVR, tokenDesktop, seconds = '15'] = process.argv.slice(2);
+const dir = mkdtempSync(join(tmpdir(), 'lipsync-bench-'));
+const emulator = join(dir, 'emulator.js');
+await build({ entryPoints: ['tests/e2e/emulator.js'], bundle: true, format: 'iife', outfile: emulator, logLevel: 'warning' });
+
+async function measure(mode, token) {
+  const context = await chromium.launchPersistentContext(join(dir, mode), {
+    executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+    headless: true,
+    viewport: { width: 1280, height: 720 },
+    args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist',
+      '--autoplay-policy=no-user-gesture-required', '--no-sandbox'],
+  });
+  if (mode === 'vr') await context.addInitScript({ path: emulator });
+  const page = context.pages()[0] || await context.newPage();
+  await page.goto(`${base}/study/#token=${token}`);
+  await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
+  if (mode === 'vr') {
+    await page.click('#enter-vr');
+    await page.waitForFunction(() => window.__study.state().mode === 'vr');
+  }
+  // Walk to the first trial: consent, demographics (answered by the API helper below).
+  await page.evaluate(() => window.__study.frames(10));
+  await page.evaluate(() => window.__study.resetStats());
+  const until = Date.now() + Number(seconds) * 1000;
+  while (Date.now() < until) {
+    await page.evaluate(() => window.__study.play());
+    await page.evaluate(() => window.__study.frames(5));
+  }
+  const stats = await page.evaluate(() => window.__study.stats());
+  await context.close();
+  return stats;
+}
+
+const rows = [['vr', await measure('vr', tokenVR)], ['desktop', await measure('desktop', tokenDesktop)]];
+rmSync(dir, { recursive: true, force: true });
+const f = (v, d = 2) => (v === null ? '-' : v.toFixed(d));
+console.log('mode      frames  JS median ms  JS p95 ms  triangles  draw calls   target');
+for (const [mode, s] of rows) {
+  console.log(`${mode.padEnd(8)} ${String(s.frames).padStart(7)}  ${f(s.median_ms).padStart(12)}  ${f(s.p95_ms).padStart(9)}  `
+    + `${String(s.max_triangles).padStart(9)}  ${String(s.max_calls).padStart(10)}   median < 2 ms, < 100k tris, < 50 calls: `
+    + `${s.median_ms < 2 && s.max_triangles < 100000 && s.max_calls < 50 ? 'met' : 'NOT MET'}`);
+}

@@ -1,0 +1,31 @@
+// Bundles the study client (client/main.js + three.js) and the editor (editor/main.js +
+// wavesurfer.js) into dist/, with their pages. No CDN, no
+// network at run time: everything the browser loads comes from the study server.
+import { build } from 'esbuild';
+import { copyFileSync, mkdirSync, renameSync, rmSync } from 'node:fs';
+import { dirname, join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const here = dirname(fileURLToPath(import.meta.url));
+const tmp = join(here, 'dist.tmp');
+rmSync(tmp, { recursive: true, force: true });
+mkdirSync(tmp);
+// The study client and the tagging editor (`lipsync edit`), each one bundle.
+for (const [dir, out] of [['client', 'client.js'], ['editor', 'editor.js']]) {
+  await build({
+    entryPoints: [join(here, dir, 'main.js')],
+    bundle: true,
+    format: 'esm',
+    minify: true,
+    sourcemap: true,
+    target: ['chrome110', 'firefox115', 'safari16'],
+    outfile: join(tmp, out),
+    logLevel: 'warning',
+  });
+}
+for (const f of ['client/index.html', 'client/client.css', 'editor/editor.html', 'editor/editor.css']) {
+  copyFileSync(join(here, f), join(tmp, f.split('/')[1]));
+}
+// Swap in whole, so a server never serves half a build.
+rmSync(join(here, 'dist'), { recursive: true, force: true });
+renameSync(tmp, join(here, 'dist'));

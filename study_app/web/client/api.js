@@ -1,0 +1,76 @@
+// The study server's participant API. A submission keeps its id across retries, so a network
+// failure or a reload never records an answer twice (the server acknowledges a repeat as such).
+
+export class ApiError extends Error {
+  constructor(status, detail) {
+    super(detail);
+    this.status = status;
+  }
+}
+
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+export class Api {
+  constructor(token, base = '') {
+    this.token = token;
+    this.base = base;
+    this.onRetry = () => {};
+  }
+
+  headers(json = false) {
+    const h = { Authorization: `Bearer ${this.token}` };
+    if (json) h['Content-Type'] = 'application/json';
+    return h;
+  }
+
+  // Retries network failures and 5xx with backoff (the server may be restarting); a 4xx is an
+  // answer, not an outage, and is thrown at once.
+  async request(method, path, body, { retries = 8 } = {}) {
+    for (let attempt = 0; ; attempt++) {
+      let r;
+      try {
+        r = await fetch(this.base + path, {
+          method,
+          headers: this.headers(body !== undefined),
+          body: body === undefined ? undefined : JSON.stringify(body),
+        });
+      } catch (e) {
+        if (attempt >= retries) throw new ApiError(0, `the study server cannot be reached (${e.message})`);
+        this.onRetry(attempt);
+        await sleep(Math.min(4000, 250 * 2 ** attempt));
+        continue;
+      }
+      if (r.status >= 500 && attempt < retries) {
+        this.onRetry(attempt);
+        await sleep(Math.min(4000, 250 * 2 ** attempt));
+        continue;
+      }
+      const type = r.headers.get('content-type') || '';
+      if (!r.ok) {
+        const detail = type.includes('json') ? (await r.json()).detail : await r.text();
+        throw new ApiError(r.status, typeof detail === 'string' ? detail : JSON.stringify(detail));
+      }
+      return type.includes('json') ? r.json() : r.arrayBuffer();
+    }
+  }
+
+  next() { return this.request('GET', '/api/session/next'); }
+  submit(submissionId, unit, answer) {
+    return this.request('POST', '/api/session/submit', { submission_id: submissionId, unit, answer });
+  }
+  rig() { return this.request('GET', '/api/rig'); }
+  clip(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/clip`); }
+  audio(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/audio`); }
+  characterUrl() { return `${this.base}/api/character`; }
+
+  // Fire-and-forget logging, best effort: keepalive lets the last batch leave a closing page.
+  post(path, body, keepalive = false) {
+    return fetch(this.base + path, {
+      method: 'POST', headers: this.headers(true), body: JSON.stringify(body), keepalive,
+    }).catch(() => {});
+  }
+}
+
+export function newId() {
+  return (crypto.randomUUID ? crypto.randomUUID() : `${Date.now()}-${Math.random()}`).slice(0, 64);
+}

@@ -1,0 +1,289 @@
+// The participant's client: the server says which unit is next; the panel shows it; answers go
+// back with an id that survives retries and reloads. The same page runs in a WebXR headset
+// ("Enter VR") and on a desktop (mouse and keyboard).
+import { Vector3 } from 'three';
+import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
+
+import { Api, ApiError, newId } from './api.js';
+import { clipSampler } from './clip.js';
+import { clearDraft, loadDraft, saveDraft } from './draft.js';
+import { Input } from './input.js';
+import { Panel } from './panel.js';
+import { Playback } from './playback.js';
+import { FrameStats } from './stats.js';
+import { buildStage, DESKTOP_VIEW, EYE_HEIGHT, PANEL_SIZE, placeCharacter, placePanel } from './stage.js';
+import { Telemetry } from './telemetry.js';
+import { makeView } from './views.js';
+
+const $ = (id) => document.getElementById(id);
+const status = (text) => { $('status').textContent = text; };
+
+class Client {
+  constructor(token) {
+    this.token = token;
+    this.api = new Api(token);
+    this.api.onRetry = () => status('Reconnecting to the study server…');
+    this.stage = buildStage(document.body);
+    this.panel = new Panel(PANEL_SIZE, PANEL_SIZE, 1280 / PANEL_SIZE);
+    placePanel(this.stage.scene, this.panel);
+    this.input = new Input({ ...this.stage, panel: this.panel }, (hit, source) => this.action(hit, source));
+    this.telemetry = new Telemetry(this.api);
+    this.playback = new Playback();
+    this.playback.onEnded = () => this.telemetry.log('playback_end', {});
+    this.stats = new FrameStats(this.stage.renderer);
+    this.sampler = null;
+    this.frame = 0;
+    this.unitShownAt = performance.now();
+    this.position = null;
+    this.view = null;
+    this.waiters = []; // promises resolved after a number of frames (see expose)
+    this.input.home(DESKTOP_VIEW);
+  }
+
+  async start() {
+    const [rig, gltf] = await Promise.all([
+      this.api.rig(),
+      new GLTFLoader().setRequestHeader(this.api.headers()).loadAsync(this.api.characterUrl()),
+    ]);
+    this.rig = rig;
+    this.character = placeCharacter(this.stage.scene, gltf);
+    window.addEventListener('keydown', (e) => this.key(e));
+    this.setupVR();
+    this.stage.renderer.setAnimationLoop((t, xrFrame) => this.tick(t, xrFrame));
+    await this.loadNext({ resumed: true });
+  }
+
+  // --- the unit on screen ------------------------------------------------------------------
+  async loadNext({ resumed = false } = {}) {
+    const next = await this.api.next();
+    this.position = next;
+    const unit = next.kind === 'done' ? { unit: 'done', kind: 'done', payload: {} } : next;
+    const stored = loadDraft(this.token, unit.unit);
+    const draft = stored || { submissionId: newId(), seconds: 0 };
+    this.unitShownAt = performance.now();
+    this.telemetry.setUnit(next.unit);
+    this.telemetry.log('unit_shown', { resumed: Boolean(resumed && stored), mode: this.mode() });
+    this.sampler = null;
+    this.playback.stop();
+    this.character?.setWeights({});
+    if (unit.kind === 'trial') await this.loadStimulus(unit.payload.stimulus);
+    this.view = makeView(unit, draft, this.env(unit));
+    this.saveDraft();
+    this.panel.show((ui) => this.view.draw(ui));
+    this.stage.play.visible = unit.kind === 'trial';
+    this.showForm(unit);
+    status(unit.kind === 'done' ? 'Done. Thank you!' : `${unit.unit}`);
+  }
+
+  env(unit) {
+    return {
+      progress: this.position.unit ? { step: this.position.step, steps: this.position.steps } : null,
+      trialCount: this.position.trials,
+      desktop: !this.stage.renderer.xr.isPresenting,
+      get immersive() { return !this.desktop; },
+      save: () => this.saveDraft(),
+      refresh: () => this.panel.refresh(),
+      log: (kind, data) => this.telemetry.log(kind, data),
+      trialSeconds: () => this.view.draft.seconds + (performance.now() - this.unitShownAt) / 1000,
+      submit: (answer) => this.submit(unit, answer),
+    };
+  }
+
+  saveDraft() {
+    if (!this.view || this.view.unit.kind === 'done') return;
+    const d = this.view.draft;
+    saveDraft(this.token, this.view.unit.unit, { ...d, seconds: d.seconds, savedAt: Date.now() });
+  }
+
+  async loadStimulus(stimulus) {
+    const [clip, audio] = await Promise.all([this.api.clip(stimulus), this.api.audio(stimulus)]);
+    this.sampler = clipSampler(clip, this.rig);
+    await this.playback.load(audio);
+    this.character.setWeights(this.sampler(0));
+  }
+
+  async submit(unit, answer) {
+    const v = this.view;
+    v.busy = true;
+    v.message = 'Saving…';
+    v.messageError = false;
+    this.panel.refresh();
+    try {
+      await this.api.submit(v.draft.submissionId, unit.unit, answer);
+      this.telemetry.log('submitted', { submission_id: v.draft.submissionId });
+      clearDraft(this.token, unit.unit);
+      await this.loadNext();
+    } catch (e) {
+      v.busy = false;
+      v.message = e instanceof ApiError && e.status ? `Not saved: ${e.message}` : `Not saved (${e.message}). Try again.`;
+      v.messageError = true;
+      this.panel.refresh();
+    }
+  }
+
+  // --- input -------------------------------------------------------------------------------
+  action(hit, source) {
+    if (hit.kind === 'teleport') { this.telemetry.log('teleport', { to: hit.point }); return; }
+    if (hit.kind === 'play') { this.play(source); return; }
+    if (hit.kind === 'widget' && this.view) this.view.select(hit.id);
+  }
+
+  async play(source) {
+    if (!this.sampler || this.view?.unit.kind !== 'trial') return;
+    const d = this.view.draft;
+    d.plays += 1;
+    this.telemetry.log(d.plays > 1 ? 'replay' : 'play', { plays: d.plays, source, duration: this.playback.duration });
+    this.saveDraft();
+    await this.playback.play();
+    this.panel.refresh();
+  }
+
+  key(e) {
+    if (e.target.closest && e.target.closest('#form')) return;
+    if (this.stage.renderer.xr.isPresenting || !this.view) return;
+    if (e.key === ' ' || e.key === 'p') { e.preventDefault(); this.play('keyboard'); return; }
+    if (e.key === 'f') { this.input.closeUp(this.character.root.position.clone().setY(EYE_HEIGHT)); return; }
+    if ('wasd'.includes(e.key.toLowerCase()) && e.key.length === 1) return;
+    if (this.view.key(e)) e.preventDefault();
+  }
+
+  // The free-text unit is a desktop form: typing in a headset is slow and error-prone.
+  showForm(unit) {
+    const form = $('form');
+    if (unit.kind !== 'text') { form.hidden = true; return; }
+    if (this.stage.renderer.xr.isPresenting) {
+      // Leave VR after a moment to read the panel: the form is on the monitor (PC VR) or on the
+      // headset browser's 2D page with its system keyboard (Quest).
+      setTimeout(() => this.stage.renderer.xr.getSession()?.end(), 2000);
+    }
+    $('form-title').textContent = 'Your comments (optional)';
+    const labels = { lipsync: 'About the lip animation', experiment: 'About the experiment' };
+    $('form-fields').replaceChildren(...unit.payload.fields.flatMap((f) => {
+      const label = document.createElement('label');
+      label.htmlFor = `field-${f}`;
+      label.textContent = labels[f] || f;
+      const area = document.createElement('textarea');
+      area.id = `field-${f}`;
+      area.name = f;
+      area.maxLength = 10000;
+      area.value = this.view.draft.answers[f] || '';
+      area.oninput = () => { this.view.draft.answers[f] = area.value; this.saveDraft(); };
+      return [label, area];
+    }));
+    $('form-error').textContent = '';
+    form.hidden = false;
+    form.onsubmit = async (e) => {
+      e.preventDefault();
+      const answer = Object.fromEntries(unit.payload.fields.map((f) => [f, this.view.draft.answers[f] || '']));
+      $('form-submit').disabled = true;
+      try {
+        await this.api.submit(this.view.draft.submissionId, unit.unit, answer);
+        clearDraft(this.token, unit.unit);
+        form.hidden = true;
+        await this.loadNext();
+      } catch (err) {
+        $('form-error').textContent = `Not saved: ${err.message}`;
+      } finally {
+        $('form-submit').disabled = false;
+      }
+    };
+  }
+
+  // --- VR ----------------------------------------------------------------------------------
+  async setupVR() {
+    if (!navigator.xr || !(await navigator.xr.isSessionSupported('immersive-vr').catch(() => false))) return;
+    const button = $('enter-vr');
+    button.hidden = false;
+    button.onclick = async () => {
+      if (this.stage.renderer.xr.isPresenting) { this.stage.renderer.xr.getSession().end(); return; }
+      const session = await navigator.xr.requestSession('immersive-vr', {
+        optionalFeatures: ['local-floor', 'bounded-floor'],
+      });
+      await this.stage.renderer.xr.setSession(session);
+      button.textContent = 'Exit VR';
+      // In VR the floor is the real floor: the rig starts where the desktop camera stood.
+      this.stage.rig.position.set(0, 0, 0);
+      this.stage.camera.position.set(0, 0, 0);
+      this.telemetry.log('enter_vr', {});
+      this.view && this.panel.refresh();
+      session.addEventListener('end', () => {
+        button.textContent = 'Enter VR';
+        this.input.home(DESKTOP_VIEW);
+        this.telemetry.log('exit_vr', {});
+      });
+    };
+  }
+
+  mode() { return this.stage.renderer.xr.isPresenting ? 'vr' : 'desktop'; }
+
+  // --- the frame ---------------------------------------------------------------------------
+  tick(time) {
+    const t0 = performance.now();
+    const dt = this.lastTime === undefined ? 0 : Math.min(0.1, (time - this.lastTime) / 1000);
+    this.lastTime = time;
+    this.input.update(dt);
+    if (this.sampler) this.character.setWeights(this.sampler(this.playback.time()));
+    const { renderer, scene, camera } = this.stage;
+    const head = renderer.xr.isPresenting ? renderer.xr.getCamera() : camera;
+    this.telemetry.sample(head, this.input.grips, this.input.controllers.map((c) => c.userData.source));
+    renderer.render(scene, camera);
+    this.stats.record(performance.now() - t0);
+    this.frame += 1;
+    while (this.waiters.length && this.waiters[0].frame <= this.frame) this.waiters.shift().resolve(this.frame);
+  }
+}
+
+// A small window onto the client for the experimenter's console and the end-to-end tests.
+function expose(client) {
+  window.__study = {
+    get frame() { return client.frame; },
+    get ready() { return Boolean(client.view); },
+    state: () => ({
+      unit: client.view?.unit.unit ?? null,
+      kind: client.view?.unit.kind ?? null,
+      page: client.view?.draft.page ?? 0,
+      pages: client.view?.pages ?? 1,
+      busy: client.view?.busy ?? false,
+      message: client.view?.message ?? '',
+      plays: client.view?.draft.plays ?? 0,
+      playing: client.playback.playing,
+      mode: client.mode(),
+      targets: client.panel.targets(),
+      play: client.stage.play.getWorldPosition(client.stage.play.position.clone()).toArray(),
+      rows: client.view?.rows().map((r) => ({ id: r.id, n: r.n, value: r.value ?? null, kind: r.kind || 'options' })) ?? [],
+      mouth: client.character ? client.character.meshes[0].morphTargetInfluences.slice() : [],
+      targetNames: client.character?.targetNames ?? [],
+      controllers: client.input.controllers.map((c) => ({
+        hand: c.userData.source?.handedness ?? null,
+        ray: client.input.rayOf(c).map((v) => v.toArray()),
+      })),
+    }),
+    // World point -> the rig's (the XR reference space's) coordinates, and -> page pixels.
+    toRig: (p) => client.stage.rig.worldToLocal(new Vector3(...p)).toArray(),
+    project: (p) => {
+      const v = new Vector3(...p).project(client.stage.camera);
+      const r = client.stage.renderer.domElement.getBoundingClientRect();
+      return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height];
+    },
+    // Resolves after `n` more frames (XR frames in VR): tests step time by frames, not sleeps.
+    frames: (n = 1) => new Promise((resolve) => {
+      client.waiters.push({ frame: client.frame + n, resolve });
+      client.waiters.sort((a, b) => a.frame - b.frame);
+    }),
+    play: () => client.play('console'),
+    stats: () => client.stats.summary(),
+    resetStats: () => client.stats.reset(),
+  };
+}
+
+const token = new URLSearchParams(location.hash.slice(1)).get('token');
+if (!token) {
+  status('No session: open the link the experimenter gave you (it ends in #token=…).');
+} else {
+  const client = new Client(token);
+  expose(client);
+  client.start().catch((e) => {
+    status(`Cannot start the session: ${e.message}`);
+    console.error(e);
+  });
+}

@@ -1,0 +1,171 @@
+// A world-space panel: a canvas drawn by the current view, shown as a textured plane. Views
+// draw with the small immediate-mode `Ui` below; the widgets it records are what a controller
+// ray or the mouse can hit (by texture coordinate), so VR and desktop share one code path.
+import * as THREE from 'three';
+
+const COLORS = {
+  bg: '#f4f1ea', ink: '#1d1d1f', faint: '#6b6b70', line: '#c9c4b8', accent: '#1f6feb',
+  selected: '#1f6feb', hover: '#d8e6fb', disabled: '#e4e1da', error: '#b00020', ok: '#1a7f37',
+};
+
+export class Panel {
+  // width and height in metres; `px` canvas pixels per metre (1280 / m: text legible at 1.5 m).
+  constructor(width = 1.0, height = 1.0, px = 1280) {
+    this.canvas = document.createElement('canvas');
+    this.canvas.width = Math.round(width * px);
+    this.canvas.height = Math.round(height * px);
+    this.ctx = this.canvas.getContext('2d');
+    this.texture = new THREE.CanvasTexture(this.canvas);
+    this.texture.colorSpace = THREE.SRGBColorSpace;
+    this.texture.anisotropy = 4;
+    this.mesh = new THREE.Mesh(
+      new THREE.PlaneGeometry(width, height),
+      new THREE.MeshBasicMaterial({ map: this.texture, toneMapped: false }),
+    );
+    this.mesh.name = 'panel';
+    this.widgets = [];
+    this.hovered = null;
+    this.draw = () => {};
+  }
+
+  // `draw(ui)` paints the whole panel; it is called again on every change.
+  show(draw) {
+    this.draw = draw;
+    this.hovered = null;
+    this.refresh();
+  }
+
+  refresh() {
+    const ui = new Ui(this.ctx, this.canvas.width, this.canvas.height, this.hovered);
+    this.draw(ui);
+    this.widgets = ui.widgets;
+    this.texture.needsUpdate = true;
+  }
+
+  widgetAt(uv) {
+    const x = uv.x * this.canvas.width;
+    const y = (1 - uv.y) * this.canvas.height;
+    return this.widgets.find((w) => w.enabled && x >= w.x && x <= w.x + w.w && y >= w.y && y <= w.y + w.h)
+      || null;
+  }
+
+  setHover(id) {
+    if (id === this.hovered) return;
+    this.hovered = id;
+    this.refresh();
+  }
+
+  // World positions of the enabled widgets' centres (what a test or a gaze aid aims at).
+  targets() {
+    this.mesh.updateWorldMatrix(true, false);
+    const { width, height } = this.mesh.geometry.parameters;
+    return this.widgets.filter((w) => w.enabled).map((w) => {
+      const u = (w.x + w.w / 2) / this.canvas.width;
+      const v = (w.y + w.h / 2) / this.canvas.height;
+      const p = new THREE.Vector3((u - 0.5) * width, (0.5 - v) * height, 0.001).applyMatrix4(this.mesh.matrixWorld);
+      return { id: w.id, position: p.toArray() };
+    });
+  }
+}
+
+export class Ui {
+  constructor(ctx, width, height, hovered) {
+    Object.assign(this, { ctx, width, height, hovered, widgets: [] });
+    this.pad = 48;
+    ctx.fillStyle = COLORS.bg;
+    ctx.fillRect(0, 0, width, height);
+    ctx.textBaseline = 'middle';
+  }
+
+  font(size, weight = 400) { this.ctx.font = `${weight} ${size}px system-ui, "DejaVu Sans", sans-serif`; }
+
+  // Wrapped text from (x, y) top-left; returns the height used.
+  text(str, x, y, { size = 30, weight = 400, color = COLORS.ink, maxWidth = this.width - 2 * this.pad,
+    align = 'left', lineHeight = 1.3 } = {}) {
+    const { ctx } = this;
+    this.font(size, weight);
+    ctx.fillStyle = color;
+    ctx.textAlign = align;
+    const lines = [];
+    for (const para of String(str).split('\n')) {
+      let line = '';
+      for (const word of para.split(' ')) {
+        const test = line ? `${line} ${word}` : word;
+        if (ctx.measureText(test).width > maxWidth && line) {
+          lines.push(line);
+          line = word;
+        } else line = test;
+      }
+      lines.push(line);
+    }
+    const lh = size * lineHeight;
+    lines.forEach((l, i) => ctx.fillText(l, x, y + lh * (i + 0.5)));
+    return lines.length * lh;
+  }
+
+  // A rectangular button; `selected` fills it, `enabled: false` greys it out and makes it inert.
+  button(id, x, y, w, h, label, { selected = false, enabled = true, size = 30, primary = false,
+    radius = 14 } = {}) {
+    const { ctx } = this;
+    const hover = enabled && this.hovered === id;
+    ctx.beginPath();
+    ctx.roundRect(x, y, w, h, radius);
+    ctx.fillStyle = !enabled ? COLORS.disabled : selected || primary ? COLORS.selected : hover ? COLORS.hover : '#fff';
+    ctx.fill();
+    ctx.lineWidth = hover ? 5 : 2;
+    ctx.strokeStyle = hover ? COLORS.accent : COLORS.line;
+    ctx.stroke();
+    if (label !== undefined && label !== '') {
+      this.font(size, selected || primary ? 600 : 400);
+      ctx.fillStyle = !enabled ? COLORS.faint : selected || primary ? '#fff' : COLORS.ink;
+      ctx.textAlign = 'center';
+      ctx.fillText(label, x + w / 2, y + h / 2);
+    }
+    this.widgets.push({ id, x, y, w, h, enabled });
+  }
+
+  // A row of `n` round options (a Likert item); returns nothing, records `${id}=${k}` widgets.
+  options(id, n, value, x, y, w, h, { enabled = true, labels = null, focused = false } = {}) {
+    const { ctx } = this;
+    const step = w / n;
+    if (focused) {
+      ctx.fillStyle = 'rgba(31,111,235,0.08)';
+      ctx.fillRect(x - 12, y - 6, w + 24, h + 12);
+    }
+    for (let k = 0; k < n; k++) {
+      const cx = x + step * (k + 0.5);
+      const cy = y + h / 2;
+      const wid = `${id}=${k}`;
+      const hover = enabled && this.hovered === wid;
+      const r = Math.min(step, h) * 0.36;
+      ctx.beginPath();
+      ctx.arc(cx, cy, r, 0, 2 * Math.PI);
+      ctx.fillStyle = !enabled ? COLORS.disabled : value === k ? COLORS.selected : hover ? COLORS.hover : '#fff';
+      ctx.fill();
+      ctx.lineWidth = hover ? 5 : 2.5;
+      ctx.strokeStyle = hover ? COLORS.accent : COLORS.line;
+      ctx.stroke();
+      if (labels) {
+        this.font(20);
+        ctx.fillStyle = COLORS.faint;
+        ctx.textAlign = 'center';
+        ctx.fillText(labels[k], cx, cy);
+        if (value === k) {
+          ctx.fillStyle = '#fff';
+          ctx.fillText(labels[k], cx, cy);
+        }
+      }
+      this.widgets.push({ id: wid, x: x + step * k, y, w: step, h, enabled });
+    }
+  }
+
+  progress(done, total, x, y, w) {
+    const { ctx } = this;
+    ctx.fillStyle = COLORS.line;
+    ctx.fillRect(x, y, w, 10);
+    ctx.fillStyle = COLORS.accent;
+    ctx.fillRect(x, y, total ? (w * done) / total : 0, 10);
+  }
+
+  colors() { return COLORS; }
+}

@@ -1,0 +1,161 @@
+// The scene: a plain room, the character at standing eye height, the play button on a stand,
+// the panel, and the participant's rig (camera and controllers move together on teleport).
+import * as THREE from 'three';
+import { mergeGeometries } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
+
+export const EYE_HEIGHT = 1.6; // m, the character's eye line
+export const ROOM = { width: 6, depth: 6, height: 3 }; // m
+export const CHARACTER_AT = new THREE.Vector3(-0.42, 0, -1.15); // feet; faces +z, the participant
+export const PANEL_AT = new THREE.Vector3(0.32, 1.45, -1.05);
+export const PANEL_SIZE = 0.85; // m, square
+// Where the desktop camera stands and looks: the face and the panel both in view.
+export const DESKTOP_VIEW = { at: new THREE.Vector3(0.0, 1.5, 0.1), yaw: 0, pitch: -0.04 };
+
+function floorTexture() {
+  const c = document.createElement('canvas');
+  c.width = c.height = 256;
+  const g = c.getContext('2d');
+  g.fillStyle = '#8a8276';
+  g.fillRect(0, 0, 256, 256);
+  g.strokeStyle = '#7a7368';
+  g.lineWidth = 4;
+  g.strokeRect(0, 0, 256, 256);
+  const t = new THREE.CanvasTexture(c);
+  t.wrapS = t.wrapT = THREE.RepeatWrapping;
+  t.repeat.set(ROOM.width * 2, ROOM.depth * 2);
+  t.colorSpace = THREE.SRGBColorSpace;
+  return t;
+}
+
+function playButtonTexture(label) {
+  const c = document.createElement('canvas');
+  c.width = c.height = 256;
+  const g = c.getContext('2d');
+  g.fillStyle = '#1f6feb';
+  g.beginPath();
+  g.arc(128, 128, 124, 0, 2 * Math.PI);
+  g.fill();
+  g.fillStyle = '#fff';
+  g.beginPath();
+  g.moveTo(96, 64); g.lineTo(192, 128); g.lineTo(96, 192); g.closePath();
+  g.fill();
+  g.font = '600 30px system-ui, "DejaVu Sans", sans-serif';
+  g.textAlign = 'center';
+  g.fillText(label, 128, 236);
+  const t = new THREE.CanvasTexture(c);
+  t.colorSpace = THREE.SRGBColorSpace;
+  return t;
+}
+
+export function buildStage(canvasParent) {
+  const renderer = new THREE.WebGLRenderer({ antialias: true });
+  renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
+  renderer.setSize(window.innerWidth, window.innerHeight);
+  renderer.outputColorSpace = THREE.SRGBColorSpace;
+  renderer.xr.enabled = true;
+  renderer.xr.setReferenceSpaceType('local-floor');
+  canvasParent.appendChild(renderer.domElement);
+
+  const scene = new THREE.Scene();
+  scene.background = new THREE.Color('#cfd6dc');
+
+  // Room: floor, and walls/ceiling as one inward-facing box (one draw call).
+  const floor = new THREE.Mesh(
+    new THREE.PlaneGeometry(ROOM.width, ROOM.depth),
+    new THREE.MeshLambertMaterial({ map: floorTexture() }),
+  );
+  floor.rotation.x = -Math.PI / 2;
+  floor.name = 'floor';
+  scene.add(floor);
+  const walls = new THREE.Mesh(
+    new THREE.BoxGeometry(ROOM.width, ROOM.height, ROOM.depth),
+    new THREE.MeshLambertMaterial({ color: '#e8e2d6', side: THREE.BackSide }),
+  );
+  walls.position.y = ROOM.height / 2 + 0.001;
+  scene.add(walls);
+
+  // Three-point lighting on the face: key from front left, fill from front right, rim behind.
+  scene.add(new THREE.HemisphereLight('#ffffff', '#8a8276', 0.9));
+  const key = new THREE.DirectionalLight('#fff4e8', 2.0);
+  key.position.set(-1.5, 2.6, 1.0);
+  key.target.position.copy(CHARACTER_AT).setY(EYE_HEIGHT);
+  const fill = new THREE.DirectionalLight('#e8f0ff', 0.8);
+  fill.position.set(1.8, 1.8, 0.8);
+  fill.target.position.copy(key.target.position);
+  const rim = new THREE.DirectionalLight('#ffffff', 1.2);
+  rim.position.set(0.3, 2.4, -3.0);
+  rim.target.position.copy(key.target.position);
+  scene.add(key, key.target, fill, fill.target, rim, rim.target);
+
+  // A simple body under the head, so the character stands in the room: torso and neck in one
+  // geometry with vertex colours (one draw call).
+  const torso = new THREE.CylinderGeometry(0.17, 0.13, 0.62, 24).scale(1, 1, 0.6).translate(0, EYE_HEIGHT - 0.48, 0);
+  const neck = new THREE.CylinderGeometry(0.045, 0.05, 0.14, 16).translate(0, EYE_HEIGHT - 0.16, 0);
+  const paint = (g, hex) => {
+    const c = new THREE.Color(hex);
+    g.setAttribute('color', new THREE.Float32BufferAttribute(Array.from({ length: g.attributes.position.count }, () => [c.r, c.g, c.b]).flat(), 3));
+    return g;
+  };
+  const body = new THREE.Mesh(
+    mergeGeometries([paint(torso, '#4a5a6a'), paint(neck, '#c99a82')]),
+    new THREE.MeshLambertMaterial({ vertexColors: true }),
+  );
+  body.position.copy(CHARACTER_AT);
+  scene.add(body);
+
+  // The play button, on a stand between the participant and the character.
+  const stand = new THREE.Mesh(new THREE.CylinderGeometry(0.02, 0.05, 1.1, 12), new THREE.MeshLambertMaterial({ color: '#555' }));
+  stand.position.set(-0.42, 0.55, -0.88);
+  scene.add(stand);
+  const play = new THREE.Mesh(
+    new THREE.CircleGeometry(0.065, 40),
+    new THREE.MeshBasicMaterial({ map: playButtonTexture('Play'), transparent: true, toneMapped: false }),
+  );
+  play.name = 'play';
+  play.position.set(-0.42, 1.12, -0.86);
+  play.lookAt(new THREE.Vector3(0, 1.5, 0));
+  scene.add(play);
+
+  const camera = new THREE.PerspectiveCamera(55, window.innerWidth / window.innerHeight, 0.05, 50);
+  const rig = new THREE.Group();
+  rig.name = 'rig';
+  rig.add(camera);
+  scene.add(rig);
+
+  window.addEventListener('resize', () => {
+    camera.aspect = window.innerWidth / window.innerHeight;
+    camera.updateProjectionMatrix();
+    renderer.setSize(window.innerWidth, window.innerHeight);
+  });
+
+  return { renderer, scene, camera, rig, floor, play };
+}
+
+// Places the panel beside the character, turned towards where the participant stands.
+export function placePanel(scene, panel) {
+  panel.mesh.position.copy(PANEL_AT);
+  panel.mesh.lookAt(new THREE.Vector3(0, PANEL_AT.y, 0.1));
+  scene.add(panel.mesh);
+}
+
+// The character glb: the head at eye height over the body, facing the participant. Returns
+// setWeights({name: weight}) for its morph targets (by the names the rig uses).
+export function placeCharacter(scene, gltf) {
+  const root = gltf.scene;
+  root.position.copy(CHARACTER_AT).setY(EYE_HEIGHT - 0.028); // the glb's eyes sit 28 mm over its origin
+  scene.add(root);
+  const meshes = [];
+  root.traverse((o) => { if (o.isMesh && o.morphTargetDictionary) meshes.push(o); });
+  return {
+    root,
+    meshes,
+    targetNames: meshes.length ? Object.keys(meshes[0].morphTargetDictionary) : [],
+    setWeights(weights) {
+      for (const m of meshes) {
+        const dict = m.morphTargetDictionary;
+        const inf = m.morphTargetInfluences;
+        for (const name in dict) inf[dict[name]] = weights[name] || 0;
+      }
+    },
+  };
+}

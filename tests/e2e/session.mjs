@@ -1,0 +1,199 @@
+// Drives one participant through the whole study in headless Chromium, as a person would: in VR
+// (IWER's emulated Quest 3, aiming the controller and pulling the trigger) or on the desktop
+// (the mouse). Prints one JSON object: every choice it made, the client's frame statistics,
+// page errors and the screenshots it kept. The Python test checks the database against it.
+//
+//   node tests/e2e/session.mjs BASE_URL TOKEN vr|desktop ARTIFACT_DIR [--reload-at trial:1]
+import { build } from 'esbuild';
+import { mkdirSync, mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { dirname, join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+
+const [base, token, mode, artifacts, ...rest] = process.argv.slice(2);
+const reloadAt = rest.includes('--reload-at') ? rest[rest.indexOf('--reload-at') + 1] : null;
+const here = dirname(fileURLToPath(import.meta.url));
+mkdirSync(artifacts, { recursive: true });
+const profile = mkdtempSync(join(tmpdir(), 'lipsync-e2e-'));
+
+// A seeded generator, so a failing run can be repeated.
+let seed = 12345;
+const rand = (n) => { seed = (seed * 1103515245 + 12345) % 2147483648; return seed % n; };
+
+const emulator = join(profile, 'emulator.js');
+if (mode === 'vr') {
+  await build({ entryPoints: [join(here, 'emulator.js')], bundle: true, format: 'iife', outfile: emulator, logLevel: 'warning' });
+}
+
+const context = await chromium.launchPersistentContext(profile, {
+  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+  headless: true,
+  viewport: { width: 960, height: 540 },
+  args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist',
+    '--autoplay-policy=no-user-gesture-required', '--no-sandbox'],
+});
+if (mode === 'vr') await context.addInitScript({ path: emulator });
+const page = context.pages()[0] || await context.newPage();
+const errors = [];
+page.on('pageerror', (e) => errors.push(String(e)));
+page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+
+const picks = [];
+const shots = [];
+const started = Date.now();
+const log = (...a) => process.stderr.write(`${((Date.now() - started) / 1000).toFixed(1)}s ${a.join(' ')}\n`);
+
+const state = () => page.evaluate(() => window.__study.state());
+const frames = (n) => page.evaluate((k) => window.__study.frames(k), n);
+
+async function open() {
+  await page.goto(`${base}/study/#token=${token}`);
+  await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
+  if (mode === 'vr') {
+    await page.click('#enter-vr');
+    await page.waitForFunction(() => window.__study.state().mode === 'vr', null, { timeout: 30000 });
+    await frames(3);
+  }
+}
+
+// Select a widget (or 'play'): in VR the emulated right controller, held a little in front of
+// and below the head, aims at it and pulls the trigger over XR frames; on the desktop the mouse
+// clicks where the widget is on screen.
+async function pick(id) {
+  const where = await page.evaluate(async (w) => {
+    const st = window.__study.state();
+    if (st.mode === 'vr') { await window.__xr.select(w); return null; }
+    const world = w === 'play' ? st.play : st.targets.find((t) => t.id === w)?.position;
+    if (!world) throw new Error(`${st.unit}: no widget ${w} (have ${st.targets.map((t) => t.id).join(' ')})`);
+    return window.__study.project(world);
+  }, id);
+  if (where) {
+    await page.mouse.move(...where);
+    await page.mouse.down();
+    await page.mouse.up();
+    await frames(1);
+  }
+}
+
+async function shot(name) {
+  if (shots.includes(name)) return;
+  const file = join(artifacts, `${mode}-${name}.png`);
+  await page.screenshot({ path: file });
+  shots.push(name);
+}
+
+async function waitState(pred, what, seconds = 30) {
+  const until = Date.now() + seconds * 1000;
+  let st;
+  while (Date.now() < until) {
+    st = await state();
+    if (pred(st)) return st;
+    await frames(1);
+  }
+  const { targets, mouth, ...rest } = st;
+  throw new Error(`timed out waiting for ${what}: ${JSON.stringify(rest)}`);
+}
+
+async function submitAndWait(unit) {
+  await pick('next');
+  const st = await waitState((s) => s.unit !== unit || (!s.busy && s.message.startsWith('Not saved')), `${unit} to be saved`);
+  if (st.unit === unit) throw new Error(`${unit}: ${st.message}`);
+}
+
+async function playTrial() {
+  await pick('play');
+  await waitState((s) => s.playing, 'playback to start');
+  // Mid-phrase the face must move: some morph weight is non-zero.
+  await frames(5);
+  const mid = await state();
+  const moving = mid.mouth.some((w) => w > 0.02);
+  await waitState((s) => !s.playing, 'playback to end');
+  return moving;
+}
+
+async function answerRows(unit, choose) {
+  let st = await state();
+  for (const r of st.rows) {
+    if (r.kind === 'number') {
+      await pick(`num:${r.id}:+10`); // the first press sets the minimum, the next adds 10
+      await pick(`num:${r.id}:+10`);
+      picks.push({ unit, item: r.id, kind: 'number', presses: 2 });
+      continue;
+    }
+    const k = choose(r);
+    await pick(`${r.id}=${k}`);
+    picks.push({ unit, item: r.id, kind: r.kind, index: k, page: st.page });
+  }
+  st = await state();
+  return st;
+}
+
+const moving = [];
+let immersiveStats = null;
+let reloaded = false;
+await open();
+await page.evaluate(() => window.__study.resetStats());
+for (let guard = 0; guard < 200; guard++) {
+  const st = await state();
+  log(mode, st.unit, st.kind, `page ${st.page}`);
+  if (st.kind === 'done') { await shot('done'); break; }
+  if (st.kind === 'consent' || st.kind === 'debrief') {
+    await shot(st.kind);
+    await submitAndWait(st.unit);
+  } else if (st.kind === 'trial') {
+    if (st.plays === 0 || reloaded) {
+      moving.push(await playTrial());
+      if (st.plays === 0) await playTrial(); // a replay, counted as one
+    }
+    await shot(st.unit === 'practice' ? 'practice' : 'trial');
+    if (reloadAt === st.unit && !reloaded) {
+      // Half the ratings, then a reload: the same trial, the same answers must come back.
+      const rows = st.rows.slice(0, 3);
+      for (const r of rows) { const k = rand(r.n); await pick(`${r.id}=${k}`); picks.push({ unit: st.unit, item: r.id, kind: 'options', index: k }); }
+      const before = await state();
+      await page.reload();
+      reloaded = true;
+      await open();
+      const after = await state();
+      const same = after.unit === before.unit && JSON.stringify(after.rows) === JSON.stringify(before.rows) && after.plays === before.plays;
+      picks.push({ unit: st.unit, resumed: same, before: before.rows, after: after.rows });
+      if (!same) throw new Error(`reload lost the trial's state: ${JSON.stringify(before.rows)} -> ${JSON.stringify(after.rows)}`);
+      const rest2 = after.rows.filter((r) => r.value === null);
+      for (const r of rest2) { const k = rand(r.n); await pick(`${r.id}=${k}`); picks.push({ unit: st.unit, item: r.id, kind: 'options', index: k }); }
+      await submitAndWait(st.unit);
+      continue;
+    }
+    await answerRows(st.unit, (r) => rand(r.n));
+    await submitAndWait(st.unit);
+  } else if (st.kind === 'questionnaire' || st.kind === 'tlx_ratings') {
+    await shot(st.unit);
+    const after = await answerRows(st.unit, (r) => rand(r.n));
+    if (after.page < after.pages - 1) {
+      await pick('next'); // next page of the same questionnaire
+      continue;
+    }
+    await submitAndWait(st.unit);
+  } else if (st.kind === 'tlx_pairs') {
+    await shot('tlx_pairs');
+    const k = rand(2);
+    await pick(`pair${st.page}=${k}`);
+    picks.push({ unit: st.unit, item: `pair${st.page}`, kind: 'pair', index: k });
+    const after = await state();
+    if (after.page === st.page) await submitAndWait(st.unit); // the last pair: stays, Next is live
+  } else if (st.kind === 'text') {
+    await shot('text');
+    // The frame statistics of the immersive part, before the client leaves VR for the form.
+    if (mode === 'vr') immersiveStats = await page.evaluate(() => window.__study.stats());
+    await waitState((s) => s.mode === 'desktop', 'the client to leave VR for the form');
+    await page.fill('#field-lipsync', 'The lips looked fine.');
+    await page.fill('#field-experiment', `Ran in ${mode} mode.`);
+    await page.click('#form-submit');
+    await waitState((s) => s.unit !== st.unit, 'comments to be saved');
+  } else throw new Error(`unknown step kind ${st.kind}`);
+}
+
+const stats = immersiveStats || await page.evaluate(() => window.__study.stats());
+await context.close();
+rmSync(profile, { recursive: true, force: true });
+process.stdout.write(`${JSON.stringify({ mode, picks, moving, stats, errors, shots })}\n`);

@@ -1,0 +1,135 @@
+"""The study's web client end to end: headless Chromium drives whole participant sessions
+against a real server process, in VR (IWER's emulated Quest 3: controller rays and trigger) and
+on the desktop (the mouse), with a reload in the middle of a trial; then the database must hold
+exactly the answers that were clicked, with the events and poses of the session."""
+
+import json
+import os
+import sqlite3
+import subprocess
+from pathlib import Path
+
+import pytest
+from study_server import TOKEN, Server
+
+from study_app.protocol import load_protocol
+from study_app.sessions import Study
+from study_app.store import Store
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTIFACTS = ROOT / "test-artifacts" / "e2e"
+SESSION = ROOT / "tests" / "e2e" / "session.mjs"
+
+
+@pytest.fixture(scope="module")
+def server(stimuli_set, tmp_path_factory):
+    if not (ROOT / "study_app" / "web" / "dist" / "client.js").exists():
+        pytest.fail("the client is not built: run `make` (npm run build)")
+    s = Server(stimuli_set, tmp_path_factory.mktemp("e2e") / "data").start()
+    yield s
+    s.kill()
+
+
+def run_session(server, mode: str, reload_at: str | None) -> tuple[dict, str]:
+    code, p = server.call("POST", "/api/participants", TOKEN, {})
+    assert code == 200
+    cmd = ["node", str(SESSION), f"http://127.0.0.1:{server.port}", p["token"], mode, str(ARTIFACTS)]
+    if reload_at:
+        cmd += ["--reload-at", reload_at]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=540, cwd=ROOT,
+                       env={**os.environ, "CHROMIUM": os.environ.get("CHROMIUM", "/usr/bin/chromium")})
+    assert r.returncode == 0, f"{mode} session failed:\n{r.stderr[-4000:]}"
+    print(r.stderr[-1500:])
+    return json.loads(r.stdout.strip().splitlines()[-1]), p["participant_id"]
+
+
+def expected_answers(server, pid: str, picks: list[dict]) -> dict[str, dict]:
+    """What the database must hold, rebuilt from the clicks and the units' payloads."""
+    cfg = json.loads((Path(server.data) / "study.json").read_text())
+    study = Study(load_protocol(cfg["protocol"]), Store(server.data), [tuple(c) for c in cfg["conditions"]])
+    participant = dict(study.store.query("SELECT * FROM participants WHERE participant_id = ?", (pid,))[0])
+    units = {u.name: u for u in study.units(participant)}
+    out: dict[str, dict] = {}
+    for pk in picks:
+        if "item" not in pk:
+            continue
+        u = units[pk["unit"]]
+        if u.kind == "trial":
+            out.setdefault(u.name, {"ratings": {}})["ratings"][pk["item"]] = {"value": pk["index"], "touched": True}
+        elif u.kind == "questionnaire":
+            item = next(i for i in u.payload["items"] if i["id"] == pk["item"])
+            kind = item.get("kind", "scale")
+            if kind == "choice":
+                value = item["options"][pk["index"]]
+            elif kind == "number":
+                value = item["min"] + 10 * (pk["presses"] - 1)
+            else:
+                value = (item["min"] if "min" in item else u.payload["scale"]["min"]) + pk["index"]
+            out.setdefault(u.name, {"answers": {}})["answers"][pk["item"]] = value
+        elif u.kind == "tlx_ratings":
+            out.setdefault(u.name, {"ratings": {}})["ratings"][pk["item"]] = u.payload["scale"]["min"] + pk["index"]
+        elif u.kind == "tlx_pairs":
+            i = int(pk["item"].removeprefix("pair"))
+            out.setdefault(u.name, {"chosen": [None] * len(u.payload["pairs"])})["chosen"][i] = u.payload["pairs"][i][pk["index"]]
+    return out
+
+
+def check_session(server, result: dict, pid: str, mode: str) -> None:
+    assert result["errors"] == [], result["errors"]
+    assert result["moving"] and all(result["moving"]), "the face did not move during playback"
+    db = sqlite3.connect(Path(server.data) / "study.sqlite")
+    db.row_factory = sqlite3.Row
+    subs = {r["unit"]: json.loads(r["payload"]) for r in
+            db.execute("SELECT unit, payload FROM submissions WHERE participant_id = ?", (pid,))}
+    expected = expected_answers(server, pid, result["picks"])
+    # Every unit answered exactly once, with exactly the clicked values.
+    assert db.execute("SELECT COUNT(*) FROM submissions WHERE participant_id = ?", (pid,)).fetchone()[0] == len(subs)
+    assert subs["consent"] == {"consent": True}
+    assert subs["comments"] == {"lipsync": "The lips looked fine.", "experiment": f"Ran in {mode} mode."}
+    assert db.execute("SELECT finished_at FROM participants WHERE participant_id = ?", (pid,)).fetchone()[0]
+    for unit, want in expected.items():
+        got = subs[unit]
+        if "ratings" in want and unit.startswith(("trial", "practice")):
+            assert got["ratings"] == want["ratings"], unit
+            assert got["replays"] == 1, unit  # played twice: once, then one replay
+            assert got["trial_seconds"] > 0
+        else:
+            assert got == want, unit
+    trials = [u for u in subs if u.startswith("trial:")]
+    assert len(trials) == 6 and "practice" in subs
+
+    kinds = [r[0] for r in db.execute("SELECT kind FROM events WHERE participant_id = ?", (pid,))]
+    assert kinds.count("play") == 7 and kinds.count("replay") == 7, kinds
+    resumed = [json.loads(r[0]) for r in db.execute(
+        "SELECT payload FROM events WHERE participant_id = ? AND kind = 'unit_shown'", (pid,))]
+    assert any(d["resumed"] for d in resumed), "the reload was not logged as a resumed unit"
+    poses = db.execute("SELECT head, left_hand, right_hand FROM poses WHERE participant_id = ?", (pid,)).fetchall()
+    assert len(poses) > 50
+    assert all(len(json.loads(h)) == 7 for h, _, _ in poses)
+    if mode == "vr":
+        assert "enter_vr" in kinds
+        assert sum(json.loads(r) is not None for _, _, r in poses) > 20, "no controller poses in VR"
+    for name in ("consent", "trial", "vrux", "tlx_ratings", "tlx_pairs", "done"):
+        shot = ARTIFACTS / f"{mode}-{name}.png"
+        assert shot.stat().st_size > 10_000, shot
+
+    # The client's frame budget for a Quest-class headset (counts; the time is printed).
+    s = result["stats"]
+    print(f"{mode}: JS per frame median {s['median_ms']:.2f} ms, p95 {s['p95_ms']:.2f} ms over {s['frames']} frames; "
+          f"triangles {s['max_triangles']}, draw calls {s['max_calls']}{' (both eyes)' if mode == 'vr' else ''}")
+    assert s["max_triangles"] < 100_000
+    assert s["max_calls"] < 50
+    if mode == "vr":
+        assert s["presenting"]
+
+
+def test_vr_session_with_a_reload(server):
+    result, pid = run_session(server, "vr", "trial:1")
+    check_session(server, result, pid, "vr")
+    resumed = [p for p in result["picks"] if "resumed" in p]
+    assert resumed and resumed[0]["resumed"]
+
+
+def test_desktop_session_with_a_reload(server):
+    result, pid = run_session(server, "desktop", "trial:2")
+    check_session(server, result, pid, "desktop")
