@@ -1,0 +1,210 @@
+"""`lipsync edit`: the viseme tagging editor's server (FastAPI, 127.0.0.1 only).
+
+The page (study_app/web/editor/) edits a tag track; every edit posts the whole track to
+``/api/edit/solve`` and redraws the curves it gets back. Saving writes the tags file atomically
+and keeps the previous version as ``NAME.bak.json``. Exports go through the same functions as
+`lipsync animate`, `lipsync export` and `lipsync render`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
+from pydantic import BaseModel, Field
+
+from lipsync_core import rig
+from lipsync_core.checks import check_constraints
+from lipsync_core.clip import write_clip
+from lipsync_core.curves import segment_peak_speed
+from lipsync_core.errors import InputError
+from lipsync_core.methods import METHODS, SolverOptions, animate
+from lipsync_core.tags import parse_tags_json, read_tags, write_tags
+from lipsync_core.visemes import VisemeSet, load_visemes
+
+DIST = Path(__file__).parent / "web" / "dist"
+
+
+class Solve(BaseModel):
+    tags: dict
+    methods: list[str] = Field(default_factory=lambda: ["constraint"], min_length=1, max_length=3)
+    max_velocity: float | None = Field(default=None, gt=0)
+    velocity_mode: str = "paper"
+
+
+class Save(BaseModel):
+    tags: dict
+
+
+class AutoTag(BaseModel):
+    text: str = Field(min_length=1, max_length=5000)
+
+
+class Export(BaseModel):
+    tags: dict
+    method: str = "constraint"
+    kind: str = Field(pattern="^(clip|glb|mp4)$")
+    max_velocity: float | None = Field(default=None, gt=0)
+    velocity_mode: str = "paper"
+
+
+def velocity_limited(clip, limit: float) -> list[dict]:
+    """Segments whose peak speed reaches the max-velocity limit (within 0.5 %): where the pass
+    bounded the motion, for the page to shade."""
+    out = []
+    for name, curve in clip.curves.items():
+        if len(curve) < 2:
+            continue
+        peak = segment_peak_speed(curve)
+        for i in np.flatnonzero(peak >= 0.995 * limit):
+            out.append({"parameter": name, "start": float(curve.t[i]), "end": float(curve.t[i + 1])})
+    return out
+
+
+def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: float | None,
+                  velocity_mode: str) -> dict:
+    """Every requested method's clip (Hermite keys: the page evaluates them per pixel), its
+    constraint violations and its velocity-limited spans."""
+    opts = SolverOptions(max_velocity=max_velocity or math.inf, velocity_mode=velocity_mode)
+    out = {}
+    for m in methods:
+        if m not in METHODS:
+            raise InputError(f"unknown method {m!r} (one of {', '.join(METHODS)})", "methods")
+        clip = animate(track, m, visemes, opts)
+        check = check_constraints(clip.curves, track, visemes)
+        out[m] = {
+            "clip": clip.to_json() | {"meta": {}},
+            "violations": check.summary(limit=500)["violations"],
+            "checked": check.checked,
+            "limited": velocity_limited(clip, max_velocity) if max_velocity else [],
+        }
+    return {"methods": out}
+
+
+def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None = None,
+                      visemes_path: str | Path | None = None, character: str | Path | None = None,
+                      cache: str | Path | None = None) -> FastAPI:
+    audio, tags_path = Path(audio), Path(tags_path)
+    if not audio.is_file():
+        raise InputError("no such audio file", str(audio))
+    visemes = load_visemes(visemes_path)
+    from lipsync_core.speech.audio import read_audio
+
+    samples, sr = read_audio(audio)
+    duration = len(samples) / sr
+    cache = Path(cache) if cache else tags_path.parent / ".lipsync-edit"
+    app = FastAPI(title="lipsync edit", version="1")
+
+    @app.exception_handler(InputError)
+    async def input_error(_: Request, e: InputError):
+        return JSONResponse({"detail": str(e)}, status_code=422)
+
+    def load_state() -> dict:
+        state = {"audio": audio.name, "duration": duration, "tags_path": str(tags_path), "text": text or "",
+                 "visemes": list(visemes.visemes), "methods": list(METHODS), "tags": None, "error": None}
+        if tags_path.exists():
+            try:
+                state["tags"] = read_tags(tags_path, visemes).to_json()
+            except InputError as e:  # shown on the page, not a blank one
+                state["error"] = str(e)
+        return state
+
+    @app.get("/", include_in_schema=False)
+    def root() -> Response:
+        return RedirectResponse("/edit/")
+
+    @app.get("/edit/", include_in_schema=False)
+    def page() -> Response:
+        if not (DIST / "editor.html").exists():
+            raise HTTPException(503, "the editor is not built (run `make` or `npm run build`)")
+        return FileResponse(DIST / "editor.html", headers={"Cache-Control": "no-cache"})
+
+    dist_files = {p.name: p for p in DIST.iterdir() if p.is_file()} if DIST.is_dir() else {}
+
+    @app.get("/edit/{name}", include_in_schema=False)
+    def asset(name: str) -> Response:
+        if name not in dist_files:
+            raise HTTPException(404, "no such file")
+        return FileResponse(dist_files[name], headers={"Cache-Control": "no-cache"})
+
+    @app.get("/api/edit/state")
+    def state() -> dict:
+        return load_state()
+
+    @app.get("/api/edit/audio")
+    def audio_file() -> Response:
+        return FileResponse(audio)
+
+    @app.get("/api/rig")
+    def rig_table() -> dict:
+        return {"parameters": rig.blendshape_table()}
+
+    @app.get("/api/edit/character")
+    def character_file() -> Response:
+        path = Path(character) if character else cache / "character.glb"
+        if not path.exists():
+            from stimuli.export import write_character
+
+            write_character(path)
+        return FileResponse(path, media_type="model/gltf-binary")
+
+    def parse(doc: dict):
+        return parse_tags_json(doc, "the edited tags", visemes)
+
+    @app.post("/api/edit/solve")
+    async def solve(s: Solve) -> Response:  # on the loop: a thread hop costs more than the solve
+        t0 = time.perf_counter()
+        out = solve_payload(parse(s.tags), visemes, s.methods, s.max_velocity, s.velocity_mode)
+        out["solve_ms"] = (time.perf_counter() - t0) * 1000
+        # Serialized here: FastAPI's encoder walks every float of the curves (~10 ms a line).
+        return Response(json.dumps(out, separators=(",", ":")), media_type="application/json")
+
+    @app.post("/api/edit/save")
+    def save(s: Save) -> dict:
+        track = parse(s.tags)
+        backup = tags_path.with_name(tags_path.name.removesuffix(".json") + ".bak.json")
+        if tags_path.exists():
+            shutil.copy2(tags_path, backup)
+        write_tags(tags_path, track)
+        return {"saved": str(tags_path), "backup": str(backup) if backup.exists() else None,
+                "tags": len(track.tags)}
+
+    @app.post("/api/edit/autotag")
+    def autotag(a: AutoTag) -> dict:
+        from lipsync_core.speech.align import align_file
+
+        result = align_file(audio, a.text, None, visemes)
+        return {"tags": result.tags.to_json(), "oov": result.oov}
+
+    @app.post("/api/edit/export")
+    def export(e: Export) -> dict:
+        track = parse(e.tags)
+        clip = animate(track, e.method, visemes,
+                       SolverOptions(max_velocity=e.max_velocity or math.inf, velocity_mode=e.velocity_mode))
+        stem = tags_path.name.removesuffix(".json").removesuffix(".tags")
+        suffix = {"clip": "clip.json", "glb": "glb", "mp4": "mp4"}[e.kind]
+        out = tags_path.with_name(f"{stem}.{e.method}.{suffix}")
+        if e.kind == "clip":
+            write_clip(out, clip)
+        elif e.kind == "glb":
+            from stimuli.export import export_clips
+
+            char = Path(character) if character else cache / "character.glb"
+            if not char.exists():
+                from stimuli.export import write_character
+
+                write_character(char)
+            export_clips([clip], char, out, audio=audio.name)
+        else:
+            from stimuli.video import render_video
+
+            render_video(clip, audio, out)
+        return {"written": str(out)}
+
+    return app

@@ -1,0 +1,105 @@
+"""`lipsync edit` end to end: a real editor server on a 10 s line, headless Chromium drags a tag,
+the curve changes at its new time, undo restores it, redo and save write the file atomically
+with a backup; a malformed tags file shows its error on the page. Re-solve + redraw per edit is
+measured in the page and printed."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+from study_server import free_port
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTIFACTS = ROOT / "test-artifacts" / "e2e"
+LIPSYNC = Path(sys.executable).with_name("lipsync")
+TEXT = ("The quick brown fox jumps over the lazy dog while seven wizards quietly box "
+        "jackdaws, and every morning the baker sells warm bread to the people of the village.")
+
+
+@pytest.fixture(scope="module")
+def line(tmp_path_factory):
+    d = tmp_path_factory.mktemp("edit")
+    subprocess.run([LIPSYNC, "say", TEXT, "-o", d / "line.wav", "--tags", d / "line.tags.json"], check=True)
+    return d
+
+
+class Editor:
+    def __init__(self, audio, tags):
+        self.port = free_port()
+        self.log = Path(tags).with_suffix(".log")
+        with open(self.log, "w") as log:
+            self.proc = subprocess.Popen([LIPSYNC, "edit", audio, "--tags", tags, "--port", str(self.port)],
+                                         stdout=log, stderr=subprocess.STDOUT)
+        for _ in range(200):
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{self.port}/api/edit/state", timeout=1)
+                return
+            except OSError:
+                time.sleep(0.05)
+        raise RuntimeError(self.log.read_text())
+
+    def drive(self, *flags) -> dict:
+        r = subprocess.run(["node", ROOT / "tests" / "e2e" / "editor.mjs", f"http://127.0.0.1:{self.port}",
+                            ARTIFACTS, *flags], capture_output=True, text=True, timeout=300, cwd=ROOT,
+                           env={**os.environ})
+        assert r.returncode == 0, r.stderr[-3000:]
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    def stop(self):
+        self.proc.terminate()
+        self.proc.wait()
+
+
+def test_drag_undo_redo_save(line):
+    tags = line / "line.tags.json"
+    original = json.loads(tags.read_text())
+    assert original["duration"] > 8.0, "the timing check wants a line of about 10 s"
+    ed = Editor(line / "line.wav", tags)
+    try:
+        out = ed.drive()
+    finally:
+        ed.stop()
+    assert out["errors"] == []
+    moved_to = out["newTime"]
+    # The drag moved exactly that tag by 60 px worth of time (and nothing else); the curve
+    # changed there.
+    assert abs(out["movedSelected"] - moved_to) < 0.01
+    assert sorted(set(out["moved"]) ^ set(out["undone"])) == sorted([out["pick"]["time"], out["movedSelected"]])
+    change = max(abs(out["after"][p] - out["before"][p]) for p in out["before"])
+    assert change > 0.02, f"no curve moved at the new time ({change})"
+    # Undo restores the tag and the curves exactly; redo brings the move back.
+    assert out["undone"] == out["original"]
+    assert all(out["afterUndo"][p] == pytest.approx(out["before"][p], abs=1e-6) for p in out["before"])
+    assert out["redone"] == out["moved"]
+    # Save: the file holds the edited track (after the nudges: +10 ms ten times, -10 ms ten
+    # times each), the previous version is the backup, and no temp file is left.
+    saved = json.loads(tags.read_text())
+    assert saved["format"] == "lipsync.tags" and len(saved["tags"]) == len(original["tags"])
+    times = [t["time"] for t in saved["tags"]]
+    assert times == sorted(times)
+    assert any(abs(t - moved_to) < 0.011 for t in times)
+    assert json.loads((line / "line.tags.bak.json").read_text()) == original
+    assert not [p for p in line.iterdir() if ".tmp" in p.name]
+    lat = np.array(out["latencies"])
+    print(f"edit -> re-solve -> curves redrawn on a {original['duration']:.1f} s line "
+          f"({len(original['tags'])} tags): median {np.median(lat):.1f} ms, max {lat.max():.1f} ms "
+          f"(target < 50 ms); the last one: {json.dumps(out['phases'])}")
+    assert len(lat) == 20
+
+
+def test_malformed_tags_show_an_error(line, tmp_path):
+    bad = tmp_path / "bad.tags.json"
+    bad.write_text('{"format": "lipsync.tags", "version": 1, "duration": 2.0, "tags": [{"time": "soon", "viseme": "aa"}]}')
+    ed = Editor(line / "line.wav", bad)
+    try:
+        out = ed.drive("--expect-error")
+    finally:
+        ed.stop()
+    assert "bad.tags.json" in out["error"] and "time" in out["error"], out["error"]
+    assert (ARTIFACTS / "editor-error.png").stat().st_size > 5000
