@@ -21,8 +21,9 @@ def free_port() -> int:
 
 
 class Server:
-    def __init__(self, stimuli, data):
+    def __init__(self, stimuli, data, protocol=None):
         self.stimuli, self.data, self.port, self.proc = stimuli, data, free_port(), None
+        self.protocol = protocol
 
     def start(self):
         # The server's output goes to a file: an undrained pipe would block its logging, and so it.
@@ -30,7 +31,8 @@ class Server:
         self.log = Path(self.data) / "server.log"
         with open(self.log, "a") as log:  # the child keeps its own copy of the descriptor
             self.proc = subprocess.Popen([LIPSYNC, "study", "serve", "--stimuli", self.stimuli, "--data", self.data,
-                                          "--port", str(self.port), "--experimenter-token", TOKEN],
+                                          "--port", str(self.port), "--experimenter-token", TOKEN,
+                                          *(["--protocol", self.protocol] if self.protocol else [])],
                                          stdout=log, stderr=subprocess.STDOUT, text=True)
         for _ in range(200):
             try:

@@ -30,12 +30,15 @@ def server(stimuli_set, tmp_path_factory):
     s.kill()
 
 
-def run_session(server, mode: str, reload_at: str | None) -> tuple[dict, str]:
+def run_session(server, mode: str, reload_at: str | None, until: str | None = None,
+                artifacts: Path = ARTIFACTS) -> tuple[dict, str]:
     code, p = server.call("POST", "/api/participants", TOKEN, {})
     assert code == 200
-    cmd = ["node", str(SESSION), f"http://127.0.0.1:{server.port}", p["token"], mode, str(ARTIFACTS)]
+    cmd = ["node", str(SESSION), f"http://127.0.0.1:{server.port}", p["token"], mode, str(artifacts)]
     if reload_at:
         cmd += ["--reload-at", reload_at]
+    if until:
+        cmd += ["--until", until]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=540, cwd=ROOT,
                        env={**os.environ, "CHROMIUM": os.environ.get("CHROMIUM", "/usr/bin/chromium")})
     assert r.returncode == 0, f"{mode} session failed:\n{r.stderr[-4000:]}"
@@ -107,7 +110,9 @@ def check_session(server, result: dict, pid: str, mode: str) -> None:
     assert len(poses) > 50
     assert all(len(json.loads(h)) == 7 for h, _, _ in poses)
     if mode == "vr":
-        assert "enter_vr" in kinds
+        assert "enter_vr" in kinds and "teleport" in kinds
+        x, _, z = result["teleported"]
+        assert abs(x - 0.3) < 0.02 and abs(z + 0.5) < 0.02, result["teleported"]
         assert sum(json.loads(r) is not None for _, _, r in poses) > 20, "no controller poses in VR"
     for name in ("consent", "trial", "vrux", "tlx_ratings", "tlx_pairs", "done"):
         shot = ARTIFACTS / f"{mode}-{name}.png"
@@ -133,3 +138,24 @@ def test_vr_session_with_a_reload(server):
 def test_desktop_session_with_a_reload(server):
     result, pid = run_session(server, "desktop", "trial:2")
     check_session(server, result, pid, "desktop")
+    assert any(p.get("keyboard") for p in result["picks"]), "trial:0 is answered with the keys"
+
+
+def test_slider_protocol(stimuli_set, tmp_path):
+    """A protocol with the 0-100 slider: the panel shows sliders, and a click sets the value."""
+    src = (ROOT / "study_app" / "protocols" / "paper.toml").read_text()
+    proto = tmp_path / "slider.toml"
+    proto.write_text(src.replace('scale = "likert7"', 'scale = "slider"'))  # questionnaires: the bundled ones
+    server = Server(stimuli_set, tmp_path / "data", protocol=proto).start()
+    try:
+        result, pid = run_session(server, "desktop", None, until="trial:1", artifacts=ARTIFACTS / "slider")
+        db = sqlite3.connect(Path(server.data) / "study.sqlite")
+        subs = {u: json.loads(a) for u, a in db.execute("SELECT unit, payload FROM submissions WHERE participant_id = ?", (pid,))}
+    finally:
+        server.kill()
+    assert result["errors"] == []
+    for unit in ("practice", "trial:0"):
+        want = {p["item"]: p["index"] for p in result["picks"] if p.get("unit") == unit and "item" in p}
+        assert {k: v["value"] for k, v in subs[unit]["ratings"].items()} == want
+        assert max(want.values()) > 6, "slider values beyond a 7-point scale"  # seeded, so stable
+    assert (ARTIFACTS / "slider" / "desktop-practice.png").exists()

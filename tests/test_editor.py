@@ -8,12 +8,15 @@ import os
 import subprocess
 import sys
 import time
+import urllib.error
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
 from study_server import free_port
+
+from stimuli.validate import validate_gltf
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "test-artifacts" / "e2e"
@@ -103,3 +106,43 @@ def test_malformed_tags_show_an_error(line, tmp_path):
         ed.stop()
     assert "bad.tags.json" in out["error"] and "time" in out["error"], out["error"]
     assert (ARTIFACTS / "editor-error.png").stat().st_size > 5000
+
+
+def post(port: int, path: str, body: dict) -> tuple[int, dict]:
+    req = urllib.request.Request(f"http://127.0.0.1:{port}{path}", data=json.dumps(body).encode(),
+                                 headers={"Content-Type": "application/json"}, method="POST")
+    try:
+        with urllib.request.urlopen(req, timeout=120) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
+
+
+def test_autotag_solve_and_export_over_the_api(line, tmp_path):
+    """Auto-tag (the forced aligner on the audio), a solve with the velocity limit, and the
+    clip and glb exports, on the same server the page talks to."""
+    import shutil
+
+    for f in ("line.wav", "line.tags.json"):
+        shutil.copy(line / f, tmp_path / f)
+    ed = Editor(tmp_path / "line.wav", tmp_path / "line.tags.json")
+    try:
+        code, auto = post(ed.port, "/api/edit/autotag", {"text": TEXT})
+        assert code == 200, auto
+        words = [t.get("word") for t in auto["tags"]["tags"] if t.get("word")]
+        assert "fox" in words and "village" in words
+        code, solved = post(ed.port, "/api/edit/solve", {"tags": auto["tags"], "methods": ["constraint", "baseline"],
+                                                         "max_velocity": 3.0})
+        assert code == 200 and set(solved["methods"]) == {"constraint", "baseline"}
+        assert solved["methods"]["constraint"]["limited"], "a 3/s limit binds somewhere in 10 s of speech"
+        code, bad = post(ed.port, "/api/edit/solve", {"tags": {"format": "lipsync.tags", "version": 1,
+                                                               "duration": 1, "tags": [{"time": 0, "viseme": "zz"}]}})
+        assert code == 422 and "zz" in bad["detail"]
+        for kind in ("clip", "glb"):
+            code, out = post(ed.port, "/api/edit/export", {"tags": auto["tags"], "method": "constraint", "kind": kind})
+            assert code == 200, out
+            assert Path(out["written"]).stat().st_size > 1000
+        glb = tmp_path / "line.constraint.glb"
+        assert validate_gltf(glb)["issues"]["numErrors"] == 0
+    finally:
+        ed.stop()

@@ -12,7 +12,9 @@ import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 
 const [base, token, mode, artifacts, ...rest] = process.argv.slice(2);
-const reloadAt = rest.includes('--reload-at') ? rest[rest.indexOf('--reload-at') + 1] : null;
+const option = (name) => (rest.includes(name) ? rest[rest.indexOf(name) + 1] : null);
+const reloadAt = option('--reload-at');
+const stopAt = option('--until'); // stop when this unit comes up (a partial session)
 const here = dirname(fileURLToPath(import.meta.url));
 mkdirSync(artifacts, { recursive: true });
 const profile = mkdtempSync(join(tmpdir(), 'lipsync-e2e-'));
@@ -104,12 +106,13 @@ async function submitAndWait(unit) {
 async function playTrial() {
   await pick('play');
   await waitState((s) => s.playing, 'playback to start');
-  // Mid-phrase the face must move: some morph weight is non-zero.
-  await frames(5);
-  const mid = await state();
-  const moving = mid.mouth.some((w) => w > 0.02);
-  await waitState((s) => !s.playing, 'playback to end');
-  return moving;
+  // During the phrase the face must move: the largest morph weight seen, frame by frame.
+  let peak = 0;
+  await waitState((s) => {
+    peak = Math.max(peak, ...s.mouth);
+    return !s.playing;
+  }, 'playback to end');
+  return peak > 0.05;
 }
 
 async function answerRows(unit, choose) {
@@ -131,13 +134,30 @@ async function answerRows(unit, choose) {
 
 const moving = [];
 let immersiveStats = null;
+let teleported = null;
 let reloaded = false;
 await open();
+if (mode === 'vr') {
+  // Teleport: select a point on the floor; the head must land over it.
+  teleported = await page.evaluate(async () => {
+    const study = window.__study;
+    window.__xr.aim('right', [0.15, 1.35, -0.15], study.toRig([0.3, 0, -0.5]));
+    await study.frames(1);
+    window.__xr.trigger('right', 1);
+    await study.frames(1);
+    window.__xr.trigger('right', 0);
+    await study.frames(2);
+    return study.state().head;
+  });
+}
 await page.evaluate(() => window.__study.resetStats());
 for (let guard = 0; guard < 200; guard++) {
   const st = await state();
   log(mode, st.unit, st.kind, `page ${st.page}`);
   if (st.kind === 'done') { await shot('done'); break; }
+  if (st.unit === stopAt) break;
+  // The frame statistics of the immersive part (the client leaves VR for the comments form).
+  if (st.mode === 'vr') immersiveStats = await page.evaluate(() => window.__study.stats());
   if (st.kind === 'consent' || st.kind === 'debrief') {
     await shot(st.kind);
     await submitAndWait(st.unit);
@@ -164,6 +184,19 @@ for (let guard = 0; guard < 200; guard++) {
       await submitAndWait(st.unit);
       continue;
     }
+    if (mode === 'desktop' && st.unit === 'trial:0' && st.rows.every((r) => r.n <= 9)) {
+      // The experimenter's keys: a digit answers the focused statement and moves to the next;
+      // Enter goes on.
+      for (const r of st.rows) {
+        const k = rand(r.n);
+        await page.keyboard.press(String(k + 1));
+        picks.push({ unit: st.unit, item: r.id, kind: 'options', index: k, keyboard: true });
+      }
+      await frames(1);
+      await page.keyboard.press('Enter');
+      await waitState((s) => s.unit !== st.unit, 'the keyboard-answered trial to be saved');
+      continue;
+    }
     await answerRows(st.unit, (r) => rand(r.n));
     await submitAndWait(st.unit);
   } else if (st.kind === 'questionnaire' || st.kind === 'tlx_ratings') {
@@ -183,8 +216,6 @@ for (let guard = 0; guard < 200; guard++) {
     if (after.page === st.page) await submitAndWait(st.unit); // the last pair: stays, Next is live
   } else if (st.kind === 'text') {
     await shot('text');
-    // The frame statistics of the immersive part, before the client leaves VR for the form.
-    if (mode === 'vr') immersiveStats = await page.evaluate(() => window.__study.stats());
     await waitState((s) => s.mode === 'desktop', 'the client to leave VR for the form');
     await page.fill('#field-lipsync', 'The lips looked fine.');
     await page.fill('#field-experiment', `Ran in ${mode} mode.`);
@@ -196,4 +227,4 @@ for (let guard = 0; guard < 200; guard++) {
 const stats = immersiveStats || await page.evaluate(() => window.__study.stats());
 await context.close();
 rmSync(profile, { recursive: true, force: true });
-process.stdout.write(`${JSON.stringify({ mode, picks, moving, stats, errors, shots })}\n`);
+process.stdout.write(`${JSON.stringify({ mode, picks, moving, stats, errors, shots, teleported })}\n`);

@@ -133,7 +133,7 @@ export class Input {
   // Moves the rig so the viewer's head lands over `point` (room-scale offset kept).
   teleport(point) {
     const head = new THREE.Vector3();
-    this.renderer.xr.getCamera().getWorldPosition(head);
+    this.camera.getWorldPosition(head); // three keeps the user camera on the XR pose
     const lim = (v, half) => Math.max(-half + 0.3, Math.min(half - 0.3, v));
     this.rig.position.x += lim(point.x, ROOM.width / 2) - head.x;
     this.rig.position.z += lim(point.z, ROOM.depth / 2) - head.z;
@@ -175,7 +175,7 @@ export class Input {
     if (Math.abs(x) > 0.7 && !c.userData.turned) {
       c.userData.turned = true;
       const head = new THREE.Vector3();
-      this.renderer.xr.getCamera().getWorldPosition(head);
+      this.camera.getWorldPosition(head); // three keeps the user camera on the XR pose
       const a = x > 0 ? -SNAP_TURN : SNAP_TURN;
       // Turn about the head, not the rig origin, so the world does not swing past.
       this.rig.position.sub(head).applyAxisAngle(new THREE.Vector3(0, 1, 0), a).add(head);

@@ -224,8 +224,8 @@ class Client {
     this.input.update(dt);
     if (this.sampler) this.character.setWeights(this.sampler(this.playback.time()));
     const { renderer, scene, camera } = this.stage;
-    const head = renderer.xr.isPresenting ? renderer.xr.getCamera() : camera;
-    this.telemetry.sample(head, this.input.grips, this.input.controllers.map((c) => c.userData.source));
+    // The user camera carries the viewer's pose in VR too (three copies it there each frame).
+    this.telemetry.sample(camera, this.input.grips, this.input.controllers.map((c) => c.userData.source));
     renderer.render(scene, camera);
     this.stats.record(performance.now() - t0);
     this.frame += 1;
@@ -253,6 +253,7 @@ function expose(client) {
       rows: client.view?.rows().map((r) => ({ id: r.id, n: r.n, value: r.value ?? null, kind: r.kind || 'options' })) ?? [],
       mouth: client.character ? client.character.meshes[0].morphTargetInfluences.slice() : [],
       targetNames: client.character?.targetNames ?? [],
+      head: client.stage.camera.getWorldPosition(new Vector3()).toArray(),
       controllers: client.input.controllers.map((c) => ({
         hand: c.userData.source?.handedness ?? null,
         ray: client.input.rayOf(c).map((v) => v.toArray()),

@@ -159,6 +159,32 @@ export class Ui {
     }
   }
 
+  // A slider of `n` steps (0..n-1): a track and a knob; every step is a thin widget, so a ray
+  // or the mouse sets the value where it points.
+  slider(id, n, value, x, y, w, h, { enabled = true, focused = false } = {}) {
+    const { ctx } = this;
+    if (focused) {
+      ctx.fillStyle = 'rgba(31,111,235,0.08)';
+      ctx.fillRect(x - 12, y - 6, w + 24, h + 12);
+    }
+    const cy = y + h / 2;
+    ctx.fillStyle = enabled ? COLORS.line : COLORS.disabled;
+    ctx.fillRect(x, cy - 5, w, 10);
+    const step = w / n;
+    if (value !== undefined && value !== null) {
+      ctx.fillStyle = COLORS.selected;
+      ctx.fillRect(x, cy - 5, step * (value + 0.5), 10);
+      ctx.beginPath();
+      ctx.arc(x + step * (value + 0.5), cy, h * 0.32, 0, 2 * Math.PI);
+      ctx.fill();
+      this.font(22, 600);
+      ctx.fillStyle = '#fff';
+      ctx.textAlign = 'center';
+      ctx.fillText(String(value), x + step * (value + 0.5), cy);
+    }
+    for (let k = 0; k < n; k++) this.widgets.push({ id: `${id}=${k}`, x: x + step * k, y, w: step, h, enabled });
+  }
+
   progress(done, total, x, y, w) {
     const { ctx } = this;
     ctx.fillStyle = COLORS.line;

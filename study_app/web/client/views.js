@@ -173,9 +173,12 @@ class TrialView extends View {
     rows.forEach((r, i) => {
       const y = 232 + i * 124;
       ui.text(this.aspects[i].statement, PAD, y + 8, { size: 27, maxWidth: ox - PAD - 24, color: r.enabled ? c.ink : c.faint });
-      ui.options(r.id, r.n, r.value, ox, y, ow, 96, {
-        enabled: r.enabled, labels: Array.from({ length: r.n }, (_, k) => String(k + 1)), focused: this.drawRowsFocus(i),
-      });
+      if (r.n > 11) ui.slider(r.id, r.n, r.value, ox, y + 18, ow, 60, { enabled: r.enabled, focused: this.drawRowsFocus(i) });
+      else {
+        ui.options(r.id, r.n, r.value, ox, y, ow, 96, {
+          enabled: r.enabled, labels: Array.from({ length: r.n }, (_, k) => String(k + 1)), focused: this.drawRowsFocus(i),
+        });
+      }
     });
     footer(ui, this);
   }
