@@ -92,7 +92,10 @@ def test_drag_undo_redo_save(line):
     lat = np.array(out["latencies"])
     print(f"edit -> re-solve -> curves redrawn on a {original['duration']:.1f} s line "
           f"({len(original['tags'])} tags): median {np.median(lat):.1f} ms, max {lat.max():.1f} ms "
-          f"(target < 50 ms); the last one: {json.dumps(out['phases'])}")
+          f"(target < 50 ms); of which HTTP round trip median "
+          f"{np.median([p['request_ms'] for p in out['phases']]):.1f} ms, solve on the server "
+          f"{np.median([p['server_ms'] for p in out['phases']]):.1f} ms, drawing "
+          f"{np.median([p['draw_ms'] for p in out['phases']]):.1f} ms")
     assert len(lat) == 20
 
 

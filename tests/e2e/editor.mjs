@@ -13,7 +13,10 @@ mkdirSync(artifacts, { recursive: true });
 const browser = await chromium.launch({
   executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
   headless: true,
-  args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist', '--no-sandbox'],
+  // 2D canvases and compositing on the CPU (Skia): cheaper here than SwiftShader's emulated GL,
+  // which would otherwise take the CPU the solver needs. WebGL (the preview) stays on SwiftShader.
+  args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist', '--no-sandbox',
+    '--disable-accelerated-2d-canvas', '--disable-gpu-compositing'],
 });
 const page = await browser.newPage({ viewport: { width: 1400, height: 800 } });
 const errors = [];
@@ -93,7 +96,7 @@ for (let k = 0; k < 20; k++) {
   await settled(t0 + k + 1);
 }
 const latencies = await page.evaluate((k) => window.__editor.latencies.slice(k), t0);
-const phases = await page.evaluate(() => window.__editor.phases);
+const phases = await page.evaluate(() => window.__editor.phaseLog.slice(-20));
 await page.click('#save');
 await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('saved'), null, { timeout: 10000 });
 const status = await page.textContent('#status');

@@ -160,6 +160,7 @@ class Editor {
       this.samplers = Object.fromEntries(Object.entries(res.methods).map(([m, d]) => [m, clipSampler(d.clip, this.rig)]));
       drawCurves($('curves'), this);
       this.phases = { before_request_ms: tReq - editAt, request_ms: tRes - tReq, server_ms: res.solve_ms, draw_ms: performance.now() - tRes };
+      (this.phaseLog ||= []).push(this.phases);
       if (editAt !== undefined && version === this.version) this.latencies.push(performance.now() - editAt);
       const a = res.methods[this.methodA];
       const last = this.latencies.at(-1);
