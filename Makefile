@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	@# Chromium for the study client's browser tests (playwright-core drives the system build).
 	@if ! command -v chromium >/dev/null; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	    apt-get update -qq && apt-get install -y -qq chromium; \
+	    apt-get update -qq && apt-get install -y -qq chromium fonts-dejavu-core; \
 	  else echo "warning: chromium not found; the client's end-to-end tests need it"; fi; fi
 	npm ci --no-audit --no-fund --silent
 	$(PYTHON) -m venv $(VENV)
