@@ -5,25 +5,19 @@
 //
 //   node benchmarks/client_frame.mjs BASE_URL TOKEN_VR TOKEN_DESKTOP [SECONDS]
 // (benchmarks/client_frame.py starts a server and two participants and calls this.)
-import { build } from 'esbuild';
 import { mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { chromium } from 'playwright-core';
 
+import { buildEmulator, launchOptions } from '../tests/e2e/browser.mjs';
+
 const [base, tokenVR, tokenDesktop, seconds = '15'] = process.argv.slice(2);
 const dir = mkdtempSync(join(tmpdir(), 'lipsync-bench-'));
-const emulator = join(dir, 'emulator.js');
-await build({ entryPoints: ['tests/e2e/emulator.js'], bundle: true, format: 'iife', outfile: emulator, logLevel: 'warning' });
+const emulator = await buildEmulator(join(dir, 'emulator.js'));
 
 async function measure(mode, token) {
-  const context = await chromium.launchPersistentContext(join(dir, mode), {
-    executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-    headless: true,
-    viewport: { width: 1280, height: 720 },
-    args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist',
-      '--autoplay-policy=no-user-gesture-required', '--no-sandbox'],
-  });
+  const context = await chromium.launchPersistentContext(join(dir, mode), launchOptions({ width: 1280, height: 720 }));
   if (mode === 'vr') await context.addInitScript({ path: emulator });
   const page = context.pages()[0] || await context.newPage();
   await page.goto(`${base}/study/#token=${token}`);

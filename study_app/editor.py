@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from fastapi import FastAPI, HTTPException, Request
-from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
+from fastapi import FastAPI, Request
+from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
 from lipsync_core import rig
@@ -27,8 +27,7 @@ from lipsync_core.errors import InputError
 from lipsync_core.methods import METHODS, SolverOptions, animate
 from lipsync_core.tags import parse_tags_json, read_tags, write_tags
 from lipsync_core.visemes import VisemeSet, load_visemes
-
-DIST = Path(__file__).parent / "web" / "dist"
+from study_app.bundle import serve_bundle
 
 
 class Solve(BaseModel):
@@ -115,23 +114,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
                 state["error"] = str(e)
         return state
 
-    @app.get("/", include_in_schema=False)
-    def root() -> Response:
-        return RedirectResponse("/edit/")
-
-    @app.get("/edit/", include_in_schema=False)
-    def page() -> Response:
-        if not (DIST / "editor.html").exists():
-            raise HTTPException(503, "the editor is not built (run `make` or `npm run build`)")
-        return FileResponse(DIST / "editor.html", headers={"Cache-Control": "no-cache"})
-
-    dist_files = {p.name: p for p in DIST.iterdir() if p.is_file()} if DIST.is_dir() else {}
-
-    @app.get("/edit/{name}", include_in_schema=False)
-    def asset(name: str) -> Response:
-        if name not in dist_files:
-            raise HTTPException(404, "no such file")
-        return FileResponse(dist_files[name], headers={"Cache-Control": "no-cache"})
+    serve_bundle(app, "edit", "editor.html", "the editor")
 
     @app.get("/api/edit/state")
     def state() -> dict:
@@ -145,14 +128,18 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     def rig_table() -> dict:
         return {"parameters": rig.blendshape_table()}
 
-    @app.get("/api/edit/character")
-    def character_file() -> Response:
+    def character_glb() -> Path:
+        """--character, or `lipsync character`'s head, made once into the cache folder."""
         path = Path(character) if character else cache / "character.glb"
         if not path.exists():
             from stimuli.export import write_character
 
             write_character(path)
-        return FileResponse(path, media_type="model/gltf-binary")
+        return path
+
+    @app.get("/api/edit/character")
+    def character_file() -> Response:
+        return FileResponse(character_glb(), media_type="model/gltf-binary")
 
     def parse(doc: dict):
         return parse_tags_json(doc, "the edited tags", visemes)
@@ -195,12 +182,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
         elif e.kind == "glb":
             from stimuli.export import export_clips
 
-            char = Path(character) if character else cache / "character.glb"
-            if not char.exists():
-                from stimuli.export import write_character
-
-                write_character(char)
-            export_clips([clip], char, out, audio=audio.name)
+            export_clips([clip], character_glb(), out, audio=audio.name)
         else:
             from stimuli.video import render_video
 

@@ -16,15 +16,14 @@ import zipfile
 from pathlib import Path
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Request
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
 from lipsync_core.errors import InputError
+from study_app.bundle import serve_bundle
 from study_app.protocol import load_protocol
 from study_app.sessions import Study, StudyError
 from study_app.store import Store, now
-
-CLIENT_DIR = Path(__file__).parent / "web" / "dist"
 
 
 class Submission(BaseModel):
@@ -231,23 +230,6 @@ def create_app(
     def dashboard() -> str:
         return dashboard_html
 
-    # The participant's client: the built bundle and its page, by name from one folder only.
-    client = {p.name: p for p in CLIENT_DIR.iterdir() if p.is_file()} if CLIENT_DIR.is_dir() else {}
-
-    @app.get("/", include_in_schema=False)
-    def root() -> Response:
-        return RedirectResponse("/study/")
-
-    @app.get("/study/", include_in_schema=False)
-    def client_page() -> Response:
-        if "index.html" not in client:
-            raise HTTPException(503, "the study client is not built (run `make` or `npm run build`)")
-        return FileResponse(client["index.html"], headers={"Cache-Control": "no-cache"})
-
-    @app.get("/study/{name}", include_in_schema=False)
-    def client_file(name: str) -> Response:
-        if name not in client:
-            raise HTTPException(404, "no such file")
-        return FileResponse(client[name], headers={"Cache-Control": "no-cache"})
+    serve_bundle(app, "study", "index.html", "the study client")  # the participant's page
 
     return app

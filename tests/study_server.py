@@ -20,6 +20,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def wait_until_up(url: str, log: Path, tries: int = 200) -> None:
+    """Poll ``url`` until the server answers; its log in the error if it never does."""
+    for _ in range(tries):
+        try:
+            urllib.request.urlopen(url, timeout=1)
+            return
+        except OSError:  # URLError and refused connections
+            time.sleep(0.05)
+    raise RuntimeError(Path(log).read_text())
+
+
 class Server:
     def __init__(self, stimuli, data, protocol=None):
         self.stimuli, self.data, self.port, self.proc = stimuli, data, free_port(), None
@@ -34,13 +45,8 @@ class Server:
                                           "--port", str(self.port), "--experimenter-token", TOKEN,
                                           *(["--protocol", self.protocol] if self.protocol else [])],
                                          stdout=log, stderr=subprocess.STDOUT, text=True)
-        for _ in range(200):
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{self.port}/openapi.json", timeout=1)
-                return self
-            except (urllib.error.URLError, ConnectionError):
-                time.sleep(0.05)
-        raise RuntimeError(self.log.read_text())
+        wait_until_up(f"http://127.0.0.1:{self.port}/openapi.json", self.log)
+        return self
 
     def kill(self):
         self.proc.send_signal(signal.SIGKILL)

@@ -7,14 +7,13 @@ import json
 import os
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
-from study_server import free_port
+from study_server import free_port, wait_until_up
 
 from stimuli.validate import validate_gltf
 
@@ -39,13 +38,7 @@ class Editor:
         with open(self.log, "w") as log:
             self.proc = subprocess.Popen([LIPSYNC, "edit", audio, "--tags", tags, "--port", str(self.port)],
                                          stdout=log, stderr=subprocess.STDOUT)
-        for _ in range(200):
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{self.port}/api/edit/state", timeout=1)
-                return
-            except OSError:
-                time.sleep(0.05)
-        raise RuntimeError(self.log.read_text())
+        wait_until_up(f"http://127.0.0.1:{self.port}/api/edit/state", self.log)
 
     def drive(self, *flags) -> dict:
         r = subprocess.run(["node", ROOT / "tests" / "e2e" / "editor.mjs", f"http://127.0.0.1:{self.port}",

@@ -8,17 +8,16 @@ import { mkdirSync } from 'node:fs';
 import { join } from 'node:path';
 import { chromium } from 'playwright-core';
 
+import { launchOptions } from './browser.mjs';
+
 const [base, artifacts, flag] = process.argv.slice(2);
 mkdirSync(artifacts, { recursive: true });
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-  headless: true,
-  // 2D canvases and compositing on the CPU (Skia): cheaper here than SwiftShader's emulated GL,
-  // which would otherwise take the CPU the solver needs. WebGL (the preview) stays on SwiftShader.
-  args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist', '--no-sandbox',
-    '--disable-accelerated-2d-canvas', '--disable-gpu-compositing'],
-});
-const page = await browser.newPage({ viewport: { width: 1400, height: 800 } });
+// 2D canvases and compositing on the CPU (Skia): cheaper here than SwiftShader's emulated GL,
+// which would otherwise take the CPU the solver needs. WebGL (the preview) stays on SwiftShader.
+const { viewport, ...options } = launchOptions({ width: 1400, height: 800 },
+  ['--disable-accelerated-2d-canvas', '--disable-gpu-compositing']);
+const browser = await chromium.launch(options);
+const page = await browser.newPage({ viewport });
 const errors = [];
 page.on('pageerror', (e) => errors.push(String(e)));
 await page.goto(`${base}/edit/`);
@@ -53,10 +52,12 @@ const pick = await page.evaluate(() => {
   return { i, time: e.tags[i].time, viseme: e.tags[i].viseme, x: rect.left + e.lane.x(e.tags[i].time), y: rect.top + 30,
     pxPerSec: rect.width / (e.view.t1 - e.view.t0) };
 });
+// Every parameter's constraint-method value at t (s), from the curves the page holds.
+const valuesAt = (t) => page.evaluate((time) => Object.fromEntries(Object.keys(window.__editor.rig.parameters)
+  .map((p) => [p, window.__editorValue('constraint', p, time)])), t);
 const DX = 60;
 const newTime = pick.time + DX / pick.pxPerSec;
-const before = await page.evaluate(({ t }) => Object.fromEntries(Object.keys(window.__editor.rig.parameters)
-  .map((p) => [p, window.__editorValue('constraint', p, t)])), { t: newTime });
+const before = await valuesAt(newTime);
 
 const start = await ed();
 let n = start.n;
@@ -68,16 +69,14 @@ await page.mouse.up();
 await page.keyboard.up('Alt');
 await settled(n + 1);
 const moved = await ed();
-const after = await page.evaluate(({ t }) => Object.fromEntries(Object.keys(window.__editor.rig.parameters)
-  .map((p) => [p, window.__editorValue('constraint', p, t)])), { t: newTime });
+const after = await valuesAt(newTime);
 await page.screenshot({ path: join(artifacts, 'editor-dragged.png') });
 
 n = moved.n;
 await page.keyboard.press('Control+z');
 await settled(n + 1);
 const undone = await ed();
-const afterUndo = await page.evaluate(({ t }) => Object.fromEntries(Object.keys(window.__editor.rig.parameters)
-  .map((p) => [p, window.__editorValue('constraint', p, t)])), { t: newTime });
+const afterUndo = await valuesAt(newTime);
 n = undone.n;
 await page.keyboard.press('Control+Shift+z');
 await settled(n + 1);

@@ -26,19 +26,22 @@ window.__xr = {
     c.quaternion.set(...lookQuat(d.map((v) => v / n)));
   },
   trigger(hand, value) { device.controllers[hand].updateButtonValue('trigger', value); },
-  // Aim the right controller at a panel widget (or the play button) and pull the trigger: one
-  // frame for three.js to take up the pose, one for IWER to fire the select. The release is
-  // taken up by the next frame, whoever waits for it.
-  async select(id) {
+  // Aim the right controller at a world point and pull the trigger: one frame for three.js to
+  // take up the pose, one for IWER to fire the select. The release is taken up by the next
+  // frame, whoever waits for it.
+  async selectAt(world) {
     const study = window.__study;
-    const st = study.state();
-    const world = id === 'play' ? st.play : st.targets.find((w) => w.id === id)?.position;
-    if (!world) throw new Error(`${st.unit}: no widget ${id} (have ${st.targets.map((w) => w.id).join(' ')})`);
     this.aim('right', [0.15, 1.35, -0.15], study.toRig(world));
     await study.frames(1);
     this.trigger('right', 1);
     await study.frames(1);
     this.trigger('right', 0);
+  },
+  // The same at a panel widget (or the play button).
+  async select(id) {
+    const world = window.__study.target(id);
+    if (!world) throw new Error(`${window.__study.state().unit}: no widget ${id}`);
+    await this.selectAt(world);
   },
   head(position, yaw = 0) {
     device.position.set(...position);

@@ -4,18 +4,17 @@
 // page errors and the screenshots it kept. The Python test checks the database against it.
 //
 //   node tests/e2e/session.mjs BASE_URL TOKEN vr|desktop ARTIFACT_DIR [--reload-at trial:1]
-import { build } from 'esbuild';
 import { mkdirSync, mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
-import { dirname, join } from 'node:path';
-import { fileURLToPath } from 'node:url';
+import { join } from 'node:path';
 import { chromium } from 'playwright-core';
+
+import { buildEmulator, launchOptions } from './browser.mjs';
 
 const [base, token, mode, artifacts, ...rest] = process.argv.slice(2);
 const option = (name) => (rest.includes(name) ? rest[rest.indexOf(name) + 1] : null);
 const reloadAt = option('--reload-at');
 const stopAt = option('--until'); // stop when this unit comes up (a partial session)
-const here = dirname(fileURLToPath(import.meta.url));
 mkdirSync(artifacts, { recursive: true });
 const profile = mkdtempSync(join(tmpdir(), 'lipsync-e2e-'));
 
@@ -23,19 +22,8 @@ const profile = mkdtempSync(join(tmpdir(), 'lipsync-e2e-'));
 let seed = 12345;
 const rand = (n) => { seed = (seed * 1103515245 + 12345) % 2147483648; return seed % n; };
 
-const emulator = join(profile, 'emulator.js');
-if (mode === 'vr') {
-  await build({ entryPoints: [join(here, 'emulator.js')], bundle: true, format: 'iife', outfile: emulator, logLevel: 'warning' });
-}
-
-const context = await chromium.launchPersistentContext(profile, {
-  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-  headless: true,
-  viewport: { width: 960, height: 540 },
-  args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist',
-    '--autoplay-policy=no-user-gesture-required', '--no-sandbox'],
-});
-if (mode === 'vr') await context.addInitScript({ path: emulator });
+const context = await chromium.launchPersistentContext(profile, launchOptions({ width: 960, height: 540 }));
+if (mode === 'vr') await context.addInitScript({ path: await buildEmulator(join(profile, 'emulator.js')) });
 const page = context.pages()[0] || await context.newPage();
 const errors = [];
 page.on('pageerror', (e) => errors.push(String(e)));
@@ -64,11 +52,11 @@ async function open() {
 // clicks where the widget is on screen.
 async function pick(id) {
   const where = await page.evaluate(async (w) => {
-    const st = window.__study.state();
-    if (st.mode === 'vr') { await window.__xr.select(w); return null; }
-    const world = w === 'play' ? st.play : st.targets.find((t) => t.id === w)?.position;
-    if (!world) throw new Error(`${st.unit}: no widget ${w} (have ${st.targets.map((t) => t.id).join(' ')})`);
-    return window.__study.project(world);
+    const study = window.__study;
+    if (study.state().mode === 'vr') { await window.__xr.select(w); return null; }
+    const world = study.target(w);
+    if (!world) throw new Error(`${study.state().unit}: no widget ${w}`);
+    return study.project(world);
   }, id);
   if (where) {
     await page.mouse.move(...where);
@@ -93,7 +81,7 @@ async function waitState(pred, what, seconds = 30) {
     if (pred(st)) return st;
     await frames(1);
   }
-  const { targets, mouth, ...rest } = st;
+  const { mouth, ...rest } = st;
   throw new Error(`timed out waiting for ${what}: ${JSON.stringify(rest)}`);
 }
 
@@ -115,9 +103,10 @@ async function playTrial() {
   return peak > 0.05;
 }
 
-async function answerRows(unit, choose) {
-  let st = await state();
-  for (const r of st.rows) {
+// Answer `rows` (default: every row on screen), each with `choose(row)`; returns the new state.
+async function answerRows(unit, choose, rows = null) {
+  const st = await state();
+  for (const r of rows || st.rows) {
     if (r.kind === 'number') {
       await pick(`num:${r.id}:+10`); // the first press sets the minimum, the next adds 10
       await pick(`num:${r.id}:+10`);
@@ -128,8 +117,7 @@ async function answerRows(unit, choose) {
     await pick(`${r.id}=${k}`);
     picks.push({ unit, item: r.id, kind: r.kind, index: k, page: st.page });
   }
-  st = await state();
-  return st;
+  return state();
 }
 
 const moving = [];
@@ -140,14 +128,9 @@ await open();
 if (mode === 'vr') {
   // Teleport: select a point on the floor; the head must land over it.
   teleported = await page.evaluate(async () => {
-    const study = window.__study;
-    window.__xr.aim('right', [0.15, 1.35, -0.15], study.toRig([0.3, 0, -0.5]));
-    await study.frames(1);
-    window.__xr.trigger('right', 1);
-    await study.frames(1);
-    window.__xr.trigger('right', 0);
-    await study.frames(2);
-    return study.state().head;
+    await window.__xr.selectAt([0.3, 0, -0.5]);
+    await window.__study.frames(2);
+    return window.__study.state().head;
   });
 }
 await page.evaluate(() => window.__study.resetStats());
@@ -169,9 +152,7 @@ for (let guard = 0; guard < 200; guard++) {
     await shot(st.unit === 'practice' ? 'practice' : 'trial');
     if (reloadAt === st.unit && !reloaded) {
       // Half the ratings, then a reload: the same trial, the same answers must come back.
-      const rows = st.rows.slice(0, 3);
-      for (const r of rows) { const k = rand(r.n); await pick(`${r.id}=${k}`); picks.push({ unit: st.unit, item: r.id, kind: 'options', index: k }); }
-      const before = await state();
+      const before = await answerRows(st.unit, (r) => rand(r.n), st.rows.slice(0, 3));
       await page.reload();
       reloaded = true;
       await open();
@@ -179,8 +160,7 @@ for (let guard = 0; guard < 200; guard++) {
       const same = after.unit === before.unit && JSON.stringify(after.rows) === JSON.stringify(before.rows) && after.plays === before.plays;
       picks.push({ unit: st.unit, resumed: same, before: before.rows, after: after.rows });
       if (!same) throw new Error(`reload lost the trial's state: ${JSON.stringify(before.rows)} -> ${JSON.stringify(after.rows)}`);
-      const rest2 = after.rows.filter((r) => r.value === null);
-      for (const r of rest2) { const k = rand(r.n); await pick(`${r.id}=${k}`); picks.push({ unit: st.unit, item: r.id, kind: 'options', index: k }); }
+      await answerRows(st.unit, (r) => rand(r.n), after.rows.filter((r) => r.value === null));
       await submitAndWait(st.unit);
       continue;
     }

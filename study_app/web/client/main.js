@@ -76,11 +76,13 @@ class Client {
   }
 
   env(unit) {
+    const { xr } = this.stage.renderer;
     return {
       progress: this.position.unit ? { step: this.position.step, steps: this.position.steps } : null,
       trialCount: this.position.trials,
-      desktop: !this.stage.renderer.xr.isPresenting,
-      get immersive() { return !this.desktop; },
+      // Getters: the participant may enter or leave VR while a unit is on screen.
+      get desktop() { return !xr.isPresenting; },
+      get immersive() { return xr.isPresenting; },
       save: () => this.saveDraft(),
       refresh: () => this.panel.refresh(),
       log: (kind, data) => this.telemetry.log(kind, data),
@@ -92,7 +94,7 @@ class Client {
   saveDraft() {
     if (!this.view || this.view.unit.kind === 'done') return;
     const d = this.view.draft;
-    saveDraft(this.token, this.view.unit.unit, { ...d, seconds: d.seconds, savedAt: Date.now() });
+    saveDraft(this.token, this.view.unit.unit, { ...d, savedAt: Date.now() });
   }
 
   async loadStimulus(stimulus) {
@@ -248,16 +250,9 @@ function expose(client) {
       plays: client.view?.draft.plays ?? 0,
       playing: client.playback.playing,
       mode: client.mode(),
-      targets: client.panel.targets(),
-      play: client.stage.play.getWorldPosition(client.stage.play.position.clone()).toArray(),
       rows: client.view?.rows().map((r) => ({ id: r.id, n: r.n, value: r.value ?? null, kind: r.kind || 'options' })) ?? [],
       mouth: client.character ? client.character.meshes[0].morphTargetInfluences.slice() : [],
-      targetNames: client.character?.targetNames ?? [],
       head: client.stage.camera.getWorldPosition(new Vector3()).toArray(),
-      controllers: client.input.controllers.map((c) => ({
-        hand: c.userData.source?.handedness ?? null,
-        ray: client.input.rayOf(c).map((v) => v.toArray()),
-      })),
     }),
     // World point -> the rig's (the XR reference space's) coordinates, and -> page pixels.
     toRig: (p) => client.stage.rig.worldToLocal(new Vector3(...p)).toArray(),
@@ -272,6 +267,9 @@ function expose(client) {
       client.waiters.sort((a, b) => a.frame - b.frame);
     }),
     play: () => client.play('console'),
+    // A widget's (or 'play') world position on the current panel, or null.
+    target: (id) => (id === 'play' ? client.stage.play.getWorldPosition(new Vector3()).toArray()
+      : client.panel.targets().find((w) => w.id === id)?.position ?? null),
     stats: () => client.stats.summary(),
     resetStats: () => client.stats.reset(),
   };

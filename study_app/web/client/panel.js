@@ -4,7 +4,7 @@
 import * as THREE from 'three';
 
 const COLORS = {
-  bg: '#f4f1ea', ink: '#1d1d1f', faint: '#6b6b70', line: '#c9c4b8', accent: '#1f6feb',
+  focus: 'rgba(31,111,235,0.08)', bg: '#f4f1ea', ink: '#1d1d1f', faint: '#6b6b70', line: '#c9c4b8', accent: '#1f6feb',
   selected: '#1f6feb', hover: '#d8e6fb', disabled: '#e4e1da', error: '#b00020', ok: '#1a7f37',
 };
 
@@ -128,10 +128,7 @@ export class Ui {
   options(id, n, value, x, y, w, h, { enabled = true, labels = null, focused = false } = {}) {
     const { ctx } = this;
     const step = w / n;
-    if (focused) {
-      ctx.fillStyle = 'rgba(31,111,235,0.08)';
-      ctx.fillRect(x - 12, y - 6, w + 24, h + 12);
-    }
+    if (focused) this.focus(x - 12, y - 6, w + 24, h + 12);
     for (let k = 0; k < n; k++) {
       const cx = x + step * (k + 0.5);
       const cy = y + h / 2;
@@ -163,10 +160,7 @@ export class Ui {
   // or the mouse sets the value where it points.
   slider(id, n, value, x, y, w, h, { enabled = true, focused = false } = {}) {
     const { ctx } = this;
-    if (focused) {
-      ctx.fillStyle = 'rgba(31,111,235,0.08)';
-      ctx.fillRect(x - 12, y - 6, w + 24, h + 12);
-    }
+    if (focused) this.focus(x - 12, y - 6, w + 24, h + 12);
     const cy = y + h / 2;
     ctx.fillStyle = enabled ? COLORS.line : COLORS.disabled;
     ctx.fillRect(x, cy - 5, w, 10);
@@ -183,6 +177,12 @@ export class Ui {
       ctx.fillText(String(value), x + step * (value + 0.5), cy);
     }
     for (let k = 0; k < n; k++) this.widgets.push({ id: `${id}=${k}`, x: x + step * k, y, w: step, h, enabled });
+  }
+
+  // The keyboard focus (desktop mode): a tint behind the focused item.
+  focus(x, y, w, h) {
+    this.ctx.fillStyle = COLORS.focus;
+    this.ctx.fillRect(x, y, w, h);
   }
 
   progress(done, total, x, y, w) {

@@ -149,7 +149,6 @@ export function placeCharacter(scene, gltf) {
   return {
     root,
     meshes,
-    targetNames: meshes.length ? Object.keys(meshes[0].morphTargetDictionary) : [],
     setWeights(weights) {
       for (const m of meshes) {
         const dict = m.morphTargetDictionary;

@@ -122,23 +122,6 @@ class View {
   drawRowsFocus(i) { return this.env.desktop && i === this.focus; }
 }
 
-class ConsentView extends View {
-  complete() { return true; }
-  answer() { return { consent: true }; }
-  draw(ui) {
-    header(ui, 'Welcome', this.env);
-    ui.text(
-      'In this study you will watch a character say short phrases and rate how its lips move. '
-      + 'Each phrase can be replayed as often as you like, and you may walk around the character '
-      + 'to look at it from any side. Afterwards there are a few short questionnaires.\n\n'
-      + 'You can stop at any time without giving a reason. Your answers are stored under a '
-      + 'participant number, not your name.\n\nSelect "I agree" to take part.',
-      PAD, 170, { size: 30 },
-    );
-    footer(ui, this, { nextLabel: 'I agree' });
-  }
-}
-
 class TrialView extends View {
   constructor(unit, draft, env) {
     super(unit, draft, env);
@@ -250,7 +233,7 @@ class QuestionnaireView extends View {
     this.rows().forEach((r, i) => {
       const it = this.pageItems[this.draft.page][i];
       const y = 180 + i * 190;
-      if (this.drawRowsFocus(i)) { ui.ctx.fillStyle = 'rgba(31,111,235,0.08)'; ui.ctx.fillRect(PAD - 12, y - 6, W - 2 * PAD + 24, 180); }
+      if (this.drawRowsFocus(i)) ui.focus(PAD - 12, y - 6, W - 2 * PAD + 24, 180);
       ui.text(r.kind === 'number' ? `${it.text} (use − and +, from ${it.min})` : it.text, PAD, y, { size: 28, weight: 600 });
       const cy = y + 56;
       if (r.kind === 'choice') {
@@ -294,9 +277,9 @@ class TlxRatingsView extends View {
     this.rows().forEach((r, i) => {
       const d = this.dims[i];
       const y = 170 + i * 160;
-      if (this.drawRowsFocus(i)) { ui.ctx.fillStyle = 'rgba(31,111,235,0.08)'; ui.ctx.fillRect(PAD - 12, y - 6, W - 2 * PAD + 24, 150); }
+      if (this.drawRowsFocus(i)) ui.focus(PAD - 12, y - 6, W - 2 * PAD + 24, 150);
       ui.text(`${d.title || d.id}: ${d.text}`, PAD, y, { size: 25, maxWidth: W - 2 * PAD });
-      ui.options(d.id, r.n, r.value, PAD, y + 44, W - 2 * PAD, 56, { focused: false });
+      ui.options(d.id, r.n, r.value, PAD, y + 44, W - 2 * PAD, 56);
       ui.text(d.anchors[0], PAD, y + 118, { size: 20, color: c.faint });
       ui.text(d.anchors[1], W - PAD, y + 118, { size: 20, color: c.faint, align: 'right' });
     });
@@ -331,46 +314,57 @@ class TlxPairsView extends View {
   }
 }
 
-class TextView extends View {
-  complete() { return true; }
+// A page of text and at most one button: consent, the comments hand-over, debrief, done.
+class MessageView extends View {
+  constructor(unit, draft, env, { title, body, button = null, answer = {} }) {
+    super(unit, draft, env);
+    Object.assign(this, { title, body, button, reply: answer });
+  }
+
+  complete() { return this.button !== null; }
+  answer() { return this.reply; }
   draw(ui) {
-    header(ui, 'Comments', this.env);
-    ui.text(this.env.immersive
-      ? 'Please take off the headset. The last questions are on the computer screen.'
-      : 'Please answer the last questions in the form on the screen.', PAD, 200, { size: 34 });
+    header(ui, this.title, this.env);
+    ui.text(typeof this.body === 'function' ? this.body(this) : this.body, PAD, 170, { size: 30 });
+    if (this.button) footer(ui, this, { nextLabel: this.button });
   }
 }
 
-class DebriefView extends View {
-  complete() { return true; }
-  answer() { return {}; }
-  draw(ui) {
-    header(ui, 'Thank you', this.env);
-    ui.text(
-      `You rated the lip motion of ${this.unit.payload.methods} different animation methods, shown in random `
+const MESSAGES = {
+  consent: {
+    title: 'Welcome',
+    body: 'In this study you will watch a character say short phrases and rate how its lips move. '
+      + 'Each phrase can be replayed as often as you like, and you may walk around the character '
+      + 'to look at it from any side. Afterwards there are a few short questionnaires.\n\n'
+      + 'You can stop at any time without giving a reason. Your answers are stored under a '
+      + 'participant number, not your name.\n\nSelect "I agree" to take part.',
+    button: 'I agree',
+    answer: { consent: true },
+  },
+  text: {
+    title: 'Comments',
+    body: (v) => (v.env.immersive
+      ? 'Please take off the headset. The last questions are on the computer screen.'
+      : 'Please answer the last questions in the form on the screen.'),
+  },
+  debrief: {
+    title: 'Thank you',
+    body: (v) => `You rated the lip motion of ${v.unit.payload.methods} different animation methods, shown in random `
       + 'order without telling you which was which, so that your ratings were not influenced by the names. '
       + 'The study compares a classic method, which moves between fixed mouth shapes, with one that lets '
       + 'neighbouring sounds shape each other, as real speech does.\n\nIf you have questions, please ask the experimenter.',
-      PAD, 180, { size: 30 },
-    );
-    footer(ui, this, { nextLabel: 'Finish' });
-  }
-}
-
-class DoneView extends View {
-  complete() { return false; }
-  draw(ui) {
-    header(ui, 'All done', this.env);
-    ui.text('Your answers are saved. Thank you for taking part! You can take off the headset now.', PAD, 200, { size: 34 });
-  }
-}
-
-const KINDS = {
-  consent: ConsentView, trial: TrialView, questionnaire: QuestionnaireView, tlx_ratings: TlxRatingsView,
-  tlx_pairs: TlxPairsView, text: TextView, debrief: DebriefView, done: DoneView,
+    button: 'Finish',
+  },
+  done: {
+    title: 'All done',
+    body: 'Your answers are saved. Thank you for taking part! You can take off the headset now.',
+  },
 };
 
+const KINDS = { trial: TrialView, questionnaire: QuestionnaireView, tlx_ratings: TlxRatingsView, tlx_pairs: TlxPairsView };
+
 export function makeView(unit, draft, env) {
+  if (MESSAGES[unit.kind]) return new MessageView(unit, draft, env, MESSAGES[unit.kind]);
   const Kind = KINDS[unit.kind];
   if (!Kind) throw new Error(`this client cannot show a step of kind ${unit.kind}`);
   return new Kind(unit, draft, env);

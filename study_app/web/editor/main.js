@@ -38,6 +38,7 @@ class Editor {
     this.inflight = false;
     this.queued = false;
     this.latencies = [];
+    this.phaseLog = [];
     this.loop = null;
     this.samplers = {};
   }
@@ -63,10 +64,9 @@ class Editor {
   changed({ live = false } = {}) {
     this.version += 1;
     this.editAt = performance.now();
-    this.editVersion = this.version;
+    if (!live) this.sortTags();
     this.drawLane();
     this.solve();
-    if (!live) this.sortTags();
   }
 
   sortTags() {
@@ -83,8 +83,7 @@ class Editor {
 
   commitMove(before) {
     this.history.push(before);
-    this.sortTags();
-    this.changed();
+    this.changed(); // sorts the moved tags into place
   }
 
   addTag(t) {
@@ -159,8 +158,9 @@ class Editor {
       this.solvedAt = performance.now();
       this.samplers = Object.fromEntries(Object.entries(res.methods).map(([m, d]) => [m, clipSampler(d.clip, this.rig)]));
       drawCurves($('curves'), this);
-      this.phases = { before_request_ms: tReq - editAt, request_ms: tRes - tReq, server_ms: res.solve_ms, draw_ms: performance.now() - tRes };
-      (this.phaseLog ||= []).push(this.phases);
+      // Where each edit's time went, for the e2e test's report.
+      this.phaseLog.push({ before_request_ms: tReq - editAt, request_ms: tRes - tReq, server_ms: res.solve_ms,
+        draw_ms: performance.now() - tRes });
       if (editAt !== undefined && version === this.version) this.latencies.push(performance.now() - editAt);
       const a = res.methods[this.methodA];
       const last = this.latencies.at(-1);
