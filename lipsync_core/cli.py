@@ -253,7 +253,7 @@ def cmd_character(args) -> int:
 def cmd_visemes_sheet(args) -> int:
     from stimuli.video import png_bytes, visemes_sheet
 
-    write_atomic(args.output, png_bytes(visemes_sheet(load_visemes(args.visemes))))
+    write_atomic(args.output, png_bytes(visemes_sheet(load_visemes(args.visemes), side=args.side)))
     return 0
 
 
@@ -275,15 +275,19 @@ def cmd_export(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from stimuli.video import parse_size, render_video
+    from stimuli.video import EncodeError, parse_size, render_video
 
     clip = read_clip(args.clip)
     other = read_clip(args.compare) if args.compare else None
     if not Path(args.audio).exists():
         raise InputError("audio file not found", args.audio)
     bar = _progress_bar(f"render {Path(args.output).name}")
-    n = render_video(clip, args.audio, args.output, parse_size(args.size), args.fps, other,
-                     progress=bar)
+    try:
+        n = render_video(clip, args.audio, args.output, parse_size(args.size), args.fps, other,
+                         progress=bar, msaa=args.msaa, crf=args.crf)
+    except EncodeError as e:
+        print(f"\nlipsync render: error: {e}", file=sys.stderr)
+        return 1
     print(f"\r{args.output}: {n} frames at {args.fps:g} fps", file=sys.stderr)
     return 0
 
@@ -486,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("visemes-sheet", help="contact sheet of every viseme's full pose")
     p.add_argument("--visemes")
+    p.add_argument("--side", action="store_true", help="add a three-quarter close-up beside each front view")
     p.add_argument("-o", "--output", required=True, help="PNG path")
     p.set_defaults(func=cmd_visemes_sheet)
 
@@ -504,6 +509,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compare", help="a second clip, rendered beside the first")
     p.add_argument("--size", default="1280x720")
     p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--msaa", type=int, choices=(0, 4), default=0,
+                   help="4: multisampled edges, about half the speed on a CPU rasterizer (default 0)")
+    p.add_argument("--crf", type=int, default=18, choices=range(0, 52), metavar="0-51",
+                   help="H.264 constant quality, lower is better (default 18, visually lossless)")
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=cmd_render)
 

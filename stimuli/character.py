@@ -37,7 +37,9 @@ MOUTH_Y = -0.035  # height of the lip line (m)
 MOUTH_HALF_WIDTH = 0.024  # corner to centre (m)
 JAW_PIVOT = np.array([0.0, -0.005, -0.015])
 JAW_ANGLE = 0.36  # rad of jaw_down at full weight
+TONGUE_TIP_Z = 0.069  # the tongue tip at rest, 2 mm behind the lower incisors (m)
 EYE_R = 0.0118
+BLINK_ANGLE = 1.05  # rad the upper lid turns down at full blink
 EYES = (np.array([0.031, 0.028, 0.066]), np.array([-0.031, 0.028, 0.066]))
 
 
@@ -238,12 +240,15 @@ def build_parts(resolution: int = 1) -> list[Part]:
         parts.append(Part(name, tv, tf, "teeth", role=role))
 
     # Tongue.
-    tv, tf = _ellipsoid((0, MOUTH_Y - 0.0105, 0.052), (0.016, 0.0055, 0.022), 16, 24)
+    tv, tf = _ellipsoid((0, MOUTH_Y - 0.0105, TONGUE_TIP_Z - 0.022), (0.016, 0.0055, 0.022), 16, 24)
     parts.append(Part("tongue", tv, tf, "tongue", role="tongue"))
 
     # Eyes, lids, brows.
     for s, c in zip((1, -1), EYES, strict=True):
-        ev, ef = _ellipsoid(c, (EYE_R,) * 3, 32, 48)
+        # The grid's pole looks forward, so the iris's edge runs along a ring of the grid: a
+        # circle, not a staircase of faces.
+        ev, ef = _ellipsoid((0, 0, 0), (EYE_R,) * 3, 32, 48)
+        ev = ev @ _rot_x(np.pi / 2).T + c
         forward = (ev - c)[:, 2] / EYE_R
         fc = forward[ef].mean(axis=1)
         parts.append(Part(f"sclera_{'l' if s > 0 else 'r'}", ev, ef[fc < 0.88], "sclera", role="eye", side=s))
@@ -252,7 +257,9 @@ def build_parts(resolution: int = 1) -> list[Part]:
         lt = np.linspace(0.0, 1.35, 10)
         lp = np.linspace(-1.7, 1.7, 24)
         T, P = np.meshgrid(lt, lp, indexing="ij")
-        rr = EYE_R * 1.12
+        # Far enough out that a linear blend of the blink's rotation (chords, not arcs) stays
+        # outside the eye all the way: rr cos(BLINK_ANGLE / 2) > EYE_R.
+        rr = EYE_R * 1.18
         lidv = np.stack([rr * np.sin(T) * np.sin(P), rr * np.cos(T), rr * np.sin(T) * np.cos(P)], -1).reshape(
             -1, 3
         )
@@ -364,7 +371,11 @@ def _weights(v: np.ndarray, role: str, lower_share: np.ndarray | None = None) ->
     below = lower_share if lower_share is not None else _smoothstep(MOUTH_Y + 0.002, MOUTH_Y - 0.004, y)
     jaw_reach = np.exp(-(np.maximum(0, np.abs(x) - 0.03) ** 2) / 0.025**2) * _smoothstep(-0.02, 0.03, z)
     neck = _smoothstep(-0.075, -0.095, y)
-    jaw = below * jaw_reach * (1 - neck)
+    # The lip corners are tied to the cheeks (the modiolus): near the mouth line the jaw takes
+    # the lower lip down less towards the corners, so an open mouth is a lens, not a box.
+    taper = 0.12 + 0.88 * np.clip(1 - (x / (MOUTH_HALF_WIDTH * 1.08)) ** 2, 0, 1) ** 0.6
+    near_line = np.exp(-(((y - MOUTH_Y) / 0.014) ** 2)) if role != "lips" else np.ones(len(v))
+    jaw = below * jaw_reach * (1 - neck) * (1 - near_line * (1 - taper))
     if role == "lower_teeth" or role == "tongue":
         jaw = np.ones(len(v))
     if role in ("upper_teeth", "eye", "lid", "fixed"):
@@ -414,15 +425,22 @@ def target_deltas(part: Part) -> dict[str, np.ndarray]:
     cw = w["corner"]
     d["mouth_wide"][:, 0] = 0.007 * cw * sx
     d["mouth_wide"][:, 2] = -0.002 * cw
-    # Pull toward the middle in proportion to x: continuous across x = 0.
-    d["mouth_narrow"][:, 0] = -0.38 * v[:, 0] * w["mouth"]
-    d["mouth_narrow"][:, 2] = 0.004 * w["mouth"] * w["mid"]
+    # Pucker: pull toward the middle in proportion to x (continuous across x = 0) and push the
+    # whole mouth forward, corners too: the jaw's lens-shaped opening, squeezed from the sides,
+    # turns round.
+    d["mouth_narrow"][:, 0] = -0.75 * v[:, 0] * w["mouth"]
+    d["mouth_narrow"][:, 2] = 0.003 * w["mouth"] + 0.005 * (w["upper"] + w["lower"])
+    # Towards the corners the lips purse together, so what stays open is the middle.
+    u = np.clip(np.abs(v[:, 0]) / MOUTH_HALF_WIDTH, 0, 1)
+    d["mouth_narrow"][:, 1] = -0.004 * u**1.2 * (w["upper"] - w["lower"])
     d["mouth_up"][:, 1] = 0.0045 * cw
     d["mouth_up"][:, 0] = 0.002 * cw * sx
     d["mouth_down"][:, 1] = -0.004 * cw
     d["mouth_frown"][:, 1] = -0.003 * cw
     d["mouth_frown"][:, 2] = 0.0015 * w["lower"]
-    d["lower_lip_in"][:, 1] = 0.004 * lower_lip
+    # The lower lip rolls in under the upper incisors (/f/, /v/), which lifts the upper lip a
+    # little off their edge: the teeth show resting on the lip.
+    d["lower_lip_in"][:, 1] = 0.004 * lower_lip + 0.003 * upper_lip
     d["lower_lip_in"][:, 2] = -0.0075 * lower_lip
     d["lower_lip_out"][:, 1] = -0.001 * lower_lip
     d["lower_lip_out"][:, 2] = 0.006 * lower_lip
@@ -431,13 +449,17 @@ def target_deltas(part: Part) -> dict[str, np.ndarray]:
     d["upper_lip_out"][:, 1] = 0.001 * upper_lip
     d["upper_lip_out"][:, 2] = 0.006 * upper_lip
     if part.role == "tongue":
-        tip = _smoothstep(0.045, 0.08, v[:, 2])
-        d["tongue_up"][:, 1] = 0.014 * tip
-        d["tongue_up"][:, 2] = 0.009 * tip
+        # The front third curls up and forward, the tip most: at the dentals' and alveolars'
+        # weights (0.55-0.7) with their slight jaw drop, the tip rises into the gap between the
+        # teeth, at the upper incisors' edge, where it shows through parted lips.
+        tip = _smoothstep(TONGUE_TIP_Z - 0.024, TONGUE_TIP_Z, v[:, 2]) ** 1.5
+        d["tongue_up"][:, 1] = 0.016 * tip
+        d["tongue_up"][:, 2] = 0.006 * tip
+        d["tongue_up"][:, 0] = -0.3 * v[:, 0] * tip  # a narrower, pointed tip
         d["tongue_down"][:, 1] = -0.004 * (0.4 + 0.6 * tip)
     if part.role == "lid":
         c = EYES[0] if part.side > 0 else EYES[1]
-        d["blink"] = (v - c) @ _rot_x(1.25).T + c - v
+        d["blink"] = (v - c) @ _rot_x(BLINK_ANGLE).T + c - v
     return d
 
 

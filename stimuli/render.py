@@ -1,10 +1,20 @@
-"""Offscreen rendering of the character with pyrender (EGL: Mesa llvmpipe here, a GPU where
-present): three-point lighting, a camera framed on the face, morph weights applied on the CPU
-and streamed to the vertex buffers each frame."""
+"""Offscreen rendering of the character: an EGL context from pyrender's platform layer (Mesa
+llvmpipe here, a GPU where present), our own small draw pass (one draw call per material,
+three-point lighting, a camera framed on the face), morph weights applied on the CPU and only
+the vertices the targets move re-uploaded each frame.
+
+Why not pyrender's scene renderer: on two CPU cores it drew 5.4 frames/s at 1280x720, most of
+it in its per-fragment PBR shader and 4x multisampling; this pass draws 40+ (see
+``benchmarks/render.py``). Frames are RGB uint8 arrays, top row first.
+"""
 
 from __future__ import annotations
 
+import ctypes
 import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from importlib import resources
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
@@ -12,10 +22,24 @@ import numpy as np  # noqa: E402
 
 np.infty = np.inf  # pyrender 0.1.45 still uses the alias numpy 2 removed
 
-from stimuli.character import MATERIALS, Character, pose_vertices, vertex_normals  # noqa: E402
+from stimuli.character import MATERIALS, TARGETS, Character, vertex_normals  # noqa: E402
+
+BACKGROUND = (0.17, 0.18, 0.21)
+AMBIENT = (0.18, 0.17, 0.17)
+#: (direction towards the light, intensity, colour): key, fill, rim.
+LIGHTS = (((0.6, 0.35, 1.0), 3.2, (1.0, 0.96, 0.9)),
+          ((-0.8, 0.1, 0.8), 1.2, (0.85, 0.9, 1.0)),
+          ((0.0, 0.6, -1.0), 2.5, (1.0, 1.0, 1.0)))
+#: Inside the mouth: (z with the least light, z with all of it, the least light), metres.
+MOUTH_SHADE = (0.045, 0.08, 0.22)
+_INSIDE = ("cavity", "teeth", "tongue")
+FOV_Y = 24.0  # degrees
+# Big occluders first, so the rasterizer's early depth test skips what they hide.
+_DRAW_ORDER = ("skin", "hair", "lips", "sclera", "iris", "brows", "teeth", "tongue", "cavity")
 
 
-def _look_at(eye, target, up=(0, 1, 0)) -> np.ndarray:
+def look_at(eye, target, up=(0, 1, 0)) -> np.ndarray:
+    """Camera-to-world matrix (4 x 4) of a camera at ``eye`` looking at ``target`` (metres)."""
     eye, target, up = (np.asarray(a, float) for a in (eye, target, up))
     f = target - eye
     f /= np.linalg.norm(f)
@@ -27,76 +51,318 @@ def _look_at(eye, target, up=(0, 1, 0)) -> np.ndarray:
     return m
 
 
-_RENDERER = None
+def perspective(fov_y: float, aspect: float, near: float = 0.02, far: float = 5.0) -> np.ndarray:
+    """OpenGL projection matrix; ``fov_y`` in degrees."""
+    f = 1.0 / np.tan(np.radians(fov_y) / 2)
+    return np.array([[f / aspect, 0, 0, 0], [0, f, 0, 0],
+                     [0, 0, (far + near) / (near - far), 2 * far * near / (near - far)],
+                     [0, 0, -1, 0]])
 
 
-def _offscreen(width: int, height: int):
-    """The process's one offscreen renderer, resized as asked: several EGL contexts in one
-    process fail to make themselves current with Mesa."""
-    import pyrender
+_CONTEXT = None
 
-    global _RENDERER
-    if _RENDERER is None:
-        _RENDERER = pyrender.OffscreenRenderer(width, height)
-    else:
-        _RENDERER.viewport_width, _RENDERER.viewport_height = width, height
-    return _RENDERER
+
+def _context():
+    """The process's one EGL context (several in one process fail to make themselves current
+    with Mesa), current on return."""
+    global _CONTEXT
+    if _CONTEXT is None:
+        from pyrender.platforms.egl import EGLPlatform
+
+        _CONTEXT = EGLPlatform(16, 16)
+        _CONTEXT.init_context()
+    _CONTEXT.make_current()
+    return _CONTEXT
+
+
+def _shader(gl, kind, name: str) -> int:
+    src = resources.files("stimuli").joinpath(f"shaders/{name}").read_text()
+    s = gl.glCreateShader(kind)
+    gl.glShaderSource(s, src)
+    gl.glCompileShader(s)
+    if not gl.glGetShaderiv(s, gl.GL_COMPILE_STATUS):
+        raise RuntimeError(f"{name}: {gl.glGetShaderInfoLog(s).decode(errors='replace')}")
+    return s
+
+
+def _program(gl) -> int:
+    prog = gl.glCreateProgram()
+    shaders = (_shader(gl, gl.GL_VERTEX_SHADER, "face.vert"), _shader(gl, gl.GL_FRAGMENT_SHADER, "face.frag"))
+    for s in shaders:
+        gl.glAttachShader(prog, s)
+    gl.glLinkProgram(prog)
+    for s in shaders:
+        gl.glDeleteShader(s)
+    if not gl.glGetProgramiv(prog, gl.GL_LINK_STATUS):
+        raise RuntimeError(f"face shaders: {gl.glGetProgramInfoLog(prog).decode(errors='replace')}")
+    return prog
+
+
+@dataclass
+class _Group:
+    """The parts of one material, merged: one vertex buffer, one draw call."""
+
+    material: str
+    vertices: np.ndarray  # rest positions (n x 3), float64
+    normals: np.ndarray  # rest normals (n x 3)
+    faces: np.ndarray  # (m x 3)
+    names: list[str]  # targets that move this group
+    moved: np.ndarray  # indices of the vertices they move
+    deltas: np.ndarray  # (len(names) x 3 len(moved)): each target's deltas of those vertices
+    ring: np.ndarray  # vertices whose normal a move can change (moved ones and their neighbours)
+    ring_faces: np.ndarray  # every face touching the ring, indices local to ``ring_vertices``
+    ring_vertices: np.ndarray  # the vertices of those faces
+    ring_local: np.ndarray  # position of each ``ring`` vertex in ``ring_vertices``
+    vao: int = 0
+    vbo: int = 0
+    ebo: int = 0
+
+    @property
+    def moves(self) -> bool:
+        return len(self.names) > 0
+
+
+def _groups(character: Character) -> list[_Group]:
+    by_material: dict[str, list] = {}
+    for part in character.parts:
+        by_material.setdefault(part.material, []).append(part)
+    order = {m: k for k, m in enumerate(_DRAW_ORDER)}
+    out = []
+    for material in sorted(by_material, key=lambda m: order.get(m, len(order))):
+        parts = by_material[material]
+        offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
+        v = np.concatenate([p.vertices for p in parts])
+        f = np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=False)])
+        n = np.concatenate([vertex_normals(p.vertices, p.faces) for p in parts])
+        full = {name: np.concatenate([p.deltas[name] for p in parts]) for name in TARGETS}
+        names = [name for name in TARGETS if np.any(full[name])]
+        moved = np.flatnonzero(np.any([np.any(full[k] != 0, axis=1) for k in names], axis=0)) if names \
+            else np.zeros(0, int)
+        deltas = np.stack([full[k][moved].reshape(-1) for k in names]) if names else np.zeros((0, 0))
+        is_moved = np.zeros(len(v), bool)
+        is_moved[moved] = True
+        ring = np.unique(f[is_moved[f].any(axis=1)])
+        in_ring = np.zeros(len(v), bool)
+        in_ring[ring] = True
+        rf = f[in_ring[f].any(axis=1)]
+        ring_vertices, local = np.unique(rf, return_inverse=True)
+        out.append(_Group(material, v, n, f, names, moved, deltas, ring, local.reshape(-1, 3),
+                          ring_vertices, np.searchsorted(ring_vertices, ring)))
+    return out
 
 
 class FaceRenderer:
-    """Renders ``character`` posed by target weights to RGB frames (height x width x 3, uint8)."""
+    """Renders ``character`` posed by target weights to RGB frames (height x width x 3, uint8).
+
+    ``distance`` (m) and ``yaw`` (rad, + turns the camera to the character's left) place the
+    camera around ``target`` (m); ``msaa`` is 0 or a multisample count (4 smooths the edges at
+    about twice the cost on a CPU rasterizer); ``colors`` overrides materials' base colours
+    (linear RGB), e.g. to mark one part in a frame."""
 
     def __init__(self, character: Character, width: int = 1280, height: int = 720,
-                 distance: float = 0.42, yaw: float = 0.0, target=(0.0, -0.005, 0.03)):
-        import pyrender
-
-        self.pr = pyrender
-        self.character = character
-        self.scene = pyrender.Scene(bg_color=[0.17, 0.18, 0.21, 1.0], ambient_light=[0.18, 0.17, 0.17])
-        self.prims = []
-        for part in character.parts:
-            m = MATERIALS[part.material]
-            mat = pyrender.MetallicRoughnessMaterial(baseColorFactor=list(m.color),
-                                                     metallicFactor=m.metallic,
-                                                     roughnessFactor=m.roughness, doubleSided=False)
-            v = part.vertices.astype(np.float32)
-            prim = pyrender.Primitive(positions=v, normals=vertex_normals(v, part.faces).astype(np.float32),
-                                      indices=part.faces.astype(np.uint32), material=mat)
-            self.scene.add(pyrender.Mesh([prim]))
-            self.prims.append((part, prim, bool(any(np.any(d) for d in part.deltas.values()))))
-        target = np.asarray(target, dtype=float)
-        eye = target + distance * np.array([np.sin(yaw), 0.05, np.cos(yaw)])
-        cam = pyrender.PerspectiveCamera(yfov=np.radians(24), aspectRatio=width / height)
-        self.scene.add(cam, pose=_look_at(eye, target))
-        for direction, intensity, color in (((0.6, 0.35, 1.0), 3.2, (1.0, 0.96, 0.9)),     # key
-                                            ((-0.8, 0.1, 0.8), 1.2, (0.85, 0.9, 1.0)),     # fill
-                                            ((0.0, 0.6, -1.0), 2.5, (1.0, 1.0, 1.0))):     # rim
-            light = pyrender.DirectionalLight(color=color, intensity=intensity)
-            self.scene.add(light, pose=_look_at(target + np.array(direction), target))
-        self.renderer = _offscreen(width, height)
-        self.width, self.height = width, height
-
-    def render(self, weights: dict[str, float]) -> np.ndarray:
-        """One frame with the morph target ``weights`` (name -> 0..1)."""
+                 distance: float = 0.42, yaw: float = 0.0, target=(0.0, -0.005, 0.03), msaa: int = 0,
+                 colors: dict[str, tuple[float, float, float]] | None = None):
         from OpenGL import GL
 
-        self.renderer.viewport_width, self.renderer.viewport_height = self.width, self.height
-        self.renderer._platform.make_current()
-        for part, prim, moves in self.prims:
-            if not moves:
+        self.gl = GL
+        self.width, self.height, self.msaa = int(width), int(height), int(msaa)
+        self.colors = dict(colors or {})
+        unknown = set(self.colors) - set(MATERIALS)
+        if unknown:
+            raise ValueError(f"colors: no material {sorted(unknown)}; materials are {sorted(MATERIALS)}")
+        _context()
+        self.program = _program(GL)
+        self.groups = _groups(character)
+        self._weights: tuple | None = None
+        self._create_buffers()
+        self._framebuffers()
+        target = np.asarray(target, dtype=float)
+        eye = target + distance * np.array([np.sin(yaw), 0.05, np.cos(yaw)])
+        proj = perspective(FOV_Y, self.width / self.height)
+        proj[1] *= -1  # draw upside down, so the rows read back top row first
+        self._view_projection = (proj @ np.linalg.inv(look_at(eye, target))).astype(np.float32)
+        self._eye = eye.astype(np.float32)
+
+    # --- set-up ---------------------------------------------------------------------------
+
+    def _create_buffers(self) -> None:
+        GL = self.gl
+        for g in self.groups:
+            g.vao = GL.glGenVertexArrays(1)
+            GL.glBindVertexArray(g.vao)
+            g.vbo = GL.glGenBuffers(1)
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, g.vbo)
+            data = np.ascontiguousarray(np.hstack([g.vertices, g.normals]), dtype=np.float32)
+            GL.glBufferData(GL.GL_ARRAY_BUFFER, data.nbytes, data,
+                            GL.GL_DYNAMIC_DRAW if g.moves else GL.GL_STATIC_DRAW)
+            for loc in (0, 1):
+                GL.glVertexAttribPointer(loc, 3, GL.GL_FLOAT, False, 24, ctypes.c_void_p(12 * loc))
+                GL.glEnableVertexAttribArray(loc)
+            g.ebo = GL.glGenBuffers(1)
+            GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, g.ebo)
+            idx = np.ascontiguousarray(g.faces, dtype=np.uint32)
+            GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, idx.nbytes, idx, GL.GL_STATIC_DRAW)
+        GL.glBindVertexArray(0)
+
+    def _framebuffers(self) -> None:
+        GL = self.gl
+        w, h, s = self.width, self.height, self.msaa
+
+        def fbo(samples):
+            fb = GL.glGenFramebuffers(1)
+            GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fb)
+            rbs = GL.glGenRenderbuffers(2)
+            for rb, fmt, attach in zip(rbs, (GL.GL_RGBA8, GL.GL_DEPTH_COMPONENT24),
+                                       (GL.GL_COLOR_ATTACHMENT0, GL.GL_DEPTH_ATTACHMENT), strict=True):
+                GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
+                if samples:
+                    GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, samples, fmt, w, h)
+                else:
+                    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, fmt, w, h)
+                GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, attach, GL.GL_RENDERBUFFER, rb)
+            if GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER) != GL.GL_FRAMEBUFFER_COMPLETE:
+                raise RuntimeError(f"offscreen framebuffer {w}x{h} (msaa {samples}) is incomplete")
+            return fb, list(rbs)
+
+        self._draw_fb, self._rbs = fbo(s)
+        self._read_fb = self._draw_fb
+        if s:
+            self._read_fb, more = fbo(0)
+            self._rbs += more
+
+    # --- per frame ------------------------------------------------------------------------
+
+    def _pose(self, weights: dict[str, float]) -> list[tuple[int, int, np.ndarray]]:
+        """The vertex data the weights change since the last frame: (buffer, byte offset, data)
+        per group that moves. Pure numpy, so it can run while the rasterizer draws."""
+        key = tuple(float(weights.get(k, 0.0)) for k in TARGETS)
+        if key == self._weights:
+            return []
+        self._weights = key
+        out = []
+        for g in self.groups:
+            if not g.moves:
                 continue
-            v = pose_vertices(part, weights).astype(np.float32)
-            n = vertex_normals(v, part.faces).astype(np.float32)
-            prim.positions, prim.normals = v, n
-            if prim._in_context():
-                data = np.ascontiguousarray(np.hstack([v, n]).astype(np.float32))
-                GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[0])
-                GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
-        color, _ = self.renderer.render(self.scene)
-        return np.ascontiguousarray(color)
+            w = np.array([weights.get(k, 0.0) for k in g.names], dtype=float)
+            v = g.vertices[g.ring_vertices].copy()
+            if np.any(w):
+                moved = np.searchsorted(g.ring_vertices, g.moved)
+                v[moved] += (w @ g.deltas).reshape(-1, 3)
+            f = g.ring_faces
+            fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+            n = np.stack([np.bincount(f.ravel(), np.repeat(fn[:, c], 3), len(v)) for c in range(3)], 1)
+            n = n[g.ring_local]
+            length = np.linalg.norm(n, axis=1)
+            flat = length < 1e-12  # a grid's pole: keep its rest normal
+            n[flat] = g.normals[g.ring][flat]
+            n /= np.where(flat, 1.0, length)[:, None]
+            lo, hi = int(g.ring_vertices[0]), int(g.ring_vertices[-1]) + 1
+            data = np.hstack([g.vertices[lo:hi], g.normals[lo:hi]]).astype(np.float32)
+            data[g.ring_vertices - lo, :3] = v
+            data[g.ring - lo, 3:] = n
+            out.append((g.vbo, lo * 24, np.ascontiguousarray(data)))
+        return out
+
+    def _uniforms(self):
+        """Set the frame's uniforms; returns the name -> location lookup for the per-draw ones."""
+        GL = self.gl
+        if not hasattr(self, "_locations"):
+            self._locations = {}
+
+        def loc(name: str) -> int:
+            if name not in self._locations:
+                self._locations[name] = GL.glGetUniformLocation(self.program, name)
+            return self._locations[name]
+
+        dirs = np.array([d for d, _, _ in LIGHTS], float)
+        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        cols = np.array([np.asarray(c) * i for _, i, c in LIGHTS], float)
+        GL.glUniformMatrix4fv(loc("view_projection"), 1, True, self._view_projection)
+        GL.glUniform3fv(loc("eye"), 1, self._eye)
+        GL.glUniform3fv(loc("ambient"), 1, np.asarray(AMBIENT, np.float32))
+        GL.glUniform3fv(loc("light_dir"), 3, dirs.astype(np.float32))
+        GL.glUniform3fv(loc("light_color"), 3, cols.astype(np.float32))
+        GL.glUniform3fv(loc("key_dir"), 1, dirs[0].astype(np.float32))
+        GL.glUniform3fv(loc("key_color"), 1, cols[0].astype(np.float32))
+        return loc
+
+    def _draw(self, uploads: list[tuple[int, int, np.ndarray]]) -> None:
+        """Upload the posed vertices, issue the frame's draw calls and flush: the rasterizer
+        (llvmpipe's threads) draws while the caller goes on."""
+        GL = self.gl
+        _context()
+        for vbo, offset, data in uploads:
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
+            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, offset, data.nbytes, data)
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._draw_fb)
+        GL.glViewport(0, 0, self.width, self.height)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glEnable(GL.GL_CULL_FACE)
+        GL.glFrontFace(GL.GL_CW)  # the projection flips y, which flips the winding
+        GL.glClearColor(*BACKGROUND, 1.0)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        GL.glUseProgram(self.program)
+        loc = self._uniforms()
+        for g in self.groups:
+            m = MATERIALS[g.material]
+            rough = max(float(m.roughness), 0.05)
+            shininess = 2.0 / rough**4 - 2.0
+            color = self.colors.get(g.material, m.color[:3])
+            GL.glUniform3fv(loc("base_color"), 1, np.asarray(color, np.float32))
+            GL.glUniform1f(loc("shininess"), shininess)
+            GL.glUniform1f(loc("specular"), 0.04 * (shininess + 8.0) / (8.0 * np.pi))
+            shade = MOUTH_SHADE if g.material in _INSIDE else (0.0, 1.0, 1.0)
+            GL.glUniform3fv(loc("depth_shade"), 1, np.asarray(shade, np.float32))
+            GL.glBindVertexArray(g.vao)
+            GL.glDrawElements(GL.GL_TRIANGLES, g.faces.size, GL.GL_UNSIGNED_INT, None)
+        GL.glBindVertexArray(0)
+        if self.msaa:
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._draw_fb)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._read_fb)
+            w, h = self.width, self.height
+            GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+        GL.glFlush()
+
+    def _read(self) -> np.ndarray:
+        """The drawn frame (waits for the rasterizer), a new array."""
+        GL = self.gl
+        _context()
+        frame = np.empty((self.height, self.width, 3), np.uint8)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._read_fb)
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+        GL.glReadPixels(0, 0, self.width, self.height, GL.GL_RGB, GL.GL_UNSIGNED_BYTE, frame)
+        return frame
+
+    def render(self, weights: dict[str, float]) -> np.ndarray:
+        """One frame with the morph target ``weights`` (name -> 0..1); unknown names are ignored."""
+        self._draw(self._pose(weights))
+        return self._read()
+
+    def frames(self, weights: Iterable[dict[str, float]]) -> Iterator[np.ndarray]:
+        """The frames of a sequence of weights, as `render` would give them one by one, with
+        the next frame's posing (and whatever produces ``weights``) overlapping the
+        rasterizer's drawing of the current one."""
+        drawn = False
+        for w in weights:
+            uploads = self._pose(w)
+            if drawn:
+                yield self._read()
+            self._draw(uploads)
+            drawn = True
+        if drawn:
+            yield self._read()
 
     def close(self) -> None:
-        """Release the scene's GPU buffers (the GL context itself is shared and stays)."""
-        for _, prim, _ in self.prims:
-            if prim._in_context():
-                prim._remove_from_context()
+        """Release this renderer's buffers and program (the GL context itself is shared)."""
+        GL = self.gl
+        if not self.groups:
+            return
+        _context()
+        for g in self.groups:
+            GL.glDeleteBuffers(2, [g.vbo, g.ebo])
+            GL.glDeleteVertexArrays(1, [g.vao])
+        GL.glDeleteRenderbuffers(len(self._rbs), self._rbs)
+        GL.glDeleteFramebuffers(2 if self.msaa else 1,
+                                [self._draw_fb, self._read_fb] if self.msaa else [self._draw_fb])
+        GL.glDeleteProgram(self.program)
+        self.groups = []

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import queue
 import subprocess
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -64,14 +67,87 @@ def audio_duration(path: str | Path) -> float:
     return info.frames / info.samplerate
 
 
+class EncodeError(RuntimeError):
+    """ffmpeg could not encode the frames (its own message goes to standard error)."""
+
+
+class _Encoder:
+    """H.264 encoding by ffmpeg, fed from a thread of its own: writing a frame into ffmpeg's pipe
+    waits on the encoder, and meanwhile the next frame can be drawn."""
+
+    def __init__(self, path: str, size: tuple[int, int], fps: float, crf: int, preset: str):
+        import imageio_ffmpeg
+
+        self._writer = imageio_ffmpeg.write_frames(
+            path, size, fps=fps, codec="libx264", pix_fmt_out="yuv420p", quality=None,
+            macro_block_size=2, ffmpeg_log_level="error",
+            output_params=["-crf", str(crf), "-preset", preset])
+        self._writer.send(None)
+        self._queue: queue.Queue = queue.Queue(maxsize=3)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="h264", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while (frame := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._writer.send(frame)
+                except Exception as e:  # noqa: BLE001 - handed to the caller's thread
+                    first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+                    self._error = EncodeError(f"the H.264 encoder (ffmpeg) stopped: {first}")
+
+    def send(self, frame: np.ndarray) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put(np.ascontiguousarray(frame))
+
+    def close(self) -> None:
+        """Wait for every frame to be encoded, then finish the file."""
+        self._queue.put(None)
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        try:
+            self._writer.close()
+        except Exception as e:  # noqa: BLE001
+            raise EncodeError(f"the H.264 encoder (ffmpeg) failed to finish: {e}") from None
+
+    def abort(self) -> None:
+        if self._thread.is_alive():
+            self._error = self._error or RuntimeError("aborted")
+            self._queue.put(None)
+            self._thread.join()
+        with contextlib.suppress(Exception):  # the error that got us here is the one to report
+            self._writer.close()
+
+
+def _label_band(text: str, size: int) -> np.ndarray:
+    """The label `label` draws, as its own small image, to paste on every frame."""
+    f = _font(size)
+    box = ImageDraw.Draw(Image.new("RGB", (1, 1))).textbbox((0, 0), text, font=f)
+    band = Image.new("RGB", (box[2] + 24, box[3] + 16), (0, 0, 0))
+    ImageDraw.Draw(band).text((12, 6), text, fill=(255, 255, 255), font=f)
+    return np.asarray(band)
+
+
+def _paste(frame: np.ndarray, band: np.ndarray) -> np.ndarray:
+    h, w = min(band.shape[0], frame.shape[0]), min(band.shape[1], frame.shape[1])
+    frame[:h, :w] = band[:h, :w]
+    return frame
+
+
 def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int, int] = (1280, 720),
                  fps: float = 30.0, compare: Clip | None = None, labels: tuple[str, str] | None = None,
                  character: Character | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> int:
+                 progress: Callable[[int, int], None] | None = None, msaa: int = 0,
+                 crf: int = 18, preset: str = "veryfast") -> int:
     """Render ``clip`` (and ``compare`` beside it) with ``audio`` to an mp4. Returns the frames.
 
-    The video has round(duration x fps) frames, the audio is muxed in a second ffmpeg pass as
-    AAC, and the file appears only when complete (temp file, then rename)."""
+    The video has round(duration x fps) frames, frame k showing the curves at k / fps; H.264 at
+    constant quality ``crf`` (18: visually lossless) with x264's ``preset``; ``msaa`` 4 smooths
+    edges at about half the speed. The audio is muxed in a second ffmpeg pass as AAC, and the
+    file appears only when complete (temp file, then rename)."""
     import imageio_ffmpeg
 
     from stimuli.render import FaceRenderer
@@ -80,32 +156,38 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     width, height = size
     if width % 2 or height % 2 or width < 64 or height < 64:
         raise InputError(f"size {width}x{height}: width and height must be even and >= 64", "--size")
+    if msaa not in (0, 4):
+        raise InputError(f"msaa {msaa}: expected 0 (off) or 4", "--msaa")
     character = character or build_character()
     tile_w = width // 2 if compare is not None else width
-    r = FaceRenderer(character, tile_w, height)
+    r = FaceRenderer(character, tile_w, height, msaa=msaa)
     n = max(1, int(round(duration * fps)))
+    clips = [clip] if compare is None else [clip, compare]
+    names = (labels or (clip.method, compare.method)) if compare is not None else ()
+    bands = [_label_band(name, 28) for name in names]
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, silent = tempfile.mkstemp(suffix=".mp4", dir=out.parent)
     os.close(fd)
     fd, final = tempfile.mkstemp(suffix=".mp4", dir=out.parent)
     os.close(fd)
+    encoder = None
     try:
-        writer = imageio_ffmpeg.write_frames(silent, (width, height), fps=fps, codec="libx264",
-                                             pix_fmt_out="yuv420p", quality=8, macro_block_size=2,
-                                             ffmpeg_log_level="error")
-        writer.send(None)
-        names = labels or ((clip.method, compare.method) if compare is not None else None)
-        for k in range(n):
-            t = k / fps
-            frame = r.render(frame_weights(clip, t))
-            if compare is not None:
-                other = r.render(frame_weights(compare, t))
-                frame = np.hstack([label(frame, names[0]), label(other, names[1])])
-            writer.send(np.ascontiguousarray(frame))
+        encoder = _Encoder(silent, (width, height), fps, crf, preset)
+        weights = (frame_weights(c, k / fps) for k in range(n) for c in clips)
+        tiles: list[np.ndarray] = []
+        done = 0
+        for tile in r.frames(weights):
+            tiles.append(_paste(tile, bands[len(tiles)]) if bands else tile)
+            if len(tiles) < len(clips):
+                continue
+            encoder.send(tiles[0] if len(tiles) == 1 else np.hstack(tiles))
+            tiles = []
+            done += 1
             if progress:
-                progress(k + 1, n)
-        writer.close()
+                progress(done, n)
+        encoder.close()
+        encoder = None
         ffmpeg = imageio_ffmpeg.get_ffmpeg_exe()
         # A second pass adds the audio; -shortest would cut the last frame, so none is given.
         cmd = [ffmpeg, "-y", "-loglevel", "error", "-i", silent, "-i", str(audio), "-map", "0:v:0",
@@ -116,6 +198,8 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
         os.chmod(final, 0o644)
         os.replace(final, out)
     finally:
+        if encoder is not None:
+            encoder.abort()
         r.close()
         for p in (silent, final):
             if os.path.exists(p):
@@ -123,26 +207,42 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     return n
 
 
-def visemes_sheet(visemes: VisemeSet | None = None, tile: tuple[int, int] = (320, 260),
-                  columns: int = 5, character: Character | None = None) -> np.ndarray:
-    """A labelled contact sheet of every viseme's baseline (full) pose, as an RGB array."""
+def viseme_weights(name: str, visemes: VisemeSet | None = None) -> dict[str, float]:
+    """Target weights (0..1) of viseme ``name``'s baseline (full) pose."""
     from lipsync_core.methods.baseline import poses
     from lipsync_core.tags import build_track
+
+    visemes = visemes or default_visemes()
+    tags = build_track([{"time": 0.0, "viseme": name}], 0.0, visemes)
+    pose = {p: np.array([v[0]]) for p, v in poses(tags, visemes).items()}
+    return {k: float(v[0]) for k, v in rig.blendshape_weights(pose).items()}
+
+
+def visemes_sheet(visemes: VisemeSet | None = None, tile: tuple[int, int] = (320, 260),
+                  columns: int = 5, character: Character | None = None, side: bool = False) -> np.ndarray:
+    """A labelled contact sheet of every viseme's baseline (full) pose, as an RGB array; with
+    ``side`` each front view has a three-quarter close-up of the mouth beside it (protrusion,
+    the lower lip under the teeth, the tongue)."""
     from stimuli.render import FaceRenderer
 
     visemes = visemes or default_visemes()
     character = character or build_character()
-    r = FaceRenderer(character, tile[0], tile[1], distance=0.27, target=(0.0, -0.02, 0.04))
+    views = [FaceRenderer(character, tile[0], tile[1], distance=0.27, target=(0.0, -0.02, 0.04))]
+    if side:
+        views.append(FaceRenderer(character, tile[0], tile[1], distance=0.17, yaw=0.85,
+                                  target=(0.0, -0.035, 0.06)))
+        columns = max(1, columns // 2)
     tiles = []
     try:
         for name in visemes.visemes:
-            tags = build_track([{"time": 0.0, "viseme": name}], 0.0, visemes)
-            pose = {p: np.array([v[0]]) for p, v in poses(tags, visemes).items()}
-            w = {k: float(v[0]) for k, v in rig.blendshape_weights(pose).items()}
+            w = viseme_weights(name, visemes)
             phon = " ".join(visemes[name].phonemes[:4])
-            tiles.append(label(r.render(w), f"{name}  {phon}".strip(), 18))
+            images = [v.render(w) for v in views]
+            images[0] = label(images[0], f"{name}  {phon}".strip(), 18)
+            tiles.append(np.hstack(images))
     finally:
-        r.close()
+        for v in views:
+            v.close()
     rows = math.ceil(len(tiles) / columns)
     blank = np.zeros_like(tiles[0])
     tiles += [blank] * (rows * columns - len(tiles))

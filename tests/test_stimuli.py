@@ -13,7 +13,7 @@ from lipsync_core import rig
 from lipsync_core.methods import animate
 from lipsync_core.tags import read_tags
 from stimuli.arkit import arkit_weights, livelink_csv, table
-from stimuli.character import MOUTH_Y, TARGETS, build_character, pose_vertices
+from stimuli.character import EYE_R, EYES, MOUTH_HALF_WIDTH, MOUTH_Y, TARGETS, build_character, pose_vertices
 from stimuli.export import export_clips, weight_keys, write_character
 from stimuli.gltf import accessor_array, read_glb
 from stimuli.validate import validate_gltf
@@ -85,6 +85,47 @@ def test_lips_seal_with_the_jaw_partly_open(character):
     lips = next(p for p in character.parts if p.name == "lips")
     both = pose_vertices(lips, {"jaw_down": 0.5, "mouth_close": 0.5})
     assert np.allclose(both[lips.lower_share > 0.99], lips.vertices[lips.lower_share > 0.99], atol=2e-3)
+
+
+def part(character, name):
+    return next(p for p in character.parts if p.name == name)
+
+
+def test_an_open_mouth_is_a_lens_not_a_box(character):
+    # The corners are tied to the cheeks: the jaw takes the lower lip down less near them.
+    lips = part(character, "lips")
+    drop = -lips.deltas["jaw_down"][:, 1]
+    lower = lips.lower_share > 0.99
+    x = np.abs(lips.vertices[:, 0]) / MOUTH_HALF_WIDTH
+    middle, near_corner = drop[lower & (x < 0.15)].mean(), drop[lower & (x > 0.85)].mean()
+    assert middle > 0.008 and near_corner < 0.6 * middle  # a box: about equal
+
+
+def test_ou_rounds_and_protrudes_the_lips(character):
+    from stimuli.video import viseme_weights
+    lips = part(character, "lips")
+    rest, ou = lips.vertices, pose_vertices(lips, viseme_weights("ou"))
+    width = lambda v: np.ptp(v[:, 0])  # noqa: E731
+    assert width(ou) < 0.75 * width(rest)                          # narrowed by a quarter or more
+    assert ou[:, 2].max() - rest[:, 2].max() > 0.004               # pushed forward 4 mm or more
+    corners = np.abs(rest[:, 0]) > 0.85 * MOUTH_HALF_WIDTH
+    assert (ou[corners, 2] - rest[corners, 2]).mean() > 0.003      # the corners come forward too
+    # Pursed at the sides: near the corners the lips are closer together than in the middle.
+    assert lip_gap(character, viseme_weights("ou")) > 0.002
+
+
+def test_a_blink_closes_without_the_lid_sinking_into_the_eye(character):
+    # Morphs move vertices along straight lines: a rotated lid cuts through the eyeball halfway
+    # unless it sits far enough out.
+    for side, centre in (("l", EYES[0]), ("r", EYES[1])):
+        lid = part(character, f"lid_{side}")
+        for w in np.linspace(0, 1, 11):
+            r = np.linalg.norm(pose_vertices(lid, {"blink": w}) - centre, axis=1)
+            assert r.min() > EYE_R, (side, w)
+        closed = pose_vertices(lid, {"blink": 1.0})
+        # Closed: the lid reaches below the eye's centre in front of the cornea.
+        front = closed[closed[:, 2] > centre[2] + 0.6 * EYE_R]
+        assert front[:, 1].min() < centre[1] - 0.3 * EYE_R
 
 
 def test_animation_export_is_exact_and_validates(tmp_path, head):
@@ -168,6 +209,64 @@ def test_pp_and_aa_frames_differ_only_in_the_mouth(renderer):
     assert cavity(pp) <= cavity(rest) + 30 and cavity(aa) > cavity(rest) + 800
 
 
+def test_tongue_tip_shows_on_dentals_and_alveolars(character):
+    """TH, DD and nn show the tongue tip up at the upper incisors' edge, through the parted lips:
+    rendered with the tongue green and the teeth blue, the green reaches up to the blue."""
+    from stimuli.render import FaceRenderer
+    from stimuli.video import viseme_weights
+    r = FaceRenderer(character, 320, 240, distance=0.25, target=(0, -0.03, 0.04),
+                     colors={"tongue": (0.0, 1.0, 0.0), "teeth": (0.0, 0.0, 1.0)})
+
+    def mask(img, c):
+        i = img.astype(int)
+        a, b = (k for k in range(3) if k != c)
+        return (i[..., c] > i[..., a] + 40) & (i[..., c] > i[..., b] + 40)
+
+    def tip_below_teeth(weights):
+        """(tongue pixels, rows from the upper teeth's lower edge down to the tongue's top)."""
+        img = r.render(weights)
+        tongue, teeth = mask(img, 1), mask(img, 2)
+        if not tongue.any():
+            return 0, None
+        top = np.nonzero(tongue.any(axis=1))[0].min()
+        upper = np.nonzero(teeth[:top].any(axis=1))[0]
+        return int(tongue.sum()), int(top - upper.max()) if len(upper) else None
+
+    try:
+        for name in ("TH", "DD", "nn"):
+            w = viseme_weights(name)
+            shown, gap = tip_below_teeth(w)
+            assert shown >= 150 and gap is not None and gap <= 3, (name, shown, gap)
+            # The same pose with the tongue down leaves a gap: the tip is what shows.
+            _, low = tip_below_teeth(dict(w, tongue_up=0.0))
+            assert low >= 5, (name, low)
+        for name in ("sil", "PP", "FF"):
+            assert tip_below_teeth(viseme_weights(name))[0] == 0, name
+        with pytest.raises(ValueError, match="no material"):
+            FaceRenderer(character, 64, 64, colors={"tounge": (0, 1, 0)})
+    finally:
+        r.close()
+
+
+def test_pipelined_frames_equal_single_frames_and_msaa_smooths(character, renderer):
+    from stimuli.render import FaceRenderer
+    seq = [{"jaw_down": 0.1 * k, "mouth_wide": 0.05 * k, "blink": 0.2 * (k % 2)} for k in range(5)]
+    one_by_one = [renderer.render(w) for w in seq]
+    renderer.render({})  # a different last pose, so nothing is served from the pose cache
+    assert all(np.array_equal(a, b) for a, b in zip(renderer.frames(seq), one_by_one, strict=True))
+    assert len(list(renderer.frames(iter(seq)))) == 5 and list(renderer.frames([])) == []
+    ms = FaceRenderer(character, 320, 240, distance=0.25, target=(0, -0.03, 0.04), msaa=4)
+    try:
+        smooth = ms.render(seq[3])
+    finally:
+        ms.close()
+    sharp = one_by_one[3]
+    # Multisampling blends the edge pixels: more distinct colours, same picture on the whole.
+    colours = lambda img: len(np.unique(img.reshape(-1, 3), axis=0))  # noqa: E731
+    assert colours(smooth) > 1.2 * colours(sharp)
+    assert np.abs(smooth.astype(int) - sharp.astype(int)).mean() < 3
+
+
 def test_render_video_streams_and_length(tmp_path):
     from lipsync_core.speech.audio import write_wav
     from stimuli.video import render_video
@@ -192,6 +291,16 @@ def test_render_video_streams_and_length(tmp_path):
     assert abs(frames / 25 - 0.9) <= 1 / 25
 
 
+def test_an_encoder_failure_leaves_no_file(tmp_path):
+    from lipsync_core.speech.audio import write_wav
+    from stimuli.video import EncodeError, render_video
+    write_wav(tmp_path / "a.wav", np.full(8000, 1e-3, np.float32), 16000)
+    clip = animate(read_tags(EXAMPLE), "constraint")
+    with pytest.raises(EncodeError, match="H.264 encoder"):
+        render_video(clip, tmp_path / "a.wav", tmp_path / "v.mp4", (160, 120), 25.0, preset="no-such-preset")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.wav"]  # no output, no temp files
+
+
 def test_cli_character_export_render_errors(tmp_path):
     def run(*a):
         return subprocess.run([LIPSYNC, *map(str, a)], capture_output=True, text=True, timeout=300)
@@ -214,6 +323,12 @@ def test_cli_character_export_render_errors(tmp_path):
     assert r.returncode == 2 and "not a binary glTF" in r.stderr
     r = run("visemes-sheet", "-o", tmp_path / "sheet.png")
     assert r.returncode == 0 and (tmp_path / "sheet.png").read_bytes()[:4] == b"\x89PNG"
+    r = run("visemes-sheet", "--side", "-o", tmp_path / "side.png")
+    from PIL import Image
+    front, both = Image.open(tmp_path / "sheet.png"), Image.open(tmp_path / "side.png")
+    assert r.returncode == 0 and both.size[1] > front.size[1]  # two views a tile: more rows
+    r = run("render", tmp_path / "c.json", "--audio", tmp_path / "none.wav", "--msaa", "2", "-o", tmp_path / "v.mp4")
+    assert r.returncode == 2 and "--msaa" in r.stderr
 
 
 def test_mouth_line_is_where_the_lips_meet(character):
