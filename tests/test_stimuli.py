@@ -291,6 +291,43 @@ def test_render_video_streams_and_length(tmp_path):
     assert abs(frames / 25 - 0.9) <= 1 / 25
 
 
+def test_video_frame_k_shows_the_curves_at_k_over_fps(tmp_path, character):
+    """Decoded frame k is the render of the clip at k / fps (closer to it than to its
+    neighbours' times), and the frame in the /b/ of "job" shows the lips sealed."""
+    import imageio_ffmpeg
+    from lipsync_core.speech.audio import write_wav
+    from stimuli.render import FaceRenderer
+    from stimuli.video import frame_weights, render_video
+    fps, size = 25.0, (320, 240)
+    clip = animate(read_tags(EXAMPLE), "constraint")  # sil nn aa SS CH aa PP(0.78) sil(0.9), 1 s
+    write_wav(tmp_path / "a.wav", np.full(16000, 1e-3, np.float32), 16000)
+    n = render_video(clip, tmp_path / "a.wav", tmp_path / "v.mp4", size, fps, character=character)
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "v.mp4"))
+    reader.__next__()  # the metadata
+    video = [np.frombuffer(f, np.uint8).reshape(size[1], size[0], 3).astype(int) for f in reader]
+    assert len(video) == n == 25
+    cavity = FaceRenderer(character, *size, colors={"cavity": (0.0, 1.0, 0.0)})
+    plain = FaceRenderer(character, *size)
+    try:
+        def interior(t):  # pixels of the mouth's inside shown at time t
+            img = cavity.render(frame_weights(clip, t)).astype(int)
+            return int(((img[..., 1] > img[..., 0] + 30) & (img[..., 1] > img[..., 2] + 30)).sum())
+        renders = [plain.render(frame_weights(clip, k / fps)).astype(int) for k in range(n)]
+        moving = [k for k in range(1, n - 1) if np.abs(renders[k + 1] - renders[k - 1]).mean() > 0.3]
+        assert len(moving) >= 8
+        for k in moving:
+            err = [np.abs(video[k] - renders[j]).mean() for j in (k - 1, k, k + 1)]
+            assert err[1] < min(err[0], err[2]), (k, err)
+        sealed = [k for k in range(n) if 0.78 <= k / fps < 0.9 and interior(k / fps) == 0]
+        assert sealed, [interior(k / fps) for k in range(n)]
+        k = sealed[0]
+        dark = lambda img: int((img.sum(axis=2) < 150).sum())  # noqa: E731 - the cavity's dark red
+        assert dark(video[k]) <= dark(renders[0]) + 5 and dark(video[round(0.3 * fps)]) > dark(renders[0]) + 40
+    finally:
+        cavity.close()
+        plain.close()
+
+
 def test_an_encoder_failure_leaves_no_file(tmp_path):
     from lipsync_core.speech.audio import write_wav
     from stimuli.video import EncodeError, render_video
