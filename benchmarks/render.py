@@ -5,8 +5,9 @@ H.264 encode, AAC mux) on a phrase. Target: stimulus videos at least as fast as 
 
     .venv/bin/python benchmarks/render.py [--frames N]
 
-Each renderer draws the example clip's frames (morph weights applied, vertex buffers updated,
-the frame drawn offscreen with EGL, Mesa llvmpipe without a GPU, and read back to an array).
+Both draw the frames of one spoken phrase (espeak-ng, exact timing; the constraint method), so
+the mouth moves in every frame: morph weights applied, vertex buffers updated, the frame drawn
+offscreen with EGL (Mesa llvmpipe without a GPU) and read back to an array.
 """
 
 from __future__ import annotations
@@ -21,12 +22,13 @@ from pathlib import Path
 import numpy as np
 
 from lipsync_core.methods import animate
-from lipsync_core.tags import read_tags
+from lipsync_core.speech.audio import write_wav
+from lipsync_core.speech.tts import say
 from stimuli.character import build_character, pose_vertices, vertex_normals
 from stimuli.render import FaceRenderer, look_at
 from stimuli.video import frame_weights, render_video
 
-EXAMPLE = Path(__file__).resolve().parent.parent / "lipsync_core/data/examples/nice_job.tags.json"
+PHRASE = "I can't believe I let you talk me into this!"  # the paper's longest phrase
 
 
 class PyrenderPeer:
@@ -82,12 +84,13 @@ class PyrenderPeer:
 
 
 def fps(make, clip, n: int) -> float:
+    """Frames per second drawing the clip's first ``n`` frames at 30 fps, one by one."""
     r = make()
     try:
         r.render({})  # warm-up: shaders, buffers
         t0 = time.perf_counter()
         for k in range(n):
-            r.render(frame_weights(clip, (k % 60) / 30))
+            r.render(frame_weights(clip, k / 30))
         return n / (time.perf_counter() - t0)
     finally:
         r.close()
@@ -101,14 +104,9 @@ def peer_fps(w: int, h: int, n: int) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def video_fps(clip, character, size, seconds: float) -> tuple[float, float]:
-    """(frames per second, times real time) of render_video on a tone of ``seconds``."""
-    import soundfile as sf
-
+def video_fps(clip, wav: Path, seconds: float, character, size) -> tuple[float, float]:
+    """(frames per second, times real time) of the whole render_video call."""
     with tempfile.TemporaryDirectory() as d:
-        wav = Path(d) / "a.wav"
-        t = np.arange(int(seconds * 16000)) / 16000
-        sf.write(wav, 0.1 * np.sin(2 * np.pi * 220 * t), 16000)
         t0 = time.perf_counter()
         n = render_video(clip, wav, Path(d) / "v.mp4", size, 30.0, character=character)
         dt = time.perf_counter() - t0
@@ -121,14 +119,18 @@ def main() -> int:
     ap.add_argument("--no-peer", action="store_true", help="skip pyrender's scene renderer")
     ap.add_argument("--peer", metavar="WxH", help=argparse.SUPPRESS)  # one peer measurement
     args = ap.parse_args()
-    clip = animate(read_tags(EXAMPLE), "constraint")
+    speech = say(PHRASE)
+    seconds = len(speech.audio) / speech.sample_rate
+    clip = animate(speech.tags, "constraint")
     character = build_character()
     if args.peer:
         w, h = (int(v) for v in args.peer.split("x"))
         print(fps(lambda: PyrenderPeer(character, w, h), clip, args.frames))
         return 0
     FaceRenderer(character, 64, 64).close()  # the EGL context: once per process, not timed
-    print(f"character: {character.triangles} triangles, {args.frames} frames per row")
+    args.frames = min(args.frames, int(seconds * 30))
+    print(f"character: {character.triangles} triangles; phrase: {seconds:.2f} s, "
+          f"{args.frames} frames per row")
     print(f"{'renderer':<34} {'size':>10} {'fps':>7} {'ms/frame':>9}")
     rows = []
     for w, h in ((1280, 720), (640, 480)):
@@ -140,9 +142,12 @@ def main() -> int:
             f = fps(make, clip, args.frames) if make else peer_fps(w, h, args.frames)
             rows.append((name, w, h, f))
             print(f"{name:<34} {f'{w}x{h}':>10} {f:7.1f} {1000 / f:9.1f}")
-    f, rt = video_fps(clip, character, (1280, 720), 4.0)
+    with tempfile.TemporaryDirectory() as d:
+        wav = Path(d) / "phrase.wav"
+        write_wav(wav, speech.audio, speech.sample_rate)
+        f, rt = video_fps(clip, wav, seconds, character, (1280, 720))
     print(f"{'video: render + H.264 + AAC mux':<34} {'1280x720':>10} {f:7.1f} {1000 / f:9.1f}"
-          f"   ({rt:.2f}x real time, 4 s phrase)")
+          f"   ({rt:.2f}x real time, the whole phrase)")
     ours = next(r[3] for r in rows if r[1] == 1280 and r[0].startswith("this kit (no"))
     if not args.no_peer:
         peer = next(r[3] for r in rows if r[1] == 1280 and r[0].startswith("pyrender"))

@@ -30,6 +30,9 @@ AMBIENT = (0.18, 0.17, 0.17)
 LIGHTS = (((0.6, 0.35, 1.0), 3.2, (1.0, 0.96, 0.9)),
           ((-0.8, 0.1, 0.8), 1.2, (0.85, 0.9, 1.0)),
           ((0.0, 0.6, -1.0), 2.5, (1.0, 1.0, 1.0)))
+#: Rougher than this, a material's broad highlight is lit per vertex (skin, hair: most pixels);
+#: smoother (lips, teeth, tongue, eyes), per fragment.
+GLOSSY_BELOW = 0.52
 #: Inside the mouth: (z with the least light, z with all of it, the least light), metres.
 MOUTH_SHADE = (0.045, 0.08, 0.22)
 _INSIDE = ("cavity", "teeth", "tongue")
@@ -85,16 +88,16 @@ def _shader(gl, kind, name: str) -> int:
     return s
 
 
-def _program(gl) -> int:
+def _program(gl, fragment: str) -> int:
     prog = gl.glCreateProgram()
-    shaders = (_shader(gl, gl.GL_VERTEX_SHADER, "face.vert"), _shader(gl, gl.GL_FRAGMENT_SHADER, "face.frag"))
+    shaders = (_shader(gl, gl.GL_VERTEX_SHADER, "face.vert"), _shader(gl, gl.GL_FRAGMENT_SHADER, fragment))
     for s in shaders:
         gl.glAttachShader(prog, s)
     gl.glLinkProgram(prog)
     for s in shaders:
         gl.glDeleteShader(s)
     if not gl.glGetProgramiv(prog, gl.GL_LINK_STATUS):
-        raise RuntimeError(f"face shaders: {gl.glGetProgramInfoLog(prog).decode(errors='replace')}")
+        raise RuntimeError(f"{fragment}: {gl.glGetProgramInfoLog(prog).decode(errors='replace')}")
     return prog
 
 
@@ -171,7 +174,8 @@ class FaceRenderer:
         if unknown:
             raise ValueError(f"colors: no material {sorted(unknown)}; materials are {sorted(MATERIALS)}")
         _context()
-        self.program = _program(GL)
+        self.programs = {"matte": _program(GL, "matte.frag"), "glossy": _program(GL, "glossy.frag")}
+        self._locations: dict[tuple[int, str], int] = {}
         self.groups = _groups(character)
         self._weights: tuple | None = None
         self._create_buffers()
@@ -263,28 +267,25 @@ class FaceRenderer:
             out.append((g.vbo, lo * 24, np.ascontiguousarray(data)))
         return out
 
-    def _uniforms(self):
-        """Set the frame's uniforms; returns the name -> location lookup for the per-draw ones."""
-        GL = self.gl
-        if not hasattr(self, "_locations"):
-            self._locations = {}
+    def _loc(self, program: int, name: str) -> int:
+        key = (program, name)
+        if key not in self._locations:
+            self._locations[key] = self.gl.glGetUniformLocation(program, name)
+        return self._locations[key]
 
-        def loc(name: str) -> int:
-            if name not in self._locations:
-                self._locations[name] = GL.glGetUniformLocation(self.program, name)
-            return self._locations[name]
-
+    def _frame_uniforms(self, program: int) -> None:
+        GL, loc = self.gl, self._loc
         dirs = np.array([d for d, _, _ in LIGHTS], float)
         dirs /= np.linalg.norm(dirs, axis=1)[:, None]
         cols = np.array([np.asarray(c) * i for _, i, c in LIGHTS], float)
-        GL.glUniformMatrix4fv(loc("view_projection"), 1, True, self._view_projection)
-        GL.glUniform3fv(loc("eye"), 1, self._eye)
-        GL.glUniform3fv(loc("ambient"), 1, np.asarray(AMBIENT, np.float32))
-        GL.glUniform3fv(loc("light_dir"), 3, dirs.astype(np.float32))
-        GL.glUniform3fv(loc("light_color"), 3, cols.astype(np.float32))
-        GL.glUniform3fv(loc("key_dir"), 1, dirs[0].astype(np.float32))
-        GL.glUniform3fv(loc("key_color"), 1, cols[0].astype(np.float32))
-        return loc
+        GL.glUniformMatrix4fv(loc(program, "view_projection"), 1, True, self._view_projection)
+        GL.glUniform3fv(loc(program, "eye"), 1, self._eye)
+        GL.glUniform3fv(loc(program, "ambient"), 1, np.asarray(AMBIENT, np.float32))
+        GL.glUniform3fv(loc(program, "light_dir"), 3, dirs.astype(np.float32))
+        GL.glUniform3fv(loc(program, "light_color"), 3, cols.astype(np.float32))
+        GL.glUniform3fv(loc(program, "key_dir"), 1, dirs[0].astype(np.float32))
+        GL.glUniform3fv(loc(program, "key_color"), 1, cols[0].astype(np.float32))
+        GL.glUniform1i(loc(program, "matte"), int(program == self.programs["matte"]))
 
     def _draw(self, uploads: list[tuple[int, int, np.ndarray]]) -> None:
         """Upload the posed vertices, issue the frame's draw calls and flush: the rasterizer
@@ -301,18 +302,21 @@ class FaceRenderer:
         GL.glFrontFace(GL.GL_CW)  # the projection flips y, which flips the winding
         GL.glClearColor(*BACKGROUND, 1.0)
         GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
-        GL.glUseProgram(self.program)
-        loc = self._uniforms()
+        for program in self.programs.values():
+            GL.glUseProgram(program)
+            self._frame_uniforms(program)
         for g in self.groups:
             m = MATERIALS[g.material]
             rough = max(float(m.roughness), 0.05)
+            program = self.programs["matte" if rough >= GLOSSY_BELOW else "glossy"]
+            GL.glUseProgram(program)
             shininess = 2.0 / rough**4 - 2.0
             color = self.colors.get(g.material, m.color[:3])
-            GL.glUniform3fv(loc("base_color"), 1, np.asarray(color, np.float32))
-            GL.glUniform1f(loc("shininess"), shininess)
-            GL.glUniform1f(loc("specular"), 0.04 * (shininess + 8.0) / (8.0 * np.pi))
             shade = MOUTH_SHADE if g.material in _INSIDE else (0.0, 1.0, 1.0)
-            GL.glUniform3fv(loc("depth_shade"), 1, np.asarray(shade, np.float32))
+            GL.glUniform3fv(self._loc(program, "base_color"), 1, np.asarray(color, np.float32))
+            GL.glUniform1f(self._loc(program, "shininess"), shininess)
+            GL.glUniform1f(self._loc(program, "specular"), 0.04 * (shininess + 8.0) / (8.0 * np.pi))
+            GL.glUniform3fv(self._loc(program, "depth_shade"), 1, np.asarray(shade, np.float32))
             GL.glBindVertexArray(g.vao)
             GL.glDrawElements(GL.GL_TRIANGLES, g.faces.size, GL.GL_UNSIGNED_INT, None)
         GL.glBindVertexArray(0)
@@ -364,5 +368,6 @@ class FaceRenderer:
         GL.glDeleteRenderbuffers(len(self._rbs), self._rbs)
         GL.glDeleteFramebuffers(2 if self.msaa else 1,
                                 [self._draw_fb, self._read_fb] if self.msaa else [self._draw_fb])
-        GL.glDeleteProgram(self.program)
+        for program in self.programs.values():
+            GL.glDeleteProgram(program)
         self.groups = []

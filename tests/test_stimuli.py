@@ -255,16 +255,21 @@ def test_pipelined_frames_equal_single_frames_and_msaa_smooths(character, render
     renderer.render({})  # a different last pose, so nothing is served from the pose cache
     assert all(np.array_equal(a, b) for a, b in zip(renderer.frames(seq), one_by_one, strict=True))
     assert len(list(renderer.frames(iter(seq)))) == 5 and list(renderer.frames([])) == []
-    ms = FaceRenderer(character, 320, 240, distance=0.25, target=(0, -0.03, 0.04), msaa=4)
-    try:
-        smooth = ms.render(seq[3])
-    finally:
-        ms.close()
-    sharp = one_by_one[3]
-    # Multisampling blends the edge pixels: more distinct colours, same picture on the whole.
-    colours = lambda img: len(np.unique(img.reshape(-1, 3), axis=0))  # noqa: E731
-    assert colours(smooth) > 1.2 * colours(sharp)
-    assert np.abs(smooth.astype(int) - sharp.astype(int)).mean() < 3
+    # Multisampling blends the silhouette's pixels with the background: with every material
+    # white, a sharp frame has (almost) only background and lit-white pixels, a smooth one many
+    # in between.
+    from stimuli.character import MATERIALS
+    white = {m: (1.0, 1.0, 1.0) for m in MATERIALS}
+    between = {}
+    for msaa in (0, 4):
+        r = FaceRenderer(character, 320, 240, msaa=msaa, colors=white)
+        try:
+            img = r.render(seq[3]).astype(int)
+        finally:
+            r.close()
+        d = np.abs(img - img[0, 0]).sum(axis=2)  # distance from the background (a corner)
+        between[msaa] = int(((d > 6) & (d < 150)).sum())
+    assert between[4] > 40 and between[4] > 5 * between[0], between
 
 
 def test_render_video_streams_and_length(tmp_path):
@@ -295,6 +300,7 @@ def test_video_frame_k_shows_the_curves_at_k_over_fps(tmp_path, character):
     """Decoded frame k is the render of the clip at k / fps (closer to it than to its
     neighbours' times), and the frame in the /b/ of "job" shows the lips sealed."""
     import imageio_ffmpeg
+
     from lipsync_core.speech.audio import write_wav
     from stimuli.render import FaceRenderer
     from stimuli.video import frame_weights, render_video

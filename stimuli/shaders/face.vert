@@ -1,6 +1,7 @@
 #version 330 core
-// Diffuse light is computed here, per vertex: the head is finely tessellated and smooth, and
-// on a CPU rasterizer (llvmpipe) per-fragment lighting of three lights is most of a frame.
+// Diffuse light per vertex: the head is finely tessellated and smooth, and on a CPU rasterizer
+// (llvmpipe) per-fragment lighting is most of a frame. Matte materials (skin, hair: broad
+// highlights) get their specular and display gamma here too, glossy ones per fragment.
 
 layout(location = 0) in vec3 position;   // metres, head space
 layout(location = 1) in vec3 normal;
@@ -12,10 +13,13 @@ uniform vec3 ambient;
 uniform vec3 light_dir[3];       // unit vectors towards the lights: key, fill, rim
 uniform vec3 light_color[3];     // colour x intensity
 uniform vec3 depth_shade;        // (z of full shade, z of no shade, light left at full shade)
+uniform bool matte;
+uniform float shininess;         // Blinn-Phong exponent from the material's roughness
+uniform float specular;          // its normalised strength
 
 out vec3 v_normal;
 out vec3 v_half;                 // key light's half vector
-out vec3 v_diffuse;              // linear RGB
+out vec3 v_color;                // matte: display RGB; glossy: linear diffuse
 out float v_shade;
 
 void main() {
@@ -26,9 +30,16 @@ void main() {
     for (int i = 0; i < 3; i++) {
         c += light_color[i] * base_color * max(dot(normal, light_dir[i]), 0.0) * 0.318310;
     }
-    v_diffuse = c * shade;
+    c *= shade;
+    vec3 h = normalize(light_dir[0] + normalize(eye - position));
+    if (matte) {
+        float ndl = max(dot(normal, light_dir[0]), 0.0);
+        c += light_color[0] * specular * pow(max(dot(normal, h), 0.0), shininess) * ndl * shade;
+        c = pow(clamp(c, 0.0, 1.0), vec3(0.454545));
+    }
+    v_color = c;
     v_shade = shade;
     v_normal = normal;
-    v_half = normalize(light_dir[0] + normalize(eye - position));
+    v_half = h;
     gl_Position = view_projection * vec4(position, 1.0);
 }

@@ -1,0 +1,10 @@
+#version 330 core
+// Matte materials: all the light was worked out per vertex.
+
+in vec3 v_color;
+
+out vec4 frag_color;
+
+void main() {
+    frag_color = vec4(v_color, 1.0);
+}
