@@ -104,6 +104,8 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
     spec.setdefault("solver", {})
     spec.setdefault("voice", {})
     spec.setdefault("render", {})
+    if spec["render"].get("msaa", 0) not in (0, 4):
+        raise InputError(f"msaa must be 0 (off) or 4, got {spec['render']['msaa']!r}", src, "render.msaa")
     return spec, path.parent
 
 
@@ -113,6 +115,7 @@ class _Builder:
         self.spec, self.base, self.out, self.force, self.render = spec, base, out, force, render
         self.size = size or spec["render"].get("size", "1280x720")
         self.fps = float(spec["render"].get("fps", 30))
+        self.msaa = int(spec["render"].get("msaa", 0))
         self.progress = progress or (lambda done, total, label: None)
         old = out / "manifest.json"
         self.old = json.loads(old.read_text())["files"] if old.exists() else {}
@@ -252,8 +255,9 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
                 from stimuli.video import render_video
 
                 mp4_rel = f"{pid}/{m}.mp4"
-                b.make(mp4_rel, "video", _hash("mp4", clip_sha, wav_sha, b.size, b.fps, b.code),
-                       lambda p, c=clip, w=wav_rel: render_video(c, out / w, p, frame_size, b.fps))
+                b.make(mp4_rel, "video", _hash("mp4", clip_sha, wav_sha, b.size, b.fps, b.msaa, b.code),
+                       lambda p, c=clip, w=wav_rel: render_video(c, out / w, p, frame_size, b.fps,
+                                                                 msaa=b.msaa))
                 tick(f"{pid}: {m} video")
                 files["video"] = mp4_rel
             entry["methods"][m] = files
@@ -268,7 +272,8 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
         "format": FORMAT, "version": 1, "seed": spec["seed"], "spec": spec,
         "spec_sha256": _hash(spec), "visemes_sha256": visemes.sha256, "code_sha256": b.code,
         "lipsync_version": __version__, "python": platform.python_version(), "packages": versions,
-        "methods": methods, "phrases": entries, "render": {"size": b.size, "fps": b.fps} if render else None,
+        "methods": methods, "phrases": entries,
+        "render": {"size": b.size, "fps": b.fps, "msaa": b.msaa} if render else None,
         "bit_stable": sorted(BIT_STABLE), "files": dict(sorted(b.files.items())),
     }
     write_json(out / "manifest.json", manifest)

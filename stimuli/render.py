@@ -3,8 +3,8 @@ llvmpipe here, a GPU where present), our own small draw pass (one draw call per 
 three-point lighting, a camera framed on the face), morph weights applied on the CPU and only
 the vertices the targets move re-uploaded each frame.
 
-Why not pyrender's scene renderer: on two CPU cores it drew 5.4 frames/s at 1280x720, most of
-it in its per-fragment PBR shader and 4x multisampling; this pass draws 40+ (see
+Why not pyrender's scene renderer: on two CPU cores it drew 5-7 frames/s at 1280x720, most of
+it in its per-fragment PBR shader and 4x multisampling; this pass draws about 50 (see
 ``benchmarks/render.py``). Frames are RGB uint8 arrays, top row first.
 """
 

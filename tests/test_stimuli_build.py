@@ -128,6 +128,7 @@ tags = "rec/hand.tags.json"
     (lambda s: s.replace('id = "fine"', 'id = "secret"'), "duplicate phrase id"),
     (lambda s: s.replace('text = "Can you keep a secret?"', 'text = ""'), "text is required"),
     (lambda s: s.replace('id = "secret"', 'id = "secret"\naudio = "nope.wav"'), "audio file not found"),
+    (lambda s: s.replace('msaa = 0 ', 'msaa = 2 '), "render.msaa"),
 ])
 def test_bad_specs(tmp_path, edit, needle):
     p = tmp_path / "spec.toml"
