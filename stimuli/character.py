@@ -488,6 +488,36 @@ class Character:
         return sum(len(p.faces) for p in self.parts)
 
 
+@dataclass
+class MaterialMesh:
+    """The parts of one material merged into one mesh (one primitive, one draw call)."""
+
+    material: str
+    parts: list[Part]
+    vertices: np.ndarray  # (n x 3) m
+    faces: np.ndarray  # (m x 3), into the merged vertices
+    normals: np.ndarray  # (n x 3), each part's own smooth normals
+    deltas: dict[str, np.ndarray]  # target name -> (n x 3) m
+
+
+def by_material(character: Character) -> list[MaterialMesh]:
+    """The character's parts merged by material, materials in order of first appearance."""
+    groups: dict[str, list[Part]] = {}
+    for part in character.parts:
+        groups.setdefault(part.material, []).append(part)
+    out = []
+    for material, parts in groups.items():
+        offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
+        out.append(MaterialMesh(
+            material, parts,
+            np.concatenate([p.vertices for p in parts]),
+            np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=False)]),
+            np.concatenate([vertex_normals(p.vertices, p.faces) for p in parts]),
+            {name: np.concatenate([p.deltas[name] for p in parts]) for name in TARGETS},
+        ))
+    return out
+
+
 def build_character(resolution: int = 1) -> Character:
     """The character with every part's target deltas."""
     parts = build_parts(resolution)

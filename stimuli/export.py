@@ -17,8 +17,26 @@ from lipsync_core import rig
 from lipsync_core.clip import Clip
 from lipsync_core.curves import Curve, evaluate
 from lipsync_core.errors import InputError
-from stimuli.character import MATERIALS, TARGETS, Character, build_character, vertex_normals
+from stimuli.character import (
+    MATERIALS,
+    TARGETS,
+    Character,
+    Part,
+    build_character,
+    by_material,
+    vertex_normals,
+)
 from stimuli.gltf import GlbBuilder, Primitive, read_glb
+
+
+def _normal_delta(part: Part, name: str) -> np.ndarray:
+    """How target ``name`` at full weight changes the part's normals (zero where it does not)."""
+    dv = part.deltas[name]
+    if not np.any(dv):
+        return np.zeros_like(dv)
+    dn = vertex_normals(part.vertices + dv, part.faces) - vertex_normals(part.vertices, part.faces)
+    dn[~np.any(dv != 0, axis=1) & (np.abs(dn).max(axis=1) < 1e-4)] = 0
+    return dn
 
 
 def character_builder(character: Character | None = None) -> GlbBuilder:
@@ -26,31 +44,11 @@ def character_builder(character: Character | None = None) -> GlbBuilder:
     draw call each: parts that share a material are merged), every primitive with the
     `TARGETS` (position and normal deltas, sparse)."""
     character = character or build_character()
-    groups: dict[str, list] = {}
-    for part in character.parts:
-        base_n = vertex_normals(part.vertices, part.faces)
-        tp, tn = [], []
-        for name in TARGETS:
-            dv = part.deltas[name]
-            tp.append(dv)
-            if np.any(dv):
-                dn = vertex_normals(part.vertices + dv, part.faces) - base_n
-                dn[~np.any(dv != 0, axis=1) & (np.abs(dn).max(axis=1) < 1e-4)] = 0
-                tn.append(dn)
-            else:
-                tn.append(np.zeros_like(dv))
-        groups.setdefault(part.material, []).append((part, base_n, tp, tn))
     prims = []
-    for material, members in groups.items():
-        offsets = np.cumsum([0] + [len(p.vertices) for p, *_ in members])
-        prims.append(Primitive(
-            np.concatenate([p.vertices for p, *_ in members]),
-            np.concatenate([n for _, n, *_ in members]),
-            np.concatenate([p.faces + o for (p, *_), o in zip(members, offsets, strict=False)]),
-            material,
-            [np.concatenate([tp[k] for _, _, tp, _ in members]) for k in range(len(TARGETS))],
-            [np.concatenate([tn[k] for *_, tn in members]) for k in range(len(TARGETS))],
-        ))
+    for mesh in by_material(character):
+        normal_deltas = [np.concatenate([_normal_delta(p, name) for p in mesh.parts]) for name in TARGETS]
+        prims.append(Primitive(mesh.vertices, mesh.normals, mesh.faces, mesh.material,
+                               [mesh.deltas[name] for name in TARGETS], normal_deltas))
     b = GlbBuilder()
     b.mesh("head", prims, MATERIALS, list(TARGETS))
     b.doc["extras"] = {"rig": list(rig.PARAMETERS), "units": "metres", "generator": "lipsync character"}

@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 
 np.infty = np.inf  # pyrender 0.1.45 still uses the alias numpy 2 removed
 
-from stimuli.character import MATERIALS, TARGETS, Character, vertex_normals  # noqa: E402
+from stimuli.character import MATERIALS, TARGETS, Character, by_material  # noqa: E402
 
 BACKGROUND = (0.17, 0.18, 0.21)
 AMBIENT = (0.18, 0.17, 0.17)
@@ -126,31 +126,22 @@ class _Group:
 
 
 def _groups(character: Character) -> list[_Group]:
-    by_material: dict[str, list] = {}
-    for part in character.parts:
-        by_material.setdefault(part.material, []).append(part)
     order = {m: k for k, m in enumerate(_DRAW_ORDER)}
     out = []
-    for material in sorted(by_material, key=lambda m: order.get(m, len(order))):
-        parts = by_material[material]
-        offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
-        v = np.concatenate([p.vertices for p in parts])
-        f = np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=False)])
-        n = np.concatenate([vertex_normals(p.vertices, p.faces) for p in parts])
-        full = {name: np.concatenate([p.deltas[name] for p in parts]) for name in TARGETS}
-        names = [name for name in TARGETS if np.any(full[name])]
-        moved = np.flatnonzero(np.any([np.any(full[k] != 0, axis=1) for k in names], axis=0)) if names \
-            else np.zeros(0, int)
-        deltas = np.stack([full[k][moved].reshape(-1) for k in names]) if names else np.zeros((0, 0))
+    for mesh in sorted(by_material(character), key=lambda m: order.get(m.material, len(order))):
+        v, f = mesh.vertices, mesh.faces
+        names = [name for name in TARGETS if np.any(mesh.deltas[name])]
+        moved = np.flatnonzero(np.any([np.any(mesh.deltas[k] != 0, axis=1) for k in names], axis=0)) \
+            if names else np.zeros(0, int)
+        deltas = np.stack([mesh.deltas[k][moved].reshape(-1) for k in names]) if names else np.zeros((0, 0))
         is_moved = np.zeros(len(v), bool)
         is_moved[moved] = True
         ring = np.unique(f[is_moved[f].any(axis=1)])
         in_ring = np.zeros(len(v), bool)
         in_ring[ring] = True
-        rf = f[in_ring[f].any(axis=1)]
-        ring_vertices, local = np.unique(rf, return_inverse=True)
-        out.append(_Group(material, v, n, f, names, moved, deltas, ring, local.reshape(-1, 3),
-                          ring_vertices, np.searchsorted(ring_vertices, ring)))
+        ring_vertices, local = np.unique(f[in_ring[f].any(axis=1)], return_inverse=True)
+        out.append(_Group(mesh.material, v, mesh.normals, f, names, moved, deltas, ring,
+                          local.reshape(-1, 3), ring_vertices, np.searchsorted(ring_vertices, ring)))
     return out
 
 
