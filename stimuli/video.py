@@ -37,15 +37,25 @@ def _font(size: int):
     return ImageFont.load_default(size=size)
 
 
-def label(img: np.ndarray, text: str, size: int = 28) -> np.ndarray:
-    """``img`` with ``text`` in its top-left corner, white on a dark band."""
-    im = Image.fromarray(img)
-    d = ImageDraw.Draw(im)
+def label_band(text: str, size: int = 28) -> np.ndarray:
+    """``text`` white on a dark band, as an RGB array (made once, pasted on many frames)."""
     f = _font(size)
-    box = d.textbbox((0, 0), text, font=f)
-    d.rectangle([0, 0, box[2] + 24, box[3] + 16], fill=(0, 0, 0))
-    d.text((12, 6), text, fill=(255, 255, 255), font=f)
-    return np.asarray(im)
+    box = ImageDraw.Draw(Image.new("RGB", (1, 1))).textbbox((0, 0), text, font=f)
+    band = Image.new("RGB", (box[2] + 24, box[3] + 16), (0, 0, 0))
+    ImageDraw.Draw(band).text((12, 6), text, fill=(255, 255, 255), font=f)
+    return np.asarray(band)
+
+
+def paste_band(frame: np.ndarray, band: np.ndarray) -> np.ndarray:
+    """``frame`` with ``band`` in its top-left corner (in place; returned)."""
+    h, w = min(band.shape[0], frame.shape[0]), min(band.shape[1], frame.shape[1])
+    frame[:h, :w] = band[:h, :w]
+    return frame
+
+
+def label(img: np.ndarray, text: str, size: int = 28) -> np.ndarray:
+    """A copy of ``img`` with ``text`` in its top-left corner, white on a dark band."""
+    return paste_band(np.array(img), label_band(text, size))
 
 
 def parse_size(text: str, source: str = "--size") -> tuple[int, int]:
@@ -122,21 +132,6 @@ class _Encoder:
             self._writer.close()
 
 
-def _label_band(text: str, size: int) -> np.ndarray:
-    """The label `label` draws, as its own small image, to paste on every frame."""
-    f = _font(size)
-    box = ImageDraw.Draw(Image.new("RGB", (1, 1))).textbbox((0, 0), text, font=f)
-    band = Image.new("RGB", (box[2] + 24, box[3] + 16), (0, 0, 0))
-    ImageDraw.Draw(band).text((12, 6), text, fill=(255, 255, 255), font=f)
-    return np.asarray(band)
-
-
-def _paste(frame: np.ndarray, band: np.ndarray) -> np.ndarray:
-    h, w = min(band.shape[0], frame.shape[0]), min(band.shape[1], frame.shape[1])
-    frame[:h, :w] = band[:h, :w]
-    return frame
-
-
 def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int, int] = (1280, 720),
                  fps: float = 30.0, compare: Clip | None = None, labels: tuple[str, str] | None = None,
                  character: Character | None = None,
@@ -164,7 +159,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     n = max(1, int(round(duration * fps)))
     clips = [clip] if compare is None else [clip, compare]
     names = (labels or (clip.method, compare.method)) if compare is not None else ()
-    bands = [_label_band(name, 28) for name in names]
+    bands = [label_band(name, 28) for name in names]
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, silent = tempfile.mkstemp(suffix=".mp4", dir=out.parent)
@@ -178,7 +173,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
         tiles: list[np.ndarray] = []
         done = 0
         for tile in r.frames(weights):
-            tiles.append(_paste(tile, bands[len(tiles)]) if bands else tile)
+            tiles.append(paste_band(tile, bands[len(tiles)]) if bands else tile)
             if len(tiles) < len(clips):
                 continue
             encoder.send(tiles[0] if len(tiles) == 1 else np.hstack(tiles))
