@@ -114,6 +114,19 @@ def test_ou_rounds_and_protrudes_the_lips(character):
     assert lip_gap(character, viseme_weights("ou")) > 0.002
 
 
+def test_ff_tucks_the_lower_lip_under_the_upper_incisors(character):
+    from stimuli.video import viseme_weights
+    lips, teeth = part(character, "lips"), part(character, "upper_teeth")
+    v = pose_vertices(lips, viseme_weights("FF"))
+    middle = (np.abs(lips.vertices[:, 0]) < 0.008) & (lips.lower_share > 0.99)
+    top = v[middle][np.argmax(v[middle, 1])]
+    front = teeth.vertices[np.abs(teeth.vertices[:, 0]) < 0.008, 2].max()
+    # The lower lip's top reaches above the incisors' edge, behind their front face.
+    assert top[1] > teeth.vertices[:, 1].min() and top[2] < front
+    rest_top = lips.vertices[middle][np.argmax(lips.vertices[middle, 1])]
+    assert not rest_top[2] < front  # at rest the lip is in front of the teeth
+
+
 def test_a_blink_closes_without_the_lid_sinking_into_the_eye(character):
     # Morphs move vertices along straight lines: a rotated lid cuts through the eyeball halfway
     # unless it sits far enough out.
@@ -211,7 +224,8 @@ def test_pp_and_aa_frames_differ_only_in_the_mouth(renderer):
 
 def test_tongue_tip_shows_on_dentals_and_alveolars(character):
     """TH, DD and nn show the tongue tip up at the upper incisors' edge, through the parted lips:
-    rendered with the tongue green and the teeth blue, the green reaches up to the blue."""
+    rendered with the tongue green and the teeth blue, the green reaches up to the blue. Also
+    what FF and aa must show."""
     from stimuli.render import FaceRenderer
     from stimuli.video import viseme_weights
     r = FaceRenderer(character, 320, 240, distance=0.25, target=(0, -0.03, 0.04),
@@ -242,6 +256,12 @@ def test_tongue_tip_shows_on_dentals_and_alveolars(character):
             assert low >= 5, (name, low)
         for name in ("sil", "PP", "FF"):
             assert tip_below_teeth(viseme_weights(name))[0] == 0, name
+        # FF shows the upper incisors (resting on the tucked lower lip), sealed poses show no
+        # teeth, aa shows the teeth and the tongue.
+        shown = {name: r.render(viseme_weights(name)) for name in ("sil", "PP", "FF", "aa")}
+        assert mask(shown["sil"], 2).sum() == mask(shown["PP"], 2).sum() == 0
+        assert mask(shown["FF"], 2).sum() >= 300
+        assert mask(shown["aa"], 2).sum() >= 300 and mask(shown["aa"], 1).sum() >= 500
         with pytest.raises(ValueError, match="no material"):
             FaceRenderer(character, 64, 64, colors={"tounge": (0, 1, 0)})
     finally:
