@@ -284,7 +284,7 @@ def cmd_render(args) -> int:
     bar = _progress_bar(f"render {Path(args.output).name}")
     try:
         n = render_video(clip, args.audio, args.output, parse_size(args.size), args.fps, other,
-                         progress=bar, msaa=args.msaa, crf=args.crf)
+                         progress=bar, msaa=args.msaa, crf=args.crf, view=args.view)
     except EncodeError as e:
         print(f"\nlipsync render: error: {e}", file=sys.stderr)
         return 1
@@ -511,6 +511,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--msaa", type=int, choices=(0, 4), default=0,
                    help="4: multisampled edges, about half the speed on a CPU rasterizer (default 0)")
+    p.add_argument("--view", default="face",
+                   help="camera: face (default), mouth or three-quarter (stimuli/views.toml)")
     p.add_argument("--crf", type=int, default=18, choices=range(0, 52), metavar="0-51",
                    help="H.264 constant quality, lower is better (default 18, visually lossless)")
     p.add_argument("-o", "--output", required=True)

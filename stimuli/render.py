@@ -41,6 +41,25 @@ FOV_Y = 24.0  # degrees
 _DRAW_ORDER = ("skin", "hair", "lips", "sclera", "iris", "brows", "teeth", "tongue", "cavity")
 
 
+def views() -> dict[str, dict]:
+    """The named camera views (``stimuli/views.toml``): name -> distance (m), yaw (rad),
+    target (m) and doc."""
+    import tomllib
+
+    raw = tomllib.loads(resources.files("stimuli").joinpath("views.toml").read_text())
+    return raw["views"]
+
+
+def camera(view: str) -> dict:
+    """The `FaceRenderer` keyword arguments of view ``view``; KeyError names the views."""
+    all_views = views()
+    if view not in all_views:
+        raise KeyError(f"no view {view!r}; views are {', '.join(all_views)}")
+    v = all_views[view]
+    return {"distance": float(v["distance"]), "yaw": float(v.get("yaw", 0.0)),
+            "target": tuple(float(c) for c in v["target"])}
+
+
 def look_at(eye, target, up=(0, 1, 0)) -> np.ndarray:
     """Camera-to-world matrix (4 x 4) of a camera at ``eye`` looking at ``target`` (metres)."""
     eye, target, up = (np.asarray(a, float) for a in (eye, target, up))
@@ -149,12 +168,13 @@ class FaceRenderer:
     """Renders ``character`` posed by target weights to RGB frames (height x width x 3, uint8).
 
     ``distance`` (m) and ``yaw`` (rad, + turns the camera to the character's left) place the
-    camera around ``target`` (m); ``msaa`` is 0 or a multisample count (4 smooths the edges at
-    about twice the cost on a CPU rasterizer); ``colors`` overrides materials' base colours
-    (linear RGB), e.g. to mark one part in a frame."""
+    camera around ``target`` (m), each from the ``face`` view (`camera`) unless given; ``msaa``
+    is 0 or a multisample count (4 smooths the edges at about twice the cost on a CPU
+    rasterizer); ``colors`` overrides materials' base colours (linear RGB), e.g. to mark one
+    part in a frame."""
 
     def __init__(self, character: Character, width: int = 1280, height: int = 720,
-                 distance: float = 0.42, yaw: float = 0.0, target=(0.0, -0.005, 0.03), msaa: int = 0,
+                 distance: float | None = None, yaw: float | None = None, target=None, msaa: int = 0,
                  colors: dict[str, tuple[float, float, float]] | None = None):
         from OpenGL import GL
 
@@ -171,7 +191,10 @@ class FaceRenderer:
         self._weights: tuple | None = None
         self._create_buffers()
         self._framebuffers()
-        target = np.asarray(target, dtype=float)
+        face = camera("face")
+        distance = face["distance"] if distance is None else float(distance)
+        yaw = face["yaw"] if yaw is None else float(yaw)
+        target = np.asarray(face["target"] if target is None else target, dtype=float)
         eye = target + distance * np.array([np.sin(yaw), 0.05, np.cos(yaw)])
         proj = perspective(FOV_Y, self.width / self.height)
         proj[1] *= -1  # draw upside down, so the rows read back top row first

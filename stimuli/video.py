@@ -136,17 +136,22 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
                  fps: float = 30.0, compare: Clip | None = None, labels: tuple[str, str] | None = None,
                  character: Character | None = None,
                  progress: Callable[[int, int], None] | None = None, msaa: int = 0,
-                 crf: int = 18, preset: str = "veryfast") -> int:
+                 crf: int = 18, preset: str = "veryfast", view: str = "face") -> int:
     """Render ``clip`` (and ``compare`` beside it) with ``audio`` to an mp4. Returns the frames.
 
     The video has round(duration x fps) frames, frame k showing the curves at k / fps; H.264 at
     constant quality ``crf`` (18: visually lossless) with x264's ``preset``; ``msaa`` 4 smooths
-    edges at about half the speed. The audio is muxed in a second ffmpeg pass as AAC, and the
-    file appears only when complete (temp file, then rename)."""
+    edges at about half the speed; ``view`` names a camera of ``stimuli/views.toml``. The audio
+    is muxed in a second ffmpeg pass as AAC, and the file appears only when complete (temp
+    file, then rename)."""
     import imageio_ffmpeg
 
-    from stimuli.render import FaceRenderer
+    from stimuli.render import FaceRenderer, camera
 
+    try:
+        cam = camera(view)
+    except KeyError as e:
+        raise InputError(e.args[0], "--view") from None
     duration = audio_duration(audio)
     width, height = size
     if width % 2 or height % 2 or width < 64 or height < 64:
@@ -155,7 +160,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
         raise InputError(f"msaa {msaa}: expected 0 (off) or 4", "--msaa")
     character = character or build_character()
     tile_w = width // 2 if compare is not None else width
-    r = FaceRenderer(character, tile_w, height, msaa=msaa)
+    r = FaceRenderer(character, tile_w, height, msaa=msaa, **cam)
     n = max(1, int(round(duration * fps)))
     clips = [clip] if compare is None else [clip, compare]
     names = (labels or (clip.method, compare.method)) if compare is not None else ()
@@ -218,14 +223,13 @@ def visemes_sheet(visemes: VisemeSet | None = None, tile: tuple[int, int] = (320
     """A labelled contact sheet of every viseme's baseline (full) pose, as an RGB array; with
     ``side`` each front view has a three-quarter close-up of the mouth beside it (protrusion,
     the lower lip under the teeth, the tongue)."""
-    from stimuli.render import FaceRenderer
+    from stimuli.render import FaceRenderer, camera
 
     visemes = visemes or default_visemes()
     character = character or build_character()
-    views = [FaceRenderer(character, tile[0], tile[1], distance=0.27, target=(0.0, -0.02, 0.04))]
+    views = [FaceRenderer(character, tile[0], tile[1], **camera("mouth"))]
     if side:
-        views.append(FaceRenderer(character, tile[0], tile[1], distance=0.17, yaw=0.85,
-                                  target=(0.0, -0.035, 0.06)))
+        views.append(FaceRenderer(character, tile[0], tile[1], **camera("three-quarter")))
         columns = max(1, columns // 2)
     tiles = []
     try:

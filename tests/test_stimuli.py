@@ -392,6 +392,13 @@ def test_cli_character_export_render_errors(tmp_path):
     assert r.returncode == 0 and both.size[1] > front.size[1]  # two views a tile: more rows
     r = run("render", tmp_path / "c.json", "--audio", tmp_path / "none.wav", "--msaa", "2", "-o", tmp_path / "v.mp4")
     assert r.returncode == 2 and "--msaa" in r.stderr
+    from lipsync_core.speech.audio import write_wav
+    write_wav(tmp_path / "a.wav", np.full(4000, 1e-3, np.float32), 16000)
+    r = run("render", tmp_path / "c.json", "--audio", tmp_path / "a.wav", "--view", "side", "-o", tmp_path / "v.mp4")
+    assert r.returncode == 2 and "no view 'side'" in r.stderr and "three-quarter" in r.stderr
+    r = run("render", tmp_path / "c.json", "--audio", tmp_path / "a.wav", "--view", "three-quarter",
+            "--size", "160x120", "-o", tmp_path / "v.mp4")
+    assert r.returncode == 0 and (tmp_path / "v.mp4").stat().st_size > 1000
 
 
 def test_mouth_line_is_where_the_lips_meet(character):
