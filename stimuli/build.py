@@ -104,8 +104,10 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
     spec.setdefault("solver", {})
     spec.setdefault("voice", {})
     spec.setdefault("render", {})
-    if spec["render"].get("msaa", 0) not in (0, 4):
-        raise InputError(f"msaa must be 0 (off) or 4, got {spec['render']['msaa']!r}", src, "render.msaa")
+    if "msaa" in spec["render"]:
+        from stimuli.video import check_msaa
+
+        check_msaa(spec["render"]["msaa"], src, "render.msaa")
     return spec, path.parent
 
 

@@ -463,12 +463,15 @@ def target_deltas(part: Part) -> dict[str, np.ndarray]:
     return d
 
 
+def normal_sums(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Per vertex of ``v``, the sum of its triangles' area-weighted normals (not normalised)."""
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    return np.stack([np.bincount(f.ravel(), np.repeat(fn[:, c], 3), len(v)) for c in range(3)], axis=1)
+
+
 def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     """Area-weighted smooth vertex normals."""
-    n = np.zeros_like(v)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
+    n = normal_sums(v, f)
     length = np.linalg.norm(n, axis=1)
     # Poles of lat-long grids touch only zero-area triangles: point those outward.
     flat = length < 1e-12
@@ -494,6 +497,7 @@ class MaterialMesh:
 
     material: str
     parts: list[Part]
+    offsets: np.ndarray  # part k's vertices are rows offsets[k]:offsets[k + 1]
     vertices: np.ndarray  # (n x 3) m
     faces: np.ndarray  # (m x 3), into the merged vertices
     normals: np.ndarray  # (n x 3), each part's own smooth normals
@@ -509,7 +513,7 @@ def by_material(character: Character) -> list[MaterialMesh]:
     for material, parts in groups.items():
         offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
         out.append(MaterialMesh(
-            material, parts,
+            material, parts, offsets,
             np.concatenate([p.vertices for p in parts]),
             np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=False)]),
             np.concatenate([vertex_normals(p.vertices, p.faces) for p in parts]),

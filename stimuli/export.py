@@ -29,12 +29,12 @@ from stimuli.character import (
 from stimuli.gltf import GlbBuilder, Primitive, read_glb
 
 
-def _normal_delta(part: Part, name: str) -> np.ndarray:
+def _normal_delta(part: Part, rest_normals: np.ndarray, name: str) -> np.ndarray:
     """How target ``name`` at full weight changes the part's normals (zero where it does not)."""
     dv = part.deltas[name]
     if not np.any(dv):
         return np.zeros_like(dv)
-    dn = vertex_normals(part.vertices + dv, part.faces) - vertex_normals(part.vertices, part.faces)
+    dn = vertex_normals(part.vertices + dv, part.faces) - rest_normals
     dn[~np.any(dv != 0, axis=1) & (np.abs(dn).max(axis=1) < 1e-4)] = 0
     return dn
 
@@ -46,7 +46,9 @@ def character_builder(character: Character | None = None) -> GlbBuilder:
     character = character or build_character()
     prims = []
     for mesh in by_material(character):
-        normal_deltas = [np.concatenate([_normal_delta(p, name) for p in mesh.parts]) for name in TARGETS]
+        rest = [mesh.normals[a:b] for a, b in zip(mesh.offsets[:-1], mesh.offsets[1:], strict=True)]
+        pairs = list(zip(mesh.parts, rest, strict=True))
+        normal_deltas = [np.concatenate([_normal_delta(p, n, name) for p, n in pairs]) for name in TARGETS]
         prims.append(Primitive(mesh.vertices, mesh.normals, mesh.faces, mesh.material,
                                [mesh.deltas[name] for name in TARGETS], normal_deltas))
     b = GlbBuilder()

@@ -11,6 +11,7 @@ it in its per-fragment PBR shader and 4x multisampling; this pass draws about 50
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ import numpy as np  # noqa: E402
 
 np.infty = np.inf  # pyrender 0.1.45 still uses the alias numpy 2 removed
 
-from stimuli.character import MATERIALS, TARGETS, Character, by_material  # noqa: E402
+from stimuli.character import MATERIALS, TARGETS, Character, by_material, normal_sums  # noqa: E402
 
 BACKGROUND = (0.17, 0.18, 0.21)
 AMBIENT = (0.18, 0.17, 0.17)
@@ -41,13 +42,17 @@ FOV_Y = 24.0  # degrees
 _DRAW_ORDER = ("skin", "hair", "lips", "sclera", "iris", "brows", "teeth", "tongue", "cavity")
 
 
+@functools.cache
+def _views_toml() -> dict[str, dict]:
+    import tomllib
+
+    return tomllib.loads(resources.files("stimuli").joinpath("views.toml").read_text())["views"]
+
+
 def views() -> dict[str, dict]:
     """The named camera views (``stimuli/views.toml``): name -> distance (m), yaw (rad),
     target (m) and doc."""
-    import tomllib
-
-    raw = tomllib.loads(resources.files("stimuli").joinpath("views.toml").read_text())
-    return raw["views"]
+    return {name: dict(v) for name, v in _views_toml().items()}
 
 
 def camera(view: str) -> dict:
@@ -128,13 +133,14 @@ class _Group:
     vertices: np.ndarray  # rest positions (n x 3), float64
     normals: np.ndarray  # rest normals (n x 3)
     faces: np.ndarray  # (m x 3)
+    rest: np.ndarray  # the vertex buffer at rest: (n x 6) float32, position then normal
     names: list[str]  # targets that move this group
-    moved: np.ndarray  # indices of the vertices they move
-    deltas: np.ndarray  # (len(names) x 3 len(moved)): each target's deltas of those vertices
+    deltas: np.ndarray  # (len(names) x 3 len(moved)): each target's deltas of the moved vertices
+    ring_vertices: np.ndarray  # the vertices of every face touching a moved vertex's face
+    ring_faces: np.ndarray  # those faces, indices local to ``ring_vertices``
+    moved_local: np.ndarray  # where the moved vertices are in ``ring_vertices``
     ring: np.ndarray  # vertices whose normal a move can change (moved ones and their neighbours)
-    ring_faces: np.ndarray  # every face touching the ring, indices local to ``ring_vertices``
-    ring_vertices: np.ndarray  # the vertices of those faces
-    ring_local: np.ndarray  # position of each ``ring`` vertex in ``ring_vertices``
+    ring_local: np.ndarray  # where the ``ring`` vertices are in ``ring_vertices``
     vao: int = 0
     vbo: int = 0
     ebo: int = 0
@@ -159,8 +165,10 @@ def _groups(character: Character) -> list[_Group]:
         in_ring = np.zeros(len(v), bool)
         in_ring[ring] = True
         ring_vertices, local = np.unique(f[in_ring[f].any(axis=1)], return_inverse=True)
-        out.append(_Group(mesh.material, v, mesh.normals, f, names, moved, deltas, ring,
-                          local.reshape(-1, 3), ring_vertices, np.searchsorted(ring_vertices, ring)))
+        rest = np.ascontiguousarray(np.hstack([v, mesh.normals]), dtype=np.float32)
+        out.append(_Group(mesh.material, v, mesh.normals, f, rest, names, deltas, ring_vertices,
+                          local.reshape(-1, 3), np.searchsorted(ring_vertices, moved), ring,
+                          np.searchsorted(ring_vertices, ring)))
     return out
 
 
@@ -200,6 +208,8 @@ class FaceRenderer:
         proj[1] *= -1  # draw upside down, so the rows read back top row first
         self._view_projection = (proj @ np.linalg.inv(look_at(eye, target))).astype(np.float32)
         self._eye = eye.astype(np.float32)
+        self._set_constant_uniforms()
+        self._materials = [self._material_uniforms(g.material) for g in self.groups]
 
     # --- set-up ---------------------------------------------------------------------------
 
@@ -210,8 +220,7 @@ class FaceRenderer:
             GL.glBindVertexArray(g.vao)
             g.vbo = GL.glGenBuffers(1)
             GL.glBindBuffer(GL.GL_ARRAY_BUFFER, g.vbo)
-            data = np.ascontiguousarray(np.hstack([g.vertices, g.normals]), dtype=np.float32)
-            GL.glBufferData(GL.GL_ARRAY_BUFFER, data.nbytes, data,
+            GL.glBufferData(GL.GL_ARRAY_BUFFER, g.rest.nbytes, g.rest,
                             GL.GL_DYNAMIC_DRAW if g.moves else GL.GL_STATIC_DRAW)
             for loc in (0, 1):
                 GL.glVertexAttribPointer(loc, 3, GL.GL_FLOAT, False, 24, ctypes.c_void_p(12 * loc))
@@ -264,21 +273,17 @@ class FaceRenderer:
             w = np.array([weights.get(k, 0.0) for k in g.names], dtype=float)
             v = g.vertices[g.ring_vertices].copy()
             if np.any(w):
-                moved = np.searchsorted(g.ring_vertices, g.moved)
-                v[moved] += (w @ g.deltas).reshape(-1, 3)
-            f = g.ring_faces
-            fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-            n = np.stack([np.bincount(f.ravel(), np.repeat(fn[:, c], 3), len(v)) for c in range(3)], 1)
-            n = n[g.ring_local]
+                v[g.moved_local] += (w @ g.deltas).reshape(-1, 3)
+            n = normal_sums(v, g.ring_faces)[g.ring_local]
             length = np.linalg.norm(n, axis=1)
             flat = length < 1e-12  # a grid's pole: keep its rest normal
             n[flat] = g.normals[g.ring][flat]
             n /= np.where(flat, 1.0, length)[:, None]
             lo, hi = int(g.ring_vertices[0]), int(g.ring_vertices[-1]) + 1
-            data = np.hstack([g.vertices[lo:hi], g.normals[lo:hi]]).astype(np.float32)
+            data = g.rest[lo:hi].copy()
             data[g.ring_vertices - lo, :3] = v
             data[g.ring - lo, 3:] = n
-            out.append((g.vbo, lo * 24, np.ascontiguousarray(data)))
+            out.append((g.vbo, lo * 24, data))
         return out
 
     def _loc(self, program: int, name: str) -> int:
@@ -287,19 +292,33 @@ class FaceRenderer:
             self._locations[key] = self.gl.glGetUniformLocation(program, name)
         return self._locations[key]
 
-    def _frame_uniforms(self, program: int) -> None:
+    def _set_constant_uniforms(self) -> None:
+        """Camera and lights: the same every frame, so set once in each program."""
         GL, loc = self.gl, self._loc
         dirs = np.array([d for d, _, _ in LIGHTS], float)
         dirs /= np.linalg.norm(dirs, axis=1)[:, None]
         cols = np.array([np.asarray(c) * i for _, i, c in LIGHTS], float)
-        GL.glUniformMatrix4fv(loc(program, "view_projection"), 1, True, self._view_projection)
-        GL.glUniform3fv(loc(program, "eye"), 1, self._eye)
-        GL.glUniform3fv(loc(program, "ambient"), 1, np.asarray(AMBIENT, np.float32))
-        GL.glUniform3fv(loc(program, "light_dir"), 3, dirs.astype(np.float32))
-        GL.glUniform3fv(loc(program, "light_color"), 3, cols.astype(np.float32))
-        GL.glUniform3fv(loc(program, "key_dir"), 1, dirs[0].astype(np.float32))
-        GL.glUniform3fv(loc(program, "key_color"), 1, cols[0].astype(np.float32))
-        GL.glUniform1i(loc(program, "matte"), int(program == self.programs["matte"]))
+        for kind, program in self.programs.items():
+            GL.glUseProgram(program)
+            GL.glUniformMatrix4fv(loc(program, "view_projection"), 1, True, self._view_projection)
+            GL.glUniform3fv(loc(program, "eye"), 1, self._eye)
+            GL.glUniform3fv(loc(program, "ambient"), 1, np.asarray(AMBIENT, np.float32))
+            GL.glUniform3fv(loc(program, "light_dir"), 3, dirs.astype(np.float32))
+            GL.glUniform3fv(loc(program, "light_color"), 3, cols.astype(np.float32))
+            GL.glUniform3fv(loc(program, "key_dir"), 1, dirs[0].astype(np.float32))
+            GL.glUniform3fv(loc(program, "key_color"), 1, cols[0].astype(np.float32))
+            GL.glUniform1i(loc(program, "matte"), int(kind == "matte"))
+        GL.glUseProgram(0)
+
+    def _material_uniforms(self, material: str) -> tuple[int, tuple]:
+        """(program, (base colour, shininess, specular, depth shade)) of one material."""
+        m = MATERIALS[material]
+        rough = max(float(m.roughness), 0.05)
+        shininess = 2.0 / rough**4 - 2.0
+        color = np.asarray(self.colors.get(material, m.color[:3]), np.float32)
+        shade = np.asarray(MOUTH_SHADE if material in _INSIDE else (0.0, 1.0, 1.0), np.float32)
+        program = self.programs["matte" if rough >= GLOSSY_BELOW else "glossy"]
+        return program, (color, shininess, 0.04 * (shininess + 8.0) / (8.0 * np.pi), shade)
 
     def _draw(self, uploads: list[tuple[int, int, np.ndarray]]) -> None:
         """Upload the posed vertices, issue the frame's draw calls and flush: the rasterizer
@@ -316,21 +335,13 @@ class FaceRenderer:
         GL.glFrontFace(GL.GL_CW)  # the projection flips y, which flips the winding
         GL.glClearColor(*BACKGROUND, 1.0)
         GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
-        for program in self.programs.values():
+        for g, (program, uniforms) in zip(self.groups, self._materials, strict=True):
+            color, shininess, specular, shade = uniforms
             GL.glUseProgram(program)
-            self._frame_uniforms(program)
-        for g in self.groups:
-            m = MATERIALS[g.material]
-            rough = max(float(m.roughness), 0.05)
-            program = self.programs["matte" if rough >= GLOSSY_BELOW else "glossy"]
-            GL.glUseProgram(program)
-            shininess = 2.0 / rough**4 - 2.0
-            color = self.colors.get(g.material, m.color[:3])
-            shade = MOUTH_SHADE if g.material in _INSIDE else (0.0, 1.0, 1.0)
-            GL.glUniform3fv(self._loc(program, "base_color"), 1, np.asarray(color, np.float32))
+            GL.glUniform3fv(self._loc(program, "base_color"), 1, color)
             GL.glUniform1f(self._loc(program, "shininess"), shininess)
-            GL.glUniform1f(self._loc(program, "specular"), 0.04 * (shininess + 8.0) / (8.0 * np.pi))
-            GL.glUniform3fv(self._loc(program, "depth_shade"), 1, np.asarray(shade, np.float32))
+            GL.glUniform1f(self._loc(program, "specular"), specular)
+            GL.glUniform3fv(self._loc(program, "depth_shade"), 1, shade)
             GL.glBindVertexArray(g.vao)
             GL.glDrawElements(GL.GL_TRIANGLES, g.faces.size, GL.GL_UNSIGNED_INT, None)
         GL.glBindVertexArray(0)

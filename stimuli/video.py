@@ -67,6 +67,13 @@ def parse_size(text: str, source: str = "--size") -> tuple[int, int]:
     return w, h
 
 
+def check_msaa(value, source: str = "--msaa", where: str | None = None) -> int:
+    """``value`` as a multisample count the renderer takes: 0 (off) or 4."""
+    if value not in (0, 4):
+        raise InputError(f"msaa must be 0 (off) or 4, got {value!r}", source, where)
+    return int(value)
+
+
 def audio_duration(path: str | Path) -> float:
     import soundfile as sf
 
@@ -156,8 +163,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     width, height = size
     if width % 2 or height % 2 or width < 64 or height < 64:
         raise InputError(f"size {width}x{height}: width and height must be even and >= 64", "--size")
-    if msaa not in (0, 4):
-        raise InputError(f"msaa {msaa}: expected 0 (off) or 4", "--msaa")
+    msaa = check_msaa(msaa)
     character = character or build_character()
     tile_w = width // 2 if compare is not None else width
     r = FaceRenderer(character, tile_w, height, msaa=msaa, **cam)
