@@ -178,7 +178,7 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
     out.mkdir(parents=True, exist_ok=True)
     b = _Builder(spec, base, out, force, render, size, progress)
     if render:
-        from stimuli.video import parse_size
+        from lipsync_core.cliargs import parse_size
 
         frame_size = parse_size(b.size, "render.size")  # checked once, before any work
     visemes = default_visemes()

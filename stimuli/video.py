@@ -58,15 +58,6 @@ def label(img: np.ndarray, text: str, size: int = 28) -> np.ndarray:
     return paste_band(np.array(img), label_band(text, size))
 
 
-def parse_size(text: str, source: str = "--size") -> tuple[int, int]:
-    """``"1280x720"`` -> (1280, 720)."""
-    try:
-        w, h = (int(v) for v in str(text).lower().split("x"))
-    except ValueError:
-        raise InputError(f"expected WIDTHxHEIGHT, got {text!r}", source) from None
-    return w, h
-
-
 def check_msaa(value, source: str = "--msaa", where: str | None = None) -> int:
     """``value`` as a multisample count the renderer takes: 0 (off) or 4."""
     if value not in (0, 4):

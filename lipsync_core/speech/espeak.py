@@ -158,3 +158,12 @@ def text_to_phonemes(text: str, voice: str = "en-us") -> list[str]:
             if res:
                 out.extend(res.decode("utf-8", "replace").split())
     return out
+
+
+def version() -> str:
+    """The loaded libespeak-ng's version string (e.g. ``1.52.0``)."""
+    e = engine()
+    with e.lock:
+        e.lib.espeak_Info.restype = ctypes.c_char_p
+        e.lib.espeak_Info.argtypes = [ctypes.c_void_p]
+        return e.lib.espeak_Info(None).decode("ascii", "replace")

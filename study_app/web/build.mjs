@@ -2,7 +2,7 @@
 // wavesurfer.js) into dist/, with their pages. No CDN, no
 // network at run time: everything the browser loads comes from the study server.
 import { build } from 'esbuild';
-import { copyFileSync, mkdirSync, renameSync, rmSync } from 'node:fs';
+import { copyFileSync, mkdirSync, readFileSync, renameSync, rmSync, writeFileSync } from 'node:fs';
 import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 
@@ -26,6 +26,10 @@ for (const [dir, out] of [['client', 'client.js'], ['editor', 'editor.js']]) {
 for (const f of ['client/index.html', 'client/client.css', 'editor/editor.html', 'editor/editor.css']) {
   copyFileSync(join(here, f), join(tmp, f.split('/')[1]));
 }
+// What went into the bundles, for `lipsync --version`.
+const version = (pkg) => JSON.parse(readFileSync(join(here, '..', '..', 'node_modules', pkg, 'package.json'))).version;
+writeFileSync(join(tmp, 'versions.json'),
+  JSON.stringify({ three: version('three'), 'wavesurfer.js': version('wavesurfer.js') }, null, 1) + '\n');
 // Swap in whole, so a server never serves half a build.
 rmSync(join(here, 'dist'), { recursive: true, force: true });
 renameSync(tmp, join(here, 'dist'));

@@ -1,0 +1,177 @@
+"""The one ``lipsync`` command: it knows no part, it finds them.
+
+Each part of the kit registers a module in the ``lipsync.commands`` entry-point group
+(``pyproject.toml``). The module has ``TITLE`` (its heading in ``lipsync --help``), ``ORDER``
+(where the heading goes), ``register(commands)`` (adds its subcommands) and may have
+``versions()`` (the engines it runs, for ``lipsync --version``). A new part adds commands by
+adding an entry point, without touching this file or the core.
+
+Bad input (:class:`InputError`) exits with code 2 and one line on stderr naming the file or option.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from importlib import metadata
+from types import ModuleType
+
+from lipsync_core import __version__
+from lipsync_core.cliargs import error_line
+from lipsync_core.errors import InputError
+
+GROUP = "lipsync.commands"
+DISTRIBUTION = "lipsync-kit"
+
+
+@dataclass
+class Part:
+    name: str                      # the entry point's name
+    module: ModuleType
+    listed: list[tuple[str, str]] = field(default_factory=list)   # (command as typed, help)
+
+    @property
+    def title(self) -> str:
+        return getattr(self.module, "TITLE", self.name)
+
+    @property
+    def order(self) -> int:
+        return getattr(self.module, "ORDER", 100)
+
+
+class Commands:
+    """What a part's ``register`` receives: it adds subcommands under the part's heading."""
+
+    def __init__(self, sub: argparse._SubParsersAction, aliases: dict[tuple[str, ...], str]):
+        self._sub = sub
+        self._aliases = aliases
+        self.part: Part | None = None
+
+    def add(self, name: str, help: str, run: Callable[[argparse.Namespace], int] | None = None,
+            **kwargs) -> argparse.ArgumentParser:
+        """A subcommand ``lipsync NAME``; ``run(args)`` returns the exit code. A command with
+        subcommands of its own passes no ``run`` and adds them to the parser it gets back."""
+        if name in self._sub.choices:
+            raise RuntimeError(f"command {name!r} is registered twice")
+        p = self._sub.add_parser(name, help=help, description=kwargs.pop("description", help), **kwargs)
+        if run is not None:
+            p.set_defaults(func=run)
+        p.set_defaults(command=name)
+        self.part.listed.append((name, help))
+        return p
+
+    def add_verb(self, words: tuple[str, ...], help: str,
+                 run: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
+        """``lipsync WORD WORD ...`` for a command whose first word also takes a positional
+        argument (``lipsync analyze EXPORT`` beside ``lipsync analyze simulate``)."""
+        hidden = "-".join(words)
+        p = self._sub.add_parser(hidden, prog=f"lipsync {' '.join(words)}", description=help)
+        p.set_defaults(func=run, command=" ".join(words))
+        self._aliases[words] = hidden
+        self.part.listed.append((" ".join(words), help))
+        return p
+
+
+def discover() -> list[ModuleType]:
+    """The parts' command modules, from the installed entry points (the core's own if the kit
+    is run from a source tree that was never installed)."""
+    eps = sorted(metadata.entry_points(group=GROUP), key=lambda e: e.name)
+    if not eps:
+        from lipsync_core import cli
+        return [cli]
+    return [ep.load() for ep in eps]
+
+
+def _listing(parts: list[Part]) -> str:
+    rows = []
+    for part in parts:
+        rows.append((part.title, None))
+        rows += part.listed
+    width = max(len(name) for name, h in rows if h is not None) + 2
+    out = ["commands (lipsync COMMAND --help for each):"]
+    for name, h in rows:
+        out.append(f"\n{name}" if h is None else f"  {name:<{width}}{h}")
+    return "\n".join(out)
+
+
+def _sub_listing(parser: argparse.ArgumentParser) -> list[tuple[str, str]]:
+    """A command's own subcommands (``stimuli build``), for the grouped listing."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return [(a.dest, a.help or "") for a in action._choices_actions]
+    return []
+
+
+def versions(modules: list[ModuleType]) -> str:
+    """The kit's version and those of the engines each part runs (None: not found here)."""
+    lines = [f"lipsync {__version__} (python {platform.python_version()})"]
+    for m in modules:
+        if hasattr(m, "versions"):
+            for name, v in m.versions().items():
+                lines.append(f"  {name:12} {v if v else 'not found'}")
+    return "\n".join(lines)
+
+
+class _VersionAction(argparse.Action):
+    def __init__(self, option_strings, modules, dest=argparse.SUPPRESS, **kwargs):
+        super().__init__(option_strings, nargs=0, dest=dest, default=argparse.SUPPRESS, **kwargs)
+        self.modules = modules
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(versions(self.modules))
+        parser.exit()
+
+
+def build_parser(modules: list[ModuleType] | None = None
+                 ) -> tuple[argparse.ArgumentParser, dict[tuple[str, ...], str]]:
+    """The whole parser and the multi-word aliases, from the parts' modules."""
+    modules = discover() if modules is None else modules
+    ap = argparse.ArgumentParser(prog="lipsync", usage="%(prog)s [-h] [--version] COMMAND ...",
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 description="Constraint-based lip-sync for games and VR: tags -> clip "
+                                             "-> exports -> stimuli -> study -> analysis.")
+    ap.add_argument("--version", action=_VersionAction, modules=modules,
+                    help="the kit's version and its engines' (pocketsphinx, espeak-ng, three, Chromium)")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True, help=argparse.SUPPRESS)
+    aliases: dict[tuple[str, ...], str] = {}
+    commands = Commands(sub, aliases)
+    parts = []
+    for m in sorted(modules, key=lambda m: getattr(m, "ORDER", 100)):
+        part = Part(m.__name__.split(".")[0], m)
+        commands.part = part
+        m.register(commands)
+        # a command with subcommands lists each of them
+        part.listed = [row for name, h in part.listed
+                       for row in ([(f"{name} {s}", sh) for s, sh in _sub_listing(sub.choices[name])]
+                                   if name in sub.choices and _sub_listing(sub.choices[name])
+                                   else [(name, h)])]
+        parts.append(part)
+    # argparse lists every subcommand in one block; ours are grouped by part instead
+    sub._choices_actions.clear()
+    ap.epilog = _listing(parts)
+    return ap, aliases
+
+
+def _expand(argv: list[str], aliases: dict[tuple[str, ...], str]) -> list[str]:
+    for words, hidden in aliases.items():
+        if tuple(argv[:len(words)]) == words:
+            return [hidden, *argv[len(words):]]
+    return argv
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser, aliases = build_parser()
+    args = parser.parse_args(_expand(argv, aliases))
+    try:
+        return args.func(args)
+    except InputError as e:
+        print(error_line(args.command, str(e)), file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

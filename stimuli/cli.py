@@ -1,0 +1,134 @@
+"""The stimuli part's commands: the character, clip exports (glb, Live Link CSV), video, the
+viseme sheet and the study's stimulus set. Found by ``lipsync`` through the ``lipsync.commands``
+entry point."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from lipsync_core.cliargs import fail, parse_size, progress
+from lipsync_core.clip import read_clip
+from lipsync_core.errors import InputError
+from lipsync_core.fileio import write_atomic
+from lipsync_core.visemes import load_visemes
+
+TITLE = "stimuli: the character, glTF and Live Link export, video, the stimulus set"
+ORDER = 20
+
+
+def cmd_character(args) -> int:
+    from stimuli.export import write_character
+
+    write_character(args.output)
+    return 0
+
+
+def cmd_visemes_sheet(args) -> int:
+    from stimuli.video import png_bytes, visemes_sheet
+
+    write_atomic(args.output, png_bytes(visemes_sheet(load_visemes(args.visemes), side=args.side)))
+    return 0
+
+
+def cmd_export(args) -> int:
+    from stimuli.arkit import livelink_csv
+    from stimuli.export import export_clips
+
+    clips = [read_clip(p) for p in args.clips]
+    if args.output.lower().endswith(".csv"):
+        if len(clips) != 1:
+            raise InputError("a Live Link CSV holds one clip; give one", "-o")
+        write_atomic(args.output, livelink_csv(clips[0], args.fps))
+        return 0
+    if not args.character:
+        raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`)",
+                         "--character")
+    export_clips(clips, args.character, args.output, audio=args.audio)
+    return 0
+
+
+def cmd_render(args) -> int:
+    from stimuli.video import EncodeError, render_video
+
+    clip = read_clip(args.clip)
+    other = read_clip(args.compare) if args.compare else None
+    if not Path(args.audio).exists():
+        raise InputError("audio file not found", args.audio)
+    size = parse_size(args.size)
+    try:
+        with progress(f"render {Path(args.output).name}") as bar:
+            n = render_video(clip, args.audio, args.output, size, args.fps, other,
+                             progress=bar, msaa=args.msaa, crf=args.crf, view=args.view)
+    except EncodeError as e:
+        return fail("render", str(e))
+    print(f"{args.output}: {n} frames at {args.fps:g} fps", file=sys.stderr)
+    return 0
+
+
+def cmd_stimuli_build(args) -> int:
+    from stimuli.build import build_set
+
+    with progress("stimuli") as bar:
+        m = build_set(args.spec, args.output, force=args.force, render=not args.no_video, size=args.size,
+                      progress=bar)
+    print(f"{args.output}: {len(m['phrases'])} phrases x {len(m['methods'])} methods; built "
+          f"{m['_built']} files, {m['_skipped']} up to date", file=sys.stderr)
+    return 0
+
+
+def cmd_stimuli_check(args) -> int:
+    from stimuli.build import check_set
+
+    problems = check_set(args.folder)
+    if problems:
+        for p in problems:
+            print(f"lipsync stimuli check: {p}", file=sys.stderr)
+        return 2
+    print(f"{args.folder}: every file matches the manifest")
+    return 0
+
+
+def register(commands) -> None:
+    p = commands.add("character", "write the character (glTF 2.0 binary with morph targets)", cmd_character)
+    p.add_argument("-o", "--output", required=True, help="head.glb")
+
+    p = commands.add("visemes-sheet", "contact sheet of every viseme's full pose", cmd_visemes_sheet)
+    p.add_argument("--visemes")
+    p.add_argument("--side", action="store_true", help="add a three-quarter close-up beside each front view")
+    p.add_argument("-o", "--output", required=True, help="PNG path")
+
+    p = commands.add("export", "clips -> character glb with one animation per clip, or a "
+                               "Live Link Face CSV (-o x.csv)", cmd_export)
+    p.add_argument("clips", nargs="+")
+    p.add_argument("--character", help="the character glb (`lipsync character`)")
+    p.add_argument("--audio", help="audio file to reference in each animation's extras")
+    p.add_argument("--fps", type=float, default=60.0, help="Live Link CSV frame rate")
+    p.add_argument("-o", "--output", required=True, help="anim.glb or livelink.csv")
+
+    p = commands.add("render", "clip + audio -> mp4 (H.264 + AAC)", cmd_render)
+    p.add_argument("clip")
+    p.add_argument("--audio", required=True)
+    p.add_argument("--compare", help="a second clip, rendered beside the first")
+    p.add_argument("--size", default="1280x720")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--msaa", type=int, choices=(0, 4), default=0,
+                   help="4: multisampled edges, about half the speed on a CPU rasterizer (default 0)")
+    p.add_argument("--view", default="face",
+                   help="camera: face (default), mouth or three-quarter (stimuli/views.toml)")
+    p.add_argument("--crf", type=int, default=18, choices=range(0, 52), metavar="0-51",
+                   help="H.264 constant quality, lower is better (default 18, visually lossless)")
+    p.add_argument("-o", "--output", required=True)
+
+    p = commands.add("stimuli", "build or check the study's stimulus set")
+    ssub = p.add_subparsers(dest="stimuli_command", required=True)
+    q = ssub.add_parser("build", help="build the set (incremental; --force rebuilds)")
+    q.add_argument("spec", nargs="?", help="stimuli spec TOML (default: stimuli/paper.toml)")
+    q.add_argument("-o", "--output", required=True)
+    q.add_argument("--force", action="store_true")
+    q.add_argument("--size", help="render size, e.g. 640x360 (default: the spec's)")
+    q.add_argument("--no-video", action="store_true", help="skip the mp4 previews")
+    q.set_defaults(func=cmd_stimuli_build)
+    q = ssub.add_parser("check", help="verify a set against its manifest")
+    q.add_argument("folder")
+    q.set_defaults(func=cmd_stimuli_check)

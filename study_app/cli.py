@@ -1,0 +1,132 @@
+"""The study part's commands: serve the A/B study, export its data, and the tagging editor.
+Found by ``lipsync`` through the ``lipsync.commands`` entry point."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+from lipsync_core.errors import InputError
+
+TITLE = "study (study_app): the study server, its export, the tagging editor"
+ORDER = 30
+
+
+def versions() -> dict[str, str | None]:
+    """three.js as bundled into the client, and the Chromium the browser tests drive."""
+    from study_app.bundle import DIST
+
+    try:
+        bundled = json.loads((DIST / "versions.json").read_text())
+    except (OSError, ValueError):
+        bundled = {}
+    chromium = None
+    exe = os.environ.get("CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe:
+        try:
+            out = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=20)
+            chromium = out.stdout.strip().removeprefix("Chromium ").split(" ")[0] or None
+        except (OSError, subprocess.TimeoutExpired):
+            pass
+        if chromium:
+            chromium = f"{chromium} ({exe})"
+    return {"three": bundled.get("three"), "chromium": chromium}
+
+
+def cmd_study_serve(args) -> int:
+    import uvicorn
+
+    from study_app.server import create_app
+
+    if args.host not in ("127.0.0.1", "localhost", "::1") and not args.tls:
+        raise InputError("serving beyond this machine needs --tls (WebXR needs a secure context); "
+                         "for a Quest over USB use `adb reverse tcp:PORT tcp:PORT` and 127.0.0.1",
+                         "--host")
+    app = create_app(args.data, args.stimuli, args.protocol, args.experimenter_token)
+    tls = {}
+    scheme = "http"
+    if args.tls:
+        from study_app.tls import self_signed
+
+        names = [args.host, "localhost", "127.0.0.1", *(args.tls_name or [])]
+        cert, key = self_signed(args.data, names)
+        tls = {"ssl_certfile": str(cert), "ssl_keyfile": str(key)}
+        scheme = "https"
+        print(f"TLS: self-signed certificate {cert} (accept it once in the headset's browser)")
+    base = f"{scheme}://{args.host}:{args.port}"
+    print(f"study server on {base}/  dashboard: {base}/dashboard  "
+          f"experimenter token: {app.state.experimenter_token}", flush=True)
+    if args.demo_participant:
+        p = app.state.study.enrol()
+        url = f"{base}/study/#token={p['token']}"
+        print(f"\ndemo participant {p['participant_id']}:\n  desktop: open {url}\n"
+              f"    (mouse: point and click, drag to look, WASD to walk, F face close-up)\n"
+              f"  headset: Quest over USB: `adb reverse tcp:{args.port} tcp:{args.port}`, open the same "
+              f"URL in the Quest Browser, press Enter VR;\n"
+              f"    over the network: serve with --tls --host 0.0.0.0 and open "
+              f"https://<this machine>:{args.port}/study/#token={p['token']}\n"
+              f"  Ctrl-C stops the server; answers are in {args.data}/study.sqlite", flush=True)
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning", **tls)
+    return 0
+
+
+def cmd_study_export(args) -> int:
+    from study_app.export import write_export
+    from study_app.protocol import load_protocol
+    from study_app.sessions import Study
+    from study_app.store import Store
+
+    cfg_path = Path(args.data) / "study.json"
+    if not cfg_path.exists():
+        raise InputError("not a study data folder (no study.json; was it served?)", args.data)
+    cfg = json.loads(cfg_path.read_text())
+    study = Study(load_protocol(cfg["protocol"]), Store(args.data),
+                  [tuple(c) for c in cfg["conditions"]], cfg["stimuli_sha256"])
+    write_export(study, args.output)
+    print(f"wrote the study export to {args.output}/")
+    return 0
+
+
+def cmd_edit(args) -> int:
+    import uvicorn
+
+    from study_app.editor import create_editor_app
+
+    audio = Path(args.audio)
+    tags = Path(args.tags) if args.tags else audio.with_name(audio.stem + ".tags.json")
+    app = create_editor_app(audio, tags, args.text, args.visemes, args.character)
+    print(f"lipsync edit: http://127.0.0.1:{args.port}/edit/  (tags: {tags}; Ctrl-C stops)", flush=True)
+    uvicorn.run(app, host="127.0.0.1", port=args.port, log_level="warning")
+    return 0
+
+
+def register(commands) -> None:
+    p = commands.add("study", "run the A/B study (server) and export its data")
+    ssub = p.add_subparsers(dest="study_command", required=True)
+    q = ssub.add_parser("serve", help="the study server (participants, experimenter, dashboard)")
+    q.add_argument("--protocol", help="protocol TOML (default: study_app/protocols/paper.toml)")
+    q.add_argument("--stimuli", required=True, help="a stimulus set (`lipsync stimuli build`)")
+    q.add_argument("--data", required=True, help="folder for the SQLite store")
+    q.add_argument("--host", default="127.0.0.1")
+    q.add_argument("--port", type=int, default=8765)
+    q.add_argument("--tls", action="store_true", help="HTTPS with a self-signed certificate (made in --data)")
+    q.add_argument("--tls-name", action="append", help="another host name or IP the certificate covers")
+    q.add_argument("--experimenter-token", help="default: a new random token, printed")
+    q.add_argument("--demo-participant", action="store_true",
+                   help="enrol one participant at start and print the link to open")
+    q.set_defaults(func=cmd_study_serve)
+    q = ssub.add_parser("export", help="the study's data -> export CSVs (the analysis's input)")
+    q.add_argument("--data", required=True)
+    q.add_argument("-o", "--output", required=True)
+    q.set_defaults(func=cmd_study_export)
+
+    p = commands.add("edit", "the viseme tagging editor: waveform, tags, live curves, 3D preview", cmd_edit)
+    p.add_argument("audio", help="the line's audio (wav)")
+    p.add_argument("--tags", help="tags file to edit and save (default: AUDIO's name .tags.json)")
+    p.add_argument("--text", help="the transcript, for Auto-tag")
+    p.add_argument("--visemes", help="visemes TOML (default: the bundled set)")
+    p.add_argument("--character", help="character glb for the preview (default: `lipsync character`'s)")
+    p.add_argument("--port", type=int, default=8770)
