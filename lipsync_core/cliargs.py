@@ -98,8 +98,15 @@ def progress(title: str, quiet: bool | None = None) -> Iterator[Callable[..., No
 
     Quiet (nothing drawn) when stderr is not a terminal, so logs and pipes stay clean."""
     from rich.console import Console
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TaskProgressColumn,
-                               TextColumn, TimeElapsedColumn, TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     console = Console(stderr=True)
     if quiet is None:
