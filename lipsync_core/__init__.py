@@ -1,8 +1,6 @@
-"""lipsync_core: constraint-based lip-sync animation (Krejsa & Liarokapis), baselines, formats, metrics.
-
-Pure library: arrays and dataclasses in and out, no printing, no network. The `lipsync` CLI
-(`lipsync_core.cli`) is the thin edge that reads and writes files.
-"""
+"""lipsync_core, the ground floor: the constraint solver (Krejsa & Liarokapis) and its baselines,
+viseme data, the tags and clip formats, metrics, and the speech front end (alignment, TTS, importers).
+Pure library: arrays and dataclasses in and out, no printing, no network; it imports no other part."""
 
 from lipsync_core.errors import InputError
 

@@ -1,0 +1,197 @@
+"""The house: the ground floor imports nothing above it, and each part owns its commands."""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import pkgutil
+import pty
+import re
+import subprocess
+import sys
+import types
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+from conftest import EXAMPLE, ROOT
+from lipsync_core import cli as core_cli
+from lipsync_core.command import GROUP, build_parser, main, versions
+
+LIPSYNC = Path(sys.executable).with_name("lipsync")
+PARTS = ("lipsync_core", "stimuli", "study_app", "analysis")
+# who may not import whom: the core is the ground floor; analysis reads the study's export,
+# never the stimuli
+FORBIDDEN = {"lipsync_core": {"stimuli", "study_app", "analysis"}, "analysis": {"stimuli"}}
+
+
+def imported_packages(source: str) -> set[str]:
+    """Top-level packages a module's source imports: import statements anywhere (also inside
+    functions) and ``importlib.import_module("...")`` / ``__import__("...")`` with a literal."""
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module.split(".")[0])
+        elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
+              and isinstance(node.args[0].value, str)
+              and ((isinstance(node.func, ast.Attribute) and node.func.attr == "import_module")
+                   or (isinstance(node.func, ast.Name) and node.func.id == "__import__"))):
+            found.add(node.args[0].value.split(".")[0])
+    return found
+
+
+def test_the_checker_sees_every_kind_of_import():
+    src = ("import os\nimport stimuli.video as v\ndef f():\n    from study_app import store\n"
+           "    import importlib\n    importlib.import_module('analysis.run')\n    __import__('x.y')\n"
+           "from . import sibling\n")
+    assert imported_packages(src) == {"os", "stimuli", "study_app", "importlib", "analysis", "x"}
+
+
+@pytest.mark.parametrize("part", sorted(FORBIDDEN))
+def test_no_part_imports_a_floor_above_it(part):
+    offences = []
+    for path in sorted((ROOT / part).rglob("*.py")):
+        bad = imported_packages(path.read_text(encoding="utf-8")) & FORBIDDEN[part]
+        offences += [f"{path.relative_to(ROOT)} imports {b}" for b in sorted(bad)]
+    assert not offences, offences
+
+
+def test_importing_all_of_the_core_loads_no_other_part():
+    code = ("import pkgutil, importlib, sys, lipsync_core\n"
+            "for m in pkgutil.walk_packages(lipsync_core.__path__, 'lipsync_core.'):\n"
+            "    importlib.import_module(m.name)\n"
+            "print(sorted({n.split('.')[0] for n in sys.modules} & {'stimuli', 'study_app', 'analysis'}))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
+
+
+def test_every_package_says_what_it_is():
+    for part in PARTS:
+        doc = __import__(part).__doc__ or ""
+        assert "placeholder" not in doc and len(doc.split()) >= 12, (part, doc)
+        assert len(doc.strip().splitlines()) <= 4, part
+
+
+def test_each_part_registers_its_commands_through_an_entry_point():
+    eps = {ep.name: ep.value for ep in metadata.entry_points(group=GROUP)}
+    assert eps == {"core": "lipsync_core.cli", "stimuli": "stimuli.cli", "study": "study_app.cli",
+                   "analysis": "analysis.cli"}
+    for value in eps.values():
+        module = __import__(value, fromlist=["register"])
+        assert callable(module.register) and module.TITLE
+
+
+def _commands_of(module) -> set[str]:
+    parser, _ = build_parser([module])
+    sub = next(a for a in parser._actions if a.dest == "command")
+    return set(sub.choices)
+
+
+def test_the_core_knows_only_its_own_commands():
+    assert _commands_of(core_cli) == {"animate", "metrics", "plot", "visemes", "say", "align",
+                                      "import", "demo"}
+
+
+def test_help_lists_every_command_under_its_part():
+    r = subprocess.run([LIPSYNC, "--help"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    text = r.stdout
+    modules = sorted((ep.load() for ep in metadata.entry_points(group=GROUP)), key=lambda m: m.ORDER)
+    starts = [text.index(m.TITLE) for m in modules]
+    assert starts == sorted(starts)  # parts in pipeline order
+    for m, start, end in zip(modules, starts, [*starts[1:], len(text)], strict=True):
+        parser, _ = build_parser([m])
+        listed = [line.strip().split("  ")[0] for line in parser.epilog.splitlines()
+                  if line.startswith("  ")]
+        assert listed, m.TITLE
+        for name in listed:  # under its own part's heading, not another's
+            assert start < text.index(f"\n  {name} ") < end, name
+    for name in ("animate", "stimuli build", "stimuli check", "study serve", "study export", "edit",
+                 "analyze simulate", "render", "export", "character"):
+        assert f"\n  {name} " in text, name
+
+
+def test_version_names_the_engines():
+    r = subprocess.run([LIPSYNC, "--version"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    lines = dict(line.split(None, 1) for line in r.stdout.splitlines()[1:])
+    assert r.stdout.startswith("lipsync 0.1.0")
+    assert lines["pocketsphinx"] == metadata.version("pocketsphinx")
+    assert lines["espeak-ng"].startswith("1.5")
+    pinned = json.loads((ROOT / "package.json").read_text())["devDependencies"]["three"]
+    assert lines["three"] == pinned
+    if Path("/usr/bin/chromium").exists():
+        assert lines["chromium"][0].isdigit() and "/usr/bin/chromium" in lines["chromium"]
+
+
+def test_a_new_part_adds_commands_without_touching_the_core(capsys):
+    calls = []
+    part = types.ModuleType("newpart.cli")
+    part.TITLE, part.ORDER = "newpart: a part nobody had", 50
+    part.versions = lambda: {"newengine": "9.9"}
+
+    def register(commands):
+        p = commands.add("hello", "say hello", lambda a: calls.append(a.name) or 0)
+        p.add_argument("name")
+        commands.add_verb(("hello", "twice"), "say it twice", lambda a: calls.append("twice") or 3)
+
+    part.register = register
+    parser, aliases = build_parser([core_cli, part])
+    assert "newpart: a part nobody had\n  hello " in parser.epilog
+    assert "hello twice" in parser.epilog
+    assert parser.epilog.index("core (lipsync_core)") < parser.epilog.index("newpart")
+    args = parser.parse_args(["hello", "world"])
+    assert args.func(args) == 0 and calls == ["world"]
+    assert "newengine    9.9" in versions([part])
+
+    dup = types.ModuleType("dup.cli")
+    dup.register = lambda commands: commands.add("animate", "again", lambda a: 0)
+    with pytest.raises(RuntimeError, match="registered twice"):
+        build_parser([core_cli, dup])
+
+
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
+    assert main(["animate", str(tmp_path / "missing.json"), "-o", str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("lipsync animate: error:") and "missing.json" in err and "\n" not in err
+    assert main(["analyze", "simulate", "-n", "1", "-o", str(tmp_path / "sim")]) == 2
+    assert capsys.readouterr().err.startswith("lipsync analyze simulate: error: -n:")
+
+
+def _run_in_terminal(args, cwd) -> tuple[int, str]:
+    """Run ``lipsync ARGS`` with stderr on a pseudo-terminal: what a person at a terminal sees."""
+    master, slave = pty.openpty()
+    env = {**os.environ, "COLUMNS": "120", "TERM": "xterm"}
+    proc = subprocess.Popen([LIPSYNC, *args], cwd=cwd, stdout=subprocess.DEVNULL, stderr=slave,
+                            env=env)
+    os.close(slave)
+    out = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        out += chunk
+    os.close(master)
+    return proc.wait(timeout=300), out.decode("utf-8", "replace")
+
+
+def test_render_progress_shows_rate_and_eta_on_a_terminal_and_nothing_in_a_pipe(tmp_path):
+    wav = tmp_path / "a.wav"
+    subprocess.run([LIPSYNC, "say", "Nice job", "-o", wav], check=True, timeout=60)
+    subprocess.run([LIPSYNC, "animate", EXAMPLE, "-o", tmp_path / "c.json", "-q"], check=True, timeout=60)
+    args = ["render", "c.json", "--audio", "a.wav", "--size", "160x120", "--fps", "10"]
+    rc, seen = _run_in_terminal([*args, "-o", "t.mp4"], tmp_path)
+    assert rc == 0, seen
+    assert "render t.mp4" in seen and "eta" in seen and "100%" in seen
+    r = subprocess.run([LIPSYNC, *args, "-o", "p.mp4"], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert re.fullmatch(r"p\.mp4: \d+ frames at 10 fps", r.stderr.strip()), r.stderr  # no bar in a log
