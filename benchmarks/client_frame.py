@@ -24,7 +24,11 @@ from study_app.sessions import Unit  # noqa: E402
 def main() -> int:
     from stimuli.build import build_set
 
-    seconds = sys.argv[1] if len(sys.argv) > 1 else "15"
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("seconds", nargs="?", default="15", help="seconds of frames to measure (default 15)")
+    seconds = ap.parse_args().seconds
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         build_set(None, tmp / "stimuli", render=False)

@@ -12,6 +12,7 @@ Bad input (:class:`InputError`) exits with code 2 and one line on stderr naming 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 from collections.abc import Callable
@@ -171,6 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(error_line(args.command, str(e)), file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `lipsync visemes | head`: the reader left; that is not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

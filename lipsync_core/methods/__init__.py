@@ -15,21 +15,18 @@ from lipsync_core.methods.options import SolverOptions
 from lipsync_core.tags import TagTrack
 from lipsync_core.visemes import VisemeSet
 
-METHODS = ("constraint", "baseline", "dominance")
+# A new method is a function (tags, visemes, options) -> Clip, added here.
+SOLVERS = {"constraint": solve_constraint, "baseline": solve_baseline, "dominance": solve_dominance}
+METHODS = tuple(SOLVERS)
 
 
 def animate(tags: TagTrack, method: str = "constraint", visemes: VisemeSet | None = None,
             options: SolverOptions | None = None) -> Clip:
     """Animate ``tags`` with ``method`` (one of `METHODS`)."""
-    options = options or SolverOptions()
-    if method == "constraint":
-        return solve_constraint(tags, visemes, options)
-    if method == "baseline":
-        return solve_baseline(tags, visemes, options)
-    if method == "dominance":
-        return solve_dominance(tags, visemes, options)
-    raise ValueError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
+    if method not in SOLVERS:
+        raise ValueError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
+    return SOLVERS[method](tags, visemes, options or SolverOptions())
 
 
-__all__ = ["METHODS", "SolverOptions", "animate", "solve_baseline", "solve_constraint",
+__all__ = ["METHODS", "SOLVERS", "SolverOptions", "animate", "solve_baseline", "solve_constraint",
            "solve_dominance"]
