@@ -1,4 +1,4 @@
-"""Which constraints a clip meets at its tag times (used by the solver's report and the metrics)."""
+"""Which constraints a clip meets over their intervals (used by the solver's report and the metrics)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import numpy as np
 
 from lipsync_core import rig
 from lipsync_core.constraints import TOLERANCE
-from lipsync_core.curves import Curve, evaluate
+from lipsync_core.curves import Curve, range_over
+from lipsync_core.intervals import held_constraints
 from lipsync_core.tags import TagTrack
 from lipsync_core.visemes import VisemeSet
 
@@ -18,11 +19,13 @@ class ConstraintCheck:
     """The absolute/min/max/range constraints of a tag track evaluated on curves."""
 
     param: np.ndarray      # parameter name per constraint
-    time: np.ndarray       # tag time (s)
+    time: np.ndarray       # start of the interval it holds over (s; the tag time for a span of 0)
+    end: np.ndarray        # end of that interval (s; = time for an instant)
     viseme: np.ndarray     # the tag's viseme
     kind: np.ndarray       # absolute | min | max | range
-    value: np.ndarray      # curve value at the tag time
-    violation: np.ndarray  # distance outside the admissible interval (0 = met)
+    value: np.ndarray      # the curve's value furthest outside the admissible interval over it
+    violation: np.ndarray  # distance outside the admissible interval (0 = met), worst over it
+    required: np.ndarray   # a requirement of the contact velocity mode
 
     @property
     def checked(self) -> int:
@@ -41,8 +44,9 @@ class ConstraintCheck:
             "violated": int(bad.size),
             "max_violation": float(self.violation.max()) if self.checked else 0.0,
             "all_met": bool(bad.size == 0),
+            "over_intervals": int(np.count_nonzero(self.end > self.time)),
             "violations": [
-                {"time": float(self.time[i]), "viseme": str(self.viseme[i]),
+                {"time": float(self.time[i]), "end": float(self.end[i]), "viseme": str(self.viseme[i]),
                  "parameter": str(self.param[i]), "kind": str(self.kind[i]),
                  "value": float(self.value[i]), "violation": float(self.violation[i])}
                 for i in bad[:limit]
@@ -50,30 +54,27 @@ class ConstraintCheck:
         }
 
 
-def check_constraints(curves: dict[str, Curve], tags: TagTrack, visemes: VisemeSet
-                      ) -> ConstraintCheck:
-    """Evaluate every absolute/min/max/range constraint of ``tags`` on ``curves`` at its tag time.
-    Relative constraints are left out: they constrain a change, met by construction of a key."""
-    cols: dict[str, list] = {k: [] for k in ("param", "time", "viseme", "kind", "lo", "hi")}
-    for tag in tags.tags:
-        for param, c in visemes[tag.viseme].constraints.items():
-            if c.kind == "relative":
-                continue
-            cols["param"].append(param)
-            cols["time"].append(tag.time)
-            cols["viseme"].append(tag.viseme)
-            cols["kind"].append(c.kind)
-            cols["lo"].append(c.lo)
-            cols["hi"].append(c.hi)
-    param = np.array(cols["param"], dtype=object)
-    time = np.array(cols["time"], dtype=float)
-    lo = np.array(cols["lo"], dtype=float)
-    hi = np.array(cols["hi"], dtype=float)
-    value = np.zeros(len(time))
+def check_constraints(curves: dict[str, Curve], tags: TagTrack, visemes: VisemeSet,
+                      spans: bool = True) -> ConstraintCheck:
+    """Evaluate every absolute/min/max/range constraint of ``tags`` on ``curves`` over the
+    interval it holds (its viseme's span of the tag's sound; the tag time for a span of 0),
+    exactly: the worst value over the interval is at its ends, its keys or its turning points.
+    With ``spans`` False each is checked at its tag time only (the paper's reading). Relative
+    constraints are left out: they constrain a change, met by construction of a key."""
+    held = [h for h in held_constraints(tags, visemes, spans) if h.constraint.kind != "relative"]
+    param = np.array([h.param for h in held], dtype=object)
+    time = np.array([h.start for h in held], dtype=float)
+    end = np.array([h.end for h in held], dtype=float)
+    lo = np.array([h.constraint.lo for h in held], dtype=float)
+    hi = np.array([h.constraint.hi for h in held], dtype=float)
+    low, high = np.zeros(len(held)), np.zeros(len(held))
     for name in rig.PARAMETERS:
         sel = param == name
         if sel.any():
-            value[sel] = evaluate(curves[name], time[sel])
-    violation = np.maximum(np.maximum(lo - value, value - hi), 0.0)
-    return ConstraintCheck(param, time, np.array(cols["viseme"], dtype=object),
-                           np.array(cols["kind"], dtype=object), value, violation)
+            low[sel], high[sel] = range_over(curves[name], time[sel], end[sel])
+    under, over = lo - low, high - hi
+    value = np.where(under >= over, low, high)
+    violation = np.maximum(np.maximum(under, over), 0.0)
+    return ConstraintCheck(param, time, end, np.array([h.viseme for h in held], dtype=object),
+                           np.array([h.constraint.kind for h in held], dtype=object), value,
+                           violation, np.array([h.required for h in held], dtype=bool))

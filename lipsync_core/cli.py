@@ -49,18 +49,28 @@ def cmd_animate(args) -> int:
         state = "all met" if cons["all_met"] else f"{cons['violated']} violated"
         print(f"{args.output}: {args.method}, {clip.key_count} keys, "
               f"{cons['checked']} constraints {state}, "
-              f"velocity pass moved {clip.meta['velocity']['keys_moved']} keys", file=sys.stderr)
+              f"velocity pass moved {clip.meta['velocity']['keys_moved']} keys"
+              + (f", limit exceeded on {len(clip.meta['velocity']['exceeded'])} spans to keep contacts"
+                 if clip.meta["velocity"].get("exceeded") else ""), file=sys.stderr)
     return 0
 
 
 def _metrics_table(m: dict) -> str:
-    c = m["constraints"]
+    c, onset = m["constraints"], m["constraints_at_onset"]
     rate = lambda r: "n/a" if r["rate"] is None else f"{r['hits']}/{r['tags']} ({r['rate']:.0%})"  # noqa: E731
     lines = [
         f"method               {m['method']}",
-        f"constraints met      {c['met']}/{c['checked']} (max violation {c['max_violation']:.4f})",
-        f"bilabial closure     {rate(m['bilabial_closure'])}",
-        f"labiodental contact  {rate(m['labiodental_contact'])}",
+        f"constraints met      {c['met']}/{c['checked']} over their spans (max violation "
+        f"{c['max_violation']:.4f}); {onset['met']}/{onset['checked']} at the tags' onsets",
+        f"bilabial closure     {rate(m['bilabial_closure'])} at onset",
+        f"labiodental contact  {rate(m['labiodental_contact'])} at onset",
+    ]
+    if m.get("intervals"):
+        iv = m["intervals"]
+        lines += [f"within each sound    P/B/M sealed {rate(iv['bilabial_sealed'])}, F/V tucked "
+                  f"{rate(iv['labiodental_tucked'])}, vowels sealed at midpoint "
+                  f"{rate(iv['vowel_sealed_midpoint'])}, open over the nucleus {rate(iv['vowel_open_nucleus'])}"]
+    lines += [
         f"keys                 {m['key_count']}",
         f"C1 continuous        {'yes' if m['c1'] else 'no'}",
         "",

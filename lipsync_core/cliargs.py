@@ -60,9 +60,11 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-velocity", default="inf", metavar="V",
                    help="max articulator speed in travel/s: a number, inf, or name=V pairs "
                         "(e.g. 5,jaw_down=3); default inf (no velocity pass)")
-    p.add_argument("--velocity-mode", choices=VELOCITY_MODES, default="paper",
-                   help="paper: the exact pass of the paper's Fig. 5; strict: |curve'| <= V "
-                        "everywhere on the final curve")
+    p.add_argument("--velocity-mode", choices=VELOCITY_MODES, default="contact",
+                   help="contact (default): seals, lip-teeth contacts and vowel openings are kept, "
+                        "the limit holds everywhere else (spans where it cannot are reported); "
+                        "paper: the exact pass of the paper's Fig. 5; strict: |curve'| <= V "
+                        "everywhere on the final curve, contacts or not")
     p.add_argument("--pause-threshold", type=float, default=SolverOptions.pause_threshold,
                    metavar="S", help="gap (s) that returns a track to neutral (default %(default)s)")
     p.add_argument("--ramp", type=float, default=SolverOptions.ramp, metavar="S",

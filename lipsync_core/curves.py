@@ -181,3 +181,56 @@ def sample_times(duration: float, fps: float) -> np.ndarray:
     """Frame times k / fps for every frame k with k / fps <= duration (seconds)."""
     n = int(np.floor(duration * fps + 1e-9)) + 1
     return np.arange(n) / fps
+
+
+def turning_points(curve: Curve) -> np.ndarray:
+    """Times (s) strictly inside segments where the curve turns (its derivative's roots).
+
+    The tangent rule's segments are monotone and have none; other curves (dominance, imported
+    clips) may, and an extreme over an interval is at its ends, at keys or at these."""
+    if len(curve) < 2:
+        return np.zeros(0)
+    h = np.diff(curve.t)
+    delta = np.diff(curve.v) / h
+    d0, d1 = curve.tout[:-1], curve.tin[1:]
+    a = 3.0 * (d0 + d1) - 6.0 * delta          # p'(s) = a s^2 + b s + d0, s in [0, 1]
+    b = 6.0 * delta - 4.0 * d0 - 2.0 * d1
+    out = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = b * b - 4.0 * a * d0
+        root = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        quad = np.abs(a) > 1e-12
+        for s in ((-b + root) / (2 * a), (-b - root) / (2 * a)):
+            out.append(np.where(quad, s, np.nan))
+        out.append(np.where(~quad & (np.abs(b) > 1e-12), -d0 / b, np.nan))
+    s = np.stack(out)                              # 3 x segments
+    ok = np.isfinite(s) & (s > 0.0) & (s < 1.0)
+    return np.sort((curve.t[:-1] + s * h)[ok])
+
+
+def range_over(curve: Curve, start, end) -> tuple[np.ndarray, np.ndarray]:
+    """Exact (min, max) of ``curve`` over each interval [start[k], end[k]] (s), vectorized.
+
+    The extremes of a piecewise cubic over an interval lie at its ends, at the keys inside or at
+    the turning points inside, so those are all that is evaluated."""
+    start = np.atleast_1d(np.asarray(start, dtype=float))
+    end = np.maximum(np.atleast_1d(np.asarray(end, dtype=float)), start)
+    at_start, at_end = evaluate(curve, start), evaluate(curve, end)
+    lo, hi = np.minimum(at_start, at_end), np.maximum(at_start, at_end)
+    pts = np.union1d(curve.t, turning_points(curve))
+    i0 = np.searchsorted(pts, start, side="right")   # points strictly inside (start, end)
+    i1 = np.searchsorted(pts, end, side="left")
+    has = np.flatnonzero(i1 > i0)
+    if not has.size:
+        return lo, hi
+    vals = np.append(evaluate(curve, pts), np.nan)    # a sentinel: reduceat needs index < len
+    a, b = i0[has], i1[has]
+    if np.all(a[1:] >= b[:-1]):  # sorted, disjoint: one reduceat over [a0, b0, a1, b1, ...]
+        edges = np.stack([a, b], axis=1).ravel()
+        lo[has] = np.minimum(lo[has], np.minimum.reduceat(vals, edges)[::2])
+        hi[has] = np.maximum(hi[has], np.maximum.reduceat(vals, edges)[::2])
+    else:
+        for k, j0, j1 in zip(has, a, b, strict=True):
+            lo[k] = min(lo[k], vals[j0:j1].min())
+            hi[k] = max(hi[k], vals[j0:j1].max())
+    return lo, hi

@@ -17,8 +17,9 @@ from lipsync_core.curves import (
     segment_peak_accel,
     segment_peak_speed,
 )
+from lipsync_core.intervals import sound_interval
 from lipsync_core.tags import TagTrack
-from lipsync_core.visemes import VisemeSet, default_visemes
+from lipsync_core.visemes import VisemeSet, default_visemes, normalize_phoneme, phoneme_classes
 
 #: Largest |in_tangent - out_tangent| (per second) still counted as C1 continuous.
 C1_TOLERANCE = 1e-9
@@ -52,6 +53,52 @@ def contact_rates(clip: Clip, tags: TagTrack, visemes: VisemeSet) -> dict:
     return {"bilabial_closure": _rate(sealed[is_b]), "labiodental_contact": _rate(tucked[is_f])}
 
 
+#: Sampling step (s) of the interval rates: a sound is 30 ms or more, a step of 1 ms finds the
+#: instant of a seal or a contact to within a millisecond.
+INTERVAL_STEP = 1e-3
+
+
+def interval_rates(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None) -> dict:
+    """Per phonetic class (``data/phoneme_classes.toml``), over each tagged phoneme's sound
+    (its time to its end, or to the next tag):
+
+    - ``bilabial_sealed``: P/B/M whose lips seal at some instant of the sound;
+    - ``labiodental_tucked``: F/V whose lower lip is tucked, lips close, at some instant;
+    - ``vowel_sealed_midpoint``: vowels whose lips are sealed at the sound's midpoint (lower is
+      better); ``vowel_open_nucleus``: vowels open over the whole middle half.
+
+    Tags without a phoneme are left out. The sound is sampled every `INTERVAL_STEP`."""
+    visemes = visemes or default_visemes()
+    classes = phoneme_classes()
+    c = rig.CONTACTS
+    groups: dict[str, list[tuple[float, float]]] = {"bilabial": [], "labiodental": [], "vowel": []}
+    for i, tag in enumerate(tags.tags):
+        ph = normalize_phoneme(tag.phoneme) if tag.phoneme else None
+        for name, members in groups.items():
+            if ph in classes[name]:
+                members.append(sound_interval(tags, i))
+
+    def aperture_and_tuck(s: float, e: float):
+        x = np.arange(s, max(e, s) + 1e-12, INTERVAL_STEP)
+        v = clip.evaluate(x)
+        ap = rig.measure("lip_aperture", v)
+        tuck = v["lower_lip_in"] >= c["labiodental_min_lower_lip_in"]
+        return ap, tuck & (ap <= c["labiodental_max_aperture"])
+
+    sealed = [bool((aperture_and_tuck(s, e)[0] <= c["seal_max_aperture"]).any())
+              for s, e in groups["bilabial"]]
+    tucked = [bool(aperture_and_tuck(s, e)[1].any()) for s, e in groups["labiodental"]]
+    mids = np.array([(s + e) / 2 for s, e in groups["vowel"]])
+    mid_sealed = (rig.measure("lip_aperture", clip.evaluate(mids)) <= c["seal_max_aperture"]
+                  if mids.size else np.zeros(0, bool))
+    nucleus_open = [bool((aperture_and_tuck(s + 0.25 * (e - s), s + 0.75 * (e - s))[0]
+                          > c["seal_max_aperture"]).all()) for s, e in groups["vowel"]]
+    return {"bilabial_sealed": _rate(np.array(sealed, bool)),
+            "labiodental_tucked": _rate(np.array(tucked, bool)),
+            "vowel_sealed_midpoint": _rate(np.asarray(mid_sealed, bool)),
+            "vowel_open_nucleus": _rate(np.array(nucleus_open, bool))}
+
+
 def curve_dynamics(curve: Curve, duration: float) -> dict:
     """Peak speed and acceleration, RMS jerk over [0, duration], key count, C1 mismatch."""
     span = max(duration, float(curve.t[-1]) - min(0.0, float(curve.t[0])))
@@ -77,7 +124,9 @@ def curve_dynamics(curve: Curve, duration: float) -> dict:
 
 
 def clip_metrics(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None) -> dict:
-    """All objective metrics of ``clip`` against ``tags`` (a JSON-ready dict)."""
+    """All objective metrics of ``clip`` against ``tags`` (a JSON-ready dict): constraints over
+    their visemes' spans and at the tags' onsets, contact rates at onsets and (when tags carry
+    ``end``) per class over each sound, and the curves' dynamics."""
     visemes = visemes or default_visemes()
     check = check_constraints(clip.curves, tags, visemes)
     by_kind = {}
@@ -93,7 +142,10 @@ def clip_metrics(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None) -
         "method": clip.method,
         "duration": clip.duration,
         "constraints": summary,
+        "constraints_at_onset": check_constraints(clip.curves, tags, visemes, spans=False).summary(0),
         **contact_rates(clip, tags, visemes),
+        "intervals": interval_rates(clip, tags, visemes) if any(t.end is not None for t in tags.tags)
+        else None,
         "key_count": clip.key_count,
         "c1": all(m["c1"] for m in params.values()),
         "peak_velocity": max(m["peak_velocity"] for m in params.values()),

@@ -36,6 +36,11 @@ class Viseme:
     phonemes: tuple[str, ...]
     rationale: str
     constraints: dict[str, Constraint] = field(hash=False)
+    #: where in its sound the constraints hold: fractions (start, end) of the tag's interval
+    #: (its time to its end, or to the next tag); (0, 0) is the tag's instant alone
+    span: tuple[float, float] = (0.0, 0.0)
+    #: parameters whose constraints the contact velocity mode keeps whatever the speed limit
+    requires: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -118,6 +123,21 @@ def _parse_constraint(spec: object, param: str, err) -> Constraint:
     raise AssertionError  # err raises
 
 
+def _parse_span(value: object, err) -> tuple[float, float]:
+    """``[a, b]``: fractions of a tag's sound, 0 <= a <= b <= 1."""
+    if (not isinstance(value, list) or len(value) != 2
+            or not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                       for x in value)):
+        err(f"span must be [start, end], fractions of the sound (e.g. [0.25, 0.75]), got {value!r}")
+    a, b = (float(x) for x in value)
+    if not (0.0 <= a <= 1.0 and 0.0 <= b <= 1.0):
+        err(f"span [{a}, {b}] reaches outside its own sound into a neighbour's: both ends must be "
+            f"fractions in [0, 1]")
+    if a > b:
+        err(f"span [{a}, {b}] contradicts itself: its start is after its end")
+    return a, b
+
+
 def parse_visemes(text: str, source: str = "visemes.toml", require_cmu: bool = True) -> VisemeSet:
     """Parse and validate viseme definitions from TOML text.
 
@@ -148,10 +168,10 @@ def parse_visemes(text: str, source: str = "visemes.toml", require_cmu: bool = T
             err(f"viseme name {name!r} must be an identifier (letters, digits, _)")
         if not isinstance(body, dict):
             err("expected a table with phonemes, rationale and constraints")
-        unknown = set(body) - {"phonemes", "rationale", "constraints"}
+        unknown = set(body) - {"phonemes", "rationale", "constraints", "span", "requires"}
         if unknown:
-            err(f"unknown field(s) {sorted(unknown)} (expected phonemes, rationale, constraints)",
-                sorted(unknown)[0])
+            err(f"unknown field(s) {sorted(unknown)} (expected phonemes, rationale, constraints, "
+                f"span, requires)", sorted(unknown)[0])
         phonemes = body.get("phonemes", [])
         if not isinstance(phonemes, list) or not all(isinstance(p, str) and p for p in phonemes):
             err("phonemes must be a list of ARPAbet symbols", "phonemes")
@@ -167,13 +187,22 @@ def parse_visemes(text: str, source: str = "visemes.toml", require_cmu: bool = T
             if param not in rig.PARAMETERS:
                 err(f"unknown parameter {param!r} (expected one of {', '.join(rig.PARAMETERS)})", param)
             constraints[param] = _parse_constraint(spec, param, lambda m, _p=param: err(m, _p))
+        span = _parse_span(body.get("span", [0.0, 0.0]), lambda m: err(m, "span"))
+        requires = body.get("requires", [])
+        if not isinstance(requires, list) or not all(isinstance(r, str) for r in requires):
+            err("requires must be a list of parameter names", "requires")
+        for r in requires:
+            c = constraints.get(r)
+            if c is None or c.kind == "relative":
+                err(f"requires {r!r}, but the viseme has no absolute/min/max/range constraint on it "
+                    f"(constrained: {', '.join(constraints) or 'nothing'})", "requires")
         for p in phonemes:
             key = normalize_phoneme(p)
             if key in phoneme_map:
                 err(f"phoneme {key} is already mapped to viseme {phoneme_map[key]}", "phonemes")
             phoneme_map[key] = name
         visemes[name] = Viseme(name, tuple(normalize_phoneme(p) for p in phonemes),
-                               rationale.strip(), constraints)
+                               rationale.strip(), constraints, span, tuple(requires))
 
     if "sil" not in visemes:
         raise InputError("a 'sil' viseme (rest pose) is required", source, "visemes")
@@ -202,3 +231,11 @@ def default_visemes() -> VisemeSet:
     """The bundled ``lipsync_core/data/visemes.toml``."""
     text = resources.files("lipsync_core").joinpath("data/visemes.toml").read_text(encoding="utf-8")
     return parse_visemes(text, "lipsync_core/data/visemes.toml")
+
+
+@lru_cache(maxsize=1)
+def phoneme_classes() -> dict[str, tuple[str, ...]]:
+    """The phonetic classes of ``data/phoneme_classes.toml``: class -> ARPAbet phonemes."""
+    raw = tomllib.loads(resources.files("lipsync_core").joinpath("data/phoneme_classes.toml")
+                        .read_text(encoding="utf-8"))
+    return {name: tuple(p) for name, p in raw["classes"].items()}

@@ -85,7 +85,7 @@ def test_custom_visemes_file(tmp_path):
     r = run("animate", EXAMPLE, "--visemes", mine, "-o", tmp_path / "c.json")
     assert r.returncode == 0, r.stderr
     keys = json.loads((tmp_path / "c.json").read_text())["parameters"]["jaw_down"]
-    assert [0.2, 0.9] in [k[:2] for k in keys]
+    assert 0.9 in [k[1] for k in keys]
     broken = tmp_path / "broken.toml"
     broken.write_text(text.replace('phonemes = ["F", "V"]', 'phonemes = ["F"]'))
     one_line_error(run("animate", EXAMPLE, "--visemes", broken, "-o", tmp_path / "d.json"),

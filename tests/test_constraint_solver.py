@@ -97,8 +97,9 @@ def test_recheck_repairs_what_the_single_pass_breaks():
 
 
 def test_golden_nice_job(example_path):
-    """'Nice job!' (sil nn aa SS CH aa PP sil), velocity pass off, hand-checked keys."""
-    clip = animate(read_tags(example_path), "constraint")
+    """'Nice job!' (sil nn aa SS CH aa PP sil), velocity pass off, constraints at the tags'
+    instants (the paper's reading), hand-checked keys."""
+    clip = animate(read_tags(example_path), "constraint", options=SolverOptions(spans=False))
     jaw = clip.curves["jaw_down"]
     # sil 0 -> 0; nn range [0.1, 0.35] broken below -> 0.1; aa min 0.55 -> 0.55; SS max 0.1 -> 0.1;
     # CH range [0.05, 0.2] holds in the single pass (0.08) but the aa key at 0.6 lifts it to
@@ -141,9 +142,9 @@ def test_paper_pass_bounds_slopes_not_the_curve_but_strict_does():
 def test_velocity_modes_report_moved_keys(example_path):
     tags = read_tags(example_path)
     off = animate(tags, "constraint")
-    paper = animate(tags, "constraint", options=SolverOptions(max_velocity=4.0))
+    paper = animate(tags, "constraint", options=SolverOptions(max_velocity=4.0, velocity_mode="paper"))
     strict = animate(tags, "constraint", options=SolverOptions(max_velocity=4.0, velocity_mode="strict"))
-    assert off.meta["velocity"] == {"mode": "off", "keys_moved": 0}
+    assert off.meta["velocity"] == {"mode": "off", "keys_moved": 0, "exceeded": []}
     assert paper.meta["velocity"]["mode"] == "paper" and paper.meta["velocity"]["keys_moved"] > 0
     assert strict.meta["velocity"]["keys_moved"] >= paper.meta["velocity"]["keys_moved"]
     x = np.linspace(0, 1, 20001)

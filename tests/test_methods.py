@@ -46,7 +46,10 @@ def test_constraint_coarticulates_where_baseline_does_not():
     tags = track((0.0, "sil"), (0.3, "PP"), (0.42, "ou"), (0.8, "sil"))
     con = animate(tags, "constraint")
     base = animate(tags, "baseline")
-    assert con.curves["mouth_wide"](0.3) < -0.2
+    # late in the /m/'s closure (its span [0, 0.7] of 0.3-0.42 s) the lips are still sealed
+    # and already rounding for the /u/
+    assert con.curves["mouth_open"](0.38) == pytest.approx(-0.25)
+    assert con.curves["mouth_wide"](0.38) < -0.1
     assert base.curves["mouth_wide"](0.3) == 0.0
     # Both keep the lips sealed on the /m/.
     for clip in (con, base):

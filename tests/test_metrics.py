@@ -51,12 +51,17 @@ def test_methods_compared_on_example(example_path):
     con = clip_metrics(animate(tags, "constraint"), tags)
     base = clip_metrics(animate(tags, "baseline"), tags)
     dom = clip_metrics(animate(tags, "dominance"), tags)
-    assert con["constraints"]["all_met"] and base["constraints"]["all_met"]
+    # the baseline keys full poses at the onsets: met there, not over the sounds' spans
+    assert con["constraints"]["all_met"] and base["constraints_at_onset"]["all_met"]
+    assert not base["constraints"]["all_met"]
     assert not dom["constraints"]["all_met"]
     assert con["c1"] and base["c1"] and not dom["c1"]
-    # Co-articulation moves less than full poses: slower peak speed, fewer keys' worth of jerk.
-    assert con["peak_velocity"] <= base["peak_velocity"]
-    assert con["rms_jerk"] < base["rms_jerk"]
+    # Co-articulation moves less than full poses: slower peak speed, fewer keys' worth of jerk
+    # (at the onsets, the paper's reading; holding constraints over their spans leaves less time
+    # to move between them, which is what the velocity limit is for)
+    paper = clip_metrics(animate(tags, "constraint", options=SolverOptions(spans=False)), tags)
+    assert paper["peak_velocity"] <= base["peak_velocity"]
+    assert paper["rms_jerk"] < base["rms_jerk"]
     strict = clip_metrics(animate(tags, "constraint", options=SolverOptions(
         max_velocity=3.0, velocity_mode="strict")), tags)
     assert strict["peak_velocity"] <= 3.0 + 1e-9

@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 from conftest import tag_tracks
 from lipsync_core import rig
 from lipsync_core.checks import check_constraints
+from lipsync_core.intervals import held_constraints
 from lipsync_core.curves import evaluate, segment_peak_speed
 from lipsync_core.methods import SolverOptions, animate
 from lipsync_core.metrics import contact_rates
@@ -44,11 +45,11 @@ def test_every_constraint_met_without_velocity_limit(tags):
     check = check_constraints(clip.curves, tags, VS)
     assert not check.violated.any(), check.summary()
     assert clip.meta["constraints"]["all_met"]
-    # Independently of the solver's own report: evaluate each bound at its tag time.
-    for tag in tags.tags:
-        for p, c in VS[tag.viseme].constraints.items():
-            if c.kind != "relative":
-                assert c.violation(float(clip.curves[p](tag.time))) <= 1e-9
+    # Independently of the solver's own report: sample each bound over its interval.
+    for h in held_constraints(tags, VS):
+        if h.constraint.kind != "relative":
+            y = clip.curves[h.param](np.linspace(h.start, h.end, 64))
+            assert max(h.constraint.violation(float(v)) for v in y) <= 1e-9, h
 
 
 @given(tag_tracks(), st.floats(0.5, 12.0))

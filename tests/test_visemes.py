@@ -100,6 +100,7 @@ def test_edit_changes_the_solution():
                         {"time": 0.4, "viseme": "sil"}], 0.5, vs2)
     a = animate(tags, "constraint", default_visemes())
     b = animate(tags, "constraint", vs2)
-    assert a.curves["jaw_down"](0.2) == pytest.approx(0.55)
-    assert b.curves["jaw_down"](0.2) == pytest.approx(0.8)
+    # over the vowel's nucleus (its span [0.25, 0.75] of 0.2-0.4 s)
+    assert a.curves["jaw_down"](0.3) == pytest.approx(0.55)
+    assert b.curves["jaw_down"](0.3) == pytest.approx(0.8)
     assert a.meta["visemes_sha256"] != b.meta["visemes_sha256"]

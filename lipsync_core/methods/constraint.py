@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,7 +28,7 @@ from lipsync_core.clip import Clip
 from lipsync_core.constraints import TOLERANCE, Constraint
 from lipsync_core.curves import Curve, evaluate, hermite, pchip_tangent, tangent_at
 from lipsync_core.methods.options import SolverOptions, split_tracks, start_end_keys
-from lipsync_core.methods.velocity import paper_pass, strict_pass
+from lipsync_core.methods.velocity import contact_pass, paper_pass, strict_pass
 from lipsync_core.tags import TagTrack
 from lipsync_core.visemes import VisemeSet, default_visemes
 
@@ -46,6 +46,8 @@ class TrackReport:
     relative_keys: int = 0
     velocity_keys_moved: int = 0
     velocity_sweeps: int = 0
+    required_keys: int = 0     # contact mode: keys holding a requirement
+    velocity_exceeded: list = field(default_factory=list)  # contact mode: spans over the limit
 
 
 def _value_at(kt: list[float], kv: list[float], t: float) -> float:
@@ -142,15 +144,41 @@ def _recheck(kt: np.ndarray, kv: np.ndarray, bt: np.ndarray, lo: np.ndarray, hi:
     return kt, kv, rounds, added
 
 
+def _required_keys(kt: np.ndarray, kv: np.ndarray, times: list[float], cons: list[Constraint],
+                   required: list[bool], lo_p: float, hi_p: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Keys at every required keyframe (a key at the curve's value where there is none, so the
+    requirement becomes a bound on a key value) and each key's admissible [lo, hi]."""
+    req = [(t, c) for t, c, r in zip(times, cons, required, strict=True) if r and c.kind != "relative"]
+    if req:
+        rt = np.array([t for t, _ in req])
+        at = np.searchsorted(kt, rt)
+        have = (at < len(kt)) & (np.abs(kt[np.minimum(at, len(kt) - 1)] - rt) <= 1e-12)
+        missing = rt[~have]
+        if missing.size:
+            values = evaluate(Curve.from_keys(kt, kv), missing) if kt.size else np.zeros(missing.size)
+            where = np.searchsorted(kt, missing)
+            kt, kv = np.insert(kt, where, missing), np.insert(kv, where, values)
+    lo, hi = np.full(len(kt), lo_p), np.full(len(kt), hi_p)
+    for t, c in req:
+        i = int(np.searchsorted(kt, t))
+        lo[i], hi[i] = max(lo[i], c.lo), min(hi[i], c.hi)
+    return kt, kv, lo, hi
+
+
 def solve_track(keyframes: list[tuple[float, Constraint]], duration: float, param: str,
-                opts: SolverOptions, max_velocity: float = math.inf) -> tuple[Curve, TrackReport]:
-    """Solve one parameter track: ``keyframes`` are (time s, constraint) in time order."""
+                opts: SolverOptions, max_velocity: float = math.inf,
+                required: list[bool] | None = None) -> tuple[Curve, TrackReport]:
+    """Solve one parameter track: ``keyframes`` are (time s, constraint) in time order;
+    ``required`` flags the ones the contact velocity mode keeps (default: none)."""
     times = [t for t, _ in keyframes]
-    return _solve(times, [c for _, c in keyframes], duration, param, opts, max_velocity)
+    return _solve(times, [c for _, c in keyframes], duration, param, opts, max_velocity,
+                  required or [False] * len(times))
 
 
 def _solve(times: list[float], cons: list[Constraint], duration: float, param: str,
-           opts: SolverOptions, max_velocity: float) -> tuple[Curve, TrackReport]:
+           opts: SolverOptions, max_velocity: float, required: list[bool]
+           ) -> tuple[Curve, TrackReport]:
     rep = TrackReport(keyframes=len(times))
     if not times:
         return Curve.from_keys([0.0], [0.0]), TrackReport(keys=1)
@@ -183,8 +211,14 @@ def _solve(times: list[float], cons: list[Constraint], duration: float, param: s
         if opts.velocity_mode == "paper":
             va, rep.velocity_keys_moved = paper_pass(ta, va, max_velocity)
             rep.velocity_sweeps = 1
-        else:
+        elif opts.velocity_mode == "strict":
             va, rep.velocity_keys_moved, rep.velocity_sweeps = strict_pass(ta, va, max_velocity)
+        else:
+            ta, va, klo, khi = _required_keys(ta, va, times, cons, required, lo_p, hi_p)
+            rep.required_keys = int(np.count_nonzero((klo > lo_p) | (khi < hi_p)))
+            va, rep.velocity_keys_moved, rep.velocity_sweeps, spans = contact_pass(
+                ta, va, max_velocity, klo, khi)
+            rep.velocity_exceeded = [{"parameter": param, **sp} for sp in spans]
     va = np.clip(va, lo_p, hi_p)
     if not ta.size:  # only bounds that neutral already meets, and no room for start/end keys
         ta, va = np.array([times[0]]), np.zeros(1)
@@ -201,19 +235,22 @@ def solve_constraint(tags: TagTrack, visemes: VisemeSet | None = None,
     opts = options or SolverOptions()
     velocities = opts.velocities()
     curves, reports = {}, {}
-    for param, (times, cons) in split_tracks(tags, visemes).items():
+    for param, (times, cons, required) in split_tracks(tags, visemes, opts.spans).items():
         curves[param], reports[param] = _solve(times, cons, tags.duration, param, opts,
-                                               velocities[param])
-    check = check_constraints(curves, tags, visemes)
+                                               velocities[param], required)
+    check = check_constraints(curves, tags, visemes, opts.spans)
     velocity_on = any(math.isfinite(v) for v in velocities.values())
     meta = {
         "options": opts.to_meta(),
         "visemes_sha256": visemes.sha256,
-        "tracks": {p: vars(r) for p, r in reports.items()},
+        "tracks": {p: {k: v for k, v in vars(r).items() if k != "velocity_exceeded"}
+                   for p, r in reports.items()},
         "constraints": check.summary(),
         "velocity": {
             "mode": opts.velocity_mode if velocity_on else "off",
             "keys_moved": sum(r.velocity_keys_moved for r in reports.values()),
+            # contact mode: where a requirement needed more speed than the limit allows
+            "exceeded": [sp for r in reports.values() for sp in r.velocity_exceeded],
         },
         "recheck": {
             "rounds": max(r.recheck_rounds for r in reports.values()),

@@ -8,10 +8,11 @@ from dataclasses import asdict, dataclass, field
 
 from lipsync_core import rig
 from lipsync_core.constraints import Constraint
+from lipsync_core.intervals import held_constraints
 from lipsync_core.tags import MIN_GAP, TagTrack
 from lipsync_core.visemes import VisemeSet
 
-VELOCITY_MODES = ("paper", "strict")
+VELOCITY_MODES = ("contact", "paper", "strict")
 
 
 @dataclass(frozen=True)
@@ -25,15 +26,21 @@ class SolverOptions:
     max_velocity: the max articulator speed, one number for every parameter or a mapping
         parameter -> speed (missing ones: ``math.inf``). ``inf`` switches the velocity pass off.
         Used by ``constraint`` only (the baseline has no velocity pass).
-    velocity_mode: ``paper`` is the exact pass of the paper's Fig. 5 (key-to-key slopes);
-        ``strict`` guarantees |curve'(t)| <= max velocity at every t of the final curve.
+    velocity_mode: ``contact`` (the default) keeps every requirement (seals, lip-teeth contacts,
+        vowel openings: the visemes' ``requires``) and spends the speed limit on everything
+        else, by the smallest change to the key values; ``paper`` is the exact pass of the
+        paper's Fig. 5 (key-to-key slopes); ``strict`` guarantees |curve'(t)| <= max velocity at
+        every t of the final curve, whatever it costs.
+    spans: each constraint holds over its viseme's span of the tag's sound (``visemes.toml``);
+        False: at the tag's instant only, the paper's reading (for its replication).
     dominance: parameters of the dominance model (see `lipsync_core.methods.dominance`).
     """
 
     pause_threshold: float = 0.45
     ramp: float = 0.2
     max_velocity: float | Mapping[str, float] = math.inf
-    velocity_mode: str = "paper"
+    velocity_mode: str = "contact"
+    spans: bool = True
     dominance: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -66,16 +73,21 @@ class SolverOptions:
         return d
 
 
-def split_tracks(tags: TagTrack, visemes: VisemeSet
-                 ) -> dict[str, tuple[list[float], list[Constraint]]]:
+def split_tracks(tags: TagTrack, visemes: VisemeSet, spans: bool = True
+                 ) -> dict[str, tuple[list[float], list[Constraint], list[bool]]]:
     """The paper's first step: one keyframe track per parameter, holding only the tags whose
-    viseme constrains that parameter, as parallel lists (times in s, constraints) in time order."""
-    tracks: dict[str, tuple[list[float], list[Constraint]]] = {p: ([], []) for p in rig.PARAMETERS}
-    for tag in tags.tags:
-        for param, c in visemes[tag.viseme].constraints.items():
-            times, cons = tracks[param]
-            times.append(tag.time)
-            cons.append(c)
+    viseme constrains that parameter, as parallel lists (times in s, constraints, required) in
+    time order. A constraint held over an interval (its viseme's ``span``) is a keyframe at each
+    end: the tangent rule's segments are monotone, so a bound met at both ends, with no key
+    between, holds all the way."""
+    tracks: dict[str, tuple[list[float], list[Constraint], list[bool]]] = {
+        p: ([], [], []) for p in rig.PARAMETERS}
+    for h in held_constraints(tags, visemes, spans):
+        times, cons, req = tracks[h.param]
+        for t in ((h.start,) if h.end == h.start else (h.start, h.end)):
+            times.append(t)
+            cons.append(h.constraint)
+            req.append(h.required)
     return tracks
 
 

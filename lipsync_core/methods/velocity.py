@@ -70,3 +70,81 @@ def strict_pass(t: np.ndarray, v: np.ndarray, max_velocity: float
         out *= factor
         sweeps += 1
     return out, int(np.count_nonzero(out != np.asarray(v, dtype=float))), sweeps
+
+
+#: Rounds of the contact pass: each tightens the slope budget of segments whose exact peak
+#: speed (with the tangent rule's tangents) still exceeds the limit.
+CONTACT_MAX_ROUNDS = 12
+#: Cost of one unit of slope excess against squared change of key values: high enough that the
+#: limit gives way only where a requirement cannot be met otherwise (an exact L1 penalty).
+EXCESS_COST = 1e3
+
+
+def _qp_keys(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """min sum (v - v0)^2 + EXCESS_COST sum e  s.t.  |v[i+1] - v[i]| <= budget[i] + e[i], e >= 0,
+    lo <= v <= hi (infinite bounds dropped). Clarabel (interior point, sparse). Returns v, e."""
+    import clarabel
+    from scipy import sparse
+
+    n, m = len(v0), len(v0) - 1
+    eye_m = sparse.eye(m, format="csc")
+    diff = sparse.diags([-np.ones(m), np.ones(m)], [0, 1], shape=(m, n), format="csc")
+    rows = [sparse.hstack([diff, -eye_m]), sparse.hstack([-diff, -eye_m]),
+            sparse.hstack([sparse.csc_matrix((m, n)), -eye_m])]
+    rhs = [budget, budget, np.zeros(m)]
+    up, down = np.isfinite(hi), np.isfinite(lo)
+    eye_n = sparse.eye(n, format="csc")
+    if up.any():
+        rows.append(sparse.hstack([eye_n[up], sparse.csc_matrix((int(up.sum()), m))]))
+        rhs.append(hi[up])
+    if down.any():
+        rows.append(sparse.hstack([-eye_n[down], sparse.csc_matrix((int(down.sum()), m))]))
+        rhs.append(-lo[down])
+    A = sparse.vstack(rows, format="csc")
+    b = np.concatenate(rhs)
+    P = sparse.diags(np.concatenate([np.full(n, 2.0), np.zeros(m)]), format="csc")
+    q = np.concatenate([-2.0 * v0, np.full(m, EXCESS_COST)])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10
+    sol = clarabel.DefaultSolver(P, q, A, b, [clarabel.NonnegativeConeT(A.shape[0])], settings)
+    x = np.asarray(sol.solve().x)
+    return np.clip(x[:n], lo, hi), np.maximum(x[n:], 0.0)
+
+
+def contact_pass(t: np.ndarray, v: np.ndarray, max_velocity: float, lo: np.ndarray, hi: np.ndarray
+                 ) -> tuple[np.ndarray, int, int, list[dict]]:
+    """The smallest change of key values (least squares) that keeps every required bound
+    (``lo <= v <= hi``; -inf/inf for keys that carry none) and |curve'| <= ``max_velocity``
+    elsewhere. Where the two cannot both hold, the requirement wins and the segment is reported.
+
+    A convex program: key values with linear slope budgets per segment, started at 2/3 of the
+    limit (a segment between zero-tangent keys peaks at 1.5x its secant) and tightened where the
+    exact peak speed of the resulting curve still exceeds the limit. Returns the values, the keys
+    changed, the rounds, and the segments over the limit: ``{start, end, peak_velocity, excess}``
+    (s, travel/s).
+    """
+    out = np.asarray(v, dtype=float)
+    if not math.isfinite(max_velocity) or len(out) < 2:
+        return out.copy(), 0, 0, []
+    h = np.diff(t)
+    factor = np.full(len(h), 2.0 / 3.0)
+    rounds, new = 0, out.copy()
+    peak = segment_peak_speed(Curve.from_keys(t, out))
+    if not (peak > max_velocity).any() and np.all((out >= lo) & (out <= hi)):
+        return out.copy(), 0, 0, []
+    excess = np.zeros(len(h))
+    while rounds < CONTACT_MAX_ROUNDS:
+        rounds += 1
+        new, excess = _qp_keys(out, lo, hi, factor * max_velocity * h)
+        peak = segment_peak_speed(Curve.from_keys(t, new))
+        over = (peak > max_velocity * (1 + 1e-9)) & (excess <= 1e-9)
+        if not over.any():
+            break
+        factor[over] *= max_velocity / peak[over] * (1 - 1e-6)
+    over = peak > max_velocity * (1 + 1e-6)
+    spans = [{"start": float(t[i]), "end": float(t[i + 1]), "peak_velocity": float(peak[i]),
+              "excess": float(peak[i] - max_velocity)} for i in np.flatnonzero(over)]
+    moved = int(np.count_nonzero(np.abs(new - out) > 1e-12))
+    return new, moved, rounds, spans
