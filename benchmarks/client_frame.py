@@ -22,9 +22,9 @@ from study_app.sessions import Unit  # noqa: E402
 
 
 def main() -> int:
-    from stimuli.build import build_set
-
     import argparse
+
+    from stimuli.build import build_set
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("seconds", nargs="?", default="15", help="seconds of frames to measure (default 15)")

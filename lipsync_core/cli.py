@@ -69,7 +69,8 @@ def _metrics_table(m: dict) -> str:
         iv = m["intervals"]
         lines += [f"within each sound    P/B/M sealed {rate(iv['bilabial_sealed'])}, F/V tucked "
                   f"{rate(iv['labiodental_tucked'])}, vowels sealed at midpoint "
-                  f"{rate(iv['vowel_sealed_midpoint'])}, open over the nucleus {rate(iv['vowel_open_nucleus'])}"]
+                  f"{rate(iv['vowel_sealed_midpoint'])}, open over the nucleus "
+                  f"{rate(iv['vowel_open_nucleus'])}"]
     lines += [
         f"keys                 {m['key_count']}",
         f"C1 continuous        {'yes' if m['c1'] else 'no'}",

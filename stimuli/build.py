@@ -27,6 +27,7 @@ from pathlib import Path
 from lipsync_core import __version__
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic, write_json
+from lipsync_core.methods.options import SolverOptions
 
 FORMAT = "lipsync.stimuli"
 SPEC_FORMAT = "lipsync.stimuli-spec"
@@ -63,6 +64,43 @@ def code_sha() -> str:
     return h.hexdigest()
 
 
+_SOLVER_KEYS = ("max_velocity", "velocity_mode", "spans", "pause_threshold", "ramp")
+
+
+def method_options(spec: dict, method_id: str, src: str = "spec") -> tuple[str, SolverOptions]:
+    """The solver and options of one of the spec's methods: ``[solver]``'s keys, overridden by
+    those of its own ``[solver.ID]`` table. An id that is not a method's name (a variant, e.g.
+    ``constraint_contact``) names its method there: ``method = "constraint"``."""
+    from lipsync_core.methods import METHODS
+
+    solver = spec.get("solver", {})
+    own = solver.get(method_id, {})
+    where = f"solver.{method_id}"
+    if not isinstance(own, dict):
+        raise InputError("expected a table of solver options", src, where)
+    shared = {k: v for k, v in solver.items() if not isinstance(v, dict)}
+    for table, name in ((shared, "solver"), (own, where)):
+        unknown = set(table) - set(_SOLVER_KEYS) - ({"method"} if table is own else set())
+        if unknown:
+            raise InputError(f"unknown key(s) {', '.join(sorted(unknown))} (expected "
+                             f"{', '.join(_SOLVER_KEYS)}{', method' if table is own else ''})", src, name)
+    method = own.get("method", method_id)
+    if method not in METHODS:
+        raise InputError(f"method {method_id!r} is not one of {', '.join(METHODS)}; a variant "
+                         f"names its method in [solver.{method_id}] method = \"...\"", src, "methods")
+    merged = {**shared, **{k: v for k, v in own.items() if k != "method"}}
+    try:
+        opts = SolverOptions(max_velocity=float(merged.get("max_velocity", float("inf"))),
+                             velocity_mode=merged.get("velocity_mode", "contact"),
+                             spans=bool(merged.get("spans", True)),
+                             pause_threshold=float(merged.get("pause_threshold",
+                                                              SolverOptions.pause_threshold)),
+                             ramp=float(merged.get("ramp", SolverOptions.ramp)))
+    except (TypeError, ValueError) as e:
+        raise InputError(str(e), src, where if own else "solver") from None
+    return method, opts
+
+
 def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
     """The validated spec and the folder its relative paths are resolved against."""
     path = Path(path) if path else default_spec_path()
@@ -77,10 +115,15 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
     src = str(path)
     if spec.get("format") != SPEC_FORMAT or spec.get("version") != 1:
         raise InputError(f'expected format = "{SPEC_FORMAT}", version = 1', src, "format")
-    from lipsync_core.methods import METHODS
     methods = spec.get("methods")
-    if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods):
-        raise InputError(f"methods must be a list of {', '.join(METHODS)}", src, "methods")
+    if (not isinstance(methods, list) or not methods or len(set(methods)) != len(methods)
+            or not all(isinstance(m, str) and m.isidentifier() for m in methods)):
+        raise InputError("methods must be a list of distinct method ids", src, "methods")
+    solver = spec.setdefault("solver", {})
+    if not isinstance(solver, dict):
+        raise InputError("solver must be a table", src, "solver")
+    for m in methods:
+        method_options(spec, m, src)  # every method resolves to a solver and valid options
     phrases = spec.get("phrases")
     if not isinstance(phrases, list) or not phrases:
         raise InputError("expected [[phrases]] with id and text", src, "phrases")
@@ -101,7 +144,6 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
         if "tags" in ph and "audio" not in ph:
             raise InputError("hand-corrected tags need the recording they time (audio = ...)", src, where)
     spec.setdefault("seed", 0)
-    spec.setdefault("solver", {})
     spec.setdefault("voice", {})
     spec.setdefault("render", {})
     if "msaa" in spec["render"]:
@@ -166,7 +208,8 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
               size: str | None = None, progress=None) -> dict:
     """Build (or bring up to date) the stimulus set in ``out``; returns the manifest."""
     from lipsync_core.clip import read_clip, write_clip
-    from lipsync_core.methods import SolverOptions, animate
+    from lipsync_core.methods import animate
+    from lipsync_core.metrics import interval_rates
     from lipsync_core.plot import figure_png, plot_curves
     from lipsync_core.speech.align import align_file
     from lipsync_core.tags import read_tags, write_tags
@@ -182,10 +225,9 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
 
         frame_size = parse_size(b.size, "render.size")  # checked once, before any work
     visemes = default_visemes()
-    solver = spec["solver"]
-    options = SolverOptions(max_velocity=float(solver.get("max_velocity", float("inf"))),
-                            velocity_mode=solver.get("velocity_mode", "paper"))
     methods = spec["methods"]
+    solvers = {m: method_options(spec, m) for m in methods}
+    warnings = []
     phrases = spec["phrases"]
     steps = 1 + len(phrases) * (2 + len(methods) * (3 + (1 if render else 0)))
     done = 0
@@ -238,11 +280,14 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
                  "audio": wav_rel, "tags": tags_rel, "duration": tags.duration, "methods": {}}
         for m in methods:
             clip_rel = f"{pid}/{m}.clip.json"
-            clip_key = _hash("clip", tags_sha, m, options.to_meta(), visemes.sha256, b.code)
+            solver, options = solvers[m]
+            clip_key = _hash("clip", tags_sha, solver, options.to_meta(), visemes.sha256, b.code)
             clip_sha = b.make(clip_rel, "clip", clip_key,
-                              lambda p, m=m, t=tags: write_clip(p, animate(t, m, visemes, options)))
+                              lambda p, s=solver, o=options, t=tags: write_clip(p, animate(t, s, visemes, o)))
             tick(f"{pid}: {m} clip")
             clip = read_clip(out / clip_rel)
+            rates = interval_rates(clip, tags, visemes)
+            warnings += [f"{pid}/{m}: {w}" for w in rate_warnings(rates)]
             glb_rel = f"{pid}/{m}.glb"
             b.make(glb_rel, "glb", _hash("glb", char_sha, clip_sha, wav_rel),
                    lambda p, c=clip, w=wav_rel: export_clips([c], out / "character.glb", p,
@@ -252,7 +297,8 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
             b.make(plot_rel, "plot", _hash("plot", clip_sha, tags_sha, b.code),
                    lambda p, c=clip, t=tags: write_atomic(p, figure_png(plot_curves([c], t, visemes))))
             tick(f"{pid}: {m} plot")
-            files = {"clip": clip_rel, "glb": glb_rel, "plot": plot_rel}
+            files = {"clip": clip_rel, "glb": glb_rel, "plot": plot_rel, "solver": solver,
+                     "options": options.to_meta(), "rates": rates}
             if render:
                 from stimuli.video import render_video
 
@@ -279,8 +325,21 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
         "bit_stable": sorted(BIT_STABLE), "files": dict(sorted(b.files.items())),
     }
     write_json(out / "manifest.json", manifest)
-    manifest["_built"], manifest["_skipped"] = b.built, b.skipped
+    manifest["_built"], manifest["_skipped"], manifest["_warnings"] = b.built, b.skipped, warnings
     return manifest
+
+
+def rate_warnings(rates: dict) -> list[str]:
+    """What a clip misses of what its sounds need (``metrics.interval_rates``), in words."""
+    out = []
+    for key, what, bad_is_hit in (("bilabial_sealed", "P/B/M sealed", False),
+                                  ("labiodental_tucked", "F/V lower lip tucked", False),
+                                  ("vowel_sealed_midpoint", "vowels sealed at their midpoint", True)):
+        r = rates[key]
+        misses = r["hits"] if bad_is_hit else r["tags"] - r["hits"]
+        if r["tags"] and misses:
+            out.append(f"{what} {r['hits']}/{r['tags']}")
+    return out
 
 
 def check_set(folder: str | Path) -> list[str]:

@@ -72,6 +72,8 @@ def cmd_stimuli_build(args) -> int:
     with progress("stimuli") as bar:
         m = build_set(args.spec, args.output, force=args.force, render=not args.no_video, size=args.size,
                       progress=bar)
+    for w in m["_warnings"]:
+        print(f"lipsync stimuli build: warning: {w}", file=sys.stderr)
     print(f"{args.output}: {len(m['phrases'])} phrases x {len(m['methods'])} methods; built "
           f"{m['_built']} files, {m['_skipped']} up to date", file=sys.stderr)
     return 0

@@ -34,7 +34,7 @@ class Solve(BaseModel):
     tags: dict
     methods: list[str] = Field(default_factory=lambda: ["constraint"], min_length=1, max_length=3)
     max_velocity: float | None = Field(default=None, gt=0)
-    velocity_mode: str = "paper"
+    velocity_mode: str = "contact"
 
 
 class Save(BaseModel):
@@ -50,7 +50,7 @@ class Export(BaseModel):
     method: str = "constraint"
     kind: str = Field(pattern="^(clip|glb|mp4)$")
     max_velocity: float | None = Field(default=None, gt=0)
-    velocity_mode: str = "paper"
+    velocity_mode: str = "contact"
 
 
 def velocity_limited(clip, limit: float) -> list[dict]:

@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 from conftest import tag_tracks
 from lipsync_core import rig
 from lipsync_core.checks import check_constraints
-from lipsync_core.intervals import held_constraints
 from lipsync_core.curves import evaluate, segment_peak_speed
+from lipsync_core.intervals import held_constraints
 from lipsync_core.methods import SolverOptions, animate
 from lipsync_core.metrics import contact_rates
 from lipsync_core.visemes import default_visemes

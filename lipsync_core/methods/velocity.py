@@ -107,7 +107,7 @@ def _qp_keys(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray
     q = np.concatenate([-2.0 * v0, np.full(m, EXCESS_COST)])
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-9
     sol = clarabel.DefaultSolver(P, q, A, b, [clarabel.NonnegativeConeT(A.shape[0])], settings)
     x = np.asarray(sol.solve().x)
     return np.clip(x[:n], lo, hi), np.maximum(x[n:], 0.0)
@@ -142,7 +142,8 @@ def contact_pass(t: np.ndarray, v: np.ndarray, max_velocity: float, lo: np.ndarr
         over = (peak > max_velocity * (1 + 1e-9)) & (excess <= 1e-9)
         if not over.any():
             break
-        factor[over] *= max_velocity / peak[over] * (1 - 1e-6)
+        # a little past the exact ratio: a segment's peak also moves with its neighbours' keys
+        factor[over] *= max_velocity / peak[over] * 0.97
     over = peak > max_velocity * (1 + 1e-6)
     spans = [{"start": float(t[i]), "end": float(t[i + 1]), "peak_velocity": float(peak[i]),
               "excess": float(peak[i] - max_velocity)} for i in np.flatnonzero(over)]
