@@ -8,7 +8,7 @@ OUT    ?= demo-out
 CLIENT := study_app/web/dist/client.js
 SERVE  ?= 1
 
-.PHONY: demo test lint bench bench-align lock clean
+.PHONY: demo test lint bench bench-align bench-quality festival lock clean
 
 $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	@# EGL (Mesa) for offscreen rendering: install the Debian packages when root and missing.
@@ -54,6 +54,17 @@ benchmarks/peer/node_modules/.installed: benchmarks/peer/package.json benchmarks
 
 bench-align: $(STAMP) benchmarks/peer/node_modules/.installed
 	$(PY) benchmarks/alignment.py
+
+# Festival and two US voices (an HTS voice trained on a human speaker, a diphone voice): audio
+# that is not espeak-ng's, with its own segment times, for the quality benchmark.
+festival:
+	@if ! command -v festival >/dev/null || [ ! -d /usr/share/festival/voices/us/cmu_us_slt_arctic_hts ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && apt-get install -y -qq festival festvox-us-slt-hts festvox-kallpc16k; \
+	  else echo "warning: festival not found; install festival festvox-us-slt-hts festvox-kallpc16k"; fi; fi
+
+bench-quality: $(STAMP) benchmarks/peer/node_modules/.installed festival
+	$(PY) benchmarks/quality.py
 
 lock:
 	$(PYTHON) -m venv /tmp/lipsync-lock && /tmp/lipsync-lock/bin/pip install --quiet -e '.[dev,bench]' \

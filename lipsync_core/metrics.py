@@ -6,6 +6,8 @@ every figure is computed exactly from the Hermite segments (no sampling).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+
 import numpy as np
 
 from lipsync_core import rig
@@ -58,7 +60,8 @@ def contact_rates(clip: Clip, tags: TagTrack, visemes: VisemeSet) -> dict:
 INTERVAL_STEP = 1e-3
 
 
-def interval_rates(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None) -> dict:
+def interval_rates(clip: Clip | Callable[[np.ndarray], Mapping[str, np.ndarray]], tags: TagTrack
+                   ) -> dict:
     """Per phonetic class (``data/phoneme_classes.toml``), over each tagged phoneme's sound
     (its time to its end, or to the next tag):
 
@@ -67,8 +70,10 @@ def interval_rates(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None)
     - ``vowel_sealed_midpoint``: vowels whose lips are sealed at the sound's midpoint (lower is
       better); ``vowel_open_nucleus``: vowels open over the whole middle half.
 
-    Tags without a phoneme are left out. The sound is sampled every `INTERVAL_STEP`."""
-    visemes = visemes or default_visemes()
+    ``clip`` may also be any function of times (s) -> parameter -> values, to score animation
+    made elsewhere on the same rig. Tags without a phoneme are left out. The sound is sampled
+    every `INTERVAL_STEP`."""
+    evaluate = clip.evaluate if isinstance(clip, Clip) else clip
     classes = phoneme_classes()
     c = rig.CONTACTS
     groups: dict[str, list[tuple[float, float]]] = {"bilabial": [], "labiodental": [], "vowel": []}
@@ -80,7 +85,7 @@ def interval_rates(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None)
 
     def aperture_and_tuck(s: float, e: float):
         x = np.arange(s, max(e, s) + 1e-12, INTERVAL_STEP)
-        v = clip.evaluate(x)
+        v = evaluate(x)
         ap = rig.measure("lip_aperture", v)
         tuck = v["lower_lip_in"] >= c["labiodental_min_lower_lip_in"]
         return ap, tuck & (ap <= c["labiodental_max_aperture"])
@@ -89,7 +94,7 @@ def interval_rates(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None)
               for s, e in groups["bilabial"]]
     tucked = [bool(aperture_and_tuck(s, e)[1].any()) for s, e in groups["labiodental"]]
     mids = np.array([(s + e) / 2 for s, e in groups["vowel"]])
-    mid_sealed = (rig.measure("lip_aperture", clip.evaluate(mids)) <= c["seal_max_aperture"]
+    mid_sealed = (rig.measure("lip_aperture", evaluate(mids)) <= c["seal_max_aperture"]
                   if mids.size else np.zeros(0, bool))
     nucleus_open = [bool((aperture_and_tuck(s + 0.25 * (e - s), s + 0.75 * (e - s))[0]
                           > c["seal_max_aperture"]).all()) for s, e in groups["vowel"]]
@@ -144,7 +149,7 @@ def clip_metrics(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None) -
         "constraints": summary,
         "constraints_at_onset": check_constraints(clip.curves, tags, visemes, spans=False).summary(0),
         **contact_rates(clip, tags, visemes),
-        "intervals": interval_rates(clip, tags, visemes) if any(t.end is not None for t in tags.tags)
+        "intervals": interval_rates(clip, tags) if any(t.end is not None for t in tags.tags)
         else None,
         "key_count": clip.key_count,
         "c1": all(m["c1"] for m in params.values()),

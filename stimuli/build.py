@@ -286,7 +286,7 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
                               lambda p, s=solver, o=options, t=tags: write_clip(p, animate(t, s, visemes, o)))
             tick(f"{pid}: {m} clip")
             clip = read_clip(out / clip_rel)
-            rates = interval_rates(clip, tags, visemes)
+            rates = interval_rates(clip, tags)
             warnings += [f"{pid}/{m}: {w}" for w in rate_warnings(rates)]
             glb_rel = f"{pid}/{m}.glb"
             b.make(glb_rel, "glb", _hash("glb", char_sha, clip_sha, wav_rel),

@@ -36,6 +36,21 @@ def tag_tracks(draw, min_tags: int = 1, max_tags: int = 40, min_gap: float = 0.0
     return build_track(entries, duration)
 
 
+@st.composite
+def tag_tracks_with_end(draw, min_tags: int = 1, max_tags: int = 30):
+    """Random tag tracks whose tags carry ``end`` (each sound ends at or before the next tag),
+    as the speech front end writes them."""
+    n = draw(st.integers(min_tags, max_tags))
+    t = draw(st.floats(0.0, 0.5))
+    entries = []
+    for _ in range(n):
+        gap = draw(st.floats(0.02, 0.5))
+        entries.append({"time": t, "viseme": draw(st.sampled_from(STANDARD_VISEMES)),
+                        "end": t + gap * draw(st.floats(0.3, 1.0))})
+        t += gap
+    return build_track(entries, t + draw(st.floats(0.0, 0.3)))
+
+
 @pytest.fixture
 def example_path() -> Path:
     return EXAMPLE

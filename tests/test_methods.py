@@ -102,3 +102,24 @@ def test_all_methods_same_io():
         assert set(clip.curves) == set(rig.PARAMETERS)
     with pytest.raises(ValueError, match="unknown method"):
         animate(tags, "magic")
+
+
+def test_golden_purple_opens_the_lips_on_er():
+    """'purple' (P ER P AH L): the lips seal for each P and open for the ER between them. With
+    constraints only at the onsets, and nothing opening the lips on ER, the lips stayed shut
+    through the vowel (aperture -0.05 from 0.90 to 1.03 s in the issue's clip)."""
+    from lipsync_core.tags import build_track
+
+    tags = build_track([
+        {"time": 0.0, "phoneme": "SIL", "end": 0.80}, {"time": 0.80, "phoneme": "P", "end": 0.90},
+        {"time": 0.90, "phoneme": "ER", "end": 1.03}, {"time": 1.03, "phoneme": "P", "end": 1.11},
+        {"time": 1.11, "phoneme": "AH", "end": 1.16}, {"time": 1.16, "phoneme": "L", "end": 1.25},
+        {"time": 1.25, "phoneme": "SIL", "end": 1.6}], 1.6)
+    seal = rig.CONTACTS["seal_max_aperture"]
+    nucleus = np.linspace(0.9 + 0.25 * 0.13, 0.9 + 0.75 * 0.13, 50)
+    for opts in (SolverOptions(), SolverOptions(max_velocity=5.0)):
+        clip = animate(tags, "constraint", options=opts)
+        assert (rig.measure("lip_aperture", clip.evaluate(nucleus)) > seal).all(), opts
+        for start, end in ((0.80, 0.87), (1.03, 1.086)):  # each P sealed over its closure
+            x = np.linspace(start, end, 30)
+            assert (rig.measure("lip_aperture", clip.evaluate(x)) <= seal).all(), (opts, start)

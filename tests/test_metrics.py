@@ -65,3 +65,25 @@ def test_methods_compared_on_example(example_path):
     strict = clip_metrics(animate(tags, "constraint", options=SolverOptions(
         max_velocity=3.0, velocity_mode="strict")), tags)
     assert strict["peak_velocity"] <= 3.0 + 1e-9
+
+
+def test_interval_rates_score_the_whole_sound_not_the_onset():
+    """A P sealed only in the middle of its sound, an F tucked only at its end and a vowel
+    sealed at its midpoint: at the onsets all three miss, within their sounds they hit."""
+    tags = build_track([{"time": 0.0, "phoneme": "SIL", "end": 0.2},
+                        {"time": 0.2, "phoneme": "P", "end": 0.3},
+                        {"time": 0.3, "phoneme": "AA", "end": 0.5},
+                        {"time": 0.5, "phoneme": "F", "end": 0.6},
+                        {"time": 0.6, "phoneme": "SIL", "end": 0.8}], 0.8)
+    mo = Curve.from_keys([0.2, 0.25, 0.3, 0.4, 0.5], [0.3, -0.3, 0.3, -0.3, 0.0])
+    lli = Curve.from_keys([0.5, 0.59], [0.0, 0.8])
+    m = clip_metrics(flat_clip(0.8, mouth_open=mo, lower_lip_in=lli), tags)
+    assert m["bilabial_closure"]["rate"] == 0.0 and m["labiodental_contact"]["rate"] == 0.0
+    iv = m["intervals"]
+    assert iv["bilabial_sealed"] == {"tags": 1, "hits": 1, "rate": 1.0}
+    assert iv["labiodental_tucked"]["rate"] == 1.0
+    assert iv["vowel_sealed_midpoint"] == {"tags": 1, "hits": 1, "rate": 1.0}
+    assert iv["vowel_open_nucleus"]["rate"] == 0.0
+    # without ends the interval rates are not reported
+    bare = build_track([{"time": t.time, "phoneme": t.phoneme} for t in tags.tags], 0.8)
+    assert clip_metrics(flat_clip(0.8, mouth_open=mo), bare)["intervals"] is None

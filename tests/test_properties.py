@@ -1,10 +1,11 @@
 """Hypothesis properties of the methods over random tag sequences."""
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from conftest import tag_tracks
+from conftest import tag_tracks, tag_tracks_with_end
 from lipsync_core import rig
 from lipsync_core.checks import check_constraints
 from lipsync_core.curves import evaluate, segment_peak_speed
@@ -87,3 +88,32 @@ def test_deterministic(tags):
     a = animate(tags, "constraint", options=SolverOptions(max_velocity=5.0)).to_json()
     b = animate(tags, "constraint", options=SolverOptions(max_velocity=5.0)).to_json()
     assert a == b
+
+
+@given(tag_tracks_with_end())
+def test_every_interval_bound_holds_with_the_limit_off(tags):
+    clip = animate(tags, "constraint")
+    check = check_constraints(clip.curves, tags, VS)
+    assert not check.violated.any(), check.summary()
+    for h in held_constraints(tags, VS):  # independently: sample each bound over its interval
+        if h.constraint.kind != "relative":
+            y = clip.curves[h.param](np.linspace(h.start, h.end, 64))
+            assert max(h.constraint.violation(float(v)) for v in y) <= 1e-9, h
+
+
+@given(tag_tracks_with_end(), st.floats(0.5, 12.0))
+def test_contact_mode_keeps_every_contact_and_the_limit_elsewhere(tags, vmax):
+    clip = animate(tags, "constraint", options=SolverOptions(max_velocity=vmax))
+    check = check_constraints(clip.curves, tags, VS)
+    bad = check.violated & check.required
+    assert not bad.any(), [(check.param[i], check.time[i], check.viseme[i], check.violation[i])
+                           for i in np.flatnonzero(bad)]
+    exceeded = {(e["parameter"], e["start"], e["end"]) for e in clip.meta["velocity"]["exceeded"]}
+    for p, curve in clip.curves.items():
+        peak = segment_peak_speed(curve)
+        for i in np.flatnonzero(peak > vmax * (1 + 1e-6)):
+            assert (p, float(curve.t[i]), float(curve.t[i + 1])) in exceeded, (p, i, peak[i])
+        for e in clip.meta["velocity"]["exceeded"]:
+            if e["parameter"] == p:  # a reported span really is over the limit, by what it says
+                i = int(np.searchsorted(curve.t, e["start"]))
+                assert peak[i] == pytest.approx(e["peak_velocity"]) and e["excess"] > 0

@@ -129,9 +129,43 @@ tags = "rec/hand.tags.json"
     (lambda s: s.replace('text = "Can you keep a secret?"', 'text = ""'), "text is required"),
     (lambda s: s.replace('id = "secret"', 'id = "secret"\naudio = "nope.wav"'), "audio file not found"),
     (lambda s: s.replace('msaa = 0 ', 'msaa = 2 '), "render.msaa"),
+    (lambda s: s.replace('velocity_mode = "paper"', 'velocity_mode = "fast"'), "solver.constraint"),
+    (lambda s: s.replace('spans = false', 'spanz = false'), "unknown key.*spanz"),
+    (lambda s: s.replace('methods = ["baseline", "constraint"]', 'methods = ["baseline", "mine"]'),
+     "variant names its method"),
+    (lambda s: s.replace('methods = ["baseline", "constraint"]', 'methods = ["baseline", "baseline"]'),
+     "distinct"),
 ])
 def test_bad_specs(tmp_path, edit, needle):
     p = tmp_path / "spec.toml"
     p.write_text(edit(default_spec_path().read_text()))
     with pytest.raises(InputError, match=needle):
         load_spec(p)
+
+
+def test_each_method_has_its_own_solver_options(tmp_path):
+    """The paper's method exactly (paper pass, instants) beside our improved one as a variant,
+    in one set; the manifest records each clip's solver, options and rates."""
+    spec = default_spec_path().read_text().replace(
+        'methods = ["baseline", "constraint"]', 'methods = ["baseline", "constraint", "constraint_contact"]')
+    spec = spec.replace("[render]", '[solver.constraint_contact]\nmethod = "constraint"\n'
+                                     'velocity_mode = "contact"\nspans = true\n\n[render]')
+    (tmp_path / "spec.toml").write_text(spec)
+    m = build_set(tmp_path / "spec.toml", tmp_path / "out", render=False)
+    fine = next(p for p in m["phrases"] if p["id"] == "fine")["methods"]
+    assert fine["constraint"]["solver"] == fine["constraint_contact"]["solver"] == "constraint"
+    assert fine["constraint"]["options"]["velocity_mode"] == "paper"
+    assert fine["constraint"]["options"]["spans"] is False
+    assert fine["constraint_contact"]["options"]["velocity_mode"] == "contact"
+    assert fine["constraint_contact"]["options"]["max_velocity"]["jaw_down"] == 5.0  # shared [solver]
+    assert fine["baseline"]["solver"] == "baseline"
+    clip = json.loads((tmp_path / "out" / fine["constraint_contact"]["clip"]).read_text())
+    assert clip["meta"]["options"]["velocity_mode"] == "contact"
+    # the paper's method loses one of the two F/V contacts of "everything's fine"; ours keeps both
+    assert fine["constraint"]["rates"]["labiodental_tucked"]["hits"] < 2
+    assert fine["constraint_contact"]["rates"]["labiodental_tucked"] == {"tags": 2, "hits": 2, "rate": 1.0}
+    assert any(w.startswith("fine/constraint: F/V") for w in m["_warnings"])
+    assert not any(w.startswith("fine/constraint_contact") for w in m["_warnings"])
+    r = subprocess.run([LIPSYNC, "stimuli", "build", tmp_path / "spec.toml", "-o", tmp_path / "out",
+                        "--no-video"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "warning: fine/constraint: F/V lower lip tucked 1/2" in r.stderr, r.stderr

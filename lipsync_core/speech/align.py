@@ -19,6 +19,7 @@ import numpy as np
 
 from lipsync_core.errors import InputError
 from lipsync_core.speech.audio import read_audio, to_int16, to_mono
+from lipsync_core.speech.boundaries import refine_stops
 from lipsync_core.speech.espeak import text_to_phonemes
 from lipsync_core.speech.normalize import Token, bare_word, normalize
 from lipsync_core.speech.phonemes import espeak_to_arpabet
@@ -142,8 +143,11 @@ def _add_alternative(dec, word: str, pron: str) -> None:
 
 
 def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str, str] | None = None,
-          visemes: VisemeSet | None = None, source: str = "audio") -> Alignment:
+          visemes: VisemeSet | None = None, source: str = "audio", stops: bool = True) -> Alignment:
     """Align ``text`` to audio ``samples`` (float, frames x channels or mono, any rate).
+
+    With ``stops`` (the default) each stop's onset is moved to the start of its closure where the
+    audio shows one (`lipsync_core.speech.boundaries`).
 
     Raises `InputError` (naming ``source``) when the transcript has no words, the alignment fails,
     or the aligned words differ from the transcript: never returns partial tags.
@@ -213,6 +217,8 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
                 continue
             phones.append(AlignedPhone(pname, pstart * FRAME, (pstart + pdur) * FRAME, token))
     _check_plausible(phones, x, source)
+    if stops:
+        phones = refine_stops(phones, x, 16000)
     return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov)
 
 
