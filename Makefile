@@ -21,6 +21,8 @@ $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	    apt-get update -qq && apt-get install -y -qq chromium fonts-dejavu-core; \
 	  else echo "warning: chromium not found; the client's end-to-end tests need it"; fi; fi
+	@# Festival's voices: speech that is not espeak-ng's, for the speech tests and benchmarks.
+	@$(MAKE) --no-print-directory festival
 	npm ci --no-audit --no-fund --silent
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip

@@ -117,8 +117,10 @@ def main() -> int:
         print("openfacefx not installed: peer column left empty", file=sys.stderr)
 
     methods = {
-        "constraint": SolverOptions(),
-        "constraint v=5 paper": SolverOptions(max_velocity=5.0),
+        "constraint": SolverOptions(),                      # held over each sound's span
+        "constraint instants": SolverOptions(spans=False),  # the paper's reading
+        "constraint v=5 contact": SolverOptions(max_velocity=5.0),
+        "constraint v=5 paper": SolverOptions(max_velocity=5.0, velocity_mode="paper"),
         "constraint v=5 strict": SolverOptions(max_velocity=5.0, velocity_mode="strict"),
         "baseline": SolverOptions(),
         "dominance": SolverOptions(),
@@ -182,7 +184,12 @@ def main() -> int:
     by_len = {r["length"]: r for r in rows}
     print("\nTargets")
     print(f"  10 s line re-solved (constraint, v=5 paper): "
-          f"{by_len['10 s']['constraint v=5 paper'] * 1e3:.2f} ms (target < 5 ms)")
+          f"{by_len['10 s']['constraint v=5 paper'] * 1e3:.2f} ms (target < 5 ms); contact mode "
+          f"{by_len['10 s']['constraint v=5 contact'] * 1e3:.2f} ms")
+    for r in rows:
+        contact = r["constraint v=5 contact"] / r["constraint v=5 paper"]
+        print(f"  {r['length']:>6}: spans / instants {r['constraint'] / r['constraint instants']:.2f}x "
+              f"(target <= 2x), contact / paper pass {contact:.1f}x")
     if "1 h" in by_len:
         print(f"  1 h of speech (constraint, v=5 paper): "
               f"{by_len['1 h']['constraint v=5 paper']:.2f} s (target < 10 s)")

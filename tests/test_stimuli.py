@@ -339,7 +339,10 @@ def test_video_frame_k_shows_the_curves_at_k_over_fps(tmp_path, character):
             img = cavity.render(frame_weights(clip, t)).astype(int)
             return int(((img[..., 1] > img[..., 0] + 30) & (img[..., 1] > img[..., 2] + 30)).sum())
         renders = [plain.render(frame_weights(clip, k / fps)).astype(int) for k in range(n)]
-        moving = [k for k in range(1, n - 1) if np.abs(renders[k + 1] - renders[k - 1]).mean() > 0.3]
+        # frames that differ from both neighbours (one equal to a neighbour cannot tell times apart)
+        moving = [k for k in range(1, n - 1) if np.abs(renders[k + 1] - renders[k - 1]).mean() > 0.3
+                  and min(np.abs(renders[k + 1] - renders[k]).mean(),
+                          np.abs(renders[k] - renders[k - 1]).mean()) > 0.01]
         assert len(moving) >= 8
         for k in moving:
             err = [np.abs(video[k] - renders[j]).mean() for j in (k - 1, k, k + 1)]
