@@ -26,6 +26,7 @@ EXAMPLE_TAGS = "data/examples/nice_job.tags.json"
 def versions() -> dict[str, str | None]:
     """The speech engines the core runs."""
     from lipsync_core.speech.espeak import version as espeak_version
+    from lipsync_core.speech.festival import version as festival_version
 
     try:
         sphinx = metadata.version("pocketsphinx")
@@ -35,7 +36,7 @@ def versions() -> dict[str, str | None]:
         espeak = espeak_version()
     except Exception:  # noqa: BLE001 - a missing library is reported, not raised
         espeak = None
-    return {"pocketsphinx": sphinx, "espeak-ng": espeak}
+    return {"pocketsphinx": sphinx, "espeak-ng": espeak, "festival": festival_version()}
 
 
 def cmd_animate(args) -> int:

@@ -7,6 +7,7 @@ import json
 import os
 import pty
 import re
+import shutil
 import subprocess
 import sys
 import types
@@ -124,6 +125,8 @@ def test_version_names_the_engines():
     assert lines["espeak-ng"].startswith("1.5")
     pinned = json.loads((ROOT / "package.json").read_text())["devDependencies"]["three"]
     assert lines["three"] == pinned
+    if shutil.which("festival"):
+        assert lines["festival"][0].isdigit()
     if Path("/usr/bin/chromium").exists():
         assert lines["chromium"][0].isdigit() and "/usr/bin/chromium" in lines["chromium"]
 

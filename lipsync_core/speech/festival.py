@@ -47,6 +47,19 @@ def _scheme_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def version() -> str | None:
+    """Festival's version (e.g. ``2.5.0``), or None where it is not installed."""
+    exe = shutil.which("festival")
+    if exe is None:
+        return None
+    try:
+        out = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=20).stdout
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    parts = out.strip().split(":")  # "festival: Festival Speech Synthesis System: 2.5.0:release ..."
+    return parts[2].strip() if len(parts) > 2 else (out.strip() or None)
+
+
 def synthesize(text: str, voice: str = "slt") -> tuple[np.ndarray, int, list[Segment]]:
     """Speak ``text`` with Festival: float audio (mono, [-1, 1]), its sample rate (Hz), and its
     segments as ARPAbet phones. Raises `InputError` if Festival or the voice is missing, or on a
