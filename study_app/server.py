@@ -101,14 +101,12 @@ def create_app(
             indent=1,
         )
     )
-    files = {}
+    files = {}  # (phrase, method) or the practice's id -> its files
     for ph in manifest["phrases"]:
         for m, f in ph["methods"].items():
-            digest = hashlib.sha256(f"{protocol.sha256}:{ph['id']}:{m}".encode()).hexdigest()[:12]
-            key = f"s{digest}"
-            files[key] = {"audio": ph["audio"], "clip": f["clip"]}
+            files[(ph["id"], m)] = {"audio": ph["audio"], "clip": f["clip"]}
             if ph.get("practice"):  # the practice trial shows the first method, as the export records
-                files.setdefault(f"practice-{ph['id']}", files[key])
+                files.setdefault(f"practice-{ph['id']}", files[(ph["id"], m)])
 
     app = FastAPI(title="lipsync study", version="1")
     app.state.study, app.state.experimenter_token = study, token
@@ -162,8 +160,10 @@ def create_app(
 
     @app.get("/api/stimulus/{key}/{kind}")
     def stimulus(key: str, kind: str, t: str = Depends(participant_token)):
-        study.participant(t)
-        entry = files.get(key)
+        p = study.participant(t)
+        # only the ids this participant was given resolve: another's, or a guess, is a 404
+        entry = files.get(key) if key.startswith("practice-") else files.get(
+            study.stimulus_of(p["participant_id"], key))
         if entry is None or kind not in entry:
             raise HTTPException(404, "no such stimulus")
         if kind == "clip":  # blinded: the method's name and the solver's notes stay on the server

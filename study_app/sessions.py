@@ -10,6 +10,7 @@ for a unit already done, or not yet reached, is refused.
 from __future__ import annotations
 
 import hashlib
+import hmac
 import json
 import math
 import secrets
@@ -51,6 +52,25 @@ class Study:
     ):
         self.protocol, self.store, self.conditions = protocol, store, conditions
         self.stimuli_sha256 = stimuli_sha256
+        self._id_key: bytes | None = None
+
+    def stimulus_id(self, participant_id: str, phrase: str, method: str) -> str:
+        """The opaque id participant ``participant_id`` sees for ``phrase`` by ``method``.
+
+        Blinding: ids are keyed by a secret of this study (in its store), per participant, so
+        neither the public inputs (protocol, phrase, method) nor another participant's ids give a
+        method away."""
+        if self._id_key is None:
+            self._id_key = self.store.secret("stimulus_ids")
+        msg = f"{participant_id}\0{phrase}\0{method}".encode()
+        return "s" + hmac.new(self._id_key, msg, hashlib.sha256).hexdigest()[:20]
+
+    def stimulus_of(self, participant_id: str, key: str) -> tuple[str, str] | None:
+        """The (phrase, method) behind an id this participant was given, else None."""
+        for phrase, method in self.conditions:
+            if hmac.compare_digest(self.stimulus_id(participant_id, phrase, method), key):
+                return phrase, method
+        return None
 
     # --- enrolment -------------------------------------------------------------------------
     def enrol(self, participant_id: str | None = None) -> dict:
@@ -107,10 +127,10 @@ class Study:
                     )
                 )
             elif step == "practice" and proto.practice:
-                out.append(Unit("practice", "trial", self._trial_payload(proto.practice, None, -1)))
+                out.append(Unit("practice", "trial", self._trial_payload(p, proto.practice, None, -1)))
             elif step == "trials":
                 out += [
-                    Unit(f"trial:{i}", "trial", self._trial_payload(ph, m, i))
+                    Unit(f"trial:{i}", "trial", self._trial_payload(p, ph, m, i))
                     for i, (ph, m) in enumerate(order)
                 ]
             elif step == "tlx":
@@ -132,10 +152,9 @@ class Study:
                 out.append(Unit("debrief", "debrief", {"methods": len(methods)}))
         return out
 
-    def _trial_payload(self, phrase: str, method: str | None, index: int) -> dict:
+    def _trial_payload(self, p: dict, phrase: str, method: str | None, index: int) -> dict:
         # Blinding: the client sees an opaque stimulus id, never the method.
-        digest = hashlib.sha256(f"{self.protocol.sha256}:{phrase}:{method}".encode()).hexdigest()[:12]
-        opaque = f"s{digest}" if method else f"practice-{phrase}"
+        opaque = self.stimulus_id(p["participant_id"], phrase, method) if method else f"practice-{phrase}"
         return {
             "trial_index": index,
             "stimulus": opaque,

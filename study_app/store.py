@@ -4,6 +4,7 @@ acknowledged; submissions keyed by a client-made id so a retry is idempotent."""
 from __future__ import annotations
 
 import json
+import secrets
 import sqlite3
 import threading
 from datetime import UTC, datetime
@@ -59,6 +60,13 @@ class Store:
                 return list(self.db.execute(sql, args))
             finally:
                 self.db.row_factory = None
+
+    def secret(self, name: str) -> bytes:
+        """A random 32-byte secret of this study, made on first use and kept in the store's
+        ``meta`` table (so it lives and dies with the data folder)."""
+        with self.transaction() as db:
+            db.execute("INSERT OR IGNORE INTO meta VALUES (?, ?)", (name, secrets.token_hex(32)))
+            return bytes.fromhex(db.execute("SELECT value FROM meta WHERE key = ?", (name,)).fetchone()[0])
 
     def submission(self, submission_id: str):
         rows = self.query("SELECT participant_id, unit, payload FROM submissions WHERE submission_id = ?",

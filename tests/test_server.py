@@ -229,3 +229,17 @@ def test_analyze_reads_the_data_folder_directly(server, tmp_path):
     stats = json.loads((tmp_path / "out" / "stats.json").read_text())
     assert stats["participants"]["analysed"] == 2
     assert [e["participant_id"] for e in stats["participants"]["excluded"]] == ["P003"]
+
+
+
+def test_a_stimulus_id_resolves_only_for_its_participant(server):
+    tokens = [server.call("POST", "/api/participants", TOKEN, {})[1]["token"] for _ in range(2)]
+    ids = []
+    for t in tokens:
+        while (n := server.call("GET", "/api/session/next", t)[1])["unit"] != "trial:0":
+            server.call("POST", "/api/session/submit", t, {
+                "submission_id": f"{t[:6]}-{n['unit']}", "unit": n["unit"], "answer": answer_for(U(n))})
+        ids.append(n["payload"]["stimulus"])
+        assert server.call("GET", f"/api/stimulus/{ids[-1]}/clip", t)[0] == 200
+    assert server.call("GET", f"/api/stimulus/{ids[0]}/clip", tokens[1])[0] == 404
+    assert server.call("GET", f"/api/stimulus/{ids[1]}/audio", tokens[0])[0] == 404

@@ -149,3 +149,27 @@ def test_store_is_wal_and_full_sync(tmp_path):
     s = Store(tmp_path)
     assert s.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     assert s.db.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL
+
+
+def test_stimulus_ids_cannot_be_recomputed(study, tmp_path):
+    """Hashing the public inputs (protocol, phrase, method: what ids used to be) recovers no
+    method; the same condition has another id for another participant and in another study;
+    a participant's ids stay the same when the study is opened again."""
+    import hashlib
+
+    a, b = study.enrol(), study.enrol()
+    trials = lambda p: {u.payload["stimulus"] for u in study.units(study.participant(p["token"]))  # noqa: E731
+                        if u.kind == "trial" and u.name != "practice"}
+    ids_a, ids_b = trials(a), trials(b)
+    assert len(ids_a) == len(CONDITIONS) and not ids_a & ids_b
+    public = {"s" + hashlib.sha256(f"{study.protocol.sha256}:{ph}:{m}".encode()).hexdigest()[:k]
+              for ph, m in CONDITIONS for k in (12, 16, 20)}
+    assert not public & (ids_a | ids_b)
+    for ph, m in CONDITIONS:
+        assert study.stimulus_of(a["participant_id"], study.stimulus_id(a["participant_id"], ph, m)) == (ph, m)
+        assert study.stimulus_of(b["participant_id"], study.stimulus_id(a["participant_id"], ph, m)) is None
+    again = Study(load_protocol(), Store(tmp_path), CONDITIONS, "abc")
+    assert trials(a) == {u.payload["stimulus"] for u in again.units(again.participant(a["token"]))
+                         if u.kind == "trial" and u.name != "practice"}
+    other = Study(load_protocol(), Store(tmp_path / "other"), CONDITIONS, "abc")
+    assert other.stimulus_id("P001", *CONDITIONS[0]) != study.stimulus_id("P001", *CONDITIONS[0])
