@@ -36,6 +36,24 @@ def versions() -> dict[str, str | None]:
     return {"three": bundled.get("three"), "chromium": chromium}
 
 
+def check_port(host: str, port: int) -> None:
+    """Refuse a port something else listens on, naming it, before anything is created."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as e:
+        raise InputError(f"cannot resolve host {host!r} ({e.strerror})", "--host") from None
+    family, _, _, _, addr = infos[0]
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
+        try:
+            s.bind(addr)
+        except OSError as e:
+            raise InputError(f"port {port} on {host} is not free ({e.strerror}): another server is "
+                             f"running there; stop it or choose another --port", "--port") from None
+
+
 def cmd_study_serve(args) -> int:
     import uvicorn
 
@@ -45,6 +63,7 @@ def cmd_study_serve(args) -> int:
         raise InputError("serving beyond this machine needs --tls (WebXR needs a secure context); "
                          "for a Quest over USB use `adb reverse tcp:PORT tcp:PORT` and 127.0.0.1",
                          "--host")
+    check_port(args.host, args.port)  # before anything is made or announced
     app = create_app(args.data, args.stimuli, args.protocol, args.experimenter_token)
     tls = {}
     scheme = "http"
@@ -97,6 +116,7 @@ def cmd_edit(args) -> int:
 
     audio = Path(args.audio)
     tags = Path(args.tags) if args.tags else audio.with_name(audio.stem + ".tags.json")
+    check_port("127.0.0.1", args.port)
     app = create_editor_app(audio, tags, args.text, args.visemes, args.character)
     print(f"lipsync edit: http://127.0.0.1:{args.port}/edit/  (tags: {tags}; Ctrl-C stops)", flush=True)
     uvicorn.run(app, host="127.0.0.1", port=args.port, log_level="warning")

@@ -243,3 +243,17 @@ def test_a_stimulus_id_resolves_only_for_its_participant(server):
         assert server.call("GET", f"/api/stimulus/{ids[-1]}/clip", t)[0] == 200
     assert server.call("GET", f"/api/stimulus/{ids[0]}/clip", tokens[1])[0] == 404
     assert server.call("GET", f"/api/stimulus/{ids[1]}/audio", tokens[0])[0] == 404
+
+
+def test_a_busy_port_is_refused_before_anything_is_made_or_announced(stimuli_set, tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        r = subprocess.run([LIPSYNC, "study", "serve", "--stimuli", stimuli_set, "--data", tmp_path / "data",
+                            "--port", str(port)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert f"port {port} on 127.0.0.1 is not free" in r.stderr and "--port" in r.stderr
+    assert "study server on" not in r.stdout and not (tmp_path / "data").exists()
