@@ -144,15 +144,13 @@ def build_parser(modules: list[ModuleType] | None = None
         part = Part(m.__name__.split(".")[0], m)
         commands.part = part
         m.register(commands)
-        # a command with subcommands lists each of them
-        part.listed = [row for name, h in part.listed
-                       for row in ([(f"{name} {s}", sh) for s, sh in _sub_listing(sub.choices[name])]
-                                   if name in sub.choices and _sub_listing(sub.choices[name])
-                                   else [(name, h)])]
+        rows = []  # a command with subcommands of its own lists each of them
+        for name, h in part.listed:
+            nested = _sub_listing(sub.choices[name]) if name in sub.choices else []
+            rows += [(f"{name} {s}", sh) for s, sh in nested] or [(name, h)]
+        part.listed = rows
         parts.append(part)
-    # argparse lists every subcommand in one block; ours are grouped by part instead
-    sub._choices_actions.clear()
-    ap.epilog = _listing(parts)
+    ap.epilog = _listing(parts)  # grouped by part (argparse's own one-block listing is suppressed)
     return ap, aliases
 
 
