@@ -120,6 +120,6 @@ def test_golden_purple_opens_the_lips_on_er():
     for opts in (SolverOptions(), SolverOptions(max_velocity=5.0)):
         clip = animate(tags, "constraint", options=opts)
         assert (rig.measure("lip_aperture", clip.evaluate(nucleus)) > seal).all(), opts
-        for start, end in ((0.80, 0.87), (1.03, 1.086)):  # each P sealed over its closure
+        for start, end in ((0.81, 0.87), (1.038, 1.086)):  # each P sealed over its closure span
             x = np.linspace(start, end, 30)
             assert (rig.measure("lip_aperture", clip.evaluate(x)) <= seal).all(), (opts, start)

@@ -9,7 +9,7 @@ from conftest import tag_tracks, tag_tracks_with_end
 from lipsync_core import rig
 from lipsync_core.checks import check_constraints
 from lipsync_core.curves import evaluate, segment_peak_speed
-from lipsync_core.intervals import held_constraints
+from lipsync_core.intervals import held_constraints, held_interval
 from lipsync_core.methods import SolverOptions, animate
 from lipsync_core.metrics import contact_rates
 from lipsync_core.visemes import default_visemes
@@ -64,8 +64,15 @@ def test_strict_velocity_bound_holds_everywhere(tags, vmax):
 
 @given(tag_tracks())
 def test_bilabial_closure_kept(tags):
+    """The lips are sealed over every PP's span (its closure), at instants and spans alike."""
     clip = animate(tags, "constraint")
-    rate = contact_rates(clip, tags, VS)["bilabial_closure"]
+    for i, tag in enumerate(tags.tags):
+        if tag.viseme == "PP":
+            a, b = held_interval(tags, i, VS["PP"].span)
+            ap = rig.measure("lip_aperture", clip.evaluate(np.linspace(a, b, 32)))
+            assert (ap <= rig.CONTACTS["seal_max_aperture"]).all(), (a, b, ap.max())
+    at_onsets = animate(tags, "constraint", options=SolverOptions(spans=False))
+    rate = contact_rates(at_onsets, tags, VS)["bilabial_closure"]
     assert rate["hits"] == rate["tags"]
 
 

@@ -163,7 +163,7 @@ def test_the_class_test_can_fail():
     assert _aperture(broken["RR"])[0] <= rig.CONTACTS["seal_max_aperture"]
 
 
-PP_SPAN = 'span = [0.0, 0.7]\nrequires = ["mouth_open", "jaw_down"]'
+PP_SPAN = 'span = [0.1, 0.7]\nrequires = ["mouth_open", "jaw_down"]'
 
 
 @pytest.mark.parametrize("new,needle", [

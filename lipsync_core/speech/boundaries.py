@@ -6,7 +6,7 @@ in the silence). The lips of a /b/ are shut from the start of the closure, so th
 tag must begin. Here an aligned stop whose onset lies in sound (not in a closure) moves forward
 to the first quiet run after it: 5 ms frames of the 1-4 kHz band, where a voiced closure's
 murmur does not reach, within ``MAX_SHIFT``, provided the run ends (the release) inside the
-stop's own sound. After a pause a stop starts no more than ``MAX_CLOSURE`` before its release,
+stop's own sound, or the stop comes before a pause (its closure may run into it). After a pause a stop starts no more than ``MAX_CLOSURE`` before its release,
 as for synthesized speech, however early the aligner put it. Onsets only move later: an onset
 already in a closure, or audio with no closure, stays as aligned.
 
@@ -27,7 +27,7 @@ from lipsync_core.tags import MIN_GAP
 
 FRAME = 0.005      # s
 #: How far (s) an onset may move from the aligner's, either way.
-MAX_SHIFT = 0.08
+MAX_SHIFT = 0.15
 #: A frame is quiet below this fraction of the utterance's loud frames (90th percentile).
 QUIET_RATIO = 0.05
 #: A closure is at least this long (s).
@@ -95,7 +95,8 @@ def refine_stops(phones: list, x: np.ndarray, sample_rate: int = 16000) -> list:
             if quiet[min(here, len(quiet) - 1)]:
                 continue
             run = next((r for r in runs if here < r[0] <= hi), None)
-            if run is None or run[1] * FRAME >= p.end - MIN_GAP:
+            final = k + 1 == len(out) or out[k + 1].phoneme == "SIL"  # its closure runs into a pause
+            if run is None or (run[1] * FRAME >= p.end - MIN_GAP and not final):
                 continue
             start = min(max(run[0] * FRAME, lo_t), hi_t)
         if abs(start - p.start) < 1e-9:
