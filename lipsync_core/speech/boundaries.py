@@ -5,14 +5,15 @@ switch, which is often tens of milliseconds into the neighbouring vowel (or, aft
 in the silence). The lips of a /b/ are shut from the start of the closure, so that is where its
 tag must begin. Here an aligned stop whose onset lies in sound (not in a closure) moves forward
 to the first quiet run after it: 5 ms frames of the 1-4 kHz band, where a voiced closure's
-murmur does not reach, within ``MAX_SHIFT``, provided the run ends (the release) inside the
-stop's own sound, or the stop comes before a pause (its closure may run into it). After a pause a stop starts no more than ``MAX_CLOSURE`` before its release,
-as for synthesized speech, however early the aligner put it. Onsets only move later: an onset
-already in a closure, or audio with no closure, stays as aligned.
+murmur does not reach, within ``MAX_SHIFT`` (150 ms), provided the run ends (the release) inside
+the stop's own sound, or the stop comes before a pause (its closure may run into it). After a
+pause a stop starts no more than ``MAX_CLOSURE`` before its release, as for synthesized speech,
+however early the aligner put it. Onsets only move later: an onset already in a closure, or
+audio with no closure, stays as aligned.
 
 Measured on the 46 sentences of benchmarks/sentences.txt (stops' mean |onset error| against
 the truth, before -> after): espeak-ng at 30 dB SNR 14.3 -> 9.5 ms, Festival slt 10.2 -> 10.8 ms,
-Festival kal 15.2 -> 17.0 ms: the rule helps where the aligner is early, and costs a few ms on a
+Festival kal 15.2 -> 17.1 ms: the rule helps where the aligner is early, and costs a few ms on a
 voice whose segment boundaries sit before the acoustic closure. Times are seconds.
 """
 
