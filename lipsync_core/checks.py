@@ -9,7 +9,7 @@ import numpy as np
 from lipsync_core import rig
 from lipsync_core.constraints import TOLERANCE
 from lipsync_core.curves import Curve, range_over
-from lipsync_core.intervals import held_constraints
+from lipsync_core.intervals import HeldTable, held_table
 from lipsync_core.tags import TagTrack
 from lipsync_core.visemes import VisemeSet
 
@@ -55,19 +55,18 @@ class ConstraintCheck:
 
 
 def check_constraints(curves: dict[str, Curve], tags: TagTrack, visemes: VisemeSet,
-                      spans: bool = True) -> ConstraintCheck:
+                      spans: bool = True, held: HeldTable | None = None) -> ConstraintCheck:
     """Evaluate every absolute/min/max/range constraint of ``tags`` on ``curves`` over the
     interval it holds (its viseme's span of the tag's sound; the tag time for a span of 0),
     exactly: the worst value over the interval is at its ends, its keys or its turning points.
     With ``spans`` False each is checked at its tag time only (the paper's reading). Relative
-    constraints are left out: they constrain a change, met by construction of a key."""
-    held = [h for h in held_constraints(tags, visemes, spans) if h.constraint.kind != "relative"]
-    param = np.array([h.param for h in held], dtype=object)
-    time = np.array([h.start for h in held], dtype=float)
-    end = np.array([h.end for h in held], dtype=float)
-    lo = np.array([h.constraint.lo for h in held], dtype=float)
-    hi = np.array([h.constraint.hi for h in held], dtype=float)
-    low, high = np.zeros(len(held)), np.zeros(len(held))
+    constraints are left out: they constrain a change, met by construction of a key. ``held``:
+    `held_table` of the tags, if already made."""
+    h = held if held is not None else held_table(tags, visemes, spans)
+    keep = h.kind != "relative"
+    param, time, end = h.param[keep], h.start[keep], h.end[keep]
+    lo, hi = h.lo[keep], h.hi[keep]
+    low, high = np.zeros(len(time)), np.zeros(len(time))
     for name in rig.PARAMETERS:
         sel = param == name
         if sel.any():
@@ -75,6 +74,5 @@ def check_constraints(curves: dict[str, Curve], tags: TagTrack, visemes: VisemeS
     under, over = lo - low, high - hi
     value = np.where(under >= over, low, high)
     violation = np.maximum(np.maximum(under, over), 0.0)
-    return ConstraintCheck(param, time, end, np.array([h.viseme for h in held], dtype=object),
-                           np.array([h.constraint.kind for h in held], dtype=object), value,
-                           violation, np.array([h.required for h in held], dtype=bool))
+    return ConstraintCheck(param, time, end, h.viseme[keep], h.kind[keep], value, violation,
+                           h.required[keep])

@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 KINDS = ("absolute", "min", "max", "range", "relative")
+#: The kinds checked against the curve and keyed only where broken.
+BOUND_KINDS = frozenset(("min", "max", "range"))
 
 #: Tolerance (fractions of full travel) within which a bound counts as met.
 TOLERANCE = 1e-9
@@ -46,7 +48,7 @@ class Constraint:
     @property
     def is_bound(self) -> bool:
         """True for min, max and range: constraints checked against the curve, keyed only if broken."""
-        return self.kind in ("min", "max", "range")
+        return self.kind in BOUND_KINDS
 
     def violation(self, value: float) -> float:
         """How far ``value`` lies outside the admissible interval (0 when met). Not for relative."""

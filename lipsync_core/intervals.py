@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from lipsync_core.constraints import Constraint
 from lipsync_core.tags import MIN_GAP, TagTrack
 from lipsync_core.visemes import VisemeSet
@@ -51,15 +53,71 @@ def held_interval(tags: TagTrack, i: int, span: tuple[float, float]) -> tuple[fl
     return a, b
 
 
+@dataclass(frozen=True)
+class HeldTable:
+    """`held_constraints` as parallel arrays, one row per (tag, constrained parameter), in tag
+    order: what the solver and the checks use (a long line has tens of thousands of rows)."""
+
+    param: np.ndarray       # parameter name (object)
+    start: np.ndarray       # s
+    end: np.ndarray         # s (= start for an instant and for a relative constraint)
+    constraint: np.ndarray  # Constraint (object)
+    kind: np.ndarray        # the constraint's kind (object)
+    lo: np.ndarray
+    hi: np.ndarray
+    tag: np.ndarray         # index into the track's tags
+    viseme: np.ndarray      # (object)
+    required: np.ndarray    # bool
+
+    def __len__(self) -> int:
+        return len(self.start)
+
+    def rows(self) -> list[Held]:
+        return [Held(*r) for r in zip(self.param, self.start.tolist(), self.end.tolist(), self.constraint,
+                                      self.tag.tolist(), self.viseme, self.required.tolist(), strict=True)]
+
+
+def held_table(tags: TagTrack, visemes: VisemeSet, spans: bool = True) -> HeldTable:
+    """Every tag's constraints with their intervals (`held_interval`, vectorized), in tag order;
+    with ``spans`` False each at its tag's instant (the paper's reading). A relative constraint
+    is a change made at one instant: it holds at its interval's start."""
+    n = len(tags.tags)
+    t = np.array([tag.time for tag in tags.tags], dtype=float)
+    names = [tag.viseme for tag in tags.tags]
+    if spans and n:
+        nxt = np.append(t[1:], max(tags.duration, t[-1]))
+        end = np.array([np.nan if tag.end is None else tag.end for tag in tags.tags], dtype=float)
+        e = np.maximum(t, np.minimum(np.where(np.isnan(end), nxt, end), nxt))
+        span = np.array([visemes[v].span for v in names], dtype=float).reshape(n, 2)
+        a, b = t + span[:, 0] * (e - t), t + span[:, 1] * (e - t)
+        b[:-1] = np.minimum(b[:-1], t[1:] - MIN_GAP)
+        b = np.where(b - a < MIN_GAP, a, b)
+    else:
+        a = b = t
+    cols: dict[str, list] = {k: [] for k in ("param", "constraint", "tag", "relative", "required")}
+    for i, v in enumerate(names):
+        vis = visemes[v]
+        for p, c in vis.constraints.items():
+            cols["param"].append(p)
+            cols["constraint"].append(c)
+            cols["tag"].append(i)
+            cols["relative"].append(c.kind == "relative")
+            cols["required"].append(p in vis.requires)
+    tag = np.array(cols["tag"], dtype=int)
+    relative = np.array(cols["relative"], dtype=bool)
+    cons = np.empty(len(tag), dtype=object)
+    cons[:] = cols["constraint"]
+    start = a[tag] if len(tag) else np.zeros(0)
+    return HeldTable(np.array(cols["param"], dtype=object), start,
+                     np.where(relative, start, b[tag] if len(tag) else np.zeros(0)), cons,
+                     np.array([c.kind for c in cols["constraint"]], dtype=object),
+                     np.array([c.lo for c in cols["constraint"]], dtype=float),
+                     np.array([c.hi for c in cols["constraint"]], dtype=float), tag,
+                     np.array([names[i] for i in cols["tag"]], dtype=object),
+                     np.array(cols["required"], dtype=bool))
+
+
 def held_constraints(tags: TagTrack, visemes: VisemeSet, spans: bool = True) -> list[Held]:
-    """Every tag's constraints with their intervals, in tag order; with ``spans`` False each at
-    its tag's instant (the paper's reading). A relative constraint is a change made at one
-    instant: it holds at its interval's start."""
-    out = []
-    for i, tag in enumerate(tags.tags):
-        v = visemes[tag.viseme]
-        a, b = held_interval(tags, i, v.span) if spans else (tag.time, tag.time)
-        for param, c in v.constraints.items():
-            out.append(Held(param, a, a if c.kind == "relative" else b, c, i, tag.viseme,
-                            param in v.requires))
-    return out
+    """Every tag's constraints with their intervals, in tag order, as `Held` rows (see
+    `held_table`)."""
+    return held_table(tags, visemes, spans).rows()

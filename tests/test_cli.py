@@ -100,7 +100,9 @@ def test_metrics_and_plot(tmp_path):
         assert run("animate", EXAMPLE, "--method", m, "-o", tmp_path / f"{m}.json").returncode == 0
     r = run("metrics", tmp_path / "constraint.json", "--tags", EXAMPLE)
     assert r.returncode == 0, r.stderr
-    assert "bilabial closure     1/1" in r.stdout
+    # met over their spans (the solver's reading); the onset view is printed beside it
+    assert "constraints met      41/41 over their spans" in r.stdout and "at the tags' onsets" in r.stdout
+    assert "bilabial closure" in r.stdout and "within each sound" not in r.stdout  # tags without end
     m = json.loads((tmp_path / "constraint.metrics.json").read_text())
     assert m["format"] == "lipsync.metrics" and m["constraints"]["all_met"]
     r = run("plot", tmp_path / "constraint.json", tmp_path / "baseline.json", "--tags", EXAMPLE,

@@ -25,8 +25,9 @@ import numpy as np
 from lipsync_core import rig
 from lipsync_core.checks import check_constraints
 from lipsync_core.clip import Clip
-from lipsync_core.constraints import TOLERANCE, Constraint
+from lipsync_core.constraints import BOUND_KINDS, TOLERANCE, Constraint
 from lipsync_core.curves import Curve, evaluate, hermite, pchip_tangent, tangent_at
+from lipsync_core.intervals import held_table
 from lipsync_core.methods.options import SolverOptions, split_tracks, start_end_keys
 from lipsync_core.methods.velocity import contact_pass, paper_pass, strict_pass
 from lipsync_core.tags import TagTrack
@@ -102,9 +103,9 @@ def _bound_pass(kt: list[float], kv: list[float], times: list[float], cons: list
     out_t: list[float] = []
     out_v: list[float] = []
     j, n, added = 0, len(kt), 0
-    for t, c in zip(times, cons, strict=True):
-        if not c.is_bound:
-            continue
+    tangent, curve_at, tol = pchip_tangent, hermite, TOLERANCE  # locals: this loop is the hot path
+    for t, lo, hi in [(t, c.lo, c.hi) for t, c in zip(times, cons, strict=True)
+                      if c.kind in BOUND_KINDS]:
         while j < n and kt[j] < t:
             out_t.append(kt[j])
             out_v.append(kv[j])
@@ -116,12 +117,12 @@ def _bound_pass(kt: list[float], kv: list[float], times: list[float], cons: list
             value = out_v[-1]
         else:
             t1, v1, t2, v2 = out_t[-1], out_v[-1], kt[j], kv[j]
-            d1 = pchip_tangent(out_t[-2], out_v[-2], t1, v1, t2, v2) if m > 1 else 0.0
-            d2 = pchip_tangent(t1, v1, t2, v2, kt[j + 1], kv[j + 1]) if j + 1 < n else 0.0
-            value = hermite(t1, t2, v1, v2, d1, d2, t)
-        if value < c.lo - TOLERANCE or value > c.hi + TOLERANCE:
+            d1 = tangent(out_t[-2], out_v[-2], t1, v1, t2, v2) if m > 1 else 0.0
+            d2 = tangent(t1, v1, t2, v2, kt[j + 1], kv[j + 1]) if j + 1 < n else 0.0
+            value = curve_at(t1, t2, v1, v2, d1, d2, t)
+        if value < lo - tol or value > hi + tol:
             out_t.append(t)
-            out_v.append(c.lo if value < c.lo else c.hi)
+            out_v.append(lo if value < lo else hi)
             added += 1
     return out_t + kt[j:], out_v + kv[j:], added
 
@@ -235,10 +236,11 @@ def solve_constraint(tags: TagTrack, visemes: VisemeSet | None = None,
     opts = options or SolverOptions()
     velocities = opts.velocities()
     curves, reports = {}, {}
-    for param, (times, cons, required) in split_tracks(tags, visemes, opts.spans).items():
+    held = held_table(tags, visemes, opts.spans)
+    for param, (times, cons, required) in split_tracks(tags, visemes, held=held).items():
         curves[param], reports[param] = _solve(times, cons, tags.duration, param, opts,
                                                velocities[param], required)
-    check = check_constraints(curves, tags, visemes, opts.spans)
+    check = check_constraints(curves, tags, visemes, held=held)
     velocity_on = any(math.isfinite(v) for v in velocities.values())
     meta = {
         "options": opts.to_meta(),

@@ -6,9 +6,11 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from lipsync_core import rig
 from lipsync_core.constraints import Constraint
-from lipsync_core.intervals import held_constraints
+from lipsync_core.intervals import HeldTable, held_table
 from lipsync_core.tags import MIN_GAP, TagTrack
 from lipsync_core.visemes import VisemeSet
 
@@ -73,21 +75,25 @@ class SolverOptions:
         return d
 
 
-def split_tracks(tags: TagTrack, visemes: VisemeSet, spans: bool = True
+def split_tracks(tags: TagTrack, visemes: VisemeSet, spans: bool = True,
+                 held: HeldTable | None = None
                  ) -> dict[str, tuple[list[float], list[Constraint], list[bool]]]:
     """The paper's first step: one keyframe track per parameter, holding only the tags whose
     viseme constrains that parameter, as parallel lists (times in s, constraints, required) in
     time order. A constraint held over an interval (its viseme's ``span``) is a keyframe at each
     end: the tangent rule's segments are monotone, so a bound met at both ends, with no key
-    between, holds all the way."""
-    tracks: dict[str, tuple[list[float], list[Constraint], list[bool]]] = {
-        p: ([], [], []) for p in rig.PARAMETERS}
-    for h in held_constraints(tags, visemes, spans):
-        times, cons, req = tracks[h.param]
-        for t in ((h.start,) if h.end == h.start else (h.start, h.end)):
-            times.append(t)
-            cons.append(h.constraint)
-            req.append(h.required)
+    between, holds all the way. ``held``: `held_table` of the tags, if already made."""
+    h = held if held is not None else held_table(tags, visemes, spans)
+    tracks = {}
+    for p in rig.PARAMETERS:
+        sel = np.flatnonzero(h.param == p)
+        two = h.end[sel] > h.start[sel]
+        # each row's start, then its end where it has one: still in time order
+        rows = np.repeat(sel, np.where(two, 2, 1))
+        first = np.ones(len(rows), dtype=bool)
+        first[1:] = rows[1:] != rows[:-1]
+        times = np.where(first, h.start[rows], h.end[rows])
+        tracks[p] = (times.tolist(), h.constraint[rows].tolist(), h.required[rows].tolist())
     return tracks
 
 
