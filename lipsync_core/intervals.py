@@ -94,27 +94,29 @@ def held_table(tags: TagTrack, visemes: VisemeSet, spans: bool = True) -> HeldTa
         b = np.where(b - a < MIN_GAP, a, b)
     else:
         a = b = t
-    cols: dict[str, list] = {k: [] for k in ("param", "constraint", "tag", "relative", "required")}
-    for i, v in enumerate(names):
-        vis = visemes[v]
-        for p, c in vis.constraints.items():
-            cols["param"].append(p)
-            cols["constraint"].append(c)
-            cols["tag"].append(i)
-            cols["relative"].append(c.kind == "relative")
-            cols["required"].append(p in vis.requires)
-    tag = np.array(cols["tag"], dtype=int)
-    relative = np.array(cols["relative"], dtype=bool)
-    cons = np.empty(len(tag), dtype=object)
-    cons[:] = cols["constraint"]
-    start = a[tag] if len(tag) else np.zeros(0)
-    return HeldTable(np.array(cols["param"], dtype=object), start,
-                     np.where(relative, start, b[tag] if len(tag) else np.zeros(0)), cons,
-                     np.array([c.kind for c in cols["constraint"]], dtype=object),
-                     np.array([c.lo for c in cols["constraint"]], dtype=float),
-                     np.array([c.hi for c in cols["constraint"]], dtype=float), tag,
-                     np.array([names[i] for i in cols["tag"]], dtype=object),
-                     np.array(cols["required"], dtype=bool))
+    # rows per viseme, all its tags at once, then back into tag order
+    names_arr = np.array(names, dtype=object)
+    parts = []
+    for v, vis in visemes.visemes.items():
+        idx = np.flatnonzero(names_arr == v)
+        for k, (p, c) in enumerate(vis.constraints.items()):
+            parts.append((idx, k, p, c, p in vis.requires))
+    tag = np.concatenate([q[0] for q in parts]) if parts else np.zeros(0, dtype=int)
+    order = np.lexsort((np.concatenate([np.full(len(q[0]), q[1]) for q in parts]) if parts else tag, tag))
+
+    def column(value, dtype=object):
+        return (np.concatenate([np.full(len(q[0]), value(q), dtype=dtype) for q in parts])[order]
+                if parts else np.zeros(0, dtype=dtype))
+
+    tag = tag[order]
+    cons = column(lambda q: q[3])
+    kind = column(lambda q: q[3].kind)
+    relative = kind == "relative"
+    start = a[tag]
+    return HeldTable(column(lambda q: q[2]), start, np.where(relative, start, b[tag]), cons, kind,
+                     column(lambda q: q[3].lo, float), column(lambda q: q[3].hi, float), tag,
+                     names_arr[tag] if len(tag) else np.zeros(0, dtype=object),
+                     column(lambda q: q[4], bool))
 
 
 def held_constraints(tags: TagTrack, visemes: VisemeSet, spans: bool = True) -> list[Held]:
