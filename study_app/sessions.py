@@ -67,8 +67,9 @@ class Study:
 
     def stimulus_of(self, participant_id: str, key: str) -> tuple[str, str] | None:
         """The (phrase, method) behind an id this participant was given, else None."""
+        given = key.encode("utf-8", "replace")  # compare_digest takes ASCII str only; any bytes
         for phrase, method in self.conditions:
-            if hmac.compare_digest(self.stimulus_id(participant_id, phrase, method), key):
+            if hmac.compare_digest(self.stimulus_id(participant_id, phrase, method).encode(), given):
                 return phrase, method
         return None
 

@@ -171,5 +171,6 @@ def test_stimulus_ids_cannot_be_recomputed(study, tmp_path):
     again = Study(load_protocol(), Store(tmp_path), CONDITIONS, "abc")
     assert trials(a) == {u.payload["stimulus"] for u in again.units(again.participant(a["token"]))
                          if u.kind == "trial" and u.name != "practice"}
+    assert study.stimulus_of(a["participant_id"], "s\u00e9\U0001f600") is None  # any text, no error
     other = Study(load_protocol(), Store(tmp_path / "other"), CONDITIONS, "abc")
     assert other.stimulus_id("P001", *CONDITIONS[0]) != study.stimulus_id("P001", *CONDITIONS[0])
