@@ -71,7 +71,7 @@ def _typed(file: str, raw: pd.DataFrame, columns: list[list[str]], enums: dict) 
             allowed = enums[typ[5:]]
             _bad(file, raw, (~col.isin(allowed) & ~blank).to_numpy(), name,
                  f"expected one of {', '.join(allowed)}")
-            out[name] = col.astype(str)
+            out[name] = col.where(~blank, None).astype(object) if optional else col.astype(str)
         else:
             out[name] = col.where(~blank, None).astype(object)
     return pd.DataFrame(out)
@@ -92,6 +92,9 @@ def read_table(folder: Path, name: str) -> pd.DataFrame | None:
     except pd.errors.EmptyDataError:
         raise InputError("empty file (expected a header row)", str(path)) from None
     names = [c for c, _ in spec["columns"]]
+    for c in spec.get("added", []):  # a column later versions added: empty in an older export
+        if c not in raw.columns:
+            raw[c] = pd.Series([None] * len(raw), dtype=object)
     missing = [c for c in names if c not in raw.columns]
     if missing:
         raise InputError(f"missing column(s) {', '.join(missing)}", str(path), "row 1")

@@ -57,6 +57,16 @@ class TagTrack:
         return {"format": FORMAT, "version": VERSION, "duration": self.duration, "tags": out}
 
 
+def shifted(track: TagTrack, offset: float, tail: float = 0.0) -> TagTrack:
+    """The track ``offset`` seconds later (the audio gained that much lead-in) and ``tail``
+    seconds longer (silence after): every time and end moves, nothing else changes."""
+    import dataclasses
+
+    tags = tuple(dataclasses.replace(t, time=t.time + offset,
+                                     end=None if t.end is None else t.end + offset) for t in track.tags)
+    return TagTrack(track.duration + offset + tail, tags)
+
+
 def _number(x: object, source: str, where: str, what: str) -> float:
     if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
         raise InputError(f"{what} must be a finite number of seconds, got {x!r}", source, where)

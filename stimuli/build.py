@@ -16,7 +16,6 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
-import shutil
 import subprocess
 import sys
 import tomllib
@@ -28,6 +27,7 @@ from lipsync_core import __version__
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic, write_json
 from lipsync_core.methods.options import SolverOptions
+from lipsync_core.tomlkeys import ANY, check_keys
 
 FORMAT = "lipsync.stimuli"
 SPEC_FORMAT = "lipsync.stimuli-spec"
@@ -65,6 +65,18 @@ def code_sha() -> str:
 
 
 _SOLVER_KEYS = ("max_velocity", "velocity_mode", "spans", "pause_threshold", "ramp")
+_OPTIONS = dict.fromkeys(_SOLVER_KEYS)
+SPEC_KEYS = {
+    "format": None, "version": None, "seed": None, "methods": None,
+    "solver": {**_OPTIONS, ANY: {"method": None, **_OPTIONS}},
+    "voice": {"name": None, "speed": None, "pitch": None, "rate": None},
+    "silence": {"lead_in": None, "tail": None},
+    "render": {"size": None, "fps": None, "msaa": None},
+    "phrases": [{"id": None, "text": None, "practice": None, "audio": None, "tags": None}],
+}
+#: Seconds of silence before and after every phrase (spec [silence]): the face rests neutral
+#: there in every method, so nothing on screen before or after playback tells methods apart.
+SILENCE = {"lead_in": 0.4, "tail": 0.4}
 
 
 def method_options(spec: dict, method_id: str, src: str = "spec") -> tuple[str, SolverOptions]:
@@ -113,6 +125,7 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"invalid TOML: {e}", str(path)) from None
     src = str(path)
+    check_keys(spec, SPEC_KEYS, src, text)
     if spec.get("format") != SPEC_FORMAT or spec.get("version") != 1:
         raise InputError(f'expected format = "{SPEC_FORMAT}", version = 1', src, "format")
     methods = spec.get("methods")
@@ -144,6 +157,10 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
         if "tags" in ph and "audio" not in ph:
             raise InputError("hand-corrected tags need the recording they time (audio = ...)", src, where)
     spec.setdefault("seed", 0)
+    spec["silence"] = {**SILENCE, **spec.get("silence", {})}
+    for k, v in spec["silence"].items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v <= 5:
+            raise InputError(f"expected seconds from 0 to 5, got {v!r}", src, f"silence.{k}")
     spec.setdefault("voice", {})
     spec.setdefault("render", {})
     if "msaa" in spec["render"]:
@@ -207,12 +224,15 @@ def _say_fresh_process(text: str, voice: dict, wav: Path, tags: Path) -> None:
 def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False, render: bool = True,
               size: str | None = None, progress=None) -> dict:
     """Build (or bring up to date) the stimulus set in ``out``; returns the manifest."""
+    import soundfile as sf
+
     from lipsync_core.clip import read_clip, write_clip
     from lipsync_core.methods import animate
     from lipsync_core.metrics import interval_rates
     from lipsync_core.plot import figure_png, plot_curves
     from lipsync_core.speech.align import align_file
-    from lipsync_core.tags import read_tags, write_tags
+    from lipsync_core.speech.audio import pad_wav
+    from lipsync_core.tags import read_tags, shifted, write_tags
     from lipsync_core.visemes import default_visemes
     from stimuli.export import export_clips, write_character
 
@@ -241,34 +261,39 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
                       lambda p: write_character(p))
     tick("character")
     entries = []
+    lead, tail = spec["silence"]["lead_in"], spec["silence"]["tail"]
     for ph in phrases:
         pid = ph["id"]
         wav_rel, tags_rel = f"{pid}/{pid}.wav", f"{pid}/{pid}.tags.json"
         if "audio" in ph:
             src_audio = base / ph["audio"]
-            audio_key = _hash("audio", sha256_file(src_audio))
-            wav_sha = b.make(wav_rel, "wav", audio_key, lambda p, s=src_audio: shutil.copyfile(s, p))
+            audio_key = _hash("audio", sha256_file(src_audio), lead, tail)
+            wav_sha = b.make(wav_rel, "wav", audio_key, lambda p, s=src_audio: pad_wav(s, p, lead, tail))
             tick(f"{pid}: audio")
+            offset = round(lead * sf.info(str(src_audio)).samplerate) / sf.info(str(src_audio)).samplerate
             if "tags" in ph:
                 src_tags = base / ph["tags"]
-                tags_key = _hash("hand tags", sha256_file(src_tags))
+                tags_key = _hash("hand tags", sha256_file(src_tags), wav_sha)
 
-                def copy_tags(p, s=src_tags):
-                    write_tags(p, read_tags(s, visemes))
+                def copy_tags(p, s=src_tags, o=offset):
+                    write_tags(p, shifted(read_tags(s, visemes), o, tail))
             else:
                 tags_key = _hash("align", wav_sha, ph["text"], b.code)
 
-                def copy_tags(p, w=wav_rel, text=ph["text"]):
-                    write_tags(p, align_file(out / w, text, None, visemes).tags)
+                def copy_tags(p, a=src_audio, text=ph["text"], o=offset):
+                    # aligned on the recording as given, then moved by its lead-in
+                    write_tags(p, shifted(align_file(a, text, None, visemes).tags, o, tail))
             tags_sha = b.make(tags_rel, "tags", tags_key, copy_tags)
         else:
-            key = _hash("say", ph["text"], spec["voice"], b.code)
+            key = _hash("say", ph["text"], spec["voice"], lead, tail, b.code)
             if b.fresh(wav_rel, key) and b.fresh(tags_rel, key):
                 b.files[wav_rel], b.files[tags_rel] = dict(b.old[wav_rel]), dict(b.old[tags_rel])
                 b.skipped += 2
             else:
                 (out / pid).mkdir(parents=True, exist_ok=True)
                 _say_fresh_process(ph["text"], spec["voice"], out / wav_rel, out / tags_rel)
+                offset = pad_wav(out / wav_rel, out / wav_rel, lead, tail)
+                write_tags(out / tags_rel, shifted(read_tags(out / tags_rel, visemes), offset, tail))
                 b.built += 2
                 b.record(wav_rel, "wav", key)
                 b.record(tags_rel, "tags", key)

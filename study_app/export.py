@@ -25,6 +25,7 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
         units = study.units(p)
         demo = done.get("demographics", {}).get("answers", {})
         order = json.loads(p["trial_order"])
+        modes = {a.get("mode") for u, a in done.items() if u.startswith("trial:")} - {None}
         parts.append(
             {
                 "participant_id": pid,
@@ -37,6 +38,7 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
                 "started_at": p["started_at"],
                 "finished_at": p["finished_at"],
                 "completed": all(u.name in done for u in units),
+                "mode": modes.pop() if len(modes) == 1 else ("mixed" if modes else None),
             }
         )
         for u in units:
@@ -62,6 +64,7 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
                             "replays": a.get("replays", 0),
                             "trial_seconds": a.get("trial_seconds", 0.0),
                             "practice": practice,
+                            "mode": a.get("mode"),
                         }
                     )
             elif u.name == "vrux":
@@ -125,7 +128,7 @@ def write_export(study: Study, folder: str | Path) -> None:
     methods = sorted({m for _, m in study.conditions})
     manifest = {
         "format": "lipsync.study-export",
-        "version": 1,
+        "version": contract()["version"],
         "methods": methods,
         "phrases": sorted({ph for ph, _ in study.conditions}),
         "protocol_sha256": study.protocol.sha256,

@@ -9,11 +9,28 @@ from importlib import resources
 from pathlib import Path
 
 from lipsync_core.errors import InputError
+from lipsync_core.tomlkeys import ANY, check_keys, close_matches
 from study_app.contract import aspects, contract, tlx_dimensions, vrux_components
 from study_app.design import SCHEMES
 
 STEPS = ("consent", "demographics", "practice", "trials", "vrux", "tlx", "comments", "debrief", "done")
 SCALES = {"likert7": 7, "slider": 101}
+MESSAGE_KEYS = {"title": None, "body": None, "body_vr": None, "body_desktop": None, "button": None}
+PROTOCOL_KEYS = {
+    "format": None, "version": None, "name": None, "practice": None, "steps": None,
+    "ordering": {"scheme": None},
+    "rating": {"scale": None, "labels": None},
+    "trials": {"require_play": None},
+    "questionnaires": {ANY: None},
+    "messages": {k: MESSAGE_KEYS for k in ("consent", "text", "debrief", "done")},
+}
+QUESTIONNAIRE_KEYS = {
+    "format": None, "version": None, "id": None, "scale": {"min": None, "max": None},
+    "anchors": None, "pairwise": None,
+    "items": [{"id": None, "text": None, "kind": None, "min": None, "max": None, "options": None,
+               "anchors": None, "component": None, "reverse": None}],
+    "dimensions": [{"id": None, "title": None, "text": None, "anchors": None}],
+}
 
 
 @dataclass
@@ -28,21 +45,34 @@ class Protocol:
     aspects: list[str]
     statements: dict[str, str]
     questionnaires: dict[str, dict] = field(default_factory=dict)
+    require_play: bool = True  # the server refuses a trial's ratings before its phrase played
+    messages: dict[str, dict] = field(default_factory=dict)  # page name -> title, body, ...
     sha256: str = ""
     source: str = ""
 
 
-def _read_toml(path: Path, what: str) -> dict:
+def _read_toml(path: Path, what: str, schema: dict | None = None) -> dict:
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text)
     except OSError as e:
         raise InputError(f"cannot read {what} ({e.strerror})", str(path)) from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"invalid TOML: {e}", str(path)) from None
+    if schema is not None:
+        check_keys(data, schema, str(path), text)
+    return data
+
+
+def default_messages() -> dict[str, dict]:
+    """The bundled pages of text (``messages.toml``), by page name."""
+    path = Path(str(resources.files("study_app").joinpath("messages.toml")))
+    raw = _read_toml(path, "messages", {"format": None, "version": None, **PROTOCOL_KEYS["messages"]})
+    return {k: v for k, v in raw.items() if isinstance(v, dict)}
 
 
 def _questionnaire(path: Path, expect: str) -> dict:
-    q = _read_toml(path, "questionnaire")
+    q = _read_toml(path, "questionnaire", QUESTIONNAIRE_KEYS)
     src = str(path)
     if q.get("format") != "lipsync.questionnaire" or q.get("id") != expect:
         raise InputError(f'expected format = "lipsync.questionnaire" and id = "{expect}"', src, "format")
@@ -73,13 +103,21 @@ def load_protocol(path: str | Path | None = None) -> Protocol:
     """Load and validate a protocol (default: the bundled ``protocols/paper.toml``)."""
     path = Path(path) if path else Path(str(resources.files("study_app").joinpath("protocols/paper.toml")))
     raw_bytes = path.read_bytes() if path.exists() else b""
-    raw = _read_toml(path, "protocol")
+    raw = _read_toml(path, "protocol", PROTOCOL_KEYS)
     src = str(path)
     if raw.get("format") != "lipsync.protocol" or raw.get("version") != 1:
         raise InputError('expected format = "lipsync.protocol", version = 1', src, "format")
     steps = raw.get("steps", list(STEPS))
-    if not isinstance(steps, list) or steps[-1:] != ["done"] or any(s not in STEPS for s in steps):
-        raise InputError(f"steps must be drawn from {', '.join(STEPS)} and end with done", src, "steps")
+    if not isinstance(steps, list):
+        raise InputError("steps must be a list of step names", src, "steps")
+    for i, s in enumerate(steps):
+        if s not in STEPS:
+            raise InputError(f"unknown step {s!r}{close_matches(s, STEPS)}; steps are drawn from "
+                             f"{', '.join(STEPS)}", src, f"steps[{i}]")
+        if s in steps[:i]:
+            raise InputError(f"step {s!r} appears twice", src, f"steps[{i}]")
+    if steps[-1:] != ["done"]:
+        raise InputError("steps must end with done", src, "steps")
     if "trials" not in steps:
         raise InputError("steps must include trials", src, "steps")
     scheme = raw.get("ordering", {}).get("scheme", "random")
@@ -102,7 +140,8 @@ def load_protocol(path: str | Path | None = None) -> Protocol:
         qs[key] = _questionnaire(qpath, key)
         wording = raw["questionnaires"].get(f"{key}_wording")
         if wording:  # the experimenter's licensed wording, by item id
-            texts = _read_toml(path.parent / wording, "wording").get("items", {})
+            texts = _read_toml(path.parent / wording, "wording",
+                               {"items": {ANY: None}}).get("items", {})
             known = {it["id"] for it in qs[key].get("items", [])}
             unknown = set(texts) - known
             if unknown:
@@ -113,7 +152,19 @@ def load_protocol(path: str | Path | None = None) -> Protocol:
     for needed in ("demographics", "vrux", "tlx"):
         if needed in steps and needed not in qs:
             raise InputError(f"step {needed} needs questionnaires.{needed}", src, "questionnaires")
+    require_play = raw.get("trials", {}).get("require_play", True)
+    if not isinstance(require_play, bool):
+        raise InputError("require_play must be true or false", src, "trials.require_play")
+    messages = default_messages()
+    for name, own in raw.get("messages", {}).items():
+        for k, v in own.items():
+            if not isinstance(v, str):
+                raise InputError("expected text", src, f"messages.{name}.{k}")
+        base = messages[name]
+        if "body" in own:  # the protocol's own words replace the defaults' per-mode variants
+            base = {k: v for k, v in base.items() if k not in ("body_vr", "body_desktop")}
+        messages[name] = {**base, **own}
     statements = {a: d["statement"] for a, d in contract()["aspects"].items()}
     return Protocol(raw.get("name", path.stem), steps, scheme, scale, SCALES[scale], labels,
-                    raw.get("practice"), aspects(), statements, qs,
+                    raw.get("practice"), aspects(), statements, qs, require_play, messages,
                     hashlib.sha256(raw_bytes).hexdigest(), src)

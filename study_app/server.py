@@ -14,49 +14,89 @@ import json
 import secrets
 import zipfile
 from pathlib import Path
+from typing import Annotated
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator
 
 from lipsync_core.errors import InputError
 from study_app.bundle import serve_bundle
+from study_app.gate import Gate
 from study_app.protocol import load_protocol
 from study_app.sessions import Study, StudyError
 from study_app.store import Store, now
 
+# Numbers are JSON numbers: finite, and never booleans (pydantic's lax mode would take true as 1).
+Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]
+Id = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
+EVENT_DATA_MAX = 2048  # bytes of one event's data, as JSON
 
-class Submission(BaseModel):
-    submission_id: str = Field(min_length=1, max_length=128)
+
+class Closed(BaseModel):
+    model_config = ConfigDict(extra="forbid")  # an unknown field is a 422, not silently dropped
+
+
+class Submission(Closed):
+    submission_id: Id
     unit: str = Field(min_length=1, max_length=64)
-    answer: dict
+    answer: dict  # its shape depends on the unit: study_app/answers.py checks it
 
 
-class Event(BaseModel):
-    kind: str = Field(min_length=1, max_length=32)
-    t: float | None = None  # client clock, s
+class Event(Closed):
+    kind: str = Field(pattern=r"^[a-z][a-z0-9_]{0,31}$")
+    t: Number | None = None  # client clock, s
     data: dict = Field(default_factory=dict)
 
+    @field_validator("data")
+    @classmethod
+    def small(cls, v: dict) -> dict:
+        if len(json.dumps(v, allow_nan=False)) > EVENT_DATA_MAX:
+            raise ValueError(f"an event's data is at most {EVENT_DATA_MAX} bytes of JSON")
+        return v
 
-class Pose(BaseModel):
-    t: float  # s on the client's clock
-    head: list[float] | None = Field(default=None, max_length=7)  # position xyz + quaternion
-    left: list[float] | None = Field(default=None, max_length=7)
-    right: list[float] | None = Field(default=None, max_length=7)
+
+Pose7 = Annotated[list[Number], Field(min_length=7, max_length=7)]  # position xyz, quaternion xyzw
 
 
-class Events(BaseModel):
+class Pose(Closed):
+    t: Number  # s on the client's clock
+    head: Pose7 | None = None
+    left: Pose7 | None = None
+    right: Pose7 | None = None
+
+
+class Events(Closed):
+    batch_id: Id  # client-made, kept across retries: a batch is stored once
     unit: str = Field(min_length=1, max_length=64)
-    items: list[Event] = Field(max_length=2000)
+    items: list[Event] = Field(max_length=500)
 
 
-class Poses(BaseModel):
+class Poses(Closed):
+    batch_id: Id
     unit: str = Field(min_length=1, max_length=64)
-    items: list[Pose] = Field(max_length=2000)
+    items: list[Pose] = Field(max_length=1000)
 
 
-class Enrolment(BaseModel):
+class Enrolment(Closed):
     participant_id: str | None = Field(default=None, pattern=r"^P[0-9]{3,6}$")
+
+
+class Problem(BaseModel):
+    detail: str | list
+
+
+def problems(*codes: int) -> dict:
+    """OpenAPI entries for the error answers a route gives."""
+    text = {400: "a malformed request (bad Content-Length)",
+            401: "no or an unknown session token",
+            403: "the experimenter token is required",
+            404: "no such step, stimulus or participant",
+            409: "out of order, already answered, an id reused for something else, or not played",
+            413: "the body is over the route's limit (see docs/study.md)",
+            422: "the body or an answer breaks its schema"}
+    return {c: {"model": Problem, "description": text[c]} for c in codes}
 
 
 def load_stimuli(folder: Path) -> tuple[list[tuple[str, str]], dict, str]:
@@ -110,10 +150,19 @@ def create_app(
 
     app = FastAPI(title="lipsync study", version="1")
     app.state.study, app.state.experimenter_token = study, token
+    # Authenticate and bound each request before its body is read (study_app/gate.py).
+    app.add_middleware(Gate, study=study, experimenter_token=token)
 
     @app.exception_handler(StudyError)
     async def study_error(_: Request, e: StudyError):
         return JSONResponse({"detail": str(e)}, status_code=e.status)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid(_: Request, e: RequestValidationError):
+        # Where and what, without echoing the input: a NaN or a 20 kB string has no place in
+        # the answer (and NaN cannot be written as JSON at all).
+        detail = "; ".join(f"{'.'.join(str(x) for x in err['loc'])}: {err['msg']}" for err in e.errors()[:5])
+        return JSONResponse({"detail": detail}, status_code=422)
 
     async def participant_token(authorization: str | None = Header(default=None)) -> str:
         if not authorization or not authorization.startswith("Bearer "):
@@ -126,39 +175,32 @@ def create_app(
 
     # The session calls are async on purpose: each is a short SQLite transaction, and running
     # them on the event loop instead of a thread pool doubles throughput.
-    @app.get("/api/session/next")
+    @app.get("/api/session/next", responses=problems(401))
     async def session_next(t: str = Depends(participant_token)) -> dict:
         pos = study.position(t)
         u = pos.pop("unit")
-        head = {"unit": None, "kind": "done", "payload": {}} if u is None else {
-            "unit": u.name, "kind": u.kind, "payload": u.payload}
+        head = {"unit": None, "kind": "done", "payload": {"message": study.message("done")}} if u is None \
+            else {"unit": u.name, "kind": u.kind, "payload": u.payload}
         return head | pos
 
-    @app.post("/api/session/submit")
+    @app.post("/api/session/submit", responses=problems(401, 404, 409, 413, 422))
     async def session_submit(s: Submission, t: str = Depends(participant_token)) -> dict:
         return study.submit(t, s.submission_id, s.unit, s.answer)
 
-    def store_batch(t: str, table: str, rows) -> dict:
-        pid = study.participant(t)["participant_id"]
-        rows = [(pid, *r) for r in rows]
-        if rows:
-            with store.transaction() as db:
-                db.executemany(f"INSERT INTO {table} VALUES ({','.join('?' * len(rows[0]))})", rows)
-        return {"ok": True, "stored": len(rows)}
+    @app.post("/api/session/events", responses=problems(401, 409, 413, 422))
+    async def session_events(b: Events, t: str = Depends(participant_token)) -> dict:
+        return study.store_batch(t, b.batch_id, "events", [
+            (b.unit, e.kind, e.t, json.dumps(e.data), now()) for e in b.items])
 
-    @app.post("/api/session/events")
-    def session_events(b: Events, t: str = Depends(participant_token)) -> dict:
-        return store_batch(t, "events", [(b.unit, e.kind, e.t, json.dumps(e.data), now()) for e in b.items])
+    @app.post("/api/session/poses", responses=problems(401, 409, 413, 422))
+    async def session_poses(b: Poses, t: str = Depends(participant_token)) -> dict:
+        return study.store_batch(t, b.batch_id, "poses", [
+            (b.unit, p.t, json.dumps(p.head), json.dumps(p.left), json.dumps(p.right)) for p in b.items])
 
-    @app.post("/api/session/poses")
-    def session_poses(b: Poses, t: str = Depends(participant_token)) -> dict:
-        return store_batch(
-            t,
-            "poses",
-            [(b.unit, p.t, json.dumps(p.head), json.dumps(p.left), json.dumps(p.right)) for p in b.items],
-        )
+    binary = {"application/json": {"schema": {"description": "the clip (lipsync.clip JSON)"}},
+              "audio/wav": {"schema": {"type": "string", "format": "binary"}}}
 
-    @app.get("/api/stimulus/{key}/{kind}")
+    @app.get("/api/stimulus/{key}/{kind}", responses={200: {"content": binary}, **problems(401, 404)})
     def stimulus(key: str, kind: str, t: str = Depends(participant_token)):
         p = study.participant(t)
         # only the ids this participant was given resolve: another's, or a guess, is a 404
@@ -170,9 +212,12 @@ def create_app(
             clip = json.loads((stimuli / entry["clip"]).read_text())
             clip["method"], clip["meta"] = key, {}
             return JSONResponse(clip)
-        return FileResponse(stimuli / entry[kind])
+        return FileResponse(stimuli / entry[kind], media_type="audio/wav")
 
-    @app.get("/api/character")
+    glb = {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}
+
+    @app.get("/api/character", response_class=FileResponse,
+             responses={200: {"content": glb}, **problems(401)})
     def character(t: str = Depends(participant_token)):
         study.participant(t)
         return FileResponse(stimuli / "character.glb", media_type="model/gltf-binary")
@@ -184,29 +229,24 @@ def create_app(
 
         return {"parameters": rig.blendshape_table()}
 
-    @app.post("/api/participants", dependencies=[Depends(experimenter)])
+    @app.post("/api/participants", dependencies=[Depends(experimenter)], responses=problems(403, 409, 422))
     def enrol(e: Enrolment) -> dict:
         return study.enrol(e.participant_id)
 
-    @app.get("/api/participants", dependencies=[Depends(experimenter)])
-    def progress() -> list[dict]:
-        out = []
-        for p in store.query("SELECT * FROM participants ORDER BY enrolment_index"):
-            p = dict(p)
-            units = study.units(p)
-            done = study.store.done_units(p["participant_id"])
-            out.append(
-                {
-                    "participant_id": p["participant_id"],
-                    "done": sum(u.name in done for u in units),
-                    "total": len(units),
-                    "started_at": p["started_at"],
-                    "finished_at": p["finished_at"],
-                }
-            )
-        return out
+    @app.post("/api/participants/{participant_id}/token", dependencies=[Depends(experimenter)],
+              responses=problems(403, 404))
+    def reissue(participant_id: str) -> dict:
+        """A new link for a participant (the old token stops working); the session resumes."""
+        return study.reissue_token(participant_id)
 
-    @app.get("/api/export", dependencies=[Depends(experimenter)])
+    @app.get("/api/participants", dependencies=[Depends(experimenter)], responses=problems(403))
+    def progress() -> list[dict]:
+        return study.progress()
+
+    zipped = {"application/zip": {"schema": {"type": "string", "format": "binary"}}}
+
+    @app.get("/api/export", dependencies=[Depends(experimenter)], response_class=Response,
+             responses={200: {"content": zipped}, **problems(403)})
     def export() -> Response:
         import tempfile
 

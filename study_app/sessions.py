@@ -12,13 +12,13 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
-import math
 import secrets
 from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
 
+from study_app.answers import AnswerError, check_answer
 from study_app.contract import tlx_dimensions
 from study_app.design import trial_order
 from study_app.protocol import Protocol
@@ -78,9 +78,15 @@ class Study:
         """Create a participant (P001, P002, ... unless given) with its order and token."""
         with self.store.transaction() as db:
             index = db.execute("SELECT COALESCE(MAX(enrolment_index) + 1, 0) FROM participants").fetchone()[0]
-            pid = participant_id or f"P{index + 1:03d}"
-            if db.execute("SELECT 1 FROM participants WHERE participant_id = ?", (pid,)).fetchone():
-                raise StudyError(f"participant {pid} exists", 409)
+            taken = {r[0] for r in db.execute("SELECT participant_id FROM participants")}
+            pid = participant_id
+            if pid is None:  # the next free number: a manual P010 must not block P010's turn
+                n = index + 1
+                while f"P{n:03d}" in taken:
+                    n += 1
+                pid = f"P{n:03d}"
+            if pid in taken:
+                raise StudyError(f"participant {pid} exists (re-issue its link instead)", 409)
             seed = secrets.randbits(31)
             order = trial_order(self.conditions, self.protocol.scheme, seed, index)
             rng = np.random.default_rng(seed)
@@ -104,6 +110,18 @@ class Study:
             )
         return {"participant_id": pid, "token": token, "enrolment_index": index}
 
+    def reissue_token(self, participant_id: str) -> dict:
+        """A new session token for ``participant_id``; the old one stops working. For a link
+        lost (a crash between enrolling and answering, a closed tab) or leaked: the session
+        resumes where its answers stop."""
+        token = secrets.token_urlsafe(24)
+        with self.store.transaction() as db:
+            cur = db.execute("UPDATE participants SET token = ? WHERE participant_id = ?",
+                             (token, participant_id))
+            if cur.rowcount == 0:
+                raise StudyError(f"no participant {participant_id}", 404)
+        return {"participant_id": participant_id, "token": token}
+
     def participant(self, token: str) -> dict:
         rows = self.store.query("SELECT * FROM participants WHERE token = ?", (token,))
         if not rows:
@@ -117,7 +135,7 @@ class Study:
         out: list[Unit] = []
         for step in proto.steps:
             if step == "consent":
-                out.append(Unit("consent", "consent", {}))
+                out.append(Unit("consent", "consent", {"message": self.message("consent")}))
             elif step in ("demographics", "vrux"):
                 q = proto.questionnaires[step]
                 out.append(
@@ -147,11 +165,18 @@ class Study:
                     )
                 )
             elif step == "comments":
-                out.append(Unit("comments", "text", {"fields": ["lipsync", "experiment"]}))
+                out.append(Unit("comments", "text", {"fields": ["lipsync", "experiment"],
+                                                     "message": self.message("text")}))
             elif step == "debrief":
                 methods = sorted({m for _, m in self.conditions})
-                out.append(Unit("debrief", "debrief", {"methods": len(methods)}))
+                out.append(Unit("debrief", "debrief", {"methods": len(methods),
+                                                       "message": self.message("debrief")}))
         return out
+
+    def message(self, name: str) -> dict:
+        """A page of text from the protocol, {methods} filled in."""
+        n = len({m for _, m in self.conditions})
+        return {k: v.replace("{methods}", str(n)) for k, v in self.protocol.messages.get(name, {}).items()}
 
     def _trial_payload(self, p: dict, phrase: str, method: str | None, index: int) -> dict:
         # Blinding: the client sees an opaque stimulus id, never the method.
@@ -164,6 +189,22 @@ class Study:
             "scale_points": self.protocol.scale_points,
             "labels": self.protocol.labels,
         }
+
+    def unit_count(self) -> int:
+        """How many units every session has (without building their payloads)."""
+        per = {"trials": len(self.conditions), "tlx": 2, "practice": int(bool(self.protocol.practice)),
+               "done": 0}
+        return sum(per.get(step, 1) for step in self.protocol.steps)
+
+    def progress(self) -> list[dict]:
+        """Each participant's answered and total units, in order of enrolment (two queries)."""
+        done = dict(self.store.query(
+            "SELECT participant_id, COUNT(*) FROM submissions GROUP BY participant_id"))
+        total = self.unit_count()
+        return [{"participant_id": p["participant_id"], "done": done.get(p["participant_id"], 0),
+                 "total": total, "started_at": p["started_at"], "finished_at": p["finished_at"]}
+                for p in self.store.query("SELECT participant_id, started_at, finished_at FROM participants "
+                                          "ORDER BY enrolment_index")]
 
     def next_unit(self, token: str) -> Unit | None:
         return self.position(token)["unit"]
@@ -223,63 +264,33 @@ class Study:
         return {"ok": True, "duplicate": duplicate, "next": nxt.name if nxt else "done"}
 
     def _validate(self, u: Unit, a: dict, p: dict) -> None:
-        def need(cond: bool, msg: str) -> None:
-            if not cond:
-                raise StudyError(f"{u.name}: {msg}", 422)
+        try:
+            check_answer(u.kind, u.payload, a, aspects=self.protocol.aspects,
+                         scale_points=self.protocol.scale_points,
+                         tlx_pairs=json.loads(p["tlx_pairs"]))
+        except AnswerError as e:
+            raise StudyError(f"{u.name}: {e}", 422) from None
+        if u.kind == "trial" and self.protocol.require_play and not self.store.query(
+            "SELECT 1 FROM events WHERE participant_id = ? AND unit = ? AND kind = 'play' LIMIT 1",
+            (p["participant_id"], u.name),
+        ):
+            raise StudyError(f"{u.name}: the phrase has not been played (the protocol requires a play "
+                             "before rating; the client reports it as a 'play' event)", 409)
 
-        def number(x) -> bool:
-            return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-
-        if u.kind == "consent":
-            need(a.get("consent") is True, "consent must be given (true)")
-        elif u.kind == "trial":
-            ratings = a.get("ratings")
-            need(isinstance(ratings, dict), "ratings must be an object of aspect -> {value, touched}")
-            need(
-                set(ratings) == set(self.protocol.aspects),
-                f"ratings for exactly {', '.join(self.protocol.aspects)}",
-            )
-            top = self.protocol.scale_points - 1
-            for k, r in ratings.items():
-                need(
-                    isinstance(r, dict)
-                    and number(r.get("value"))
-                    and 0 <= r["value"] <= top
-                    and float(r["value"]).is_integer(),
-                    f"{k}: value must be an integer 0-{top}",
-                )
-                need(r.get("touched") is True, f"{k}: an answer counts only if the participant set it")
-            for key in ("replays", "trial_seconds"):
-                need(number(a.get(key, 0)) and a.get(key, 0) >= 0, f"{key} must be a number >= 0")
-        elif u.kind == "questionnaire":
-            items = {it["id"]: it for it in u.payload["items"]}
-            ans = a.get("answers")
-            need(
-                isinstance(ans, dict) and set(ans) == set(items),
-                "answers for exactly the questionnaire's items",
-            )
-            for k, v in ans.items():
-                it = items[k]
-                kind = it.get("kind", "scale")
-                if kind == "choice":
-                    need(v in it["options"], f"{k}: one of {it['options']}")
-                else:
-                    lo = it.get("min", (u.payload.get("scale") or {}).get("min"))
-                    hi = it.get("max", (u.payload.get("scale") or {}).get("max"))
-                    need(number(v) and lo <= v <= hi, f"{k}: a number {lo}-{hi}")
-        elif u.kind == "tlx_ratings":
-            r = a.get("ratings")
-            need(
-                isinstance(r, dict) and set(r) == set(tlx_dimensions()), "ratings for the six TLX dimensions"
-            )
-            need(all(number(v) and 0 <= v <= 20 for v in r.values()), "TLX ratings are 0-20")
-        elif u.kind == "tlx_pairs":
-            pairs = json.loads(p["tlx_pairs"])
-            c = a.get("chosen")
-            need(isinstance(c, list) and len(c) == len(pairs), f"{len(pairs)} choices, one per pair")
-            need(all(x in pr for x, pr in zip(c, pairs, strict=True)), "each choice is one of its pair")
-        elif u.kind == "text":
-            need(
-                all(isinstance(v, str) and len(v) <= 10000 for v in a.values()),
-                "text fields (at most 10,000 characters)",
-            )
+    # --- telemetry -------------------------------------------------------------------------
+    def store_batch(self, token: str, batch_id: str, kind: str, rows: list[tuple]) -> dict:
+        """Store one client batch of ``kind`` (events or poses) once: a retry with the same
+        ``batch_id`` is acknowledged as a duplicate and stores nothing."""
+        pid = self.participant(token)["participant_id"]
+        rows = [(pid, *r) for r in rows]
+        with self.store.transaction() as db:
+            prior = db.execute("SELECT kind, stored FROM batches WHERE participant_id = ? AND batch_id = ?",
+                               (pid, batch_id)).fetchone()
+            if prior is not None:
+                if prior[0] != kind:
+                    raise StudyError("this batch id was used for another kind of batch", 409)
+                return {"ok": True, "stored": 0, "duplicate": True}
+            if rows:
+                db.executemany(f"INSERT INTO {kind} VALUES ({','.join('?' * len(rows[0]))})", rows)
+            db.execute("INSERT INTO batches VALUES (?,?,?,?,?)", (pid, batch_id, kind, len(rows), now()))
+        return {"ok": True, "stored": len(rows), "duplicate": False}

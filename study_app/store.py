@@ -24,6 +24,9 @@ CREATE TABLE IF NOT EXISTS submissions (
 CREATE TABLE IF NOT EXISTS events (
   participant_id TEXT NOT NULL, unit TEXT NOT NULL, kind TEXT NOT NULL, client_time REAL,
   payload TEXT, received_at TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS batches (
+  participant_id TEXT NOT NULL, batch_id TEXT NOT NULL, kind TEXT NOT NULL, stored INTEGER NOT NULL,
+  received_at TEXT NOT NULL, PRIMARY KEY (participant_id, batch_id));
 CREATE TABLE IF NOT EXISTS poses (
   participant_id TEXT NOT NULL, unit TEXT NOT NULL, t REAL NOT NULL, head TEXT, left_hand TEXT,
   right_hand TEXT);

@@ -5,7 +5,7 @@ import sys
 
 from study_app.protocol import load_protocol
 from study_app.sessions import Study
-from study_app.store import Store
+from study_app.store import Store, now
 
 CONDITIONS = [(p, m) for p in ("secret", "fine", "believe") for m in ("baseline", "constraint")]
 
@@ -16,7 +16,7 @@ def answer_for(unit, rng_value=3):
         return {"consent": True}
     if k == "trial":
         return {"ratings": {a["id"]: {"value": rng_value, "touched": True} for a in unit.payload["aspects"]},
-                "replays": 1, "trial_seconds": 12.5}
+                "replays": 1, "trial_seconds": 12.5, "mode": "desktop"}
     if k == "questionnaire":
         out = {}
         for it in unit.payload["items"]:
@@ -36,6 +36,12 @@ def answer_for(unit, rng_value=3):
     return {}
 
 
+def played(study, token: str, unit) -> None:
+    """What the client reports when the participant presses Play (the protocol requires it)."""
+    if unit.kind == "trial":
+        study.store_batch(token, f"play-{unit.name}", "events", [(unit.name, "play", 0.0, "{}", now())])
+
+
 def run(data: str, token: str | None, delay: float = 0.0) -> None:
     import time
 
@@ -44,6 +50,7 @@ def run(data: str, token: str | None, delay: float = 0.0) -> None:
         token = study.enrol()["token"]
         print("TOKEN", token, flush=True)
     while (u := study.next_unit(token)) is not None:
+        played(study, token, u)
         study.submit(token, f"{token[:8]}-{u.name}", u.name, answer_for(u))
         print("ACK", u.name, flush=True)
         time.sleep(delay)

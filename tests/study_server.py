@@ -63,3 +63,20 @@ class Server:
                 return r.status, (data if raw else json.loads(data))
         except urllib.error.HTTPError as e:
             return e.code, json.loads(e.read() or b"{}")
+
+    def answer(self, token, nxt, submission_id):
+        """Answer the unit ``nxt`` as a participant would: a trial's phrase is played first
+        (the client's 'play' event, which the protocol requires), then the answer goes in."""
+        from study_driver import answer_for
+
+        class U:
+            kind, payload, name = nxt["kind"], nxt["payload"], nxt["unit"]
+
+        if nxt["kind"] == "trial":
+            code, _ = self.call("POST", "/api/session/events", token, {
+                "batch_id": f"play-{submission_id}"[:64], "unit": nxt["unit"],
+                "items": [{"kind": "play", "t": 1.0}]})
+            if code != 200:
+                return code, {"detail": "the play event was refused"}
+        return self.call("POST", "/api/session/submit", token,
+                         {"submission_id": submission_id, "unit": nxt["unit"], "answer": answer_for(U)})

@@ -5,6 +5,7 @@ exactly the answers that were clicked, with the events and poses of the session.
 
 import json
 import os
+import re
 import sqlite3
 import subprocess
 from pathlib import Path
@@ -159,3 +160,52 @@ def test_slider_protocol(stimuli_set, tmp_path):
         assert {k: v["value"] for k, v in subs[unit]["ratings"].items()} == want
         assert max(want.values()) > 6, "slider values beyond a 7-point scale"  # seeded, so stable
     assert (ARTIFACTS / "slider" / "desktop-practice.png").exists()
+
+
+def test_what_a_desktop_participant_sees(server):
+    """At 1280x800: the face framed large beside a readable panel, a plain page for a bad link,
+    person-facing titles, a neutral face outside playback, a Play button that shows it plays,
+    digits that follow a mouse answer, a close-up without panel fragments, no post between
+    trials, one pager on the TLX pairs."""
+    def at(kind):
+        p = server.call("POST", "/api/participants", TOKEN, {})[1]
+        while (nxt := server.call("GET", "/api/session/next", p["token"])[1])["kind"] != kind:
+            assert server.answer(p["token"], nxt, f"{p['token'][:8]}-{nxt['unit']}")[0] == 200
+        return p["token"]
+
+    tokens = [at(k) for k in ("consent", "trial", "questionnaire")]
+    tokens[2:2] = []
+    vrux = tokens[2]
+    nxt = server.call("GET", "/api/session/next", vrux)[1]
+    assert nxt["unit"] == "demographics"  # the first questionnaire; go on to the VR UX one
+    while (nxt := server.call("GET", "/api/session/next", vrux)[1])["unit"] != "vrux":
+        assert server.answer(vrux, nxt, f"{vrux[:8]}-{nxt['unit']}")[0] == 200
+    tokens.append(at("tlx_pairs"))
+    r = subprocess.run(["node", str(ROOT / "tests" / "e2e" / "desktop.mjs"), f"http://127.0.0.1:{server.port}",
+                        "not-a-token", *tokens], capture_output=True, text=True, timeout=300, cwd=ROOT,
+                       env={**os.environ, "CHROMIUM": os.environ.get("CHROMIUM", "/usr/bin/chromium")})
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["errors"] == []
+    assert "not valid" in out["badLink"]["notice"] and out["badLink"]["canvases"] == 0
+    units = out["units"]
+    for name, m in units.items():
+        assert m["status"] and not re.fullmatch(r"[a-z_]+(:\d+)?", m["status"]), (name, m["status"])
+    consent, trial, vr_ux, pairs = units["consent"], units["practice"], units["vrux"], units["tlx_pairs"]
+    x0, y0, x1, y1 = consent["face"]
+    print(f"face {y1 - y0:.0f} px tall, statement text {32 * trial['panelPx']:.1f} px")
+    assert y1 - y0 >= 250, (consent["face"], consent["panel"])
+    px0, py0, px1, py1 = consent["panel"]
+    assert x0 >= 0 and x1 <= 1280 and y0 >= 30 and y1 <= 800  # the whole face in the window
+    assert px0 >= 0 and px1 <= 1280 and py0 >= 30 and py1 <= 800  # and the whole panel
+    assert 32 * trial["panelPx"] >= 16  # the statements' text height on screen
+    assert trial["neutralBefore"] and trial["neutralAfter"] and trial["movedDuring"]
+    assert (trial["lookBefore"], trial["lookDuring"], trial["lookAfter"]) == ("idle", "playing", "idle")
+    assert trial["rowsAfterKeys"] == [None, None, 1, 4, None, None, None]
+    assert trial["standVisible"] and not vr_ux["standVisible"]
+    fx0, fy0, fx1, fy1 = trial["closeUp"]["face"]
+    assert fy1 - fy0 > 450
+    cx0, cy0, cx1, cy1 = trial["closeUp"]["panel"]
+    assert cx0 >= 1280 or cx1 <= 0 or cy0 >= 800 or cy1 <= 0, trial["closeUp"]["panel"]
+    assert "Pair 1 of 15" in pairs["texts"] and not any(t.startswith("Page ") for t in pairs["texts"])
+    assert not any("Pair 1 of 15" in t and t != "Pair 1 of 15" for t in pairs["texts"])

@@ -46,11 +46,14 @@ def test_whole_session_over_http(server, tmp_path):
             code, wav = server.call("GET", f"/api/stimulus/{stim}/audio", token, raw=True)
             assert code == 200 and wav[:4] == b"RIFF"
             assert server.call("POST", "/api/session/events", token,
-                               {"unit": nxt["unit"], "items": [{"kind": "play", "t": 1.0}]})[0] == 200
+                               {"batch_id": f"e-{nxt['unit']}", "unit": nxt["unit"],
+                                "items": [{"kind": "play", "t": 1.0}]})[0] == 200
             assert server.call("POST", "/api/session/poses", token,
-                               {"unit": nxt["unit"], "items": [{"t": "soon"}]})[0] == 422
-            assert server.call("POST", "/api/session/poses", token,
-                               {"unit": nxt["unit"], "items": [{"t": 0.1, "head": [0, 1.6, 0]}] * 10})[0] == 200
+                               {"batch_id": "p-bad", "unit": nxt["unit"], "items": [{"t": "soon"}]})[0] == 422
+            pose = {"t": 0.1, "head": [0, 1.6, 0, 0, 0, 0, 1]}
+            batch = {"batch_id": f"p-{nxt['unit']}", "unit": nxt["unit"], "items": [pose] * 10}
+            assert server.call("POST", "/api/session/poses", token, batch)[1]["stored"] == 10
+            assert server.call("POST", "/api/session/poses", token, batch)[1]["duplicate"]  # a retry
         body = {"submission_id": f"x-{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))}
         code, ack = server.call("POST", "/api/session/submit", token, body)
         assert code == 200, ack
@@ -78,9 +81,7 @@ def test_fifty_participants_at_once(server):
     def session(token):
         n = 0
         while (nxt := server.call("GET", "/api/session/next", token)[1])["kind"] != "done":
-            code, _ = server.call("POST", "/api/session/submit", token,
-                                  {"submission_id": f"{token[:10]}{nxt['unit']}", "unit": nxt["unit"],
-                                   "answer": answer_for(U(nxt))})
+            code, _ = server.answer(token, nxt, f"{token[:10]}{nxt['unit']}")
             assert code == 200
             n += 1
         return n
@@ -121,8 +122,7 @@ def test_kill_9_server_loses_nothing(server):
             code, nxt = server.call("GET", "/api/session/next", token)
             if nxt["kind"] == "done":
                 break
-            code, ack = server.call("POST", "/api/session/submit", token,
-                                    {"submission_id": f"k-{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))})
+            code, ack = server.answer(token, nxt, f"k-{nxt['unit']}")
             assert code == 200
             acked.append(nxt["unit"])
         server.kill()
@@ -151,8 +151,7 @@ def test_kill_9_at_random_points_across_sessions(server):
                 if nxt.get("kind") == "done":
                     return
                 unit = nxt["unit"]
-                code, ack = server.call("POST", "/api/session/submit", token,
-                                        {"submission_id": f"{token[:10]}{unit}", "unit": unit, "answer": answer_for(U(nxt))})
+                code, ack = server.answer(token, nxt, f"{token[:10]}{unit}")
                 if code == 200:
                     with lock:
                         acked.append((token, unit))
@@ -178,8 +177,7 @@ def test_kill_9_at_random_points_across_sessions(server):
     for t in tokens:  # each resumes at its first unanswered step and can finish
         while (nxt := server.call("GET", "/api/session/next", t)[1])["kind"] != "done":
             assert (tok2pid[t], nxt["unit"]) not in stored
-            code, _ = server.call("POST", "/api/session/submit", t,
-                                  {"submission_id": f"{t[:10]}{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))})
+            code, _ = server.answer(t, nxt, f"{t[:10]}{nxt['unit']}")
             assert code == 200
 
 
@@ -220,8 +218,7 @@ def test_analyze_reads_the_data_folder_directly(server, tmp_path):
     for _ in range(2):
         token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
         while (nxt := server.call("GET", "/api/session/next", token)[1])["kind"] != "done":
-            server.call("POST", "/api/session/submit", token,
-                        {"submission_id": f"{token[:6]}{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(U(nxt))})
+            server.answer(token, nxt, f"{token[:6]}{nxt['unit']}")
     token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]  # enrolled, never finished
     r = subprocess.run([LIPSYNC, "analyze", server.data, "-o", tmp_path / "out", "--no-html"], capture_output=True,
                        text=True, timeout=120)
@@ -237,8 +234,7 @@ def test_a_stimulus_id_resolves_only_for_its_participant(server):
     ids = []
     for t in tokens:
         while (n := server.call("GET", "/api/session/next", t)[1])["unit"] != "trial:0":
-            server.call("POST", "/api/session/submit", t, {
-                "submission_id": f"{t[:6]}-{n['unit']}", "unit": n["unit"], "answer": answer_for(U(n))})
+            server.answer(t, n, f"{t[:6]}-{n['unit']}")
         ids.append(n["payload"]["stimulus"])
         assert server.call("GET", f"/api/stimulus/{ids[-1]}/clip", t)[0] == 200
     assert server.call("GET", f"/api/stimulus/{ids[0]}/clip", tokens[1])[0] == 404

@@ -59,6 +59,29 @@ def test_only_the_curves_differ_between_methods(built):
         assert cb != cc
 
 
+def test_every_version_of_a_phrase_starts_and_ends_at_the_neutral_face(built):
+    """Before and after the phrase (its lead-in and tail of silence) every method's face is the
+    same, neutral one: a still frame cannot tell the conditions apart."""
+    import soundfile as sf
+
+    from lipsync_core.clip import read_clip
+
+    out, m = built
+    lead, tail = m["spec"]["silence"]["lead_in"], m["spec"]["silence"]["tail"]
+    assert lead >= 0.2 and tail >= 0.2
+    for ph in m["phrases"]:
+        audio, sr = sf.read(out / ph["audio"], dtype="int16")
+        assert not audio[: int(lead * sr)].any() and not audio[-int(tail * sr):].any()
+        assert audio[int(lead * sr): -int(tail * sr)].any()
+        still = [0.0, lead / 4, ph["duration"] - tail / 4, ph["duration"]]
+        faces = []
+        for meth in ph["methods"].values():
+            values = read_clip(out / meth["clip"]).evaluate(still)
+            faces.append({p: v.tolist() for p, v in values.items()})
+            assert all(abs(x) < 1e-9 for v in values.values() for x in v), (ph["id"], values)
+        assert all(f == faces[0] for f in faces)
+
+
 def test_rebuild_is_deterministic_and_incremental(built, tmp_path):
     out, m = built
     again = build_set(None, tmp_path / "b", render=False)
@@ -119,7 +142,11 @@ tags = "rec/hand.tags.json"
     aligned = json.loads((tmp_path / "out/recorded/recorded.tags.json").read_text())
     hand = json.loads((tmp_path / "out/hand/hand.tags.json").read_text())
     assert [t["word"] for t in aligned["tags"] if t.get("word")][0] == "Can"
-    assert hand["tags"] == json.loads((rec / "hand.tags.json").read_text())["tags"]
+    given = json.loads((rec / "hand.tags.json").read_text())
+    assert [t["viseme"] for t in hand["tags"]] == [t["viseme"] for t in given["tags"]]
+    # moved by the lead-in of silence the build adds before the recording
+    assert [t["time"] for t in hand["tags"]] == pytest.approx([t["time"] + 0.4 for t in given["tags"]])
+    assert hand["duration"] == pytest.approx(given["duration"] + 0.8)
     assert m["files"]["recorded/recorded.wav"]["sha256"] == m["files"]["hand/hand.wav"]["sha256"]
 
 
@@ -131,6 +158,10 @@ tags = "rec/hand.tags.json"
     (lambda s: s.replace('msaa = 0 ', 'msaa = 2 '), "render.msaa"),
     (lambda s: s.replace('velocity_mode = "paper"', 'velocity_mode = "fast"'), "solver.constraint"),
     (lambda s: s.replace('spans = false', 'spanz = false'), "unknown key.*spanz"),
+    (lambda s: s.replace('[render]', '[rendr]'), r"line \d+ rendr: unknown key 'rendr'.*did you mean render"),
+    (lambda s: s.replace('max_velocity = 5.0', 'max_velocty = 5.0'), "unknown key 'max_velocty'"),
+    (lambda s: s.replace('lead_in = 0.4', 'lead_in = -1'), "silence.lead_in"),
+    (lambda s: s.replace('lead_in = 0.4', 'leadin = 0.4'), "did you mean lead_in"),
     (lambda s: s.replace('methods = ["baseline", "constraint"]', 'methods = ["baseline", "mine"]'),
      "variant names its method"),
     (lambda s: s.replace('methods = ["baseline", "constraint"]', 'methods = ["baseline", "baseline"]'),

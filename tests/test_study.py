@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
-from study_driver import CONDITIONS, answer_for, run
+from study_driver import CONDITIONS, answer_for, played, run
 
 from lipsync_core.errors import InputError
 from study_app.protocol import load_protocol
@@ -59,6 +59,7 @@ def test_whole_session_and_export(study, tmp_path):
             text = json.dumps(u.payload)
             assert "baseline" not in text and "constraint" not in text  # blinding
             assert study.next_unit(token).name == u.name
+            played(study, token, u)
             ack = study.submit(token, f"{token}-{u.name}", u.name, answer_for(u, random.randint(0, 6)))
             assert ack["ok"]
         assert study.next_unit(token) is None
@@ -88,6 +89,7 @@ def test_idempotent_and_ordered(study):
     assert e.value.status == 401
     study.submit(token, "s5", u.name, answer_for(u))
     practice = study.next_unit(token)
+    played(study, token, practice)
     bad = answer_for(practice)
     bad["ratings"]["natural"]["touched"] = False
     with pytest.raises(StudyError, match="only if the participant set it") as e:
@@ -95,7 +97,7 @@ def test_idempotent_and_ordered(study):
     assert e.value.status == 422
     bad = answer_for(practice)
     del bad["ratings"]["sync"]
-    with pytest.raises(StudyError, match="ratings for exactly"):
+    with pytest.raises(StudyError, match="answer.ratings: missing sync"):
         study.submit(token, "s7", practice.name, bad)
 
 

@@ -46,3 +46,22 @@ def write_wav(path: str | Path, audio: np.ndarray, sample_rate: int) -> None:
     buf = io.BytesIO()
     sf.write(buf, audio, sample_rate, format="WAV", subtype="PCM_16")
     write_atomic(path, buf.getvalue())
+
+
+def pad_wav(src: str | Path, dst: str | Path, lead_in: float, tail: float) -> float:
+    """Copy a WAV with ``lead_in`` and ``tail`` seconds of digital silence added (sample for
+    sample otherwise: PCM stays PCM of the same width). Returns the lead-in actually added
+    (whole samples), the offset to shift the recording's timings by."""
+    try:
+        info = sf.info(str(src))
+        dtype = {"PCM_16": "int16", "PCM_32": "int32"}.get(info.subtype, "float64")
+        data, sr = sf.read(str(src), dtype=dtype, always_2d=True)
+    except (sf.LibsndfileError, RuntimeError, OSError) as e:
+        raise InputError(f"cannot read audio ({e})", str(src)) from None
+    lead, end = round(lead_in * sr), round(tail * sr)
+    out = np.concatenate([np.zeros((lead, data.shape[1]), data.dtype), data,
+                          np.zeros((end, data.shape[1]), data.dtype)])
+    buf = io.BytesIO()
+    sf.write(buf, out, sr, format="WAV", subtype=info.subtype if info.format == "WAV" else "PCM_16")
+    write_atomic(dst, buf.getvalue())
+    return lead / sr

@@ -63,10 +63,14 @@ export class Api {
   audio(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/audio`); }
   characterUrl() { return `${this.base}/api/character`; }
 
-  // Fire-and-forget logging, best effort: keepalive lets the last batch leave a closing page.
-  post(path, body, keepalive = false) {
+  // A telemetry batch: it carries its own batch_id, so sending it again (a retry, a crash in
+  // between) stores it once. Rejects if it cannot be delivered; the caller keeps it to resend.
+  batch(path, body, { retries = 2 } = {}) { return this.request('POST', path, body, { retries }); }
+
+  // Best effort as the page closes: keepalive lets the request outlive it.
+  beacon(path, body) {
     return fetch(this.base + path, {
-      method: 'POST', headers: this.headers(true), body: JSON.stringify(body), keepalive,
+      method: 'POST', headers: this.headers(true), body: JSON.stringify(body), keepalive: true,
     }).catch(() => {});
   }
 }

@@ -3,7 +3,7 @@
 // snap turn on a thumbstick in VR.
 import * as THREE from 'three';
 
-import { ROOM } from './stage.js';
+import { CLOSE_UP_DISTANCE, ROOM } from './stage.js';
 
 const DRAG_PX = 5;
 const WALK_SPEED = 1.2; // m/s
@@ -33,8 +33,9 @@ export class Input {
   }
 
   closeUp(face) {
-    if (this.rig.position.distanceTo(new THREE.Vector3(face.x, 0, face.z + 0.45)) < 0.05) { this.home(this.homeView); return; }
-    this.rig.position.set(face.x, 0, face.z + 0.45);
+    const spot = new THREE.Vector3(face.x, 0, face.z + CLOSE_UP_DISTANCE);
+    if (this.rig.position.distanceTo(spot) < 0.05) { this.home(this.homeView); return; }
+    this.rig.position.copy(spot);
     this.camera.position.set(0, face.y, 0);
     this.yaw = 0;
     this.pitch = 0;

@@ -13,7 +13,7 @@ import { Playback } from './playback.js';
 import { FrameStats } from './stats.js';
 import { buildStage, DESKTOP_VIEW, EYE_HEIGHT, PANEL_SIZE, placeCharacter, placePanel } from './stage.js';
 import { Telemetry } from './telemetry.js';
-import { makeView } from './views.js';
+import { makeView, stepTitle } from './views.js';
 
 const $ = (id) => document.getElementById(id);
 const status = (text) => { $('status').textContent = text; };
@@ -41,6 +41,7 @@ class Client {
   }
 
   async start() {
+    await this.api.next(); // the token first: a bad link is refused here, and said plainly
     const [rig, gltf] = await Promise.all([
       this.api.rig(),
       new GLTFLoader().setRequestHeader(this.api.headers()).loadAsync(this.api.characterUrl()),
@@ -70,9 +71,9 @@ class Client {
     this.view = makeView(unit, draft, this.env(unit));
     this.saveDraft();
     this.panel.show((ui) => this.view.draw(ui));
-    this.stage.play.visible = unit.kind === 'trial';
+    this.stage.setPlayVisible(unit.kind === 'trial');
     this.showForm(unit);
-    status(unit.kind === 'done' ? 'Done. Thank you!' : `${unit.unit}`);
+    status(stepTitle(unit, next));
   }
 
   env(unit) {
@@ -101,7 +102,6 @@ class Client {
     const [clip, audio] = await Promise.all([this.api.clip(stimulus), this.api.audio(stimulus)]);
     this.sampler = clipSampler(clip, this.rig);
     await this.playback.load(audio);
-    this.character.setWeights(this.sampler(0));
   }
 
   async submit(unit, answer) {
@@ -111,6 +111,9 @@ class Client {
     v.messageError = false;
     this.panel.refresh();
     try {
+      // The server checks a trial against the session's events (was the phrase played?):
+      // they must be stored before the answer is sent.
+      await this.telemetry.flush();
       await this.api.submit(v.draft.submissionId, unit.unit, answer);
       this.telemetry.log('submitted', { submission_id: v.draft.submissionId });
       clearDraft(this.token, unit.unit);
@@ -224,7 +227,13 @@ class Client {
     const dt = this.lastTime === undefined ? 0 : Math.min(0.1, (time - this.lastTime) / 1000);
     this.lastTime = time;
     this.input.update(dt);
-    if (this.sampler) this.character.setWeights(this.sampler(this.playback.time()));
+    // The face is neutral whenever the phrase is not playing: a pose held before or after
+    // playback would differ between a phrase's methods and hint at the condition.
+    const playing = Boolean(this.sampler && this.playback.playing);
+    if (playing) this.character.setWeights(this.sampler(this.playback.time()));
+    else if (this.wasPlaying) this.character.setWeights({});
+    this.wasPlaying = playing;
+    this.stage.showPlaying(playing);
     const { renderer, scene, camera } = this.stage;
     // The user camera carries the viewer's pose in VR too (three copies it there each frame).
     this.telemetry.sample(camera, this.input.grips, this.input.controllers.map((c) => c.userData.source));
@@ -250,6 +259,9 @@ function expose(client) {
       plays: client.view?.draft.plays ?? 0,
       playing: client.playback.playing,
       mode: client.mode(),
+      status: document.getElementById('status').textContent,
+      playLook: client.stage.playLook(),
+      standVisible: client.stage.stand.visible,
       rows: client.view?.rows().map((r) => ({ id: r.id, n: r.n, value: r.value ?? null, kind: r.kind || 'options' })) ?? [],
       mouth: client.character ? client.character.meshes[0].morphTargetInfluences.slice() : [],
       head: client.stage.camera.getWorldPosition(new Vector3()).toArray(),
@@ -270,19 +282,69 @@ function expose(client) {
     // A widget's (or 'play') world position on the current panel, or null.
     target: (id) => (id === 'play' ? client.stage.play.getWorldPosition(new Vector3()).toArray()
       : client.panel.targets().find((w) => w.id === id)?.position ?? null),
+    // The screen box [x0, y0, x1, y1] (px) of 'face' (the head mesh's vertices, rest pose) or
+    // 'panel' (its four corners).
+    box: (what) => {
+      const pts = [];
+      if (what === 'panel') {
+        const { width, height } = client.panel.mesh.geometry.parameters;
+        for (const x of [-width / 2, width / 2]) for (const y of [-height / 2, height / 2]) pts.push(new Vector3(x, y, 0));
+      } else {
+        const pos = client.character.meshes[0].geometry.attributes.position;
+        for (let i = 0; i < pos.count; i++) pts.push(new Vector3().fromBufferAttribute(pos, i));
+      }
+      const obj = what === 'panel' ? client.panel.mesh : client.character.meshes[0];
+      obj.updateWorldMatrix(true, false);
+      const r = client.stage.renderer.domElement.getBoundingClientRect();
+      const xs = [];
+      const ys = [];
+      for (const p of pts) {
+        const v = p.applyMatrix4(obj.matrixWorld).project(client.stage.camera);
+        xs.push(r.left + ((v.x + 1) / 2) * r.width);
+        ys.push(r.top + ((1 - v.y) / 2) * r.height);
+      }
+      return [Math.min(...xs), Math.min(...ys), Math.max(...xs), Math.max(...ys)];
+    },
+    // On-screen height (px) of one pixel of the panel's 1280-px canvas, at the panel's centre.
+    panelScale: () => {
+      const c = client.panel.mesh.getWorldPosition(new Vector3());
+      const up = c.clone().add(new Vector3(0, client.panel.mesh.geometry.parameters.height / 1280, 0));
+      const a = c.project(client.stage.camera);
+      const b = up.project(client.stage.camera);
+      return Math.abs(b.y - a.y) / 2 * client.stage.renderer.domElement.getBoundingClientRect().height;
+    },
+    texts: () => client.panel.texts.map((t) => t.text),
     stats: () => client.stats.summary(),
     resetStats: () => client.stats.reset(),
   };
 }
 
+// A plain full-page message for a participant (no canvas, no developer detail).
+function notice(text) {
+  document.querySelectorAll('canvas').forEach((c) => { c.style.display = 'none'; });
+  $('bar').hidden = true;
+  const box = $('notice');
+  box.textContent = text;
+  box.hidden = false;
+  status('');
+}
+
 const token = new URLSearchParams(location.hash.slice(1)).get('token');
 if (!token) {
-  status('No session: open the link the experimenter gave you (it ends in #token=…).');
+  notice('No session: open the link the experimenter gave you (it ends in #token=…).');
 } else {
   const client = new Client(token);
   expose(client);
   client.start().catch((e) => {
-    status(`Cannot start the session: ${e.message}`);
-    console.error(e);
+    if (e instanceof ApiError && e.status === 401) {
+      // A mistyped, old or replaced link: say so plainly, no developer error.
+      notice('This study link is not valid (it may be mistyped, or replaced by a newer one). '
+        + 'Please ask the experimenter for your link.');
+      return;
+    }
+    notice(e instanceof ApiError && e.status === 0
+      ? 'The study server cannot be reached. Please tell the experimenter.'
+      : 'The study cannot start in this browser. Please tell the experimenter.');
+    console.warn(e);
   });
 }

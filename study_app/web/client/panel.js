@@ -39,6 +39,7 @@ export class Panel {
     const ui = new Ui(this.ctx, this.canvas.width, this.canvas.height, this.hovered);
     this.draw(ui);
     this.widgets = ui.widgets;
+    this.texts = ui.texts; // what was written, for the tests' eyes
     this.texture.needsUpdate = true;
   }
 
@@ -70,7 +71,7 @@ export class Panel {
 
 export class Ui {
   constructor(ctx, width, height, hovered) {
-    Object.assign(this, { ctx, width, height, hovered, widgets: [] });
+    Object.assign(this, { ctx, width, height, hovered, widgets: [], texts: [] });
     this.pad = 48;
     ctx.fillStyle = COLORS.bg;
     ctx.fillRect(0, 0, width, height);
@@ -83,6 +84,7 @@ export class Ui {
   text(str, x, y, { size = 30, weight = 400, color = COLORS.ink, maxWidth = this.width - 2 * this.pad,
     align = 'left', lineHeight = 1.3 } = {}) {
     const { ctx } = this;
+    this.texts.push({ text: String(str), size });
     this.font(size, weight);
     ctx.fillStyle = color;
     ctx.textAlign = align;

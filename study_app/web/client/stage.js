@@ -8,8 +8,13 @@ export const ROOM = { width: 6, depth: 6, height: 3 }; // m
 export const CHARACTER_AT = new THREE.Vector3(-0.42, 0, -1.15); // feet; faces +z, the participant
 export const PANEL_AT = new THREE.Vector3(0.32, 1.45, -1.05);
 export const PANEL_SIZE = 0.85; // m, square
-// Where the desktop camera stands and looks: the face and the panel both in view.
-export const DESKTOP_VIEW = { at: new THREE.Vector3(0.0, 1.5, 0.1), yaw: 0, pitch: -0.04 };
+// Where the desktop camera stands and looks: the face and the panel both in view, the face as
+// large as that allows (about 260 px tall in a 1280x800 window, the statements about 17 px;
+// measured by tests/e2e/desktop.mjs), the Play button below between them. Turned 20 degrees
+// towards the panel.
+export const DESKTOP_VIEW = { at: new THREE.Vector3(-0.28, 1.55, -0.26), yaw: -0.349, pitch: -0.07 };
+// The face close-up (key F): near enough that the panel beside the character is out of frame.
+export const CLOSE_UP_DISTANCE = 0.38; // m
 
 function floorTexture() {
   const c = document.createElement('canvas');
@@ -27,17 +32,23 @@ function floorTexture() {
   return t;
 }
 
-function playButtonTexture(label) {
+// Idle: a blue disc with a play triangle. Playing: grey, with a sound-wave mark and "Playing",
+// so the participant sees that the press took.
+function playButtonTexture(label, playing = false) {
   const c = document.createElement('canvas');
   c.width = c.height = 256;
   const g = c.getContext('2d');
-  g.fillStyle = '#1f6feb';
+  g.fillStyle = playing ? '#6b7280' : '#1f6feb';
   g.beginPath();
   g.arc(128, 128, 124, 0, 2 * Math.PI);
   g.fill();
   g.fillStyle = '#fff';
   g.beginPath();
-  g.moveTo(96, 64); g.lineTo(192, 128); g.lineTo(96, 192); g.closePath();
+  if (playing) {
+    for (const [x, h] of [[84, 50], [116, 90], [148, 70], [180, 40]]) g.rect(x - 10, 128 - h / 2 - 10, 20, h);
+  } else {
+    g.moveTo(96, 64); g.lineTo(192, 128); g.lineTo(96, 192); g.closePath();
+  }
   g.fill();
   g.font = '600 30px system-ui, "DejaVu Sans", sans-serif';
   g.textAlign = 'center';
@@ -103,16 +114,18 @@ export function buildStage(canvasParent) {
   body.position.copy(CHARACTER_AT);
   scene.add(body);
 
-  // The play button, on a stand between the participant and the character.
-  const stand = new THREE.Mesh(new THREE.CylinderGeometry(0.02, 0.05, 1.1, 12), new THREE.MeshLambertMaterial({ color: '#555' }));
-  stand.position.set(-0.42, 0.55, -0.88);
+  // The play button, on a stand in front of the gap between the character and the panel (not
+  // in front of the body), at chest height.
+  const stand = new THREE.Mesh(new THREE.CylinderGeometry(0.02, 0.05, 1.2, 12), new THREE.MeshLambertMaterial({ color: '#555' }));
+  stand.position.set(-0.2, 0.6, -0.92);
   scene.add(stand);
+  const looks = { idle: playButtonTexture('Play'), playing: playButtonTexture('Playing', true) };
   const play = new THREE.Mesh(
     new THREE.CircleGeometry(0.065, 40),
-    new THREE.MeshBasicMaterial({ map: playButtonTexture('Play'), transparent: true, toneMapped: false }),
+    new THREE.MeshBasicMaterial({ map: looks.idle, transparent: true, toneMapped: false }),
   );
   play.name = 'play';
-  play.position.set(-0.42, 1.12, -0.86);
+  play.position.set(-0.2, 1.25, -0.9);
   play.lookAt(new THREE.Vector3(0, 1.5, 0));
   scene.add(play);
 
@@ -128,7 +141,14 @@ export function buildStage(canvasParent) {
     renderer.setSize(window.innerWidth, window.innerHeight);
   });
 
-  return { renderer, scene, camera, rig, floor, play };
+  // The stand goes with the button: between trials no post stands in front of the character.
+  const setPlayVisible = (v) => { play.visible = v; stand.visible = v; };
+  const showPlaying = (on) => {
+    const map = on ? looks.playing : looks.idle;
+    if (play.material.map !== map) { play.material.map = map; play.material.needsUpdate = true; }
+  };
+  const playLook = () => (play.material.map === looks.playing ? 'playing' : 'idle');
+  return { renderer, scene, camera, rig, floor, play, stand, setPlayVisible, showPlaying, playLook };
 }
 
 // Places the panel beside the character, turned towards where the participant stands.

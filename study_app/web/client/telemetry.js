@@ -1,9 +1,14 @@
 // Head and controller poses at 10 Hz and the session's events, sent in batches once a second
-// (and on leaving the page), each batch tagged with the unit on screen.
+// (and on leaving the page), each batch tagged with the unit on screen and a batch id made
+// once: a batch that fails stays queued and is resent with the same id until the server has
+// it, so a retry after a crash or a dropped answer is stored once.
 import * as THREE from 'three';
+
+import { ApiError, newId } from './api.js';
 
 const POSE_HZ = 10;
 const FLUSH_MS = 1000;
+const MAX_QUEUED = 200; // batches kept while the server is unreachable (about three minutes)
 
 function poseOf(obj) {
   const p = new THREE.Vector3();
@@ -18,9 +23,13 @@ export class Telemetry {
     this.unit = null;
     this.poses = [];
     this.events = [];
+    this.queue = []; // [{path, body}] not yet acknowledged, oldest first
+    this.sealed = 0; // batches made so far
+    this.sent = 0; // of those, acknowledged (or dropped): the queue holds the rest
+    this.sending = null;
     this.lastPose = -Infinity;
-    this.timer = setInterval(() => this.flush(), FLUSH_MS);
-    const leave = () => this.flush(true);
+    this.timer = setInterval(() => this.flush().catch(() => {}), FLUSH_MS);
+    const leave = () => this.leave();
     window.addEventListener('pagehide', leave);
     document.addEventListener('visibilitychange', () => {
       this.log('visibility', { state: document.visibilityState });
@@ -31,7 +40,7 @@ export class Telemetry {
   now() { return performance.now() / 1000; }
 
   setUnit(unit) {
-    this.flush();
+    this.seal();
     this.unit = unit;
   }
 
@@ -52,13 +61,55 @@ export class Telemetry {
     this.poses.push({ t: Math.round(t * 1000) / 1000, head: poseOf(head), left: hands.left, right: hands.right });
   }
 
-  flush(keepalive = false) {
+  // What was gathered becomes batches with their ids (from now on they are resent as they are).
+  seal() {
     if (!this.unit) return;
-    if (this.poses.length) {
-      this.api.post('/api/session/poses', { unit: this.unit, items: this.poses.splice(0) }, keepalive);
+    const add = (path, items) => {
+      this.queue.push({ path, body: { batch_id: newId(), unit: this.unit, items } });
+      this.sealed += 1;
+    };
+    if (this.poses.length) add('/api/session/poses', this.poses.splice(0));
+    if (this.events.length) add('/api/session/events', this.events.splice(0));
+    // Offline for minutes: the oldest poses go first (counted as sent: nobody waits for them).
+    while (this.queue.length > MAX_QUEUED) {
+      const i = this.queue.findIndex((b) => b.path.endsWith('/poses'));
+      this.queue.splice(i < 0 ? 0 : i, 1);
+      this.sent += 1;
     }
-    if (this.events.length) {
-      this.api.post('/api/session/events', { unit: this.unit, items: this.events.splice(0) }, keepalive);
+  }
+
+  // Sends the batches queued so far, oldest first; resolves when the server has them all,
+  // rejects (keeping them queued) if one cannot be delivered. Batches sealed later are not
+  // waited for: on a slow link a flush must not chase the poses that keep coming.
+  flush() {
+    this.seal();
+    return this.until(this.sealed);
+  }
+
+  async until(target) {
+    while (this.sent < target && this.queue.length) {
+      this.sending ||= this.sendFirst().finally(() => { this.sending = null; });
+      await this.sending;
     }
+  }
+
+  async sendFirst() {
+    const b = this.queue[0];
+    try {
+      await this.api.batch(b.path, b.body);
+    } catch (e) {
+      // A 4xx is the server's final word on that batch (resending cannot change it).
+      if (!(e instanceof ApiError && e.status >= 400 && e.status < 500)) throw e;
+      console.warn(`telemetry batch refused: ${e.message}`);
+    }
+    this.queue.shift();
+    this.sent += 1;
+  }
+
+  // The page is closing or hidden: send what is queued with keepalive. The batches stay
+  // queued: if the page lives on, they go again with the same ids (stored once).
+  leave() {
+    this.seal();
+    for (const b of this.queue) this.api.beacon(b.path, b.body);
   }
 }

@@ -23,10 +23,10 @@ function header(ui, title, env, subtitle = '') {
   if (subtitle) ui.text(subtitle, PAD, 122, { size: 26, color: ui.colors().faint });
 }
 
-function footer(ui, view, { nextLabel = 'Next', pages = 1, page = 0 } = {}) {
+function footer(ui, view, { nextLabel = 'Next', pages = 1, page = 0, pageWord = 'Page' } = {}) {
   if (pages > 1) {
     ui.button('page-prev', PAD, FOOT, 220, 96, '‹ Back', { enabled: page > 0 });
-    ui.text(`Page ${page + 1} of ${pages}`, W / 2, FOOT + 34, { size: 24, align: 'center', color: ui.colors().faint });
+    ui.text(`${pageWord} ${page + 1} of ${pages}`, W / 2, FOOT + 34, { size: 24, align: 'center', color: ui.colors().faint });
   }
   const last = page === pages - 1;
   const label = last ? nextLabel : 'More ›';
@@ -63,7 +63,9 @@ class View {
     this.env.log('answer', { item: id, value: k, page: this.draft.page });
   }
 
-  select(id) {
+  // `advance`: after an answer the keyboard focus moves on to the next row (a click or a
+  // digit); the arrow keys keep it, to step the same row's value.
+  select(id, { advance = true } = {}) {
     if (this.busy) return;
     if (id === 'next') {
       if (this.draft.page < this.pages - 1) {
@@ -85,7 +87,9 @@ class View {
       const row = this.rows().find((r) => r.id === m[1]);
       if (!row || !row.enabled) return;
       this.setOption(m[1], Number(m[2]));
-      this.focus = Math.max(this.focus, this.rows().indexOf(row));
+      // The keyboard goes on from the row just answered (rows() makes new objects: match ids).
+      const i = this.rows().findIndex((r) => r.id === row.id);
+      if (i >= 0) this.focus = advance ? Math.min(i + 1, this.rows().length - 1) : i;
       this.changed();
     } else this.other(id);
   }
@@ -107,13 +111,11 @@ class View {
     if (e.key === 'ArrowLeft' || e.key === 'ArrowRight') {
       const d = e.key === 'ArrowRight' ? 1 : -1;
       const v = row.value ?? (d > 0 ? -1 : row.n);
-      this.select(`${row.id}=${Math.max(0, Math.min(row.n - 1, v + d))}`);
+      this.select(`${row.id}=${Math.max(0, Math.min(row.n - 1, v + d))}`, { advance: false });
       return true;
     }
     if (/^[1-9]$/.test(e.key) && Number(e.key) <= row.n) {
-      this.select(`${row.id}=${Number(e.key) - 1}`);
-      if (this.focus < rows.length - 1) this.focus += 1;
-      this.env.refresh();
+      this.select(`${row.id}=${Number(e.key) - 1}`); // answers, and moves focus to the next row
       return true;
     }
     return false;
@@ -138,7 +140,12 @@ class TrialView extends View {
   answer() {
     const ratings = {};
     for (const a of this.aspects) ratings[a.id] = { value: this.draft.answers[a.id], touched: true };
-    return { ratings, replays: Math.max(0, this.draft.plays - 1), trial_seconds: Number(this.env.trialSeconds().toFixed(2)) };
+    return {
+      ratings,
+      replays: Math.max(0, this.draft.plays - 1),
+      trial_seconds: Number(this.env.trialSeconds().toFixed(2)),
+      mode: this.env.desktop ? 'desktop' : 'vr', // the export keeps where each trial was rated
+    };
   }
 
   draw(ui) {
@@ -155,7 +162,7 @@ class TrialView extends View {
     const rows = this.rows();
     rows.forEach((r, i) => {
       const y = 232 + i * 124;
-      ui.text(this.aspects[i].statement, PAD, y + 8, { size: 27, maxWidth: ox - PAD - 24, color: r.enabled ? c.ink : c.faint });
+      ui.text(this.aspects[i].statement, PAD, y + 4, { size: 32, maxWidth: ox - PAD - 24, color: r.enabled ? c.ink : c.faint });
       if (r.n > 11) ui.slider(r.id, r.n, r.value, ox, y + 18, ow, 60, { enabled: r.enabled, focused: this.drawRowsFocus(i) });
       else {
         ui.options(r.id, r.n, r.value, ox, y, ow, 96, {
@@ -301,7 +308,7 @@ class TlxPairsView extends View {
 
   draw(ui) {
     const page = this.draft.page;
-    header(ui, 'Workload: which mattered more?', this.env, `Pair ${page + 1} of ${this.pages}. Which of the two contributed more to the workload of the task?`);
+    header(ui, 'Workload: which mattered more?', this.env, 'Which of the two contributed more to the workload of the task?');
     const dims = Object.fromEntries(this.unit.payload.dimensions.map((d) => [d.id, d]));
     this.pairs[page].forEach((id, k) => {
       const x = PAD + k * 604;
@@ -310,56 +317,51 @@ class TlxPairsView extends View {
       ui.text(dims[id]?.title || id, x + 290, 330, { size: 40, weight: 700, align: 'center', color: chosen ? '#fff' : ui.colors().ink });
       ui.text(dims[id]?.text || '', x + 40, 420, { size: 28, maxWidth: 500, color: chosen ? '#fff' : ui.colors().ink });
     });
-    footer(ui, this, { pages: this.pages, page });
+    footer(ui, this, { pages: this.pages, page, pageWord: 'Pair' });
   }
 }
 
-// A page of text and at most one button: consent, the comments hand-over, debrief, done.
+// A page of text and at most one button: consent, the comments hand-over, debrief, done. The
+// words come from the protocol (the unit's payload.message): `body`, or `body_vr` and
+// `body_desktop` for the mode the participant is in now.
 class MessageView extends View {
-  constructor(unit, draft, env, { title, body, button = null, answer = {} }) {
+  constructor(unit, draft, env, { answer = {} } = {}) {
     super(unit, draft, env);
-    Object.assign(this, { title, body, button, reply: answer });
+    this.message_ = unit.payload.message || {};
+    this.reply = answer;
+  }
+
+  get title() { return this.message_.title || ''; }
+  get button() { return this.message_.button || null; }
+  get body() {
+    const m = this.message_;
+    return (this.env.immersive ? m.body_vr : m.body_desktop) ?? m.body ?? '';
   }
 
   complete() { return this.button !== null; }
   answer() { return this.reply; }
   draw(ui) {
     header(ui, this.title, this.env);
-    ui.text(typeof this.body === 'function' ? this.body(this) : this.body, PAD, 170, { size: 30 });
+    ui.text(this.body, PAD, 170, { size: 30 });
     if (this.button) footer(ui, this, { nextLabel: this.button });
   }
 }
 
-const MESSAGES = {
-  consent: {
-    title: 'Welcome',
-    body: 'In this study you will watch a character say short phrases and rate how its lips move. '
-      + 'Each phrase can be replayed as often as you like, and you may walk around the character '
-      + 'to look at it from any side. Afterwards there are a few short questionnaires.\n\n'
-      + 'You can stop at any time without giving a reason. Your answers are stored under a '
-      + 'participant number, not your name.\n\nSelect "I agree" to take part.',
-    button: 'I agree',
-    answer: { consent: true },
-  },
-  text: {
-    title: 'Comments',
-    body: (v) => (v.env.immersive
-      ? 'Please take off the headset. The last questions are on the computer screen.'
-      : 'Please answer the last questions in the form on the screen.'),
-  },
-  debrief: {
-    title: 'Thank you',
-    body: (v) => `You rated the lip motion of ${v.unit.payload.methods} different animation methods, shown in random `
-      + 'order without telling you which was which, so that your ratings were not influenced by the names. '
-      + 'The study compares a classic method, which moves between fixed mouth shapes, with one that lets '
-      + 'neighbouring sounds shape each other, as real speech does.\n\nIf you have questions, please ask the experimenter.',
-    button: 'Finish',
-  },
-  done: {
-    title: 'All done',
-    body: 'Your answers are saved. Thank you for taking part! You can take off the headset now.',
-  },
-};
+const MESSAGES = { consent: { answer: { consent: true } }, text: {}, debrief: {}, done: {} };
+
+// What the top bar says for a unit: its title for a person, never an internal step name.
+export function stepTitle(unit, position) {
+  const titles = {
+    consent: 'Welcome', questionnaire: unit.unit === 'demographics' ? 'About you' : 'Your experience',
+    tlx_ratings: 'Workload', tlx_pairs: 'Workload comparisons', text: 'Comments', debrief: 'Thank you',
+    done: 'Done. Thank you!',
+  };
+  if (unit.kind === 'trial') {
+    const i = unit.payload.trial_index;
+    return i < 0 ? 'Practice trial' : `Phrase ${i + 1} of ${position.trials}`;
+  }
+  return titles[unit.kind] || '';
+}
 
 const KINDS = { trial: TrialView, questionnaire: QuestionnaireView, tlx_ratings: TlxRatingsView, tlx_pairs: TlxPairsView };
 

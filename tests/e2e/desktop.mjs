@@ -1,0 +1,89 @@
+// What a desktop participant sees, in a 1280x800 window of headless Chromium: one page per
+// token, each already advanced (by the Python test, over HTTP) to the unit to look at. Prints
+// one JSON object of measurements; tests/test_client_e2e.py holds them to the targets.
+//
+//   node tests/e2e/desktop.mjs BASE_URL BAD_TOKEN TOKEN...
+import { mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { chromium } from 'playwright-core';
+
+import { launchOptions } from './browser.mjs';
+
+const [base, badToken, ...tokens] = process.argv.slice(2);
+const profile = mkdtempSync(join(tmpdir(), 'lipsync-desktop-'));
+const context = await chromium.launchPersistentContext(profile, launchOptions({ width: 1280, height: 800 }));
+const page = context.pages()[0] || await context.newPage();
+const errors = [];
+page.on('pageerror', (e) => errors.push(String(e)));
+
+const study = (fn, arg) => page.evaluate(fn, arg);
+const state = () => study(() => window.__study.state());
+const frames = (n) => study((k) => window.__study.frames(k), n);
+const out = { errors, units: {} };
+
+async function waitFor(pred, what, seconds = 30) {
+  const until = Date.now() + seconds * 1000;
+  while (Date.now() < until) {
+    const st = await state();
+    if (pred(st)) return st;
+    await frames(1);
+  }
+  throw new Error(`timed out waiting for ${what}`);
+}
+
+async function click(id) {
+  const xy = await study((w) => window.__study.project(window.__study.target(w)), id);
+  await page.mouse.click(...xy);
+  await frames(2);
+}
+
+const neutral = (mouth) => mouth.every((w) => Math.abs(w) < 1e-6);
+
+// A wrong link: a plain message on the page, no canvas, no page error.
+await page.goto(`${base}/study/#token=${badToken}`);
+await page.waitForSelector('#notice:not([hidden])', { timeout: 30000 });
+out.badLink = { notice: await page.textContent('#notice'), canvases: await page.locator('canvas:visible').count() };
+
+for (const token of tokens) {
+  await page.goto('about:blank'); // a new hash alone would not load the page again
+  await page.goto(`${base}/study/#token=${token}`);
+  await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
+  await frames(3);
+  const st = await state();
+  const m = {
+    kind: st.kind, status: st.status, standVisible: st.standVisible, texts: await study(() => window.__study.texts()),
+    face: await study(() => window.__study.box('face')), panel: await study(() => window.__study.box('panel')),
+    panelPx: await study(() => window.__study.panelScale()),
+  };
+  if (st.kind === 'trial') {
+    m.neutralBefore = neutral(st.mouth);
+    m.lookBefore = st.playLook;
+    await click('play');
+    const during = await waitFor((s) => s.playing, 'playback to start');
+    await frames(5);
+    m.lookDuring = (await state()).playLook;
+    m.movedDuring = false;
+    const end = await waitFor((s) => { if (!neutral(s.mouth)) m.movedDuring = true; return !s.playing; }, 'playback to end');
+    await frames(2);
+    const after = await state();
+    m.neutralAfter = neutral(after.mouth);
+    m.lookAfter = after.playLook;
+    m.playingSeen = during.playing && !end.playing;
+    // A mouse answer on the third statement, then a digit: the digit answers the fourth.
+    await click(`${st.rows[2].id}=1`);
+    await page.keyboard.press('5');
+    await frames(2);
+    m.rowsAfterKeys = (await state()).rows.map((r) => r.value);
+    // The close-up: the face fills the frame, the panel is out of it.
+    await page.keyboard.press('f');
+    await frames(3);
+    m.closeUp = { face: await study(() => window.__study.box('face')), panel: await study(() => window.__study.box('panel')) };
+    await page.keyboard.press('f');
+    await frames(2);
+  }
+  out.units[st.unit] = m;
+}
+await context.close();
+rmSync(profile, { recursive: true, force: true });
+process.stdout.write(`${JSON.stringify(out)}\n`);
