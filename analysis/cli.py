@@ -12,11 +12,16 @@ ORDER = 40
 
 
 def cmd_analyze(args) -> int:
-    from analysis.load import load_export
+    from analysis.load import filter_mode, load_export
     from analysis.report import write_outputs
     from analysis.run import analyze
 
     data = load_export(args.export)
+    if args.mode:
+        data = filter_mode(data, args.mode)
+    if data.participants.empty:
+        raise InputError("no participant left to analyse" + (f" in {args.mode} mode" if args.mode else "")
+                         + " (every one is excluded; see the reasons with --mode left out)", args.export)
     stats, tables = analyze(data, args.adjust)
     write_outputs(stats, tables, args.output, html_report=not args.no_html)
     r = stats["ratings"]
@@ -26,6 +31,8 @@ def cmd_analyze(args) -> int:
                       for m in stats["methods"]) + f"; wrote {args.output}/stats.json, report.html")
     for e in stats["participants"]["excluded"] + stats["flags"]:
         print(f"  excluded {e['participant_id']} ({e['scope']}): {e['reason']}", file=sys.stderr)
+    for note in stats["notes"]:
+        print(f"  note: {note}", file=sys.stderr)
     return 0
 
 
@@ -40,9 +47,15 @@ def cmd_simulate(args) -> int:
 
 
 def register(commands) -> None:
-    p = commands.add("analyze", "study export or data folder -> stats.json, tables, report.html", cmd_analyze)
-    p.add_argument("export", help="study export folder (the CSV contract) or a study's data folder")
+    p = commands.add("analyze", "study export or data folder -> stats.json, tables, report.html",
+                     cmd_analyze, epilog="A simulated export to try it on, or to plan with: "
+                                         "`lipsync analyze simulate -n 30 -o sim/` "
+                                         "(see `lipsync analyze simulate --help`).")
+    p.add_argument("export", help="study export: its folder of CSVs, the dashboard's study-export.zip, "
+                                  "or a study's data folder (exported on the fly)")
     p.add_argument("-o", "--output", required=True)
+    p.add_argument("--mode", choices=["vr", "desktop"],
+                   help="only participants who rated in this mode (default: all, pooled, with a note)")
     p.add_argument("--adjust", choices=["holm", "fdr_bh"], help="correct correlation p-values")
     p.add_argument("--no-html", action="store_true", help="skip report.html")
 

@@ -43,12 +43,44 @@ def wilcoxon(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
     return float(res.statistic), float(res.pvalue), rbc
 
 
+MIN_N = 3  # paired participants a test needs (with 2, df = 1 and any t is noise)
+
+
+def undefined(x: np.ndarray, y: np.ndarray) -> str | None:
+    """Why a paired test of x against y cannot be computed, or None if it can."""
+    n = len(x)
+    if n < MIN_N:
+        return f"needs at least {MIN_N} participants who rated both methods (has {n})"
+    d = x - y
+    if np.std(d, ddof=1) <= 1e-9 * max(1.0, float(np.abs(d).max())):
+        return "every participant's difference is the same (SD 0), so t is undefined"
+    return None
+
+
+def _holm(ps: list[float | None]) -> list[float | None]:
+    """Holm over the computable p-values; None stays None."""
+    idx = [i for i, p in enumerate(ps) if p is not None]
+    out: list[float | None] = [None] * len(ps)
+    if idx:
+        _, corrected = pg.multicomp([ps[i] for i in idx], method="holm")
+        for i, pc in zip(idx, corrected, strict=True):
+            out[i] = float(pc)
+    return out
+
+
 def two_methods(scores: pd.DataFrame, first: str, second: str) -> dict:
     """``{aspect: {t, df, p, cohen_d, ci95, w, p_wilcoxon, rbc, p_holm, p_wilcoxon_holm, n}}``,
-    differences taken as ``second - first`` (positive: ``second`` rated higher)."""
+    differences taken as ``second - first`` (positive: ``second`` rated higher). An aspect that
+    cannot be tested has ``reason`` instead of the statistics (None)."""
     out = {}
     for a in [*aspects(), "overall"]:
         x, y = _pair(scores, first, second, a)
+        why = undefined(x, y)
+        if why:
+            out[a] = {"t": None, "df": None, "p": None, "cohen_d": None, "ci95": [None, None],
+                      "cohen_dz": None, "w": None, "p_wilcoxon": None, "rbc": None,
+                      "n": int(len(x)), "difference": f"{second} - {first}", "reason": why}
+            continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             t = pg.ttest(x, y, paired=True).iloc[0]
@@ -60,9 +92,8 @@ def two_methods(scores: pd.DataFrame, first: str, second: str) -> dict:
                   "n": int(len(x)), "difference": f"{second} - {first}"}
     family = aspects()
     for key, src in (("p_holm", "p"), ("p_wilcoxon_holm", "p_wilcoxon")):
-        _, corrected = pg.multicomp([out[a][src] for a in family], method="holm")
-        for a, pc in zip(family, corrected, strict=True):
-            out[a][key] = float(pc)
+        for a, pc in zip(family, _holm([out[a][src] for a in family]), strict=True):
+            out[a][key] = pc
         out["overall"][key] = out["overall"][src]
     return out
 
@@ -70,7 +101,11 @@ def two_methods(scores: pd.DataFrame, first: str, second: str) -> dict:
 def many_methods(scores: pd.DataFrame) -> dict:
     """Per aspect: repeated-measures ANOVA, Friedman, and Holm-corrected pairwise t-tests."""
     out = {}
+    n = int(scores.groupby("participant_id")["method"].nunique().eq(scores["method"].nunique()).sum())
     for a in [*aspects(), "overall"]:
+        if n < MIN_N:
+            out[a] = {"reason": f"needs at least {MIN_N} participants who rated every method (has {n})"}
+            continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             an = pg.rm_anova(data=scores, dv=a, within="method", subject="participant_id").iloc[0]

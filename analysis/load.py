@@ -147,11 +147,13 @@ def _check_ranges(d: StudyData, folder: Path, methods: set[str] | None) -> None:
 
 
 def load_export(folder: str | Path) -> StudyData:
-    """Read a study export folder (see study_app/contract.toml), or a study's data folder (its
-    SQLite store and study.json), which is exported on the fly the same way."""
+    """Read a study export folder (see study_app/contract.toml), the dashboard's zip of one, or
+    a study's data folder (its SQLite store and study.json), exported on the fly the same way."""
     folder = Path(folder)
+    if folder.is_file():
+        return _load_zip(folder)
     if not folder.is_dir():
-        raise InputError("not a folder", str(folder))
+        raise InputError("no such folder or zip file", str(folder))
     if not (folder / "participants.csv").exists() and (folder / "study.sqlite").exists():
         return _load_data_folder(folder)
     manifest = {}
@@ -166,6 +168,44 @@ def load_export(folder: str | Path) -> StudyData:
     methods = set(manifest.get("methods", [])) or {"constraint", "baseline", "dominance"}
     _check_ranges(d, folder, methods)
     _exclude(d)
+    return d
+
+
+def _load_zip(path: Path) -> StudyData:
+    """The dashboard's Export (study-export.zip): its CSVs at the top level, or in one folder."""
+    import tempfile
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        raise InputError("not a zip file nor a folder (expected a study export)", str(path))
+    with zipfile.ZipFile(path) as z, tempfile.TemporaryDirectory() as tmp:
+        names = [n for n in z.namelist() if not n.endswith("/")]
+        if not any(Path(n).name == "participants.csv" for n in names):
+            raise InputError("the zip holds no participants.csv (is it a study export?)", str(path))
+        for n in names:
+            target = Path(tmp) / Path(n).name  # flat: no path in the zip reaches outside tmp
+            if Path(n).suffix in (".csv", ".json"):
+                target.write_bytes(z.read(n))
+        try:
+            return load_export(tmp)
+        except InputError as e:  # name the zip and the member, not the temporary folder
+            raise InputError(e.message, f"{path}!{Path(e.source or '').name}", e.where) from None
+
+
+def filter_mode(d: StudyData, mode: str) -> StudyData:
+    """Keep the participants who rated in ``mode`` (vr or desktop) only; the others are listed
+    as excluded, with their mode as the reason."""
+    p = d.participants
+    keep = p["mode"] == mode
+    for pid, m in zip(p.loc[~keep, "participant_id"], p.loc[~keep, "mode"], strict=True):
+        d.exclusions.append({"participant_id": pid, "scope": "all",
+                             "reason": f"rated in {m or 'an unrecorded'} mode (--mode {mode})"})
+    out = set(p.loc[~keep, "participant_id"])
+    d.participants = p[keep].reset_index(drop=True)
+    for name in ("ratings", "questionnaire", "tlx", "tlx_pairs"):
+        df = getattr(d, name)
+        setattr(d, name, df[~df["participant_id"].isin(out)].reset_index(drop=True))
+    d.notes.append(f"only participants who rated in {mode} mode (--mode {mode})")
     return d
 
 

@@ -41,11 +41,14 @@ def figure_tables(stats: dict) -> dict[str, pd.DataFrame]:
         rows.append(row)
     out = {"fig8_ratings": pd.DataFrame(rows)}
     out["fig9_vrux"] = pd.DataFrame([{"component": c, **v} for c, v in stats["vrux"].items()])
+    t = stats["tlx"]
     out["fig10_tlx"] = pd.DataFrame(
-        [{"dimension": d, **stats["tlx"][d]} for d in tlx_dimensions() if d in stats["tlx"]]
-        + ([{"dimension": "overall", "rating_mean": stats["tlx"]["overall"]["mean"],
-             "rating_sd": stats["tlx"]["overall"]["sd"]}] if stats["tlx"] else []))
-    if stats["tests"] and "t" in next(iter(stats["tests"].values())):
+        [{"dimension": d, **t[d]} for d in tlx_dimensions() if d in t]
+        + ([{"dimension": "overall (weighted)", "rating_mean": t["overall"]["mean"],
+             "rating_sd": t["overall"]["sd"]},
+            {"dimension": "overall (raw, unweighted)", "rating_mean": t["raw"]["mean"],
+             "rating_sd": t["raw"]["sd"]}] if t else []))
+    if stats["tests"] and "difference" in next(iter(stats["tests"].values())):
         out["tests"] = pd.DataFrame([{"aspect": a, **{k: v for k, v in t.items() if k != "ci95"},
                                       "ci95_low": t["ci95"][0], "ci95_high": t["ci95"][1]}
                                      for a, t in stats["tests"].items()])
@@ -98,17 +101,83 @@ def _tlx_chart(stats: dict) -> str:
     return _png(fig)
 
 
-def _heatmap(table: pd.DataFrame) -> str:
-    cols = [c for c in table.columns if table[c].notna().sum() > 3 and table[c].std() > 0]
+def _vrux_chart(stats: dict) -> str:
+    fig = Figure(figsize=(8, 3.4), layout="constrained")
+    ax = fig.subplots()
+    comps = list(stats["vrux"])
+    v = stats["vrux"]
+    ax.bar(comps, [v[c]["mean"] for c in comps], yerr=[v[c]["sd"] or 0 for c in comps], capsize=3,
+           color="tab:green")
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("percent of scale")
+    ax.set_title("VR UX components (error bars: +/- 1 SD)")
+    ax.set_xticks(range(len(comps)), [c.replace("_", " ") for c in comps], rotation=35, ha="right",
+                  fontsize=9)
+    return _png(fig)
+
+
+HEATMAP_MIN_N = 4
+
+
+def _heatmap(table: pd.DataFrame) -> str | None:
+    """The correlation matrix as an image, or None when too few participants vary."""
+    cols = [c for c in table.columns
+            if table[c].notna().sum() >= HEATMAP_MIN_N and table[c].std() > 0]
+    if len(cols) < 2:
+        return None
     r = table[cols].corr().to_numpy()
-    fig = Figure(figsize=(10, 9), layout="constrained")
+    side = min(16.0, 3.0 + 0.26 * len(cols))  # a readable row per variable
+    fig = Figure(figsize=(side + 1.5, side), layout="constrained")
     ax = fig.subplots()
     im = ax.imshow(r, vmin=-1, vmax=1, cmap="RdBu_r")
-    ax.set_xticks(range(len(cols)), cols, rotation=90, fontsize=6)
-    ax.set_yticks(range(len(cols)), cols, fontsize=6)
+    labels = [c.replace("_", " ").replace(".", ": ") for c in cols]
+    ax.set_xticks(range(len(cols)), labels, rotation=90, fontsize=9)
+    ax.set_yticks(range(len(cols)), labels, fontsize=9)
     fig.colorbar(im, ax=ax, shrink=0.6, label="Pearson r")
     ax.set_title("Correlations between participant-level variables")
     return _png(fig)
+
+
+def p_text(p) -> str:
+    """APA style: '< .001', else three decimals without the leading zero; '' when missing."""
+    if p is None or (isinstance(p, float) and not np.isfinite(p)):
+        return ""
+    return "< .001" if p < 0.001 else f"{p:.3f}".lstrip("0")
+
+
+def tests_table(tests: pd.DataFrame) -> pd.DataFrame:
+    """The tests as a page-wide table: the columns a reader compares, p in APA style."""
+    def num(v, digits=2):
+        return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{digits}f}"
+
+    rows = []
+    for _, t in tests.iterrows():
+        rows.append({
+            "aspect": t["aspect"].replace("_", " "), "n": int(t["n"]),
+            "t (df)": f"{num(t['t'])} ({num(t['df'], 0)})" if pd.notna(t["t"]) else "",
+            "p": p_text(t["p"]), "p Holm": p_text(t.get("p_holm")), "d": num(t["cohen_d"]),
+            "95% CI": (f"[{num(t['ci95_low'], 1)}, {num(t['ci95_high'], 1)}]"
+                       if t["ci95_low"] is not None and pd.notna(t["ci95_low"]) else ""),
+            "W": num(t["w"], 1), "p (W)": p_text(t["p_wilcoxon"]),
+            "p (W) Holm": p_text(t.get("p_wilcoxon_holm")),
+            "r rb": num(t["rbc"]),
+            **({"not computed": t["reason"] if isinstance(t.get("reason"), str) else ""}
+               if "reason" in tests.columns else {}),
+        })
+    return pd.DataFrame(rows)
+
+
+def _provenance(m: dict) -> list[str]:
+    if m.get("generator"):
+        seed, n, effect = (html.escape(str(m.get(k))) for k in ("seed", "participants", "effect"))
+        return [f"<li>simulated by <code>{html.escape(m['generator'])}</code>: seed {seed}, {n} "
+                f"participants, effect {effect} scale points; no protocol or stimuli were involved</li>"]
+    out = []
+    for key, what in (("protocol_sha256", "protocol"), ("stimuli_sha256", "stimulus set")):
+        v = m.get(key)
+        out.append(f"<li>{what} sha256: <code>{html.escape(v)}</code></li>" if v
+                   else f"<li>{what}: not recorded in the export's manifest</li>")
+    return out
 
 
 def _html_table(df: pd.DataFrame, digits: int = 2) -> str:
@@ -129,7 +198,8 @@ def report_html(stats: dict, tables: dict, figures: dict[str, pd.DataFrame]) -> 
         "<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
         "table.t{border-collapse:collapse;font-size:13px}table.t td,table.t th{padding:3px 8px;"
         "border-bottom:1px solid #ddd;text-align:right}table.t th{background:#f4f4f4}"
-        "img{max-width:100%}code{background:#f4f4f4;padding:1px 4px}</style></head><body>",
+        "img{max-width:100%}code{background:#f4f4f4;padding:1px 4px}div.wide{overflow-x:auto}"
+        "table.t td:first-child,table.t th:first-child{text-align:left}</style></head><body>",
         "<h1>Lip-sync study report</h1>",
         f"<p>{stats['participants']['analysed']} participants analysed; methods: "
         f"{', '.join(map(html.escape, stats['methods']))}.</p>",
@@ -138,28 +208,36 @@ def report_html(stats: dict, tables: dict, figures: dict[str, pd.DataFrame]) -> 
         _html_table(figures["fig8_ratings"]),
     ]
     if "tests" in figures:
-        parts += ["<h2>Tests between methods</h2><p>Paired t-test and Wilcoxon signed-rank per aspect; "
-                  "Holm correction across the seven aspects.</p>", _html_table(figures["tests"], 4)]
+        first = next(iter(stats["tests"].values()))
+        parts += ["<h2>Tests between methods</h2><p>Paired t-test (Cohen's d, 95% CI of the mean "
+                  f"difference, {html.escape(first['difference'])}) and Wilcoxon signed-rank (W, "
+                  "rank-biserial r) per aspect; Holm correction across the seven aspects.</p>",
+                  "<div class='wide'>", _html_table(tests_table(figures["tests"])), "</div>"]
     if stats["tlx"]:
         parts += ["<h2>NASA-TLX (Fig. 10)</h2>",
                   f"<img alt='tlx' src='data:image/png;base64,{_tlx_chart(stats)}'>",
+                  "<p>The overall workload is the weighted TLX (ratings weighted by the 15 pairwise "
+                  "choices, divided by 15); the raw (unweighted) mean of the six ratings is beside it.</p>",
                   _html_table(figures["fig10_tlx"])]
     if stats["vrux"]:
-        parts += ["<h2>VR UX questionnaire (Fig. 9)</h2>", _html_table(figures["fig9_vrux"])]
+        parts += ["<h2>VR UX questionnaire (Fig. 9)</h2>",
+                  f"<img alt='vrux' src='data:image/png;base64,{_vrux_chart(stats)}'>",
+                  _html_table(figures["fig9_vrux"])]
+    heat = _heatmap(tables["variables"])
     parts += ["<h2>Correlations (section V-B)</h2>",
-              f"<img alt='heatmap' src='data:image/png;base64,{_heatmap(tables['variables'])}'>",
+              f"<img alt='heatmap' src='data:image/png;base64,{heat}'>" if heat else
+              f"<p>Not computed: correlations need at least {HEATMAP_MIN_N} participants whose values "
+              f"vary (this export has {stats['participants']['analysed']}).</p>",
               "<p>Significant at .05 (*), .01 (**), .005 (***)"
               + (f", after {html.escape(stats['correlation_adjustment'])} correction"
                  if stats["correlation_adjustment"] else "") + ":</p>",
-              _html_table(sig, 3) if len(sig) else "<p>none</p>",
+              _html_table(sig.assign(p=sig["p"].map(p_text)), 3) if len(sig) else "<p>none</p>",
               "<h2>Exclusions and flags</h2>",
               _html_table(excl) if len(excl) else "<p>none</p>",
               "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in stats["notes"]) + "</ul>",
               "<h2>Checks against the paper</h2><p>p recomputed from each reported r with n = 30.</p>",
               _html_table(pd.DataFrame(stats["paper_checks"]), 6),
-              "<h2>Provenance</h2><ul>",
-              f"<li>protocol sha256: <code>{html.escape(str(m.get('protocol_sha256')))}</code></li>",
-              f"<li>stimuli sha256: <code>{html.escape(str(m.get('stimuli_sha256')))}</code></li>",
+              "<h2>Provenance</h2><ul>", *_provenance(m),
               "".join(f"<li>{html.escape(k)} {html.escape(str(v))}</li>"
                       for k, v in stats["provenance"]["versions"].items()),
               "</ul></body></html>"]
@@ -175,4 +253,8 @@ def write_outputs(stats: dict, tables: dict, folder: str | Path, html_report: bo
     for name, df in figures.items():
         write_atomic(folder / f"{name}.csv", df.to_csv(index=False, lineterminator="\n"))
     if html_report:
-        write_atomic(folder / "report.html", report_html(stats, tables, figures))
+        import warnings
+
+        with warnings.catch_warnings():  # matplotlib's on degenerate data: the report says it
+            warnings.simplefilter("ignore")
+            write_atomic(folder / "report.html", report_html(stats, tables, figures))

@@ -20,10 +20,19 @@ def method_order(methods: list[str]) -> list[str]:
 
 def analyze(data: StudyData, adjust: str | None = None) -> tuple[dict, dict]:
     """(stats, tables): the JSON-ready statistics and the DataFrames behind them."""
+    import warnings
+
     import pandas
     import pingouin
     import scipy
 
+    with warnings.catch_warnings():
+        # What cannot be computed is said in the results (reasons, notes), not as warnings.
+        warnings.simplefilter("ignore")
+        return _analyze(data, adjust, pandas, pingouin, scipy)
+
+
+def _analyze(data: StudyData, adjust, pandas, pingouin, scipy) -> tuple[dict, dict]:
     methods = method_order(data.methods)
     scores = participant_scores(data.ratings)
     merged, tlx_per, tlx_flags = tlx_scores(data.tlx, data.tlx_pairs)
@@ -34,7 +43,9 @@ def analyze(data: StudyData, adjust: str | None = None) -> tuple[dict, dict]:
         "version": 1,
         "methods": methods,
         "participants": {"analysed": int(scores["participant_id"].nunique()),
-                         "excluded": [e for e in data.exclusions if e["scope"] == "all"]},
+                         "excluded": [e for e in data.exclusions if e["scope"] == "all"],
+                         "modes": {str(k): int(v) for k, v in
+                                   data.participants["mode"].fillna("unrecorded").value_counts().items()}},
         "ratings": method_summary(scores),
         "tests": (two_methods(scores, methods[0], methods[1]) if len(methods) == 2
                   else many_methods(scores) if len(methods) > 2 else {}),
@@ -51,5 +62,31 @@ def analyze(data: StudyData, adjust: str | None = None) -> tuple[dict, dict]:
                          "pingouin": pingouin.__version__, "scipy": scipy.__version__},
         },
     }
+    stats["notes"] = list(data.notes) + cannot_compute(stats)
     tables = {"scores": scores, "tlx_long": merged, "tlx": tlx_per, "vrux": vr, "variables": table}
     return stats, tables
+
+
+def cannot_compute(stats: dict) -> list[str]:
+    """Plain sentences for each result that could not be computed, and why."""
+    out = []
+    modes = stats["participants"]["modes"]
+    if len([m for m in modes if m != "unrecorded"]) > 1 or "mixed" in modes:
+        pooled = ", ".join(f"{v} {k}" for k, v in modes.items())
+        out.append(f"desktop and VR participants are pooled ({pooled}); `--mode vr` or `--mode desktop` "
+                   "analyses one")
+    reasons = {}
+    for a, t in stats["tests"].items():
+        if t.get("reason"):
+            reasons.setdefault(t["reason"], []).append(a)
+    for why, names in reasons.items():
+        out.append(f"tests between methods not computed for {', '.join(names)}: {why}")
+    uncomputed = [c for c in stats["correlations"] if c["r"] is None]
+    if uncomputed:
+        n = min(c["n"] for c in uncomputed)
+        out.append(f"{len(uncomputed)} of {len(stats['correlations'])} correlations not computed: each needs "
+                   f"at least 4 participants and some spread in both variables (smallest n here: {n})")
+    for name, block in (("TLX", stats["tlx"]), ("VR UX", stats["vrux"])):
+        if not block:
+            out.append(f"no {name} scores: no participant has a complete {name} questionnaire")
+    return out

@@ -14,7 +14,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study_app.contract import aspects, reversed_aspects, tlx_dimensions, vrux_components, write_tables
+from study_app.contract import (
+    aspects,
+    contract,
+    reversed_aspects,
+    tlx_dimensions,
+    vrux_components,
+    write_tables,
+)
 
 PHRASES = ("secret", "fine", "believe")
 METHODS = ("baseline", "constraint")
@@ -45,7 +52,7 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
             "order_seed": order_seed,
             "order": ";".join(["practice"] + [f"{ph}/{m}" for ph, m in order]),
             "started_at": f"2026-12-01T{9 + k % 8:02d}:00:00Z",
-            "finished_at": f"2026-12-01T{9 + k % 8:02d}:40:00Z", "completed": True})
+            "finished_at": f"2026-12-01T{9 + k % 8:02d}:40:00Z", "completed": True, "mode": "vr"})
         for t, (ph, m) in enumerate([("practice", methods[0])] + order):
             base = 3.2 + standard[k] + method_gain[m] + (0.3 * presence[k] if m == "constraint" else 0)
             for a in aspects():
@@ -59,7 +66,7 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
                     "aspect": a, "response": resp, "scale_points": scale_points,
                     "percent": resp / top * 100, "touched": True,
                     "replays": int(rng.poisson(1.2)), "trial_seconds": round(float(rng.uniform(15, 70)), 2),
-                    "practice": ph == "practice"})
+                    "practice": ph == "practice", "mode": "vr"})
 
     trait = {"presence": presence, "emotion": emotion}
     questionnaire = []
@@ -107,7 +114,8 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
 def simulate_export(folder: str | Path, n: int = 30, seed: int = 0, effect: float = 0.8) -> None:
     """`simulate` and `study_app.contract.write_tables` in one step, with a manifest saying so."""
     tables = simulate(n, seed, effect)
-    manifest = {"format": "lipsync.study-export", "version": 1, "generator": "lipsync analyze simulate",
+    manifest = {"format": "lipsync.study-export", "version": contract()["version"],
+                "generator": "lipsync analyze simulate",
                 "seed": seed, "participants": n, "effect": effect, "methods": list(METHODS),
                 "phrases": list(PHRASES), "protocol_sha256": None, "stimuli_sha256": None}
     write_tables(tables, folder, manifest)

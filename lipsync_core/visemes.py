@@ -14,6 +14,7 @@ from pathlib import Path
 from lipsync_core import rig
 from lipsync_core.constraints import Constraint
 from lipsync_core.errors import InputError
+from lipsync_core.tomlkeys import ANY, check_keys
 
 #: The 39 phonemes of the CMU Pronouncing Dictionary (ARPAbet, stress digits removed).
 CMU_PHONEMES = tuple(
@@ -149,6 +150,7 @@ def parse_visemes(text: str, source: str = "visemes.toml", require_cmu: bool = T
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"invalid TOML: {e}", source) from None
+    check_keys(raw, {"format": None, "version": None, "visemes": {ANY: None}}, source, text)
     if raw.get("format") != "lipsync.visemes":
         raise InputError('expected format = "lipsync.visemes"', source, "format")
     if raw.get("version") != 1:

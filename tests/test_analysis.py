@@ -178,7 +178,7 @@ def test_outputs(study, tmp_path):
     fig8 = pd.read_csv(tmp_path / "fig8_ratings.csv")
     assert list(fig8["aspect"]) == [*ASPECTS, "overall"]
     html = (tmp_path / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 3 and "Exclusions" in html
+    assert html.count("data:image/png;base64,") == 4 and "Exclusions" in html  # ratings, TLX, VR UX, correlations
 
 
 def modified(tmp_path, edit, n=12, seed=5):
@@ -276,3 +276,90 @@ def test_wilcoxon_matches_pingouin():
     w, p, rbc = wilcoxon(x, y)
     ref = pg.wilcoxon(x, y).iloc[0]
     assert (w, p, rbc) == pytest.approx((ref["W_val"], ref["p_val"], ref["RBC"]))
+
+
+def run_cli(*args):
+    import subprocess
+    import sys
+    from pathlib import Path
+    exe = Path(sys.executable).with_name("lipsync")
+    return subprocess.run([exe, *map(str, args)], capture_output=True, text=True, timeout=300)
+
+
+def test_two_participants_say_what_cannot_be_computed(tmp_path):
+    """Too few participants for the tests and the correlations: the results say so and why;
+    no infinite t, no p of 0, no blank figure, no raw warnings."""
+    assert run_cli("analyze", "simulate", "-n", "2", "-o", tmp_path / "e").returncode == 0
+    r = run_cli("analyze", tmp_path / "e", "-o", tmp_path / "o")
+    assert r.returncode == 0, r.stderr
+    assert "Warning" not in r.stderr and "warn" not in r.stderr.lower()
+    assert "tests between methods not computed" in r.stderr and "needs at least 3 participants" in r.stderr
+    stats = json.loads((tmp_path / "o/stats.json").read_text())
+    for t in stats["tests"].values():
+        assert t["t"] is None and t["p"] is None and "at least 3" in t["reason"]
+    assert all(c["r"] is None for c in stats["correlations"])
+    report = (tmp_path / "o/report.html").read_text()
+    assert "Not computed: correlations need at least 4 participants" in report
+    assert "inf" not in report.replace("info", "")
+
+
+def test_identical_differences_are_not_a_test():
+    from analysis.compare import two_methods
+    scores = pd.DataFrame([{"participant_id": f"P{i}", "method": m, **{a: v for a in [*ASPECTS, "overall"]}}
+                           for i in range(5) for m, v in (("baseline", 40.0 + i), ("constraint", 56.67 + i))])
+    t = two_methods(scores, "baseline", "constraint")
+    assert t["natural"]["t"] is None and "SD 0" in t["natural"]["reason"]
+
+
+def test_report_reads_like_a_paper(study, tmp_path):
+    from analysis.report import write_outputs
+    _, _, st, tables = study
+    write_outputs(st, tables, tmp_path)
+    report = (tmp_path / "report.html").read_text()
+    tests_part = report.split("<h2>Tests between methods</h2>")[1].split("<h2>")[0]
+    assert "&lt; .001" in tests_part and "0.000" not in tests_part
+    assert "overall (weighted)" in report and "overall (raw, unweighted)" in report
+    assert "alt='vrux'" in report and "alt='heatmap'" in report
+    assert "simulated by <code>lipsync analyze simulate</code>" in report and "None" not in report
+    tests = report.split("<h2>Tests between methods</h2>")[1].split("<h2>")[0]
+    assert tests.count("<th>") <= 12  # fits the page
+
+
+def test_modes_split_and_the_dashboard_zip_is_read(tmp_path):
+    import zipfile
+
+    def desktop_half(t):
+        desk = t["participants"]["participant_id"].isin(["P001", "P002", "P003", "P004"])
+        t["participants"].loc[desk, "mode"] = "desktop"
+        t["ratings"].loc[t["ratings"]["participant_id"].isin(["P001", "P002", "P003", "P004"]), "mode"] = "desktop"
+
+    (tmp_path / "e").mkdir()
+    folder = modified(tmp_path / "e", desktop_half)
+    z = tmp_path / "study-export.zip"
+    with zipfile.ZipFile(z, "w") as out:
+        for p in folder.iterdir():
+            out.write(p, p.name)
+    r = run_cli("analyze", z, "-o", tmp_path / "all")
+    assert r.returncode == 0, r.stderr
+    assert "pooled (8 vr, 4 desktop)" in r.stderr
+    r = run_cli("analyze", z, "-o", tmp_path / "vr", "--mode", "vr")
+    assert r.returncode == 0 and "8 participants analysed" in r.stdout, r.stderr
+    r = run_cli("analyze", z, "-o", tmp_path / "desk", "--mode", "desktop")
+    assert "4 participants analysed" in r.stdout
+    stats = json.loads((tmp_path / "desk/stats.json").read_text())
+    assert stats["participants"]["modes"] == {"desktop": 4}
+    assert all("rated in vr mode" in e["reason"] for e in stats["participants"]["excluded"])
+    (tmp_path / "bad.zip").write_bytes(b"PK\x03\x04 not really")
+    r = run_cli("analyze", tmp_path / "bad.zip", "-o", tmp_path / "x")
+    assert r.returncode == 2 and "bad.zip" in r.stderr
+    help_text = run_cli("analyze", "--help").stdout
+    assert "lipsync analyze simulate" in help_text and "zip" in help_text
+
+
+def test_an_export_before_version_2_reads_with_empty_modes(tmp_path):
+    folder = modified(tmp_path, lambda t: None)
+    for name in ("participants.csv", "ratings.csv"):
+        df = pd.read_csv(folder / name)
+        df.drop(columns="mode").to_csv(folder / name, index=False)
+    data = load_export(folder)
+    assert data.participants["mode"].isna().all() and data.ratings["mode"].isna().all()

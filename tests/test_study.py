@@ -37,6 +37,15 @@ def test_protocol_loads():
     (lambda s: s.replace('scale = "likert7"', 'scale = "stars"'), "unknown scale"),
     (lambda s: s.replace('"debrief", "done"]', '"debrief"]'), "end with done"),
     (lambda s: s.replace('vrux = "vrux.toml"\n', ''), "needs questionnaires.vrux"),
+    (lambda s: s.replace('[ordering]', '[ordring]'),
+     r"p.toml: line \d+ ordring: unknown key .ordring. in the top level \(did you mean ordering"),
+    (lambda s: s.replace('scale = "likert7"', 'scael = "likert7"'), r"rating.scael.*did you mean scale"),
+    (lambda s: s.replace('require_play = true', 'require_plays = true'), "did you mean require_play"),
+    (lambda s: s.replace('require_play = true', 'require_play = "yes"'), "trials.require_play"),
+    (lambda s: s.replace('"practice", "trials"', '"practice", "trails"'),
+     r"steps\[3\]: unknown step 'trails' \(did you mean trials\?\)"),
+    (lambda s: s.replace('"practice", "trials"', '"practice", "practice", "trials"'), r"steps\[3\].*twice"),
+    (lambda s: s + '\n[messages.done]\ntitel = "x"\n', "did you mean title"),
 ])
 def test_bad_protocols(tmp_path, edit, needle):
     src = Path(load_protocol().source).read_text()
@@ -176,3 +185,58 @@ def test_stimulus_ids_cannot_be_recomputed(study, tmp_path):
     assert study.stimulus_of(a["participant_id"], "s\u00e9\U0001f600") is None  # any text, no error
     other = Study(load_protocol(), Store(tmp_path / "other"), CONDITIONS, "abc")
     assert other.stimulus_id("P001", *CONDITIONS[0]) != study.stimulus_id("P001", *CONDITIONS[0])
+
+
+def test_a_misspelt_questionnaire_key_names_the_file_and_line(tmp_path):
+    src = Path(load_protocol().source)
+    qdir = src.parent.parent / "questionnaires"
+    (tmp_path / "demographics.toml").write_text(
+        (qdir / "demographics.toml").read_text().replace('kind = "choice"', 'knid = "choice"'))
+    p = tmp_path / "p.toml"
+    p.write_text(src.read_text())
+    with pytest.raises(InputError, match=r"demographics.toml: line \d+ items\[1\].knid: .*did you mean kind"):
+        load_protocol(p)
+
+
+def test_messages_come_from_the_protocol_with_words_for_each_mode(tmp_path, study):
+    done = study.message("done")
+    assert "headset" in done["body_vr"] and "headset" not in done["body_desktop"]
+    assert study.message("debrief")["body"].startswith("You rated the lip motion of 2 different")
+    src = Path(load_protocol().source).read_text()
+    p = tmp_path / "p.toml"
+    p.write_text(src + '\n[messages.done]\nbody = "Thanks! Tell the experimenter you are done."\n')
+    own = Study(load_protocol(p), Store(tmp_path / "s"), CONDITIONS).message("done")
+    assert own == {"title": "All done", "body": "Thanks! Tell the experimenter you are done."}
+
+
+def test_require_play_is_a_protocol_rule(tmp_path, study):
+    token = study.enrol()["token"]
+    while (u := study.next_unit(token)).kind != "trial":
+        study.submit(token, u.name, u.name, answer_for(u))
+    with pytest.raises(StudyError, match="has not been played") as e:
+        study.submit(token, "t", u.name, answer_for(u))
+    assert e.value.status == 409
+    p = tmp_path / "p.toml"
+    p.write_text(Path(load_protocol().source).read_text().replace("require_play = true", "require_play = false"))
+    free = Study(load_protocol(p), Store(tmp_path / "free"), CONDITIONS)
+    token = free.enrol()["token"]
+    while (u := free.next_unit(token)).kind != "trial":
+        free.submit(token, u.name, u.name, answer_for(u))
+    assert free.submit(token, "t", u.name, answer_for(u))["ok"]
+
+
+def test_the_export_records_where_each_trial_was_rated(study, tmp_path):
+    from study_app.export import export_tables
+    token = study.enrol()["token"]
+    i = 0
+    while (u := study.next_unit(token)) is not None:
+        played(study, token, u)
+        a = answer_for(u)
+        if u.kind == "trial":
+            a["mode"] = "vr" if i < 3 else "desktop"  # took the headset off half way
+            i += 1
+        study.submit(token, u.name, u.name, a)
+    t = export_tables(study)
+    assert t["participants"]["mode"].tolist() == ["mixed"]
+    by_trial = t["ratings"].drop_duplicates("trial_index").set_index("trial_index")["mode"]
+    assert by_trial[-1] == "vr" and by_trial[0] == "vr" and by_trial[5] == "desktop"

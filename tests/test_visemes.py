@@ -65,6 +65,8 @@ def edit(old: str, new: str) -> str:
     ('phonemes = ["P", "B", "M"]', 'phonemes = ["P", "B", "M", "F"]', "already mapped"),
     ('phonemes = ["P", "B", "M"]', 'phonemes = ["P", "B"]', "not mapped to any viseme: M"),
     ('version = 1', 'version = 7', "unsupported version"),
+    ('version = 1', 'version = 1\nverison = 1', "line 32 verison: unknown key 'verison' in the top level (did you "
+                                                 "mean version?)"),
     ("constraints.jaw_down = { min = 0.55 }", "constraints.jaw_down = { min = 'x' }",
      "must be a finite number"),
 ])
