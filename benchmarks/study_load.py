@@ -53,7 +53,7 @@ def main() -> int:
     build_set(None, tmp / "stimuli", render=False)
     exe = Path(sys.executable).with_name("lipsync")
     print(f"{'mode':>8} {'participants':>12} {'answers':>8} {'answers/s':>10} {'p50 ms':>8} {'p99 ms':>8} "
-          f"{'lost':>5}")
+          f"{'lost':>5} {'enrol p50':>10} {'enrol p99':>10}")
     for mode, n in [("closed", k) for k in (1, 10, 50, 100, 200)] + [("paced", k) for k in (50, 200)]:
         think = THINK if mode == "paced" else 0.0
         data = tmp / f"data-{mode}-{n}"
@@ -67,12 +67,25 @@ def main() -> int:
                 break
             except OSError:
                 time.sleep(0.05)
-        tokens = [call(port, "POST", "/api/participants", TOKEN, {})["token"] for _ in range(n)]
+        enrol_lat = []
+
+        def enrol(enrol_lat=enrol_lat, port=port):
+            t0 = time.perf_counter()
+            token = call(port, "POST", "/api/participants", TOKEN, {})["token"]
+            enrol_lat.append(time.perf_counter() - t0)
+            return token
+
+        tokens = [enrol() for _ in range(n)]
         lat, lock, acked = [], threading.Lock(), [0]
+        running = threading.Event()
 
         def session(token, port=port, lat=lat, lock=lock, acked=acked, think=think):
             time.sleep(think * (hash(token) % 1000) / 1000)  # spread the starts
             while (nxt := call(port, "GET", "/api/session/next", token))["kind"] != "done":
+                if nxt["kind"] == "trial":  # the client's play event, which the protocol requires
+                    call(port, "POST", "/api/session/events", token, {
+                        "batch_id": f"{token[:12]}{nxt['unit']}", "unit": nxt["unit"],
+                        "items": [{"kind": "play", "t": 0.0}]})
                 body = {"submission_id": f"{token[:12]}{nxt['unit']}", "unit": nxt["unit"],
                         "answer": answer_for(U(nxt))}
                 t0 = time.perf_counter()
@@ -83,9 +96,18 @@ def main() -> int:
                     acked[0] += 1
                 time.sleep(think)
 
+        def late_enrolments():  # the experimenter enrols more while the others answer
+            while not running.is_set():
+                enrol()
+                time.sleep(0.1)
+
         t0 = time.perf_counter()
+        extra = threading.Thread(target=late_enrolments)
+        extra.start()
         with ThreadPoolExecutor(n) as pool:
             list(pool.map(session, tokens))
+        running.set()
+        extra.join()
         wall = time.perf_counter() - t0
         proc.kill()
         proc.wait()
@@ -93,10 +115,12 @@ def main() -> int:
         stored = db.execute("SELECT COUNT(*) FROM submissions").fetchone()[0]
         ms = np.array(lat) * 1000
         p50, p99 = np.percentile(ms, 50), np.percentile(ms, 99)
+        e50, e99 = np.percentile(np.array(enrol_lat) * 1000, [50, 99])
         print(f"{mode:>8} {n:12d} {acked[0]:8d} {acked[0] / wall:10.1f} {p50:8.1f} {p99:8.1f} "
-              f"{acked[0] - stored:5d}")
+              f"{acked[0] - stored:5d} {e50:10.1f} {e99:10.1f}")
     print("target: 200 participants at once, p99 under 100 ms, 0 lost (durability on: WAL, "
-          f"synchronous=FULL); paced = one step per participant every {THINK:g} s")
+          f"synchronous=FULL); paced = one step per participant every {THINK:g} s; enrol: the "
+          "experimenter's calls (ms), before the run and every 0.1 s during it")
     return 0
 
 

@@ -230,17 +230,17 @@ def create_app(
         return {"parameters": rig.blendshape_table()}
 
     @app.post("/api/participants", dependencies=[Depends(experimenter)], responses=problems(403, 409, 422))
-    def enrol(e: Enrolment) -> dict:
+    async def enrol(e: Enrolment) -> dict:  # on the loop like the session calls: no thread-pool queue
         return study.enrol(e.participant_id)
 
     @app.post("/api/participants/{participant_id}/token", dependencies=[Depends(experimenter)],
               responses=problems(403, 404))
-    def reissue(participant_id: str) -> dict:
+    async def reissue(participant_id: str) -> dict:
         """A new link for a participant (the old token stops working); the session resumes."""
         return study.reissue_token(participant_id)
 
     @app.get("/api/participants", dependencies=[Depends(experimenter)], responses=problems(403))
-    def progress() -> list[dict]:
+    async def progress() -> list[dict]:
         return study.progress()
 
     zipped = {"application/zip": {"schema": {"type": "string", "format": "binary"}}}

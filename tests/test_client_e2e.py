@@ -174,20 +174,26 @@ def test_what_a_desktop_participant_sees(server):
         return p["token"]
 
     tokens = [at(k) for k in ("consent", "trial", "questionnaire")]
-    tokens[2:2] = []
     vrux = tokens[2]
     nxt = server.call("GET", "/api/session/next", vrux)[1]
     assert nxt["unit"] == "demographics"  # the first questionnaire; go on to the VR UX one
     while (nxt := server.call("GET", "/api/session/next", vrux)[1])["unit"] != "vrux":
         assert server.answer(vrux, nxt, f"{vrux[:8]}-{nxt['unit']}")[0] == 200
     tokens.append(at("tlx_pairs"))
+    spare = server.call("POST", "/api/participants", TOKEN, {})[1]  # the newest: its link is re-issued
     r = subprocess.run(["node", str(ROOT / "tests" / "e2e" / "desktop.mjs"), f"http://127.0.0.1:{server.port}",
-                        "not-a-token", *tokens], capture_output=True, text=True, timeout=300, cwd=ROOT,
+                        TOKEN, "not-a-token", *tokens], capture_output=True, text=True, timeout=300, cwd=ROOT,
                        env={**os.environ, "CHROMIUM": os.environ.get("CHROMIUM", "/usr/bin/chromium")})
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["errors"] == []
     assert "not valid" in out["badLink"]["notice"] and out["badLink"]["canvases"] == 0
+    dash = out["dashboard"]
+    assert dash["exportMessage"].startswith("Export failed: the experimenter token was refused"), dash
+    assert dash["downloads"] == 0
+    new_token = dash["newLink"].split("#token=")[1]
+    assert new_token != spare["token"] and server.call("GET", "/api/session/next", new_token)[0] == 200
+    assert server.call("GET", "/api/session/next", spare["token"])[0] == 401
     units = out["units"]
     for name, m in units.items():
         assert m["status"] and not re.fullmatch(r"[a-z_]+(:\d+)?", m["status"]), (name, m["status"])

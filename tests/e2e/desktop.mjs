@@ -2,7 +2,7 @@
 // token, each already advanced (by the Python test, over HTTP) to the unit to look at. Prints
 // one JSON object of measurements; tests/test_client_e2e.py holds them to the targets.
 //
-//   node tests/e2e/desktop.mjs BASE_URL BAD_TOKEN TOKEN...
+//   node tests/e2e/desktop.mjs BASE_URL EXPERIMENTER_TOKEN BAD_TOKEN TOKEN...
 import { mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
@@ -10,7 +10,7 @@ import { chromium } from 'playwright-core';
 
 import { launchOptions } from './browser.mjs';
 
-const [base, badToken, ...tokens] = process.argv.slice(2);
+const [base, experimenterToken, badToken, ...tokens] = process.argv.slice(2);
 const profile = mkdtempSync(join(tmpdir(), 'lipsync-desktop-'));
 const context = await chromium.launchPersistentContext(profile, launchOptions({ width: 1280, height: 800 }));
 const page = context.pages()[0] || await context.newPage();
@@ -39,6 +39,24 @@ async function click(id) {
 }
 
 const neutral = (mouth) => mouth.every((w) => Math.abs(w) < 1e-6);
+
+// The dashboard: Export with a wrong token says so (no 40-byte zip of JSON); with the right one a
+// participant's "New link" gives a working link.
+let downloads = 0;
+page.on('download', () => { downloads += 1; });
+page.on('dialog', (d) => d.accept());
+await page.goto(`${base}/dashboard`);
+await page.fill('#tok', 'wrong-token');
+await page.click('#export');
+await page.waitForFunction(() => document.getElementById('msg').textContent.length > 0);
+out.dashboard = { exportMessage: await page.textContent('#msg') };
+await page.fill('#tok', experimenterToken);
+await page.click('#load');
+await page.waitForSelector('#rows button');
+await page.click('#rows tr:last-child button'); // the newest participant's
+await page.waitForFunction(() => document.querySelector('#msg a'));
+out.dashboard.newLink = await page.getAttribute('#msg a', 'href');
+out.dashboard.downloads = downloads;
 
 // A wrong link: a plain message on the page, no canvas, no page error.
 await page.goto(`${base}/study/#token=${badToken}`);
