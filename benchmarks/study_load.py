@@ -96,7 +96,7 @@ def main() -> int:
                     acked[0] += 1
                 time.sleep(think)
 
-        def late_enrolments():  # the experimenter enrols more while the others answer
+        def late_enrolments(running=running, enrol=enrol):  # the experimenter enrols more meanwhile
             while not running.is_set():
                 enrol()
                 time.sleep(0.1)
