@@ -1,6 +1,7 @@
 """The study server as a real process on loopback: a whole session over HTTP, auth, blinding,
 stimuli by opaque id, the dashboard, export, and a kill -9 of the server mid-session."""
 
+import http.client
 import json
 import subprocess
 import time
@@ -155,7 +156,7 @@ def test_kill_9_at_random_points_across_sessions(server):
                 if code == 200:
                     with lock:
                         acked.append((token, unit))
-            except OSError:
+            except (OSError, http.client.HTTPException):  # refused, or cut off mid-answer by the kill
                 time.sleep(0.02)  # the server is down: retry, as the client does
 
     for _round in range(4):

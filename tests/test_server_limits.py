@@ -2,6 +2,7 @@
 bodies and fields are bounded, the token is checked before the body is read, telemetry batches
 are stored once across retries and crashes, enrolment never jams, and the schema says so."""
 
+import http.client
 import json
 import random
 import socket
@@ -195,7 +196,7 @@ def test_telemetry_batches_are_stored_once_across_kill_9(stimuli_set, tmp_path):
             bid, kind = pending[0]
             try:
                 code, _ = server.call("POST", f"/api/session/{kind}", token, body(bid, kind))
-            except OSError:
+            except (OSError, http.client.HTTPException):  # refused, or cut off mid-answer by the kill
                 time.sleep(0.02)
                 continue
             if code == 200:
