@@ -102,6 +102,13 @@ for (const token of tokens) {
   }
   out.units[st.unit] = m;
 }
+// A narrower window (5:4): the view steps back so the panel still fits.
+await page.goto('about:blank');
+await page.setViewportSize({ width: 1000, height: 800 });
+await page.goto(`${base}/study/#token=${tokens[0]}`);
+await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
+await frames(3);
+out.narrow = { face: await study(() => window.__study.box('face')), panel: await study(() => window.__study.box('panel')) };
 await context.close();
 rmSync(profile, { recursive: true, force: true });
 process.stdout.write(`${JSON.stringify(out)}\n`);

@@ -3,7 +3,7 @@
 // snap turn on a thumbstick in VR.
 import * as THREE from 'three';
 
-import { CLOSE_UP_DISTANCE, ROOM } from './stage.js';
+import { CLOSE_UP_DISTANCE, DESKTOP_ASPECT, DESKTOP_DEPTH, ROOM } from './stage.js';
 
 const DRAG_PX = 5;
 const WALK_SPEED = 1.2; // m/s
@@ -23,13 +23,23 @@ export class Input {
     this.setupControllers();
   }
 
-  // The desktop camera at a standing eye point; `f` toggles a close-up of the face.
+  // The desktop camera at a standing eye point; `f` toggles a close-up of the face. A window
+  // narrower than the view was framed for steps the camera back along its line of sight, so
+  // the face and the whole panel stay in frame; a resize re-frames unless the participant has
+  // walked off.
   home(view) {
     this.homeView = view;
-    this.rig.position.set(view.at.x, 0, view.at.z);
+    const back = DESKTOP_DEPTH * Math.max(0, DESKTOP_ASPECT / this.camera.aspect - 1);
+    this.rig.position.set(view.at.x + Math.sin(view.yaw) * back, 0, view.at.z + Math.cos(view.yaw) * back);
     this.camera.position.set(0, view.at.y, 0);
     this.yaw = view.yaw;
     this.pitch = view.pitch;
+    this.homeSpot = this.rig.position.clone();
+  }
+
+  reframe() {
+    const atHome = this.homeSpot && this.rig.position.distanceTo(this.homeSpot) < 1e-6;
+    if (atHome && !this.renderer.xr.isPresenting) this.home(this.homeView);
   }
 
   closeUp(face) {

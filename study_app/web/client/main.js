@@ -38,6 +38,7 @@ class Client {
     this.view = null;
     this.waiters = []; // promises resolved after a number of frames (see expose)
     this.input.home(DESKTOP_VIEW);
+    window.addEventListener('resize', () => this.input.reframe()); // after the stage's own
   }
 
   async start() {

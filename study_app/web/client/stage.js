@@ -13,6 +13,8 @@ export const PANEL_SIZE = 0.85; // m, square
 // measured by tests/e2e/desktop.mjs), the Play button below between them. Turned 20 degrees
 // towards the panel.
 export const DESKTOP_VIEW = { at: new THREE.Vector3(-0.28, 1.55, -0.26), yaw: -0.349, pitch: -0.07 };
+export const DESKTOP_ASPECT = 1.6; // the window shape DESKTOP_VIEW is framed for (1280x800)
+export const DESKTOP_DEPTH = 0.9; // m from the desktop camera to the face and panel, roughly
 // The face close-up (key F): near enough that the panel beside the character is out of frame.
 export const CLOSE_UP_DISTANCE = 0.38; // m
 
