@@ -206,9 +206,9 @@ def test_what_a_desktop_participant_sees(server):
     assert px0 >= 0 and px1 <= 1280 and py0 >= 30 and py1 <= 800  # and the whole panel
     assert 32 * trial["panelPx"] >= 16  # the statements' text height on screen
     nx0, ny0, nx1, ny1 = out["narrow"]["panel"]
-    assert 0 <= nx0 and nx1 <= 1000 and 30 <= ny0 and ny1 <= 800, out["narrow"]  # a 5:4 window
+    assert nx0 >= 0 and nx1 <= 1000 and ny0 >= 30 and ny1 <= 800, out["narrow"]  # a 5:4 window
     fx0, _, fx1, _ = out["narrow"]["face"]
-    assert 0 <= fx0 and fx1 <= 1000
+    assert fx0 >= 0 and fx1 <= 1000
     assert trial["neutralBefore"] and trial["neutralAfter"] and trial["movedDuring"]
     assert (trial["lookBefore"], trial["lookDuring"], trial["lookAfter"]) == ("idle", "playing", "idle")
     assert trial["rowsAfterKeys"] == [None, None, 1, 4, None, None, None]
