@@ -35,7 +35,8 @@ def _is_int(v) -> bool:
 
 
 def _is_number(v) -> bool:
-    return (_is_int(v) or isinstance(v, float)) and math.isfinite(v)
+    # isfinite on a 400-digit int overflows; an int is finite anyway, its range is checked after
+    return _is_int(v) or (isinstance(v, float) and math.isfinite(v))
 
 
 def _show(v) -> str:

@@ -76,3 +76,18 @@ def test_whatever_the_study_accepts_the_analysis_reads(data):
                        for v in loaded.participants[col].astype(object).where(loaded.participants[col].notna(),
                                                                               float("nan")))
         study.store.close()
+
+
+def test_huge_and_odd_numbers_are_refused_not_crashed():
+    """What hypothesis found once: a 401-digit trial_seconds overflowed math.isfinite."""
+    import pytest
+
+    from study_app.answers import AnswerError, check_answer
+
+    base = {"ratings": {a: {"value": 3, "touched": True} for a in PROTOCOL.aspects}, "mode": "vr"}
+    for key, bad in [("trial_seconds", 10 ** 401), ("replays", 10 ** 401), ("trial_seconds", float("nan")),
+                     ("trial_seconds", True), ("replays", 1.5), ("mode", "headset")]:
+        with pytest.raises(AnswerError, match=f"answer.{key}"):
+            check_answer("trial", {}, {**base, key: bad}, aspects=PROTOCOL.aspects, scale_points=7)
+    check_answer("trial", {}, {**base, "trial_seconds": 12.5, "replays": 2}, aspects=PROTOCOL.aspects,
+                 scale_points=7)
