@@ -200,11 +200,7 @@ def filter_mode(d: StudyData, mode: str) -> StudyData:
     for pid, m in zip(p.loc[~keep, "participant_id"], p.loc[~keep, "mode"], strict=True):
         d.exclusions.append({"participant_id": pid, "scope": "all",
                              "reason": f"rated in {m or 'an unrecorded'} mode (--mode {mode})"})
-    out = set(p.loc[~keep, "participant_id"])
-    d.participants = p[keep].reset_index(drop=True)
-    for name in ("ratings", "questionnaire", "tlx", "tlx_pairs"):
-        df = getattr(d, name)
-        setattr(d, name, df[~df["participant_id"].isin(out)].reset_index(drop=True))
+    _drop_participants(d, set(p.loc[~keep, "participant_id"]))
     d.notes.append(f"only participants who rated in {mode} mode (--mode {mode})")
     return d
 
@@ -257,9 +253,11 @@ def _exclude(d: StudyData) -> None:
             d.exclusions.append({"participant_id": pid, "scope": "all",
                                  "reason": f"no answer for {', '.join(missing[:4])}"
                                            + (" ..." if len(missing) > 4 else "")})
-    out = {e["participant_id"] for e in d.exclusions if e["scope"] == "all"}
-    keep = ~d.participants["participant_id"].isin(out)
-    d.participants = d.participants[keep].reset_index(drop=True)
-    for name in ("ratings", "questionnaire", "tlx", "tlx_pairs"):
+    _drop_participants(d, {e["participant_id"] for e in d.exclusions if e["scope"] == "all"})
+
+
+def _drop_participants(d: StudyData, out: set[str]) -> None:
+    """Remove the participants in ``out`` from every per-participant table."""
+    for name in ("participants", "ratings", "questionnaire", "tlx", "tlx_pairs"):
         df = getattr(d, name)
         setattr(d, name, df[~df["participant_id"].isin(out)].reset_index(drop=True))

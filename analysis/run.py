@@ -22,17 +22,17 @@ def analyze(data: StudyData, adjust: str | None = None) -> tuple[dict, dict]:
     """(stats, tables): the JSON-ready statistics and the DataFrames behind them."""
     import warnings
 
+    with warnings.catch_warnings():
+        # What cannot be computed is said in the results (reasons, notes), not as warnings.
+        warnings.simplefilter("ignore")
+        return _analyze(data, adjust)
+
+
+def _analyze(data: StudyData, adjust: str | None) -> tuple[dict, dict]:
     import pandas
     import pingouin
     import scipy
 
-    with warnings.catch_warnings():
-        # What cannot be computed is said in the results (reasons, notes), not as warnings.
-        warnings.simplefilter("ignore")
-        return _analyze(data, adjust, pandas, pingouin, scipy)
-
-
-def _analyze(data: StudyData, adjust, pandas, pingouin, scipy) -> tuple[dict, dict]:
     methods = method_order(data.methods)
     scores = participant_scores(data.ratings)
     merged, tlx_per, tlx_flags = tlx_scores(data.tlx, data.tlx_pairs)

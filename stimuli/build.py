@@ -270,7 +270,8 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
             audio_key = _hash("audio", sha256_file(src_audio), lead, tail)
             wav_sha = b.make(wav_rel, "wav", audio_key, lambda p, s=src_audio: pad_wav(s, p, lead, tail))
             tick(f"{pid}: audio")
-            offset = round(lead * sf.info(str(src_audio)).samplerate) / sf.info(str(src_audio)).samplerate
+            rate = sf.info(str(src_audio)).samplerate
+            offset = round(lead * rate) / rate  # whole samples, as pad_wav adds them
             if "tags" in ph:
                 src_tags = base / ph["tags"]
                 tags_key = _hash("hand tags", sha256_file(src_tags), wav_sha)
