@@ -5,6 +5,7 @@ are stored once across retries and crashes, enrolment never jams, and the schema
 import http.client
 import json
 import random
+import re
 import socket
 import sqlite3
 import threading
@@ -56,9 +57,27 @@ def headers_only(server, path, token, size, start=b""):
     with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
         s.sendall(f"POST {path} HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {token}\r\n"
                   f"Content-Type: application/json\r\nContent-Length: {size}\r\n\r\n".encode() + start)
-        reply = s.recv(4096).decode()
+        reply = read_reply(s)
     status = int(reply.split(" ", 2)[1])
     return status, json.loads(reply.split("\r\n\r\n", 1)[1] or "{}")
+
+
+def read_reply(s: socket.socket) -> str:
+    """One HTTP response, whole: the headers and the body may arrive in separate segments."""
+    data = b""
+    while b"\r\n\r\n" not in data:
+        chunk = s.recv(4096)
+        if not chunk:
+            return data.decode()
+        data += chunk
+    head, body = data.split(b"\r\n\r\n", 1)
+    length = re.search(rb"(?im)^content-length:\s*(\d+)", head)
+    while length and len(body) < int(length.group(1)):
+        chunk = s.recv(4096)
+        if not chunk:
+            break
+        body += chunk
+    return (head + b"\r\n\r\n" + body).decode()
 
 
 def submit(server, token, unit, answer, sid=None):
