@@ -154,9 +154,17 @@ def cmd_say(args) -> int:
     from lipsync_core.speech.tts import say
     from lipsync_core.tags import write_tags
 
+    if args.engine == "festival":
+        for flag, value in (("--speed", args.speed), ("--pitch", args.pitch)):
+            if value is not None:
+                raise InputError("applies to --engine espeak only (a Festival voice keeps its own "
+                                 "pace and pitch)", flag)
+    if not 8000 <= args.rate <= 192000:
+        raise InputError(f"expected a sample rate from 8000 to 192000 Hz, got {args.rate}", "--rate")
     try:
-        speech = say(args.text, voice=args.voice, rate=args.speed, pitch=args.pitch,
-                     sample_rate=args.rate, visemes=load_visemes(args.visemes))
+        speech = say(args.text, voice=args.voice, rate=160 if args.speed is None else args.speed,
+                     pitch=50 if args.pitch is None else args.pitch, sample_rate=args.rate,
+                     visemes=load_visemes(args.visemes), engine=args.engine)
     except EspeakError as e:
         raise InputError(str(e), "espeak-ng") from None
     if speech.unknown:
@@ -229,13 +237,17 @@ def register(commands) -> None:
     p = commands.add("visemes", "validate and list viseme definitions", cmd_visemes)
     p.add_argument("file", nargs="?", help="visemes TOML (default: the bundled one)")
 
-    p = commands.add("say", "text -> speech WAV (espeak-ng) and its exact tags", cmd_say)
+    p = commands.add("say", "text -> speech WAV (espeak-ng or Festival) and its exact tags", cmd_say)
     p.add_argument("text")
     p.add_argument("-o", "--output", required=True, help="WAV path (16-bit mono)")
     p.add_argument("--tags", help="tags JSON path")
-    p.add_argument("--voice", default="en-us", help="espeak-ng voice (default %(default)s)")
-    p.add_argument("--speed", type=int, default=160, help="words per minute (default %(default)s)")
-    p.add_argument("--pitch", type=int, default=50, help="0-100 (default %(default)s)")
+    p.add_argument("--engine", choices=["espeak", "festival"], default="espeak",
+                   help="espeak-ng (formant, robotic) or Festival (slt: HTS, trained on a human "
+                        "speaker; default %(default)s)")
+    p.add_argument("--voice", help="espeak-ng voice (default en-us), or Festival voice: slt, kal "
+                                   "or an installed one's name (default slt)")
+    p.add_argument("--speed", type=int, help="espeak only: words per minute (default 160)")
+    p.add_argument("--pitch", type=int, help="espeak only: 0-100 (default 50)")
     p.add_argument("--rate", type=int, default=16000, help="sample rate, Hz (default %(default)s)")
     p.add_argument("--visemes")
 

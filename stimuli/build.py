@@ -16,8 +16,6 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
-import subprocess
-import sys
 import tomllib
 from collections.abc import Callable
 from importlib import metadata, resources
@@ -28,6 +26,7 @@ from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic, write_json
 from lipsync_core.methods.options import SolverOptions
 from lipsync_core.tomlkeys import ANY, check_keys
+from stimuli import voice
 
 FORMAT = "lipsync.stimuli"
 SPEC_FORMAT = "lipsync.stimuli-spec"
@@ -69,7 +68,7 @@ _OPTIONS = dict.fromkeys(_SOLVER_KEYS)
 SPEC_KEYS = {
     "format": None, "version": None, "seed": None, "methods": None,
     "solver": {**_OPTIONS, ANY: {"method": None, **_OPTIONS}},
-    "voice": {"name": None, "speed": None, "pitch": None, "rate": None},
+    "voice": voice.KEYS,
     "silence": {"lead_in": None, "tail": None},
     "render": {"size": None, "fps": None, "msaa": None},
     "phrases": [{"id": None, "text": None, "practice": None, "audio": None, "tags": None}],
@@ -162,6 +161,7 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
         if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v <= 5:
             raise InputError(f"expected seconds from 0 to 5, got {v!r}", src, f"silence.{k}")
     spec.setdefault("voice", {})
+    voice.check(spec["voice"], src)
     spec.setdefault("render", {})
     if "msaa" in spec["render"]:
         from stimuli.video import check_msaa
@@ -210,17 +210,6 @@ class _Builder:
         return self.record(rel, kind, key)
 
 
-def _say_fresh_process(text: str, voice: dict, wav: Path, tags: Path) -> None:
-    """`lipsync say` in a new process: espeak-ng carries state from one utterance to the next,
-    so only the first utterance of a process is reproducible to the sample."""
-    cmd = [sys.executable, "-m", "lipsync_core.cli", "say", text, "-o", str(wav), "--tags", str(tags),
-           "--voice", str(voice.get("name", "en-us")), "--speed", str(voice.get("speed", 160)),
-           "--pitch", str(voice.get("pitch", 50)), "--rate", str(voice.get("rate", 16000))]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise InputError(f"speech synthesis failed: {r.stderr.strip()[:300]}", "voice")
-
-
 def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False, render: bool = True,
               size: str | None = None, progress=None) -> dict:
     """Build (or bring up to date) the stimulus set in ``out``; returns the manifest."""
@@ -262,6 +251,7 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
     tick("character")
     entries = []
     lead, tail = spec["silence"]["lead_in"], spec["silence"]["tail"]
+    speaker = None  # resolved when a phrase needs synthesis: a set of recordings needs no engine
     for ph in phrases:
         pid = ph["id"]
         wav_rel, tags_rel = f"{pid}/{pid}.wav", f"{pid}/{pid}.tags.json"
@@ -286,13 +276,18 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
                     write_tags(p, shifted(align_file(a, text, None, visemes).tags, o, tail))
             tags_sha = b.make(tags_rel, "tags", tags_key, copy_tags)
         else:
-            key = _hash("say", ph["text"], spec["voice"], lead, tail, b.code)
+            if speaker is None:
+                speaker = voice.resolve(spec["voice"], str(spec_path or default_spec_path()))
+                if speaker["fallback_reason"]:
+                    warnings.append(f"voice: {speaker['fallback_reason']}; phrases spoken by "
+                                    f"{speaker['engine']} ({speaker['name']}) instead")
+            key = _hash("say", ph["text"], speaker, lead, tail, b.code)
             if b.fresh(wav_rel, key) and b.fresh(tags_rel, key):
                 b.files[wav_rel], b.files[tags_rel] = dict(b.old[wav_rel]), dict(b.old[tags_rel])
                 b.skipped += 2
             else:
                 (out / pid).mkdir(parents=True, exist_ok=True)
-                _say_fresh_process(ph["text"], spec["voice"], out / wav_rel, out / tags_rel)
+                voice.say_fresh_process(ph["text"], speaker, out / wav_rel, out / tags_rel)
                 offset = pad_wav(out / wav_rel, out / wav_rel, lead, tail)
                 write_tags(out / tags_rel, shifted(read_tags(out / tags_rel, visemes), offset, tail))
                 b.built += 2
@@ -346,7 +341,7 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
         "format": FORMAT, "version": 1, "seed": spec["seed"], "spec": spec,
         "spec_sha256": _hash(spec), "visemes_sha256": visemes.sha256, "code_sha256": b.code,
         "lipsync_version": __version__, "python": platform.python_version(), "packages": versions,
-        "methods": methods, "phrases": entries,
+        "voice": speaker, "methods": methods, "phrases": entries,
         "render": {"size": b.size, "fps": b.fps, "msaa": b.msaa} if render else None,
         "bit_stable": sorted(BIT_STABLE), "files": dict(sorted(b.files.items())),
     }

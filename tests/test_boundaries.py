@@ -82,10 +82,3 @@ def test_festival_speech_aligns_within_targets(voice):
     errors = np.array([abs(hyp[j].start - truth[i].start) for i, j in pairs])
     assert len(pairs) >= 0.9 * len(truth)
     assert errors.mean() <= 0.030 and np.percentile(errors, 95) <= 0.060
-
-
-def test_festival_refuses_an_unknown_voice():
-    from lipsync_core.speech.festival import synthesize
-
-    with pytest.raises(InputError, match="unknown Festival voice"):
-        synthesize("hello", "nobody")

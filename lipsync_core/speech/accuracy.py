@@ -1,7 +1,8 @@
-"""Alignment accuracy against ground truth: espeak-ng's own phoneme events are exact for its audio,
-so synthesizing a sentence, aligning the audio back and comparing the phones measures the
-aligner. Phone sequences may differ (espeak's pronunciations are not the CMU dictionary's), so
-they are matched by edit distance and onsets compared on identical phonemes only."""
+"""Alignment accuracy against ground truth: a synthesizer's own phone times are exact for its
+audio (espeak-ng's phoneme events, Festival's segments), so synthesizing a sentence, aligning the
+audio back and comparing the phones measures the aligner. Phone sequences may differ (a voice's
+pronunciations are not the CMU dictionary's), so they are matched by edit distance and onsets
+compared on identical phonemes only."""
 
 from __future__ import annotations
 
@@ -63,11 +64,13 @@ def add_noise(audio: np.ndarray, snr_db: float, seed: int = 0) -> np.ndarray:
     return audio + rng.normal(0.0, rms * 10 ** (-snr_db / 20), audio.shape)
 
 
-def evaluate_sentence(text: str, snr_db: float = 30.0, seed: int = 0) -> SentenceResult:
-    """Synthesize ``text``, add noise at ``snr_db``, align it back and compare with the truth."""
+def evaluate_sentence(text: str, snr_db: float = 30.0, seed: int = 0, engine: str = "espeak",
+                      voice: str | None = None) -> SentenceResult:
+    """Synthesize ``text`` with ``engine`` and ``voice`` (`tts.say`'s), add noise at ``snr_db``,
+    align it back and compare with the truth."""
     import time
 
-    speech = say(text)
+    speech = say(text, voice=voice, engine=engine)
     audio = add_noise(speech.audio / 32768.0, snr_db, seed)
     truth = [p for p in speech.phones if p.phoneme != "SIL"]
     duration = len(audio) / speech.sample_rate

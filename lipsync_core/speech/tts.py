@@ -1,8 +1,11 @@
-"""TTS with exact timing: espeak-ng's audio and the phonemes it produced, as `lipsync.tags`.
+"""TTS with exact timing: espeak-ng's or Festival's audio and the phonemes it produced, as
+`lipsync.tags`.
 
 espeak-ng reports a stop consonant at its release; the closure silence before it (20-50 ms) is
 part of the stop, and for P/B/M the lips are already shut there, so a stop's tag starts where
-that silence starts (found in the audio, `closure_onset`).
+that silence starts (found in the audio, `closure_onset`). Festival reports every segment's
+start and end from its own duration model, a stop's closure included, so its times are taken as
+they are.
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import resample_poly
 
+from lipsync_core.errors import InputError
+from lipsync_core.speech import festival
 from lipsync_core.speech.espeak import synthesize
 from lipsync_core.speech.normalize import bare_word
 from lipsync_core.speech.phonemes import espeak_split, espeak_to_arpabet
@@ -73,11 +78,71 @@ def _token_spans(text: str) -> list[tuple[int, int, str]]:
     return [(m.start(), m.end(), bare_word(m.group())) for m in re.finditer(r"\S+", text)]
 
 
-def say(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50,
-        sample_rate: int = 16000, visemes: VisemeSet | None = None) -> Speech:
-    """Speak ``text`` with espeak-ng and return the audio (resampled to ``sample_rate`` Hz) and
-    tags with the exact phoneme onsets and ends, each with its transcript word."""
+#: The engines `say` speaks with, and each one's default voice.
+ENGINES = {"espeak": "en-us", "festival": "slt"}
+
+
+def say(text: str, voice: str | None = None, rate: int = 160, pitch: int = 50,
+        sample_rate: int = 16000, visemes: VisemeSet | None = None,
+        engine: str = "espeak") -> Speech:
+    """Speak ``text`` and return the audio (resampled to ``sample_rate`` Hz) and tags with the
+    exact phoneme onsets and ends, each with its transcript word.
+
+    ``engine`` "espeak" (espeak-ng; ``voice`` an espeak voice, ``rate`` words per minute,
+    ``pitch`` 0-100) or "festival" (``voice`` slt, kal or an installed Festival voice; its own
+    pace and pitch). Both are deterministic: the same call gives the same samples."""
     visemes = visemes or default_visemes()
+    if engine not in ENGINES:
+        raise InputError(f"unknown speech engine {engine!r} (expected one of {', '.join(ENGINES)})",
+                         "--engine")
+    voice = voice or ENGINES[engine]
+    if engine == "festival":
+        audio, sr, phones = _festival_phones(text, voice)
+        unknown, source = [], f"festival {voice}"
+    else:
+        audio, sr, phones, unknown = _espeak_phones(text, voice, rate, pitch)
+        source = "espeak-ng"
+    duration = len(audio) / sr
+    entries = []
+    if not phones or phones[0].start >= MIN_GAP:
+        entries.append({"time": 0.0, "viseme": "sil", "phoneme": "SIL",
+                        "end": phones[0].start if phones else duration})
+    for p in phones:
+        e = {"time": round(p.start, 6), "phoneme": p.phoneme, "end": round(p.end, 6)}
+        if p.word:
+            e["word"] = p.word
+        entries.append(e)
+    tags = build_track(entries, duration, visemes, source=source)
+    if sample_rate != sr:
+        g = np.gcd(sample_rate, sr)
+        audio = resample_poly(audio.astype(np.float64), sample_rate // g, sr // g)
+        audio = np.clip(np.round(audio), -32768, 32767).astype(np.int16)
+    return Speech(audio, sample_rate, phones, tags, unknown)
+
+
+def _festival_phones(text: str, voice: str) -> tuple[np.ndarray, int, list[Phone]]:
+    """Festival's int16 audio, its rate and its segments as phones. Its stop segments already
+    start at the closure (the quiet run begins a median 5 ms (slt) and 10 ms (kal) after the
+    segment's start on benchmarks/sentences.txt), so no closure rule applies; words are the
+    transcript's tokens ("3rd", not Festival's "third")."""
+    audio, sr, segments = festival.synthesize(text, voice)
+    spans = _token_spans(text)
+    phones = []
+    for s in segments:
+        if s.end - s.start < MIN_GAP:
+            continue
+        word = s.word
+        if s.token is not None and s.token < len(spans):
+            word = spans[s.token][2] or s.word
+        phones.append(Phone(s.phoneme, s.start, s.end, None if s.phoneme == "SIL" else word))
+    pcm = np.clip(np.round(audio * 32768.0), -32768, 32767).astype(np.int16)
+    return pcm, sr, phones
+
+
+def _espeak_phones(text: str, voice: str, rate: int, pitch: int
+                   ) -> tuple[np.ndarray, int, list[Phone], list[str]]:
+    """espeak-ng's int16 audio, its rate, its phonemes as phones (stops from their closures) and
+    the mnemonics it produced that have no ARPAbet mapping."""
     syn = synthesize(text, voice, rate, pitch)
     sr = syn.sample_rate
     duration = len(syn.audio) / sr
@@ -124,20 +189,4 @@ def say(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50,
             phones += [Phone(arpa[0], start, cut, word), Phone(arpa[1], cut, end, word)]
         else:
             phones.append(Phone(arpa[0], start, end, word))
-
-    entries = []
-    if not phones or phones[0].start >= MIN_GAP:
-        entries.append({"time": 0.0, "viseme": "sil", "phoneme": "SIL",
-                        "end": phones[0].start if phones else duration})
-    for p in phones:
-        e = {"time": round(p.start, 6), "phoneme": p.phoneme, "end": round(p.end, 6)}
-        if p.word:
-            e["word"] = p.word
-        entries.append(e)
-    tags = build_track(entries, duration, visemes, source="espeak-ng")
-    audio = syn.audio
-    if sample_rate != sr:
-        g = np.gcd(sample_rate, sr)
-        audio = resample_poly(audio.astype(np.float64), sample_rate // g, sr // g)
-        audio = np.clip(np.round(audio), -32768, 32767).astype(np.int16)
-    return Speech(audio, sample_rate, phones, tags, unknown)
+    return syn.audio, sr, phones, unknown
