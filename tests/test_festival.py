@@ -182,3 +182,16 @@ def test_the_paper_set_speaks_festival_where_it_can_and_says_which(tmp_path, mon
     f_wav = f["files"]["secret/secret.wav"]
     assert f_wav["inputs_sha256"] != m["files"]["secret/secret.wav"]["inputs_sha256"]
     assert f_wav["sha256"] != m["files"]["secret/secret.wav"]["sha256"]
+
+
+def test_a_flat_espeak_voice_reads_as_before():
+    """Specs written before [voice] had engines: flat name, speed, pitch are espeak-ng's."""
+    from stimuli.voice import resolve
+
+    v = resolve({"name": "en-us", "speed": 120, "pitch": 40, "rate": 22050})
+    assert (v["engine"], v["name"], v["speed"], v["pitch"], v["rate"]) == ("espeak", "en-us", 120, 40, 22050)
+    assert v["requested"] == "espeak" and v["fallback_reason"] is None and v["versions"]["espeak-ng"]
+    f = resolve({"engine": "festival", "fallback": "espeak", "espeak": {"speed": 130}})
+    assert f["engine"] in ("festival", "espeak")
+    if f["engine"] == "espeak":  # no Festival here: the fallback's own table applies
+        assert f["speed"] == 130 and f["fallback_reason"]

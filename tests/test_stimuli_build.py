@@ -29,6 +29,9 @@ def test_manifest_lists_every_file(built):
     assert m["phrases"][0]["practice"] and not m["phrases"][1]["practice"]
     assert m["phrases"][1]["text"] == "Can you keep a secret?"
     assert len(m["visemes_sha256"]) == 64 and m["seed"] == 1 and m["packages"]["numpy"]
+    # paper.toml speaks Festival's slt where it is installed, espeak-ng otherwise, and says which
+    assert m["voice"]["requested"] == "festival"
+    assert m["voice"]["engine"] == ("festival" if shutil.which("festival") else "espeak")
     on_disk = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()} - {"manifest.json"}
     assert on_disk == set(m["files"])
     kinds = {e["kind"] for e in m["files"].values()}
