@@ -2,12 +2,15 @@
 
 Each participant has a personal standard (shifting every rating), a response to each method
 (the constraint method better by ``effect`` scale points on average), a presence trait that makes
-the constraint method look better to those who feel present, and TLX workload traits. Used by the
-tests (the whole chain against independent computations) and for planning a study's power.
+the constraint method look better to those who feel present, and TLX workload traits; each
+phrase shifts every rating of it (the phrases are a sample of speech). Used by the tests (the
+whole chain against independent computations), for planning a study's power (`analysis.power`
+draws its ratings from the same `responses`), and as the model the mixed model recovers.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from itertools import combinations
 from pathlib import Path
 
@@ -28,17 +31,60 @@ METHODS = ("baseline", "constraint")
 VRUX_ITEMS = 3  # items per component in the simulated questionnaire
 
 
+@dataclass(frozen=True)
+class Model:
+    """The ratings' generative model, in scale points of a 7-point scale (0-6)."""
+
+    effect: float = 0.8          # the constraint method's mean gain
+    participant_sd: float = 0.8  # SD of the personal standards (random intercepts)
+    noise_sd: float = 0.7        # SD of one rating around its participant, phrase and method
+    phrase_sd: float = 0.3       # SD of the phrases' shifts
+    presence_gain: float = 0.3   # the constraint method's extra gain per SD of presence
+
+    @property
+    def icc(self) -> float:
+        """Share of a single rating's variance that is the participant's standard."""
+        return self.participant_sd ** 2 / (self.participant_sd ** 2 + self.noise_sd ** 2)
+
+    def with_icc(self, icc: float) -> Model:
+        """The same model with the participant SD that gives ``icc`` (0 < icc < 1)."""
+        from dataclasses import replace
+
+        return replace(self, participant_sd=self.noise_sd * float(np.sqrt(icc / (1 - icc))))
+
+
+def responses(rng: np.random.Generator, standard: np.ndarray, presence: np.ndarray, n_phrases: int,
+              methods, model: Model, top: int = 6) -> np.ndarray:
+    """Integer responses (0 .. ``top``) shaped (participants, phrases, methods, aspects), as
+    answered (reversed aspects high when the lip motion looked bad)."""
+    names = aspects()
+    rev = np.array([a in set(reversed_aspects()) for a in names])
+    sync = np.array([0.8 if a == "sync" else 0.0 for a in names])
+    constraint = np.array([1.0 if m == "constraint" else 0.0 for m in methods])
+    phrase = rng.normal(0, model.phrase_sd, n_phrases)
+    n = len(standard)
+    latent = (3.2 + standard[:, None, None, None] + phrase[None, :, None, None]
+              + (model.effect + model.presence_gain * presence[:, None, None, None])
+              * constraint[None, None, :, None]
+              + sync + rng.normal(0, model.noise_sd, (n, n_phrases, len(methods), len(names))))
+    value = np.where(rev, top - latent, latent)
+    return np.clip(np.round(value * top / 6), 0, top).astype(int)
+
+
 def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
-             phrases=PHRASES, scale_points: int = 7) -> dict[str, pd.DataFrame]:
+             phrases=PHRASES, scale_points: int = 7, model: Model | None = None) -> dict[str, pd.DataFrame]:
     """Tables of a complete study with ``n`` participants (all completed)."""
+    from dataclasses import replace
+
+    model = replace(model or Model(), effect=effect)
     rng = np.random.default_rng(seed)
     top = scale_points - 1
     pids = [f"P{i + 1:03d}" for i in range(n)]
-    standard = rng.normal(0, 0.8, n)
+    standard = rng.normal(0, model.participant_sd, n)
     presence = rng.normal(0, 1, n)
     emotion = 0.5 * presence + rng.normal(0, 0.85, n)
-    method_gain = {m: (effect if m == "constraint" else 0.0) for m in methods}
-    rev = set(reversed_aspects())
+    names = ("practice", *phrases)
+    resp = responses(rng, standard, presence, len(names), methods, model, top)
 
     participants, ratings = [], []
     for k, pid in enumerate(pids):
@@ -54,17 +100,13 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
             "started_at": f"2026-12-01T{9 + k % 8:02d}:00:00Z",
             "finished_at": f"2026-12-01T{9 + k % 8:02d}:40:00Z", "completed": True, "mode": "vr"})
         for t, (ph, m) in enumerate([("practice", methods[0])] + order):
-            base = 3.2 + standard[k] + method_gain[m] + (0.3 * presence[k] if m == "constraint" else 0)
-            for a in aspects():
-                latent = base + rng.normal(0, 0.7)
-                if a == "sync":
-                    latent += 0.8
-                value = top - latent if a in rev else latent
-                resp = int(np.clip(np.round(value * top / 6), 0, top))
+            row = resp[k, names.index(ph), list(methods).index(m)]
+            for ai, a in enumerate(aspects()):
+                r = int(row[ai])
                 ratings.append({
                     "participant_id": pid, "trial_index": t, "phrase_id": ph, "method": m,
-                    "aspect": a, "response": resp, "scale_points": scale_points,
-                    "percent": resp / top * 100, "touched": True,
+                    "aspect": a, "response": r, "scale_points": scale_points,
+                    "percent": r / top * 100, "touched": True,
                     "replays": int(rng.poisson(1.2)), "trial_seconds": round(float(rng.uniform(15, 70)), 2),
                     "practice": ph == "practice", "mode": "vr"})
 

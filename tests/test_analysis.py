@@ -159,9 +159,27 @@ def test_correlations_against_scipy(study):
     assert row["ci95"] == pytest.approx(np.tanh([z - 1.96 * se, z + 1.96 * se]), abs=0.006)
     names = {x["x"] for x in st["correlations"]} | {x["y"] for x in st["correlations"]}
     assert {"vrux.presence", "tlx.overall", "demographics.daily_computer_use", "natural.constraint"} <= names
-    # The simulator makes presence drive the constraint method's ratings.
+    # The simulator makes presence drive the constraint method's ratings (its size: below).
     pres = next(x for x in st["correlations"] if {x["x"], x["y"]} == {"vrux.presence", "overall.constraint"})
-    assert pres["r"] > 0.2
+    assert pres["r"] > 0
+
+
+def test_presence_lifts_the_constraint_method_in_the_simulator():
+    """On 1,500 simulated participants (r's sampling SD about 0.025): presence correlates with
+    the constraint method's overall rating, not the baseline's."""
+    from analysis.load import StudyData
+    from analysis.ratings import participant_scores
+    from analysis.vrux import component_scores
+
+    t = simulate(1500, 4)
+    data = StudyData(t["participants"], t["ratings"][~t["ratings"]["practice"]], t["questionnaire"],
+                     t["tlx"], t["tlx_pairs"])
+    scores = participant_scores(data.ratings).pivot(index="participant_id", columns="method",
+                                                    values="overall")
+    pres = component_scores(data.questionnaire).set_index("participant_id")["presence"]
+    r_c = np.corrcoef(scores["constraint"], pres.loc[scores.index])[0, 1]
+    r_b = np.corrcoef(scores["baseline"], pres.loc[scores.index])[0, 1]
+    assert r_c > 0.15 and r_c - r_b > 0.1
 
 
 def test_outputs(study, tmp_path):

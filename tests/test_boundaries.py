@@ -6,7 +6,6 @@ import shutil
 import numpy as np
 import pytest
 
-from lipsync_core.errors import InputError
 from lipsync_core.speech.align import AlignedPhone, align
 from lipsync_core.speech.boundaries import frame_energy, refine_stops
 from lipsync_core.speech.tts import MAX_CLOSURE

@@ -1,0 +1,253 @@
+"""Models a reviewer asks for beside the paired tests: a linear mixed model with participants and
+phrases as crossed random effects, and an ordinal (cumulative logit) model of the raw responses.
+
+Linear mixed model, per aspect and for the overall rating, on the trial-level ratings in scale
+points (0 .. scale_points - 1; the overall rating is the trial's mean of the seven aspects with
+the reversed ones flipped, as `ratings.overall_rating`)::
+
+    rating ~ method + (1 | participant) + (1 | phrase) + (0 + method | participant)
+
+The phrases are a sample of speech, not the population (Judd, Westfall & Kenny 2012), so they
+are random; the by-participant method slope (independent of the intercept, method coded centred
+within the design) is the one the design requires (Barr et al. 2013: each participant sees both
+methods on every phrase), without it the method's standard error ignores that participants
+differ in how much they prefer a method. Method effects are treatment-coded against the first
+method (the baseline): in scale points, in percent of the scale, with a Wald 95% CI and p (z, as
+statsmodels MixedLM reports them). Fitted by REML: exactly, in closed form, for a complete
+balanced design (every participant rates every phrase with every method once, two methods: REML
+is then the ANOVA estimator with negative components pooled into the residual, and the method
+test is the paired t-test on participant means with a normal reference); otherwise by
+statsmodels MixedLM with the crossed effects as variance components of one group. With one
+phrase the phrase and slope variances cannot be told from the residual, and the model is
+``rating ~ method + (1 | participant)``; the result says so.
+
+Ordinal model, per aspect: statsmodels OrderedModel (cumulative logit) of the raw 0 ..
+scale_points - 1 responses on the method dummies centred within participant (the within-person
+contrast) and the participant's mean response (their personal standard), with cluster-robust
+standard errors by participant; the method's odds ratio (> 1: higher ratings on that statement)
+with its 95% CI and p. No mixed ordinal model is kept in a maintained Python package that would
+run here, so the repeated measures enter through the centring and the clustered errors.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from study_app.contract import aspects, reversed_aspects
+
+Z95 = 1.959963984540054  # the normal quantile of a two-sided 95% interval
+#: Participants a model needs (fewer: variance components are noise).
+MIN_PARTICIPANTS = 3
+#: Rows above which statsmodels' dense crossed fit is not attempted on an unbalanced design.
+MAX_DENSE_ROWS = 4000
+
+
+def trial_points(ratings: pd.DataFrame) -> tuple[pd.DataFrame, int]:
+    """One row per participant, phrase and method: a column per aspect and ``overall`` in scale
+    points, and the scale's top point. A trial missing an aspect has no overall."""
+    tops = (ratings["scale_points"] - 1).unique()
+    top = int(tops.max()) if len(tops) else 6
+    wide = (ratings.groupby(["participant_id", "phrase_id", "method", "aspect"])["response"].mean()
+            .unstack("aspect").reindex(columns=aspects()))
+    flipped = wide.copy()
+    rev = reversed_aspects()
+    flipped[rev] = top - flipped[rev]
+    wide["overall"] = flipped.mean(axis=1, skipna=False)
+    return wide.reset_index(), top
+
+
+def _effect(estimate: float, se: float, top: int) -> dict:
+    z = estimate / se if se > 0 else float("nan")
+    lo, hi = estimate - Z95 * se, estimate + Z95 * se
+    return {"estimate": float(estimate), "se": float(se), "z": float(z),
+            "p": float(2 * stats.norm.sf(abs(z))) if np.isfinite(z) else None,
+            "ci95": [float(lo), float(hi)], "estimate_percent": float(estimate / top * 100),
+            "ci95_percent": [float(lo / top * 100), float(hi / top * 100)]}
+
+
+def _balanced(d: pd.DataFrame, methods: list[str]) -> bool:
+    if len(methods) != 2:
+        return False
+    counts = d.groupby(["participant_id", "phrase_id", "method"]).size()
+    cells = d["participant_id"].nunique() * d["phrase_id"].nunique() * 2
+    return len(counts) == cells == len(d) and bool((counts == 1).all())
+
+
+def lmm_balanced(y: np.ndarray) -> dict:
+    """Exact REML of the crossed model for a complete balanced design: ``y`` shaped
+    (participants, phrases, 2 methods). Returns the method effect (method 1 - method 0), its SE
+    and the variance components (scale points squared)."""
+    n, k, _ = y.shape
+    grand = y.mean()
+    p_mean, j_mean, m_mean = y.mean(axis=(1, 2)), y.mean(axis=(0, 2)), y.mean(axis=(0, 1))
+    pm_mean = y.mean(axis=1)
+    ss_p = 2 * k * ((p_mean - grand) ** 2).sum()
+    ss_j = 2 * n * ((j_mean - grand) ** 2).sum()
+    inter = pm_mean - p_mean[:, None] - m_mean[None, :] + grand
+    ss_pm = k * (inter ** 2).sum()
+    fitted = (p_mean[:, None, None] + j_mean[None, :, None] + m_mean[None, None, :] - 2 * grand
+              + inter[:, None, :])
+    ss_e = ((y - fitted) ** 2).sum()
+    # REML for orthogonal strata: each stratum's expected mean square is at least the residual's;
+    # a stratum whose mean square falls below the pooled residual joins it (its component is 0).
+    strata = {"participant": [ss_p, n - 1, 2 * k], "phrase": [ss_j, k - 1, 2 * n],
+              "slope": [ss_pm, n - 1, k / 2]}
+    pooled_ss, pooled_df = ss_e, (2 * n - 1) * (k - 1)
+    zero: set[str] = set()
+    while True:
+        resid = pooled_ss / pooled_df
+        low = [s for s, (ss, df, _) in strata.items() if s not in zero and df and ss / df < resid]
+        if not low:
+            break
+        for s in low:
+            zero.add(s)
+            pooled_ss += strata[s][0]
+            pooled_df += strata[s][1]
+    var = {}
+    for s, (ss, df, mult) in strata.items():
+        var[s] = 0.0 if s in zero or not df else (ss / df - resid) / mult
+    lam_pm = resid if "slope" in zero else ss_pm / (n - 1)
+    return {"estimate": float(m_mean[1] - m_mean[0]), "se": float(np.sqrt(2 * lam_pm / (n * k))),
+            "variance": {"participant": float(var["participant"]), "phrase": float(var["phrase"]),
+                         "participant_method": float(var["slope"]), "residual": float(resid)},
+            "boundary": sorted(zero)}
+
+
+def _lmm_statsmodels(d: pd.DataFrame, col: str, methods: list[str], crossed: bool) -> dict:
+    from statsmodels.regression.mixed_linear_model import MixedLM
+
+    y = d[col].to_numpy(float)
+    part = pd.Categorical(d["participant_id"]).codes
+    n = part.max() + 1
+    dummies = np.column_stack([(d["method"] == m).to_numpy(float) for m in methods[1:]])
+    x = np.column_stack([np.ones(len(y)), dummies])
+    onehot_p = np.eye(n)[part]
+    vc = {"participant": {0: onehot_p}}
+    if crossed:
+        phr = pd.Categorical(d["phrase_id"]).codes
+        vc["phrase"] = {0: np.eye(phr.max() + 1)[phr]}
+        centred = dummies - dummies.mean(axis=0)
+        for i, m in enumerate(methods[1:]):
+            vc[f"participant_method:{m}" if len(methods) > 2 else "participant_method"] = {
+                0: onehot_p * centred[:, [i]]}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model = MixedLM(y, x, groups=np.zeros(len(y)), exog_vc=vc)
+        res = model.fit(reml=True)
+    names = model.exog_vc.names  # statsmodels orders the components by name
+    variance = {name: float(v) for name, v in zip(names, np.atleast_1d(res.vcomp), strict=True)}
+    variance["residual"] = float(res.scale)
+    effects = {m: (float(res.fe_params[i + 1]), float(res.bse_fe[i + 1])) for i, m in enumerate(methods[1:])}
+    msgs = sorted({str(w.message).split("\n")[0] for w in caught})
+    return {"effects": effects, "variance": variance, "converged": bool(res.converged), "warnings": msgs}
+
+
+def lmm(trials: pd.DataFrame, col: str, methods: list[str], top: int) -> dict:
+    """The crossed linear mixed model of ``col`` (scale points) on ``methods`` (first: the
+    reference); see the module docstring. A ``reason`` instead of estimates when not fitted."""
+    d = trials.dropna(subset=[col])
+    n_p, n_ph = d["participant_id"].nunique(), d["phrase_id"].nunique()
+    out: dict = {"n_obs": len(d), "n_participants": n_p, "n_phrases": n_ph, "reference": methods[0]}
+    if len(methods) < 2:
+        return {**out, "reason": "one method: there is no method effect to estimate"}
+    if n_p < MIN_PARTICIPANTS:
+        return {**out, "reason": f"needs at least {MIN_PARTICIPANTS} participants (has {n_p})"}
+    if float(d[col].std(ddof=0)) == 0.0:
+        return {**out, "reason": "every rating is the same: there is no variance to model"}
+    crossed = n_ph > 1
+    out["formula"] = ("rating ~ method + (1 | participant) + (1 | phrase) + (0 + method | participant)"
+                      if crossed else "rating ~ method + (1 | participant)")
+    if not crossed:
+        out["note"] = ("one phrase: the phrase and participant-by-method variances cannot be told from "
+                       "the residual, so the model has participants as its only random effect")
+    if crossed and _balanced(d, methods):
+        y = (d.assign(_m=(d["method"] == methods[1]).astype(int))
+             .sort_values(["participant_id", "phrase_id", "_m"])[col].to_numpy(float)
+             .reshape(n_p, n_ph, 2))
+        fit = lmm_balanced(y)
+        out.update(fit="REML, closed form (complete balanced design)", converged=True, warnings=[],
+                   effects={methods[1]: _effect(fit["estimate"], fit["se"], top)},
+                   variance=fit["variance"],
+                   boundary=[{"slope": "participant_method"}.get(b, b) for b in fit["boundary"]])
+        return out
+    if len(d) > MAX_DENSE_ROWS:
+        return {**out, "reason": f"unbalanced design with {len(d)} trials: the crossed model's dense fit "
+                                 f"is not attempted above {MAX_DENSE_ROWS} (a complete design fits in "
+                                 "closed form at any size)"}
+    try:
+        fit = _lmm_statsmodels(d, col, methods, crossed)
+    except (np.linalg.LinAlgError, ValueError) as e:
+        return {**out, "reason": f"the model could not be fitted ({e})"}
+    out.update(fit="REML, statsmodels MixedLM", converged=fit["converged"], warnings=fit["warnings"],
+               effects={m: _effect(est, se, top) for m, (est, se) in fit["effects"].items()},
+               variance=fit["variance"],
+               boundary=[k for k, v in fit["variance"].items() if k != "residual" and v <= 1e-8])
+    if not all(np.isfinite(e["se"]) and e["se"] > 0 for e in out["effects"].values()):
+        return {**out, "effects": {}, "reason": "the fit gave no finite standard error for the method"}
+    return out
+
+
+def ordinal(ratings: pd.DataFrame, aspect: str, methods: list[str]) -> dict:
+    """Cumulative logit model of one aspect's raw responses; see the module docstring."""
+    from statsmodels.miscmodels.ordinal_model import OrderedModel
+
+    d = ratings[ratings["aspect"] == aspect]
+    n_p = d["participant_id"].nunique()
+    out: dict = {"n_obs": len(d), "n_participants": n_p, "reference": methods[0]}
+    if len(methods) < 2:
+        return {**out, "reason": "one method: there is no method effect to estimate"}
+    if n_p < MIN_PARTICIPANTS:
+        return {**out, "reason": f"needs at least {MIN_PARTICIPANTS} participants (has {n_p})"}
+    levels = np.sort(d["response"].unique())
+    if len(levels) < 2:
+        return {**out, "reason": "every response is the same scale point: no thresholds to fit"}
+    x = pd.DataFrame(index=d.index)
+    for m in methods[1:]:
+        dummy = (d["method"] == m).astype(float)
+        x[m] = dummy - dummy.groupby(d["participant_id"]).transform("mean")
+    standard = d.groupby("participant_id")["response"].transform("mean")
+    x["participant_standard"] = standard - standard.mean()
+    x = x.loc[:, x.std(ddof=0) > 0]
+    if not any(m in x for m in methods[1:]):
+        return {**out, "reason": "no participant rated more than one method"}
+    y = pd.Series(pd.Categorical(d["response"], categories=levels, ordered=True), index=d.index)
+    groups = pd.factorize(d["participant_id"])[0]
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = OrderedModel(y, x, distr="logit").fit(
+                method="bfgs", disp=False, maxiter=500, cov_type="cluster", cov_kwds={"groups": groups})
+    except (np.linalg.LinAlgError, ValueError) as e:
+        return {**out, "reason": f"the model could not be fitted ({e})"}
+    effects = {}
+    for m in methods[1:]:
+        if m not in x:
+            continue
+        b, se = float(res.params[m]), float(res.bse[m])
+        if not (np.isfinite(b) and np.isfinite(se) and se > 0 and abs(b) < 20):
+            return {**out, "reason": "the fit did not give a finite method effect (responses separate "
+                                     "the methods perfectly, or too few of them)"}
+        effects[m] = {"log_odds": b, "se": se, "z": b / se, "p": float(2 * stats.norm.sf(abs(b / se))),
+                      "odds_ratio": float(np.exp(b)),
+                      "ci95": [float(np.exp(b - Z95 * se)), float(np.exp(b + Z95 * se))]}
+    return {**out, "categories": [int(v) for v in levels], "effects": effects,
+            "converged": bool(res.mle_retvals.get("converged", False)),
+            "warnings": sorted({str(w.message).split("\n")[0] for w in caught}),
+            "predictors": "method dummies centred within participant; the participant's mean response",
+            "se_type": "cluster-robust by participant"}
+
+
+def models(ratings: pd.DataFrame, methods: list[str]) -> dict:
+    """``{aspect: {"lmm": ..., "ordinal": ...}}`` for the seven aspects and ``overall``."""
+    trials, top = trial_points(ratings)
+    out = {}
+    for a in aspects():
+        out[a] = {"lmm": lmm(trials, a, methods, top), "ordinal": ordinal(ratings, a, methods)}
+    out["overall"] = {"lmm": lmm(trials, "overall", methods, top),
+                      "ordinal": {"reason": "the overall rating is a mean of seven aspects, not one "
+                                            "ordinal response; see each aspect's"}}
+    return out
