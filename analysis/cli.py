@@ -46,6 +46,41 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_power(args) -> int:
+    import os
+
+    from analysis.power import TESTS, parse_sizes, power_curve
+    from analysis.power_report import LABELS, write_power
+    from lipsync_core.cliargs import progress
+
+    sizes = parse_sizes(args.participants)
+    if args.phrases < 1:
+        raise InputError(f"expected at least 1 phrase, got {args.phrases}", "--phrases")
+    if args.icc is not None and not 0 < args.icc < 1:
+        raise InputError(f"expected an ICC between 0 and 1 (exclusive), got {args.icc}", "--icc")
+    if args.sims < 10:
+        raise InputError(f"expected at least 10 simulations per size, got {args.sims}", "--sims")
+    if not 0 < args.alpha < 1:
+        raise InputError(f"expected alpha between 0 and 1, got {args.alpha}", "--alpha")
+    jobs = args.jobs or os.cpu_count() or 1
+    with progress("power") as bar:
+        result = power_curve(sizes, args.effect, args.phrases, args.icc, args.sims, args.seed,
+                             args.alpha, jobs, progress=bar)
+    write_power(result, args.output)
+    print(f"power for an effect of {args.effect:g} scale points (d_z about {result['implied_dz']:.2f}), "
+          f"{args.phrases} phrases, ICC {result['model']['icc']:.2f}, alpha {args.alpha:g}, "
+          f"{args.sims} studies per size:")
+    print(f"{'participants':>12} " + " ".join(f"{LABELS[t]:>21}" for t in TESTS))
+    for r in result["rows"]:
+        print(f"{r['participants']:12d} " + " ".join(f"{r[t]:21.3f}" for t in TESTS))
+    for t in TESTS:
+        s = result["smallest_n"][t]
+        print(f"  {LABELS[t]}: 80% at n = {s['0.8'] or 'beyond ' + str(sizes[-1])}, "
+              f"90% at n = {s['0.9'] or 'beyond ' + str(sizes[-1])}")
+    print(f"wrote {args.output}/power.json, power.csv, power.png")
+    return 0
+
+
 def register(commands) -> None:
     p = commands.add("analyze", "study export or data folder -> stats.json, tables, report.html",
                      cmd_analyze, epilog="A simulated export to try it on, or to plan with: "
@@ -65,3 +100,18 @@ def register(commands) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--effect", type=float, default=0.8, help="constraint method's gain, scale points")
     p.add_argument("-o", "--output", required=True)
+
+    p = commands.add_verb(("analyze", "power"), "participants needed: power by simulation, table and plot",
+                          cmd_power)
+    p.add_argument("--effect", type=float, required=True,
+                   help="the constraint method's mean gain in scale points of the 7-point scale")
+    p.add_argument("--phrases", type=int, default=3, help="phrases each participant rates (default 3)")
+    p.add_argument("--participants", default="10..60",
+                   help="sizes: N1..N2 (six from N1 to N2), N1..N2:STEP or N1,N2,... (default 10..60)")
+    p.add_argument("--icc", type=float, help="share of a single rating's variance that is the participant's "
+                                             "own standard (default 0.57, as analyze simulate)")
+    p.add_argument("--sims", type=int, default=500, help="simulated studies per size (default 500)")
+    p.add_argument("--alpha", type=float, default=0.05)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=int, help="worker processes (default: the cores)")
+    p.add_argument("-o", "--output", required=True, help="folder for power.json, power.csv, power.png")

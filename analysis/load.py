@@ -47,13 +47,21 @@ def _bad(file: str, df: pd.DataFrame, mask: np.ndarray, column: str, what: str) 
         raise InputError(f"{what}, got {value!r}", file, f"row {i + 2} column {column}")
 
 
+def _per_value(col: pd.Series, fn) -> pd.Series:
+    """``fn`` of each cell, computed once per distinct value (a column of 400,000 cells holds a
+    few hundred: string methods cell by cell cost seconds)."""
+    codes, values = pd.factorize(col)
+    mapped = np.array([fn(v) for v in values] + [None], dtype=object)  # code -1 (missing): None
+    return pd.Series(mapped[codes], index=col.index)
+
+
 def _typed(file: str, raw: pd.DataFrame, columns: list[list[str]], enums: dict) -> pd.DataFrame:
     out = {}
     for name, typ in columns:
         optional = typ.endswith("?")
         typ = typ.rstrip("?")
         col = raw[name]
-        blank = col.isna() | (col.astype(str).str.strip() == "")
+        blank = col.isna() | _per_value(col, lambda v: not str(v).strip()).fillna(True).astype(bool)
         if not optional:
             _bad(file, raw, blank.to_numpy(), name, "a value is required")
         if typ in ("int", "float"):
@@ -63,7 +71,7 @@ def _typed(file: str, raw: pd.DataFrame, columns: list[list[str]], enums: dict) 
                 _bad(file, raw, ((num % 1 != 0) & num.notna()).to_numpy(), name, "expected an integer")
             out[name] = num.astype("Int64") if typ == "int" else num.astype(float)
         elif typ == "bool":
-            low = col.astype(str).str.strip().str.lower()
+            low = _per_value(col, lambda v: str(v).strip().lower())
             _bad(file, raw, (~low.isin(list(_BOOL)) & ~blank).to_numpy(), name,
                  "expected true or false")
             out[name] = low.map(_BOOL)
@@ -240,14 +248,18 @@ def _exclude(d: StudyData) -> None:
     d.ratings = r[~r["practice"] & r["touched"]].copy()
     methods = sorted(d.ratings["method"].unique())
     aspects = contract()["enums"]["aspect"]
-    cells = d.ratings.groupby("participant_id")[["method", "aspect"]].apply(
-        lambda g: set(zip(g["method"], g["aspect"], strict=True))).to_dict()
     wanted = [(m, a) for m in methods for a in aspects]
+    cells = d.ratings[["participant_id", "method", "aspect"]].drop_duplicates()
+    count = cells.groupby("participant_id").size()
+    complete = set(count[count == len(wanted)].index)  # methods and aspects are validated values
     for pid, done in zip(d.participants["participant_id"], d.participants["completed"], strict=True):
         if not done:
             d.exclusions.append({"participant_id": pid, "scope": "all", "reason": "session not completed"})
             continue
-        have = cells.get(pid, set())
+        if pid in complete:
+            continue
+        mine = cells[cells["participant_id"] == pid]
+        have = set(zip(mine["method"], mine["aspect"], strict=True))
         missing = [f"{m}/{a}" for m, a in wanted if (m, a) not in have]
         if missing:
             d.exclusions.append({"participant_id": pid, "scope": "all",

@@ -1,5 +1,6 @@
 """Models a reviewer asks for beside the paired tests: a linear mixed model with participants and
-phrases as crossed random effects, and an ordinal (cumulative logit) model of the raw responses.
+phrases as crossed random effects (here), and an ordinal (cumulative logit) model of the raw
+responses (`analysis.ordinal`).
 
 Linear mixed model, per aspect and for the overall rating, on the trial-level ratings in scale
 points (0 .. scale_points - 1; the overall rating is the trial's mean of the seven aspects with
@@ -10,23 +11,19 @@ the reversed ones flipped, as `ratings.overall_rating`)::
 The phrases are a sample of speech, not the population (Judd, Westfall & Kenny 2012), so they
 are random; the by-participant method slope (independent of the intercept, method coded centred
 within the design) is the one the design requires (Barr et al. 2013: each participant sees both
-methods on every phrase), without it the method's standard error ignores that participants
+methods on every phrase); without it the method's standard error ignores that participants
 differ in how much they prefer a method. Method effects are treatment-coded against the first
-method (the baseline): in scale points, in percent of the scale, with a Wald 95% CI and p (z, as
-statsmodels MixedLM reports them). Fitted by REML: exactly, in closed form, for a complete
-balanced design (every participant rates every phrase with every method once, two methods: REML
-is then the ANOVA estimator with negative components pooled into the residual, and the method
-test is the paired t-test on participant means with a normal reference); otherwise by
-statsmodels MixedLM with the crossed effects as variance components of one group. With one
+method (the baseline), in scale points and in percent of the scale, with a 95% CI and p. Fitted
+by REML: exactly, in closed form, for a complete balanced design (every participant rates every
+phrase with both of two methods once: REML is then the ANOVA estimator with any negative
+component pooled into the residual, and the method's t has exact degrees of freedom, n - 1 when
+the participant-by-method variance is positive, the paired t-test's); otherwise by statsmodels
+MixedLM with the crossed effects as variance components of one group, and a Wald z (statsmodels
+gives no degrees of freedom; with few participants z is liberal). With one
 phrase the phrase and slope variances cannot be told from the residual, and the model is
 ``rating ~ method + (1 | participant)``; the result says so.
 
-Ordinal model, per aspect: statsmodels OrderedModel (cumulative logit) of the raw 0 ..
-scale_points - 1 responses on the method dummies centred within participant (the within-person
-contrast) and the participant's mean response (their personal standard), with cluster-robust
-standard errors by participant; the method's odds ratio (> 1: higher ratings on that statement)
-with its 95% CI and p. No mixed ordinal model is kept in a maintained Python package that would
-run here, so the repeated measures enter through the centring and the clustered errors.
+The ordinal model of the raw responses is `analysis.ordinal`'s.
 """
 
 from __future__ import annotations
@@ -60,11 +57,16 @@ def trial_points(ratings: pd.DataFrame) -> tuple[pd.DataFrame, int]:
     return wide.reset_index(), top
 
 
-def _effect(estimate: float, se: float, top: int) -> dict:
+def _effect(estimate: float, se: float, top: int, df: float | None = None) -> dict:
+    """A method effect in scale points and percent; with ``df`` p and CI from t on ``df``
+    degrees of freedom, else from the normal (Wald z)."""
     z = estimate / se if se > 0 else float("nan")
-    lo, hi = estimate - Z95 * se, estimate + Z95 * se
-    return {"estimate": float(estimate), "se": float(se), "z": float(z),
-            "p": float(2 * stats.norm.sf(abs(z))) if np.isfinite(z) else None,
+    q = float(stats.t.ppf(0.975, df)) if df else Z95
+    lo, hi = estimate - q * se, estimate + q * se
+    tail = stats.t.sf(abs(z), df) if df else stats.norm.sf(abs(z))
+    return {"estimate": float(estimate), "se": float(se), ("t" if df else "z"): float(z),
+            "df": float(df) if df else None,
+            "p": float(2 * tail) if np.isfinite(z) else None,
             "ci95": [float(lo), float(hi)], "estimate_percent": float(estimate / top * 100),
             "ci95_percent": [float(lo / top * 100), float(hi / top * 100)]}
 
@@ -94,9 +96,13 @@ def lmm_balanced(y: np.ndarray) -> dict:
     ss_e = ((y - fitted) ** 2).sum()
     # REML for orthogonal strata: each stratum's expected mean square is at least the residual's;
     # a stratum whose mean square falls below the pooled residual joins it (its component is 0).
-    strata = {"participant": [ss_p, n - 1, 2 * k], "phrase": [ss_j, k - 1, 2 * n],
-              "slope": [ss_pm, n - 1, k / 2]}
-    pooled_ss, pooled_df = ss_e, (2 * n - 1) * (k - 1)
+    if k == 1:  # rating ~ method + (1 | participant): participant-by-method is the residual
+        strata = {"participant": [ss_p, n - 1, 2 * k]}
+        pooled_ss, pooled_df = ss_pm, n - 1
+    else:
+        strata = {"participant": [ss_p, n - 1, 2 * k], "phrase": [ss_j, k - 1, 2 * n],
+                  "slope": [ss_pm, n - 1, k / 2]}
+        pooled_ss, pooled_df = ss_e, (2 * n - 1) * (k - 1)
     zero: set[str] = set()
     while True:
         resid = pooled_ss / pooled_df
@@ -110,15 +116,20 @@ def lmm_balanced(y: np.ndarray) -> dict:
     var = {}
     for s, (ss, df, mult) in strata.items():
         var[s] = 0.0 if s in zero or not df else (ss / df - resid) / mult
-    lam_pm = resid if "slope" in zero else ss_pm / (n - 1)
+    # The method's error stratum: participant-by-method, or the pooled residual it joined; its
+    # degrees of freedom are the exact (Satterthwaite) ones of the method's t.
+    lam_pm, df = (resid, pooled_df) if k == 1 or "slope" in zero else (ss_pm / (n - 1), n - 1)
     return {"estimate": float(m_mean[1] - m_mean[0]), "se": float(np.sqrt(2 * lam_pm / (n * k))),
-            "variance": {"participant": float(var["participant"]), "phrase": float(var["phrase"]),
-                         "participant_method": float(var["slope"]), "residual": float(resid)},
+            "df": float(df),
+            "variance": {"participant": float(var["participant"]),
+                         "phrase": float(var["phrase"]) if "phrase" in var else None,
+                         "participant_method": float(var["slope"]) if "slope" in var else None,
+                         "residual": float(resid)},
             "boundary": sorted(zero)}
 
 
 def _lmm_statsmodels(d: pd.DataFrame, col: str, methods: list[str], crossed: bool) -> dict:
-    from statsmodels.regression.mixed_linear_model import MixedLM
+    from statsmodels.regression.mixed_linear_model import MixedLM, VCSpec
 
     y = d[col].to_numpy(float)
     part = pd.Categorical(d["participant_id"]).codes
@@ -134,11 +145,13 @@ def _lmm_statsmodels(d: pd.DataFrame, col: str, methods: list[str], crossed: boo
         for i, m in enumerate(methods[1:]):
             vc[f"participant_method:{m}" if len(methods) > 2 else "participant_method"] = {
                 0: onehot_p * centred[:, [i]]}
+    names = list(vc)
+    spec = VCSpec(names, [[[f"{k}{j}" for j in range(vc[k][0].shape[1])]] for k in names],
+                  [[vc[k][0]] for k in names])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        model = MixedLM(y, x, groups=np.zeros(len(y)), exog_vc=vc)
+        model = MixedLM(y, x, groups=np.zeros(len(y)), exog_vc=spec)
         res = model.fit(reml=True)
-    names = model.exog_vc.names  # statsmodels orders the components by name
     variance = {name: float(v) for name, v in zip(names, np.atleast_1d(res.vcomp), strict=True)}
     variance["residual"] = float(res.scale)
     effects = {m: (float(res.fe_params[i + 1]), float(res.bse_fe[i + 1])) for i, m in enumerate(methods[1:])}
@@ -164,13 +177,13 @@ def lmm(trials: pd.DataFrame, col: str, methods: list[str], top: int) -> dict:
     if not crossed:
         out["note"] = ("one phrase: the phrase and participant-by-method variances cannot be told from "
                        "the residual, so the model has participants as its only random effect")
-    if crossed and _balanced(d, methods):
+    if _balanced(d, methods):
         y = (d.assign(_m=(d["method"] == methods[1]).astype(int))
              .sort_values(["participant_id", "phrase_id", "_m"])[col].to_numpy(float)
              .reshape(n_p, n_ph, 2))
         fit = lmm_balanced(y)
         out.update(fit="REML, closed form (complete balanced design)", converged=True, warnings=[],
-                   effects={methods[1]: _effect(fit["estimate"], fit["se"], top)},
+                   effects={methods[1]: _effect(fit["estimate"], fit["se"], top, fit["df"])},
                    variance=fit["variance"],
                    boundary=[{"slope": "participant_method"}.get(b, b) for b in fit["boundary"]])
         return out
@@ -191,58 +204,10 @@ def lmm(trials: pd.DataFrame, col: str, methods: list[str], top: int) -> dict:
     return out
 
 
-def ordinal(ratings: pd.DataFrame, aspect: str, methods: list[str]) -> dict:
-    """Cumulative logit model of one aspect's raw responses; see the module docstring."""
-    from statsmodels.miscmodels.ordinal_model import OrderedModel
-
-    d = ratings[ratings["aspect"] == aspect]
-    n_p = d["participant_id"].nunique()
-    out: dict = {"n_obs": len(d), "n_participants": n_p, "reference": methods[0]}
-    if len(methods) < 2:
-        return {**out, "reason": "one method: there is no method effect to estimate"}
-    if n_p < MIN_PARTICIPANTS:
-        return {**out, "reason": f"needs at least {MIN_PARTICIPANTS} participants (has {n_p})"}
-    levels = np.sort(d["response"].unique())
-    if len(levels) < 2:
-        return {**out, "reason": "every response is the same scale point: no thresholds to fit"}
-    x = pd.DataFrame(index=d.index)
-    for m in methods[1:]:
-        dummy = (d["method"] == m).astype(float)
-        x[m] = dummy - dummy.groupby(d["participant_id"]).transform("mean")
-    standard = d.groupby("participant_id")["response"].transform("mean")
-    x["participant_standard"] = standard - standard.mean()
-    x = x.loc[:, x.std(ddof=0) > 0]
-    if not any(m in x for m in methods[1:]):
-        return {**out, "reason": "no participant rated more than one method"}
-    y = pd.Series(pd.Categorical(d["response"], categories=levels, ordered=True), index=d.index)
-    groups = pd.factorize(d["participant_id"])[0]
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            res = OrderedModel(y, x, distr="logit").fit(
-                method="bfgs", disp=False, maxiter=500, cov_type="cluster", cov_kwds={"groups": groups})
-    except (np.linalg.LinAlgError, ValueError) as e:
-        return {**out, "reason": f"the model could not be fitted ({e})"}
-    effects = {}
-    for m in methods[1:]:
-        if m not in x:
-            continue
-        b, se = float(res.params[m]), float(res.bse[m])
-        if not (np.isfinite(b) and np.isfinite(se) and se > 0 and abs(b) < 20):
-            return {**out, "reason": "the fit did not give a finite method effect (responses separate "
-                                     "the methods perfectly, or too few of them)"}
-        effects[m] = {"log_odds": b, "se": se, "z": b / se, "p": float(2 * stats.norm.sf(abs(b / se))),
-                      "odds_ratio": float(np.exp(b)),
-                      "ci95": [float(np.exp(b - Z95 * se)), float(np.exp(b + Z95 * se))]}
-    return {**out, "categories": [int(v) for v in levels], "effects": effects,
-            "converged": bool(res.mle_retvals.get("converged", False)),
-            "warnings": sorted({str(w.message).split("\n")[0] for w in caught}),
-            "predictors": "method dummies centred within participant; the participant's mean response",
-            "se_type": "cluster-robust by participant"}
-
-
 def models(ratings: pd.DataFrame, methods: list[str]) -> dict:
     """``{aspect: {"lmm": ..., "ordinal": ...}}`` for the seven aspects and ``overall``."""
+    from analysis.ordinal import ordinal
+
     trials, top = trial_points(ratings)
     out = {}
     for a in aspects():

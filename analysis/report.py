@@ -52,6 +52,8 @@ def figure_tables(stats: dict) -> dict[str, pd.DataFrame]:
         out["tests"] = pd.DataFrame([{"aspect": a, **{k: v for k, v in t.items() if k != "ci95"},
                                       "ci95_low": t["ci95"][0], "ci95_high": t["ci95"][1]}
                                      for a, t in stats["tests"].items()])
+    if stats.get("models"):
+        out["models"] = models_table(stats["models"])
     corr = pd.DataFrame(stats["correlations"])
     if len(corr):
         ci = corr.pop("ci95")
@@ -145,11 +147,13 @@ def p_text(p) -> str:
     return "< .001" if p < 0.001 else f"{p:.3f}".lstrip("0")
 
 
+def num(v, digits: int = 2) -> str:
+    """A number for a table cell; '' when missing or not finite."""
+    return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{digits}f}"
+
+
 def tests_table(tests: pd.DataFrame) -> pd.DataFrame:
     """The tests as a page-wide table: the columns a reader compares, p in APA style."""
-    def num(v, digits=2):
-        return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{digits}f}"
-
     rows = []
     for _, t in tests.iterrows():
         rows.append({
@@ -164,6 +168,55 @@ def tests_table(tests: pd.DataFrame) -> pd.DataFrame:
             **({"not computed": t["reason"] if isinstance(t.get("reason"), str) else ""}
                if "reason" in tests.columns else {}),
         })
+    return pd.DataFrame(rows)
+
+
+def models_table(models: dict) -> pd.DataFrame:
+    """One row per aspect and method: the mixed model's effect (points, percent, CI, p) and
+    the ordinal model's odds ratio (CI, p), or why either was not fitted."""
+    rows = []
+    for a, block in models.items():
+        lm, od = block["lmm"], block["ordinal"]
+        methods = list(lm.get("effects") or od.get("effects") or {None: None})
+        for m in methods:
+            e = (lm.get("effects") or {}).get(m)
+            o = (od.get("effects") or {}).get(m)
+            v = lm.get("variance") or {}
+            rows.append({
+                "aspect": a, "method": m,
+                "lmm_estimate": e["estimate"] if e else None,
+                "lmm_percent": e["estimate_percent"] if e else None,
+                "lmm_ci95_low": e["ci95"][0] if e else None, "lmm_ci95_high": e["ci95"][1] if e else None,
+                "lmm_p": e["p"] if e else None,
+                "var_participant": v.get("participant"), "var_phrase": v.get("phrase"),
+                "var_participant_method": v.get("participant_method"), "var_residual": v.get("residual"),
+                "lmm_converged": lm.get("converged"), "lmm_reason": lm.get("reason", ""),
+                "odds_ratio": o["odds_ratio"] if o else None,
+                "or_ci95_low": o["ci95"][0] if o else None, "or_ci95_high": o["ci95"][1] if o else None,
+                "ordinal_p": o["p"] if o else None, "ordinal_reason": od.get("reason", "")})
+    return pd.DataFrame(rows)
+
+
+def models_html(table: pd.DataFrame) -> pd.DataFrame:
+    """The models as the report shows them."""
+    rows = []
+    for _, r in table.iterrows():
+        fitted = pd.notna(r["lmm_estimate"])
+        rows.append({
+            "aspect": r["aspect"].replace("_", " "), "method": r["method"] or "",
+            "effect, points": num(r["lmm_estimate"]), "effect, %": num(r["lmm_percent"], 1),
+            "95% CI (points)": f"[{num(r['lmm_ci95_low'])}, {num(r['lmm_ci95_high'])}]" if fitted else "",
+            "p": p_text(r["lmm_p"]),
+            "SD participant / phrase / slope / residual": " / ".join(
+                num(np.sqrt(r[k]) if pd.notna(r[k]) else None) or "-"
+                for k in ("var_participant", "var_phrase", "var_participant_method", "var_residual"))
+            if fitted else "",
+            "odds ratio [95% CI]": (f"{num(r['odds_ratio'])} [{num(r['or_ci95_low'])}, "
+                                    f"{num(r['or_ci95_high'])}]" if pd.notna(r["odds_ratio"]) else ""),
+            "p (ordinal)": p_text(r["ordinal_p"]),
+            "not fitted / flags": "; ".join(x for x in (
+                r["lmm_reason"], "" if r["lmm_converged"] is not False else "mixed model did not converge",
+                r["ordinal_reason"] if r["aspect"] != "overall" else "") if x)})
     return pd.DataFrame(rows)
 
 
@@ -213,6 +266,18 @@ def report_html(stats: dict, tables: dict, figures: dict[str, pd.DataFrame]) -> 
                   f"difference, {html.escape(first['difference'])}) and Wilcoxon signed-rank (W, "
                   "rank-biserial r) per aspect; Holm correction across the seven aspects.</p>",
                   "<div class='wide'>", _html_table(tests_table(figures["tests"])), "</div>"]
+    if "models" in figures:
+        parts += ["<h2>Mixed and ordinal models</h2>",
+                  "<p><b>Mixed model</b> (rating ~ method + (1 | participant) + (1 | phrase) + "
+                  "(0 + method | participant), REML): the method's effect in scale points and percent of "
+                  "the scale, with participants <i>and</i> phrases treated as samples, so the result "
+                  "speaks for other phrases too, not just these; the SDs say how much ratings vary "
+                  "between participants, phrases, participants' method preferences and trials.</p>",
+                  "<p><b>Ordinal model</b> (cumulative logit of the raw scale points, method centred "
+                  "within participant, errors clustered by participant): the odds ratio of a higher "
+                  "rating on that statement under the method, respecting that a 7-point scale is "
+                  "ordered categories, not a ruler.</p>",
+                  "<div class='wide'>", _html_table(models_html(figures["models"])), "</div>"]
     if stats["tlx"]:
         parts += ["<h2>NASA-TLX (Fig. 10)</h2>",
                   f"<img alt='tlx' src='data:image/png;base64,{_tlx_chart(stats)}'>",

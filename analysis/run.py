@@ -7,6 +7,7 @@ import platform
 from analysis.compare import many_methods, two_methods
 from analysis.correlations import correlate, planned_pairs, variables
 from analysis.load import StudyData
+from analysis.models import models
 from analysis.paper import paper_checks
 from analysis.ratings import method_summary, participant_scores
 from analysis.tlx import tlx_scores, tlx_summary
@@ -32,6 +33,7 @@ def _analyze(data: StudyData, adjust: str | None) -> tuple[dict, dict]:
     import pandas
     import pingouin
     import scipy
+    import statsmodels
 
     methods = method_order(data.methods)
     scores = participant_scores(data.ratings)
@@ -49,6 +51,7 @@ def _analyze(data: StudyData, adjust: str | None) -> tuple[dict, dict]:
         "ratings": method_summary(scores),
         "tests": (two_methods(scores, methods[0], methods[1]) if len(methods) == 2
                   else many_methods(scores) if len(methods) > 2 else {}),
+        "models": models(data.ratings, methods),
         "tlx": tlx_summary(merged, tlx_per) if len(tlx_per) else {},
         "vrux": vrux_summary(vr) if len(vr) else {},
         "correlations": correlate(table, planned_pairs(table, methods), adjust),
@@ -59,7 +62,8 @@ def _analyze(data: StudyData, adjust: str | None) -> tuple[dict, dict]:
         "provenance": {
             "manifest": data.manifest,
             "versions": {"python": platform.python_version(), "pandas": pandas.__version__,
-                         "pingouin": pingouin.__version__, "scipy": scipy.__version__},
+                         "pingouin": pingouin.__version__, "scipy": scipy.__version__,
+                         "statsmodels": statsmodels.__version__},
         },
     }
     stats["notes"] = list(data.notes) + cannot_compute(stats)
@@ -81,6 +85,19 @@ def cannot_compute(stats: dict) -> list[str]:
             reasons.setdefault(t["reason"], []).append(a)
     for why, names in reasons.items():
         out.append(f"tests between methods not computed for {', '.join(names)}: {why}")
+    for kind, label in (("lmm", "mixed model"), ("ordinal", "ordinal model")):
+        unfitted: dict[str, list[str]] = {}
+        for a, block in stats["models"].items():
+            why = block[kind].get("reason")
+            if why and not (kind == "ordinal" and a == "overall"):
+                unfitted.setdefault(why, []).append(a)
+            elif block[kind].get("converged") is False:
+                unfitted.setdefault("the fit did not converge (its estimates are shown, flagged)",
+                                    []).append(a)
+        for why, names in unfitted.items():
+            out.append(f"{label} not fitted for {', '.join(names)}: {why}")
+    notes = {b["lmm"]["note"] for b in stats["models"].values() if b["lmm"].get("note")}
+    out += [f"mixed model: {n}" for n in sorted(notes)]
     uncomputed = [c for c in stats["correlations"] if c["r"] is None]
     if uncomputed:
         n = min(c["n"] for c in uncomputed)
