@@ -69,7 +69,7 @@ bench-quality: $(STAMP) benchmarks/peer/node_modules/.installed festival
 	$(PY) benchmarks/quality.py
 
 lock:
-	$(PYTHON) -m venv /tmp/lipsync-lock && /tmp/lipsync-lock/bin/pip install --quiet -e '.[dev,bench]' \
+	$(PYTHON) -m venv /tmp/lipsync-lock && /tmp/lipsync-lock/bin/pip install --quiet -e '.[dev,bench,cluster]' \
 	  && /tmp/lipsync-lock/bin/pip freeze --all --exclude-editable | grep -v "^pip==" > requirements.lock.new && mv requirements.lock.new requirements.lock
 
 clean:

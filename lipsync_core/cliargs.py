@@ -118,8 +118,11 @@ def progress(title: str, quiet: bool | None = None) -> Iterator[Callable[..., No
                    console=console, disable=quiet, transient=False)
     task = bar.add_task(title, total=None)
 
-    def update(done: int, total: int, *_) -> None:
-        bar.update(task, completed=done, total=total)
+    def update(done: int, total: int, label: str | None = None, *_) -> None:
+        if label is not None:
+            bar.update(task, completed=done, total=total, description=f"{title}: {label}")
+        else:
+            bar.update(task, completed=done, total=total)
 
     with bar:
         yield update

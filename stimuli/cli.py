@@ -91,6 +91,29 @@ def cmd_stimuli_check(args) -> int:
     return 0
 
 
+def cmd_batch(args) -> int:
+    from stimuli.batch.run import run_batch
+
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"expected at least 1 job, got {args.jobs}", "--jobs")
+    try:
+        with progress("batch", quiet=True if args.quiet else None) as bar:
+            outcomes = run_batch(args.manifest, args.output, args.jobs, args.scheduler, args.force, bar)
+    except KeyboardInterrupt:
+        print(f"lipsync batch: interrupted; finished lines are kept in {args.output}/, run the same "
+              "command again to resume", file=sys.stderr)
+        return 130
+    ok = sum(o.status == "ok" for o in outcomes)
+    fresh = sum(o.status == "up to date" for o in outcomes)
+    failed = [o for o in outcomes if o.status == "failed"]
+    flagged = sum(bool(o.flags) for o in outcomes if o.status != "failed")
+    print(f"{len(outcomes)} lines: {ok} made, {fresh} up to date, {len(failed)} failed, {flagged} with "
+          f"QA flags; wrote {args.output}/report.csv and report.html", file=sys.stderr)
+    for o in failed:
+        print(f"  failed {o.line.id} (manifest line {o.line.row}): {o.reason}", file=sys.stderr)
+    return 1 if failed else 0
+
+
 def register(commands) -> None:
     p = commands.add("character", "write the character (glTF 2.0 binary with morph targets)", cmd_character)
     p.add_argument("-o", "--output", required=True, help="head.glb")
@@ -121,6 +144,16 @@ def register(commands) -> None:
     p.add_argument("--crf", type=int, default=18, choices=range(0, 52), metavar="0-51",
                    help="H.264 constant quality, lower is better (default 18, visually lossless)")
     p.add_argument("-o", "--output", required=True)
+
+    p = commands.add("batch", "a manifest of dialogue lines -> tags, clips, exports and a QA report "
+                              "for each (resumable; every core, or a Dask cluster)", cmd_batch)
+    p.add_argument("manifest", help="CSV or JSON lines (id,text,audio,tags,language,method,velocity,"
+                                    "character,exports), or a folder of NAME.wav + NAME.txt")
+    p.add_argument("-o", "--output", required=True, help="output folder (OUT/<id>/, report.csv, report.html)")
+    p.add_argument("--jobs", type=int, help="local worker processes (default: the cores)")
+    p.add_argument("--scheduler", help="a Dask scheduler, tcp://HOST:PORT: run the lines on its workers")
+    p.add_argument("--force", action="store_true", help="redo every line, up to date or not")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
     p = commands.add("stimuli", "build or check the study's stimulus set")
     ssub = p.add_subparsers(dest="stimuli_command", required=True)

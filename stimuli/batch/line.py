@@ -1,0 +1,204 @@
+"""One dialogue line's work, as a worker runs it: audio (given or synthesized) -> tags (given,
+aligned or synthesized) -> clip -> the exports asked for, metrics and QA flags.
+
+`process` takes a picklable `Job` (the audio and tags travel as bytes, so a Dask worker on
+another machine needs no shared paths; only a user character glb is read by path) and returns a
+`Result` whose files are bytes for the client to write: a worker never touches the output
+folder, so a dead worker leaves nothing half-written. Everything here is deterministic: the
+same job gives the same bytes (espeak-ng speaks in a fresh process for that reason).
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lipsync_core.errors import InputError
+
+#: A line is flagged when more of its phones than this sit at the aligner's 30 ms minimum.
+SQUEEZED_SHARE = 0.15
+_CHARACTER: dict[str, Path] = {}  # the built-in character, written once per worker process
+
+
+@dataclass
+class Job:
+    id: str
+    text: str
+    audio: bytes | None = None
+    audio_suffix: str = ".wav"
+    audio_name: str | None = None   # the recording's file name, for messages
+    tags: bytes | None = None
+    tags_suffix: str = ".json"
+    language: str = "en"
+    method: str = "constraint"
+    velocity: float = 5.0
+    velocity_mode: str = "contact"
+    exports: tuple[str, ...] = ("clip",)
+    fps: float = 60.0
+    engine: str = "espeak"
+    voice: str | None = None
+    size: str = "640x360"
+    character: str | None = None
+
+
+@dataclass
+class Result:
+    id: str
+    status: str                                     # "ok" or "failed"
+    reason: str | None = None
+    files: dict[str, bytes] = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)     # the report's columns
+    flags: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    peak_rss_mb: float = 0.0
+
+
+def _english(language: str) -> bool:
+    return language.lower() in ("en", "en-us", "en-gb", "english")
+
+
+def _synthesize(job: Job, tmp: Path) -> tuple[Path, Path]:
+    wav, tags = tmp / f"{job.id}.wav", tmp / f"{job.id}.tags.json"
+    voice = job.voice or ("slt" if job.engine == "festival" else "en-us" if _english(job.language)
+                          else job.language)
+    cmd = [sys.executable, "-m", "lipsync_core.cli", "say", job.text, "-o", str(wav), "--tags", str(tags),
+           "--engine", job.engine, "--voice", voice]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        last = r.stderr.strip().splitlines()[-1] if r.stderr.strip() else f"exit code {r.returncode}"
+        raise InputError(f"synthesis failed: {last}")
+    return wav, tags
+
+
+def _character(job: Job, tmp: Path) -> Path:
+    if job.character:
+        return Path(job.character)
+    if "path" not in _CHARACTER:
+        from stimuli.export import write_character
+
+        path = Path(tempfile.mkdtemp(prefix="lipsync-batch-character-")) / "character.glb"
+        write_character(path)
+        _CHARACTER["path"] = path
+    return _CHARACTER["path"]
+
+
+def _work(job: Job, tmp: Path) -> Result:
+    from lipsync_core.clip import write_clip
+    from lipsync_core.methods import SolverOptions, animate
+    from lipsync_core.metrics import clip_metrics
+    from lipsync_core.plot import figure_png, plot_curves
+    from lipsync_core.tags import read_tags, write_tags
+    from lipsync_core.visemes import default_visemes
+
+    visemes = default_visemes()
+    out = tmp / "out"
+    out.mkdir()
+    alignment: dict = {}
+    if job.audio is None:
+        wav, tags_path = _synthesize(job, tmp)
+        tags = read_tags(tags_path, visemes)
+        (out / wav.name).write_bytes(wav.read_bytes())
+        alignment = {"source": f"synthesized ({job.engine})"}
+    else:
+        wav = tmp / (job.audio_name or f"input{job.audio_suffix}")
+        wav.write_bytes(job.audio)
+        if job.tags is not None:
+            src = tmp / f"tags{job.tags_suffix}"
+            src.write_bytes(job.tags)
+            tags = read_tags(src, visemes)
+            alignment = {"source": "hand-corrected tags"}
+        else:
+            if not _english(job.language):
+                raise InputError(f"recordings align in English only (pocketsphinx en-us); language is "
+                                 f"{job.language!r}: give hand-corrected tags instead")
+            from lipsync_core.speech.align import align_file
+
+            result = align_file(wav, job.text, None, visemes)
+            tags = result.tags
+            speech = [p for p in result.phones if p.phoneme != "SIL"]
+            squeezed = sum(1 for p in speech if p.end - p.start <= 0.030 + 1e-9) / max(len(speech), 1)
+            alignment = {"source": "aligned (pocketsphinx)", "oov": dict(result.oov),
+                         "squeezed_share": round(squeezed, 4), "words": len(result.words)}
+    write_tags(out / f"{job.id}.tags.json", tags)
+    opts = SolverOptions(max_velocity=job.velocity, velocity_mode=job.velocity_mode)
+    clip = animate(tags, job.method, visemes, opts)
+    metrics = clip_metrics(clip, tags, visemes)
+    metrics["alignment"] = alignment
+    if "clip" in job.exports:
+        write_clip(out / f"{job.id}.clip.json", clip)
+    if "csv" in job.exports:
+        write_clip(out / f"{job.id}.csv", clip, job.fps, weights=True)
+    if "livelink" in job.exports:
+        from stimuli.arkit import livelink_csv
+
+        (out / f"{job.id}.livelink.csv").write_text(livelink_csv(clip, job.fps), encoding="utf-8")
+    if "glb" in job.exports:
+        from stimuli.export import export_clips
+
+        export_clips([clip], _character(job, tmp), out / f"{job.id}.glb", audio=f"{job.id}.wav")
+    if "mp4" in job.exports:
+        from lipsync_core.cliargs import parse_size
+        from stimuli.video import render_video
+
+        render_video(clip, wav, out / f"{job.id}.mp4", parse_size(job.size), 30.0)
+    (out / f"{job.id}.curves.png").write_bytes(figure_png(plot_curves([clip], tags, visemes)))
+    (out / f"{job.id}.metrics.json").write_text(json.dumps(metrics, indent=1, sort_keys=True) + "\n",
+                                                 encoding="utf-8")
+    files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+    summary, flags = _qa(metrics, clip)
+    return Result(job.id, "ok", None, files, summary, flags)
+
+
+def _qa(metrics: dict, clip) -> tuple[dict, list[str]]:
+    """The report's columns for a line and its QA flags."""
+    rates = metrics.get("intervals") or {}
+    cons = metrics["constraints"]
+    exceeded = (clip.meta.get("velocity") or {}).get("exceeded", [])
+    summary = {"duration": round(metrics["duration"], 3), "keys": metrics["key_count"],
+               "constraints": f"{cons['met']}/{cons['checked']}", "velocity_limited_spans": len(exceeded)}
+    flags = []
+    for key, label, bad_is_hit in (("bilabial_sealed", "P/B/M sealed", False),
+                                   ("labiodental_tucked", "F/V tucked", False),
+                                   ("vowel_sealed_midpoint", "vowels sealed", True)):
+        r = rates.get(key)
+        if not r:
+            continue
+        summary[key] = f"{r['hits']}/{r['tags']}"
+        if r["tags"] and (r["hits"] if bad_is_hit else r["tags"] - r["hits"]):
+            flags.append(f"{label} {r['hits']}/{r['tags']}")
+    # Under a speed limit the solver trades constraints that are not requirements by design
+    # (the seals and contacts above are); without one, every constraint should hold.
+    velocity_on = (clip.meta.get("velocity") or {}).get("mode", "off") != "off"
+    if cons["checked"] - cons["met"] and not velocity_on:
+        flags.append(f"constraints violated {cons['checked'] - cons['met']}")
+    if exceeded:
+        flags.append(f"velocity-limited spans {len(exceeded)}")
+    a = metrics.get("alignment") or {}
+    if a.get("oov"):
+        flags.append("pronounced by rules: " + " ".join(sorted(a["oov"])))
+    if a.get("squeezed_share", 0) > SQUEEZED_SHARE:
+        flags.append(f"alignment doubtful: {a['squeezed_share']:.0%} of phones at the 30 ms minimum")
+    return summary, flags
+
+
+def process(job: Job) -> Result:
+    """Run one line; a failure becomes a `Result` with its reason, never an exception."""
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="lipsync-batch-") as tmp:
+        try:
+            res = _work(job, Path(tmp))
+        except InputError as e:
+            res = Result(job.id, "failed", e.message if not e.where else f"{e.where}: {e.message}")
+        except Exception as e:  # noqa: BLE001 - one line's crash must not stop the batch
+            res = Result(job.id, "failed", f"{type(e).__name__}: {e}")
+        if res.reason:
+            res.reason = res.reason.replace(f"{tmp}/", "")  # name the file, not the worker's copy
+    res.seconds = time.perf_counter() - t0
+    res.peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return res
