@@ -26,23 +26,42 @@ def plot_curves(clips: Sequence[Clip], tags: TagTrack | None = None,
     labels = list(labels) if labels else [c.method for c in clips]
     duration = max([c.duration for c in clips] + ([tags.duration] if tags else []))
     times = sample_times(duration, fps)
-    fig = Figure(figsize=(12, 1.45 * len(rig.PARAMETERS) + 1.2), layout="constrained")
+    height = 1.45 * len(rig.PARAMETERS) + 1.2
+    # fixed margins, not constrained layout: a batch draws one of these per line, and the
+    # layout engine was a third of the cost
+    fig = Figure(figsize=(12, height))
+    fig.subplots_adjust(left=0.11, right=0.985, top=1 - 0.55 / height, bottom=0.5 / height, hspace=0.12)
     axes = fig.subplots(len(rig.PARAMETERS), 1, sharex=True)
+    onsets = [t.time for t in tags.tags] if tags else []
     for ax, name in zip(axes, rig.PARAMETERS, strict=True):
         lo, hi = rig.value_range(name)
         if tags:
+            # one artist per kind of mark (not one per tag): the same picture at a fraction of the cost
+            ax.vlines(onsets, lo - 0.05, hi + 0.05, color="0.85", lw=0.8, zorder=0)
+            marks = {"absolute": ([], []), "up": ([], []), "down": ([], []), "bar": ([], [], [])}
             for tag in tags.tags:
-                ax.axvline(tag.time, color="0.85", lw=0.8, zorder=0)
                 c = visemes[tag.viseme].constraints.get(name)
                 if c is None:
                     continue
                 if c.kind == "absolute":
-                    ax.plot(tag.time, c.lo, "D", color="0.35", ms=4, zorder=3)
+                    marks["absolute"][0].append(tag.time)
+                    marks["absolute"][1].append(c.lo)
                 elif c.kind == "relative":
-                    ax.plot(tag.time, hi * 0.9, "^" if c.lo > 0 else "v", color="0.35", ms=4)
+                    side = marks["up" if c.lo > 0 else "down"]
+                    side[0].append(tag.time)
+                    side[1].append(hi * 0.9)
                 else:
-                    ax.vlines(tag.time, max(c.lo, lo), min(c.hi, hi), color="0.55", lw=5,
-                              alpha=0.5, zorder=1)
+                    bar = marks["bar"]
+                    bar[0].append(tag.time)
+                    bar[1].append(max(c.lo, lo))
+                    bar[2].append(min(c.hi, hi))
+            if marks["absolute"][0]:
+                ax.plot(*marks["absolute"], "D", color="0.35", ms=4, zorder=3)
+            for key, marker in (("up", "^"), ("down", "v")):
+                if marks[key][0]:
+                    ax.plot(*marks[key], marker, color="0.35", ms=4, ls="none")
+            if marks["bar"][0]:
+                ax.vlines(*marks["bar"], color="0.55", lw=5, alpha=0.5, zorder=1)
         for clip, label in zip(clips, labels, strict=True):
             color = _COLORS.get(clip.method)
             curve = clip.curves[name]

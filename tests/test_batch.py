@@ -159,6 +159,9 @@ def test_bad_manifests_exit_2_naming_file_line_and_column(tmp_path, voices):
     (tmp_path / "bad.csv").write_text("id,text\na,Hi\n")
     r = batch(tmp_path / "bad.csv", "-o", tmp_path / "out")
     assert r.returncode == 2 and "did you mean velocity" in r.stderr
+    (tmp_path / "bad.toml").write_text('[batch]\nplots = "some"\n')
+    r = batch(tmp_path / "bad.csv", "-o", tmp_path / "out")
+    assert r.returncode == 2 and "bad.toml: batch.plots: expected one of all, flagged, none" in r.stderr
     assert not (tmp_path / "out").exists()
 
 
@@ -168,9 +171,12 @@ def test_a_folder_of_pairs_and_json_lines_and_synthesized_lines(tmp_path, voices
     for i in (0, 2):
         (pairs / f"take{i}.wav").write_bytes((voices / f"s{i}.wav").read_bytes())
         (pairs / f"take{i}.txt").write_text(SENTENCES[i] + "\n")
+    (pairs / "batch.toml").write_text('[batch]\nplots = "none"\nmethod = "dominance"\n')
     r = batch(pairs, "-o", tmp_path / "o1", "--jobs", "1", "-q")
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "o1" / "take2" / "take2.clip.json").exists()
+    take = tmp_path / "o1" / "take2"
+    assert (take / "take2.clip.json").exists() and not (take / "take2.curves.png").exists()
+    assert json.loads((take / "take2.clip.json").read_text())["method"] == "dominance"
     jl = tmp_path / "lines.jsonl"
     jl.write_text(json.dumps({"id": "said", "text": "Maybe the baby kept a map.", "method": "baseline",
                               "exports": ["clip", "livelink"]}) + "\n")

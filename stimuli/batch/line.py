@@ -45,6 +45,7 @@ class Job:
     voice: str | None = None
     size: str = "640x360"
     character: str | None = None
+    plots: str = "all"              # all, flagged (lines with a QA flag) or none
 
 
 @dataclass
@@ -147,11 +148,13 @@ def _work(job: Job, tmp: Path) -> Result:
         from stimuli.video import render_video
 
         render_video(clip, wav, out / f"{job.id}.mp4", parse_size(job.size), 30.0)
-    (out / f"{job.id}.curves.png").write_bytes(figure_png(plot_curves([clip], tags, visemes)))
+    summary, flags = _qa(metrics, clip)
+    if job.plots == "all" or (job.plots == "flagged" and flags):
+        # the plot costs more than the rest of the line (0.35 s against 0.15): [batch] plots
+        (out / f"{job.id}.curves.png").write_bytes(figure_png(plot_curves([clip], tags, visemes), dpi=80))
     (out / f"{job.id}.metrics.json").write_text(json.dumps(metrics, indent=1, sort_keys=True) + "\n",
                                                  encoding="utf-8")
     files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
-    summary, flags = _qa(metrics, clip)
     return Result(job.id, "ok", None, files, summary, flags)
 
 

@@ -33,7 +33,7 @@ COLUMNS = ("id", "text", "audio", "tags", "language", "method", "velocity", "cha
 #: The [batch] table's keys: a default for each optional column, and the run's settings.
 DEFAULTS = {"method": "constraint", "velocity": 5.0, "velocity_mode": "contact", "exports": "clip",
             "language": "en", "character": None, "fps": 60.0, "engine": "espeak", "voice": None,
-            "size": "640x360"}
+            "size": "640x360", "plots": "all"}
 BATCH_KEYS = {"batch": dict.fromkeys(DEFAULTS)}
 _ID = re.compile(r"[A-Za-z0-9_.-]{1,100}")
 
@@ -66,7 +66,17 @@ def _defaults(manifest: Path) -> tuple[dict, Path | None]:
             except tomllib.TOMLDecodeError as e:
                 raise InputError(f"invalid TOML: {e}", str(candidate)) from None
             check_keys(raw, BATCH_KEYS, str(candidate), text)
-            return {**DEFAULTS, **raw.get("batch", {})}, candidate
+            d = {**DEFAULTS, **raw.get("batch", {})}
+            for key, allowed in (("plots", ("all", "flagged", "none")), ("engine", ("espeak", "festival")),
+                                 ("velocity_mode", ("contact", "paper", "strict"))):
+                if d[key] not in allowed:
+                    raise InputError(f"expected one of {', '.join(allowed)}, got {d[key]!r}", str(candidate),
+                                     f"batch.{key}")
+            fps = d["fps"]
+            if isinstance(fps, bool) or not isinstance(fps, int | float) or not 1 <= fps <= 1000:
+                raise InputError(f"expected frames per second from 1 to 1000, got {fps!r}", str(candidate),
+                                 "batch.fps")
+            return d, candidate
     return dict(DEFAULTS), None
 
 

@@ -41,6 +41,12 @@ def write_report(out: Path, outcomes: list, total: int) -> None:
     write_atomic(out / "report.csv", buf.getvalue())
     counts = {k: sum(r["status"] == k for r in table) for k in ("ok", "up to date", "failed")}
     flagged = sum(bool(r["flags"]) for r in table)
+    kinds: dict[str, int] = {}
+    for o in outcomes:
+        for f in o.flags:
+            kind = f.split(":")[0].rstrip("0123456789/ ")  # "P/B/M sealed 1/2" -> "P/B/M sealed"
+            kinds[kind] = kinds.get(kind, 0) + 1
+    by_kind = ", ".join(f"{html.escape(k)}: {v}" for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]))
     head = "".join(f"<th>{html.escape(c.replace('_', ' '))}</th>" for c in COLUMNS if c != "plot")
     body = []
     for r in sorted(table, key=lambda r: (r["status"] != "failed", not r["flags"], r["line"])):
@@ -64,5 +70,6 @@ def write_report(out: Path, outcomes: list, total: int) -> None:
         f"{counts['failed']} failed; {flagged} with QA flags"
         + (f"; {missing} not reached (the run was interrupted: run it again to resume)" if missing else "")
         + ". Failed lines first, then flagged ones; a line's id links to its curve plot.</p>"
-        f"<table><tr>{head}</tr>{''.join(body)}</table></body></html>\n")
+        + (f"<p>Lines per flag: {by_kind}.</p>" if by_kind else "")
+        + f"<table><tr>{head}</tr>{''.join(body)}</table></body></html>\n")
     write_atomic(out / "report.html", page)

@@ -23,6 +23,7 @@ from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
 from stimuli.batch.line import Job, Result, process
 from stimuli.batch.manifest import Line, read_manifest
+from stimuli.build import sha256_file
 
 RESULT = "result.json"
 FORMAT = "lipsync.batch-line"
@@ -46,22 +47,14 @@ def _sha(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _file_sha(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def line_key(line: Line, defaults: dict, code: str) -> str:
     """The hash of everything a line's outputs are made from."""
     parts = {"code": code, "text": line.text, "language": line.language, "method": line.method,
              "velocity": line.velocity, "exports": line.exports,
-             **{k: defaults[k] for k in ("velocity_mode", "fps", "engine", "voice", "size")}}
+             **{k: defaults[k] for k in ("velocity_mode", "fps", "engine", "voice", "size", "plots")}}
     for name in ("audio", "tags", "character"):
         path = getattr(line, name)
-        parts[name] = _file_sha(path) if path else None
+        parts[name] = sha256_file(path) if path else None
     return _sha(json.dumps(parts, sort_keys=True, default=str).encode())
 
 
@@ -75,7 +68,7 @@ def up_to_date(folder: Path, key: str) -> dict | None:
         return None
     for name, digest in rec.get("files", {}).items():
         p = folder / name
-        if not p.is_file() or p.stat().st_size != rec["sizes"][name] or _file_sha(p) != digest:
+        if not p.is_file() or p.stat().st_size != rec["sizes"][name] or sha256_file(p) != digest:
             return None
     return rec
 
@@ -90,6 +83,7 @@ def _job(line: Line, defaults: dict) -> Job:
                language=line.language, method=line.method, velocity=line.velocity,
                velocity_mode=defaults["velocity_mode"], exports=line.exports, fps=float(defaults["fps"]),
                engine=defaults["engine"], voice=defaults["voice"], size=defaults["size"],
+               plots=defaults["plots"],
                character=str(line.character) if line.character else None)
 
 
