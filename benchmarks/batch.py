@@ -81,13 +81,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lines", type=int, default=1000)
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--local", default="1,2", help="local job counts to run (default 1,2)")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="lipsync-bench-batch-"))
     manifest, audio = make_lines(tmp, args.lines)
     print(f"{args.lines} lines, {audio / 60:.1f} min of speech")
     print(f"{'run':16} {'seconds':>8} {'lines/s':>8} {'RTF':>7} {'peak MB/worker':>15} {'failed':>6}")
-    results = {}
-    runs = [("local, 1 job", {"jobs": 1}), ("local, 2 jobs", {"jobs": 2})]
+    results, outcomes_of = {}, {}
+    runs = [(f"local, {j} job{'s' if j > 1 else ''}", {"jobs": j}) for j in map(int, args.local.split(","))]
     if not args.no_dask:
         runs += [("dask, 1 worker", {"workers": 1}), ("dask, 2 workers", {"workers": 2})]
     for name, kw in runs:
@@ -103,18 +104,32 @@ def main() -> int:
         peak = max((o.peak_rss_mb or 0) for o in outcomes)
         failed = sum(o.status == "failed" for o in outcomes)
         results[name] = secs
+        outcomes_of[name] = outcomes
         print(f"{name:16} {secs:8.1f} {args.lines / secs:8.2f} {secs / audio:7.3f} {peak:15.0f} {failed:6d}")
-    print(f"scaling 1 -> 2 local: {results['local, 1 job'] / results['local, 2 jobs']:.2f}x (target >= 1.8)")
+    if {"local, 1 job", "local, 2 jobs"} <= set(results):
+        ratio = results["local, 1 job"] / results["local, 2 jobs"]
+        print(f"scaling 1 -> 2 local: {ratio:.2f}x (target >= 1.8)")
     if "dask, 2 workers" in results:
         print(f"scaling 1 -> 2 Dask:  {results['dask, 1 worker'] / results['dask, 2 workers']:.2f}x "
               "(target >= 1.7)")
-    out = tmp / "local_2jobs"
+    # A rerun with nothing changed: the lines that succeeded (a failed line is always redone)
+    name, last = next(reversed(outcomes_of.items()))
+    ok = {o.line.id for o in last if o.status == "ok"}
+    rows = manifest.read_text().splitlines()
+    ok_manifest = tmp / "ok.csv"
+    ok_manifest.write_text("\n".join([rows[0]] + [r for r in rows[1:] if r.split(",")[0] in ok]) + "\n")
     t0 = time.perf_counter()
-    r = subprocess.run([str(Path(sys.executable).parent / "lipsync"), "batch", str(manifest), "-o", str(out),
-                        "-q"], capture_output=True, text=True)
+    out = tmp / name.replace(" ", "").replace(",", "_")
+    lipsync = str(Path(sys.executable).parent / "lipsync")
+    r = subprocess.run([lipsync, "batch", str(ok_manifest), "-o", str(out), "-q"],
+                       capture_output=True, text=True)
     rerun = time.perf_counter() - t0
-    print(f"rerun, nothing changed (the whole command): {rerun:.2f} s for {args.lines} lines "
+    print(f"rerun of the {len(ok)} lines that succeeded, nothing changed (the whole command): {rerun:.2f} s "
           f"(target < 2 s for 1,000); {r.stderr.strip().splitlines()[0] if r.stderr.strip() else ''}")
+    failed = [o for o in last if o.status == "failed"]
+    if failed:
+        print(f"failed lines ({len(failed)}), first reasons: " + "; ".join(
+            f"{o.line.id}: {o.reason}" for o in failed[:3]))
     return 0
 
 
