@@ -17,7 +17,8 @@ method (the baseline), in scale points and in percent of the scale, with a 95% C
 by REML: exactly, in closed form, for a complete balanced design (every participant rates every
 phrase with both of two methods once: REML is then the ANOVA estimator with any negative
 component pooled into the residual, and the method's t has exact degrees of freedom, n - 1 when
-the participant-by-method variance is positive, the paired t-test's); otherwise by statsmodels
+the participant-by-method variance is positive, the paired t-test's; the residual variance has
+an exact chi-square CI and each positive component a Satterthwaite one); otherwise by statsmodels
 MixedLM with the crossed effects as variance components of one group, and a Wald z (statsmodels
 gives no degrees of freedom; with few participants z is liberal). With one
 phrase the phrase and slope variances cannot be told from the residual, and the model is
@@ -113,9 +114,12 @@ def lmm_balanced(y: np.ndarray) -> dict:
             zero.add(s)
             pooled_ss += strata[s][0]
             pooled_df += strata[s][1]
-    var = {}
+    var, ci = {}, {}
     for s, (ss, df, mult) in strata.items():
         var[s] = 0.0 if s in zero or not df else (ss / df - resid) / mult
+        ci[s] = _satterthwaite_ci(ss / df, df, resid, pooled_df, mult) if var[s] > 0 else None
+    ci["residual"] = [float(pooled_ss / stats.chi2.ppf(0.975, pooled_df)),
+                      float(pooled_ss / stats.chi2.ppf(0.025, pooled_df))]
     # The method's error stratum: participant-by-method, or the pooled residual it joined; its
     # degrees of freedom are the exact (Satterthwaite) ones of the method's t.
     lam_pm, df = (resid, pooled_df) if k == 1 or "slope" in zero else (ss_pm / (n - 1), n - 1)
@@ -125,7 +129,19 @@ def lmm_balanced(y: np.ndarray) -> dict:
                          "phrase": float(var["phrase"]) if "phrase" in var else None,
                          "participant_method": float(var["slope"]) if "slope" in var else None,
                          "residual": float(resid)},
+            "variance_ci95": {"participant": ci["participant"], "phrase": ci.get("phrase"),
+                              "participant_method": ci.get("slope"), "residual": ci["residual"]},
             "boundary": sorted(zero)}
+
+
+def _satterthwaite_ci(ms: float, df: float, ms_e: float, df_e: float, mult: float) -> list[float] | None:
+    """95% CI of the component (ms - ms_e) / mult: chi-square on Satterthwaite's degrees of
+    freedom (Burdick & Graybill 1992); approximate, and liberal when ``df`` is small (few phrases)."""
+    est = (ms - ms_e) / mult
+    df_s = (ms - ms_e) ** 2 / (ms ** 2 / df + ms_e ** 2 / df_e)
+    if df_s < 1:  # an estimate this close to 0 has no useful interval (its upper end runs off)
+        return None
+    return [float(df_s * est / stats.chi2.ppf(0.975, df_s)), float(df_s * est / stats.chi2.ppf(0.025, df_s))]
 
 
 def _lmm_statsmodels(d: pd.DataFrame, col: str, methods: list[str], crossed: bool) -> dict:
@@ -184,7 +200,7 @@ def lmm(trials: pd.DataFrame, col: str, methods: list[str], top: int) -> dict:
         fit = lmm_balanced(y)
         out.update(fit="REML, closed form (complete balanced design)", converged=True, warnings=[],
                    effects={methods[1]: _effect(fit["estimate"], fit["se"], top, fit["df"])},
-                   variance=fit["variance"],
+                   variance=fit["variance"], variance_ci95=fit["variance_ci95"],
                    boundary=[{"slope": "participant_method"}.get(b, b) for b in fit["boundary"]])
         return out
     if len(d) > MAX_DENSE_ROWS:
@@ -197,7 +213,7 @@ def lmm(trials: pd.DataFrame, col: str, methods: list[str], top: int) -> dict:
         return {**out, "reason": f"the model could not be fitted ({e})"}
     out.update(fit="REML, statsmodels MixedLM", converged=fit["converged"], warnings=fit["warnings"],
                effects={m: _effect(est, se, top) for m, (est, se) in fit["effects"].items()},
-               variance=fit["variance"],
+               variance=fit["variance"], variance_ci95=None,  # statsmodels' own SEs for them mislead
                boundary=[k for k, v in fit["variance"].items() if k != "residual" and v <= 1e-8])
     if not all(np.isfinite(e["se"]) and e["se"] > 0 for e in out["effects"].values()):
         return {**out, "effects": {}, "reason": "the fit gave no finite standard error for the method"}

@@ -84,6 +84,7 @@ def test_the_mixed_model_recovers_its_effect_and_variances():
     rng = np.random.default_rng(11)
     truth = {"participant": 0.64, "participant_method": 0.16, "phrase": 0.16, "residual": 0.25}
     cover, est = 0, {k: [] for k in truth}
+    vc_cover = dict.fromkeys(truth, 0)
     for _ in range(200):
         d = crossed(rng, 30, 6, effect=0.5, sd_p=0.8, sd_slope=0.4, sd_phrase=0.4, sd_e=0.5)
         r = lmm(d, "y", ["baseline", "constraint"], 6)
@@ -91,7 +92,12 @@ def test_the_mixed_model_recovers_its_effect_and_variances():
         cover += lo <= 0.5 <= hi
         for k in truth:
             est[k].append(r["variance"][k])
+            ci = r["variance_ci95"][k]
+            vc_cover[k] += bool(ci) and ci[0] <= truth[k] <= ci[1]
     assert 0.92 <= cover / 200 <= 0.98
+    assert 0.91 <= vc_cover["residual"] / 200 <= 0.99  # exact chi-square (0.94 over 600 designs)
+    for k in ("participant", "participant_method"):  # Satterthwaite: approximate
+        assert 0.88 <= vc_cover[k] / 200 <= 0.99, (k, vc_cover[k])
     for k in ("participant", "participant_method", "residual"):
         assert np.mean(est[k]) == pytest.approx(truth[k], rel=0.1), k
     assert np.mean(est["phrase"]) == pytest.approx(truth["phrase"], rel=0.3)  # 6 phrases only
