@@ -229,3 +229,28 @@ def test_the_same_batch_on_a_local_dask_cluster(tmp_path, voices):
             p.wait(timeout=30)
     r = batch(m, "-o", tmp_path / "x", "--scheduler", f"tcp://127.0.0.1:{_free_port()}")
     assert r.returncode == 2 and "--scheduler" in r.stderr
+
+
+def test_mp4_and_a_users_character(tmp_path, voices):
+    """The two exports that need more than the clip: an mp4 with the line's audio, and a glb
+    on a character the manifest names."""
+    char = tmp_path / "hero.glb"
+    assert subprocess.run([LIPSYNC, "character", "-o", char], capture_output=True).returncode == 0
+    m = tmp_path / "lines.csv"
+    m.write_text(f'id,text,audio,character,exports\nkeep,"{SENTENCES[0]}",{voices / "s0.wav"},hero.glb,mp4;glb\n')
+    (tmp_path / "lines.toml").write_text('[batch]\nsize = "160x90"\n')
+    r = batch(m, "-o", tmp_path / "out", "--jobs", "1")
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out" / "keep"
+    import imageio_ffmpeg
+
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(out / "keep.mp4"))
+    assert frames >= 30  # the 1.3 s line at 30 fps
+    from stimuli.gltf import read_glb
+
+    doc, _ = read_glb(out / "keep.glb")
+    assert doc["animations"][0]["name"] == "constraint"
+    assert doc["animations"][0]["extras"]["audio"] == "s0.wav"  # the recording it plays with
+    m.write_text(m.read_text().replace("hero.glb", "villain.glb"))
+    r = batch(m, "-o", tmp_path / "out")
+    assert r.returncode == 1 and "line 2 column character: file not found: villain.glb" in r.stderr

@@ -142,7 +142,9 @@ def _work(job: Job, tmp: Path) -> Result:
     if "glb" in job.exports:
         from stimuli.export import export_clips
 
-        export_clips([clip], _character(job, tmp), out / f"{job.id}.glb", audio=f"{job.id}.wav")
+        # the animation names the recording it plays with (a synthesized line's is beside it)
+        export_clips([clip], _character(job, tmp), out / f"{job.id}.glb",
+                     audio=job.audio_name or f"{job.id}.wav")
     if "mp4" in job.exports:
         from lipsync_core.cliargs import parse_size
         from stimuli.video import render_video
