@@ -26,7 +26,7 @@ from scipy.special import expit
 from analysis.models import MIN_PARTICIPANTS, Z95
 
 
-def _bounds(params: np.ndarray, x: np.ndarray, y: np.ndarray, levels: int):
+def _bounds(params: np.ndarray, x: np.ndarray, y: np.ndarray):
     k = x.shape[1]
     raw = params[k:]
     thresh = np.concatenate(([-np.inf], np.cumsum(np.concatenate((raw[:1], np.exp(raw[1:])))), [np.inf]))
@@ -36,7 +36,7 @@ def _bounds(params: np.ndarray, x: np.ndarray, y: np.ndarray, levels: int):
 
 def _loglike_score(params, x, y, levels):
     """Per-row log-likelihood and score (rows x parameters)."""
-    low, upp, raw = _bounds(params, x, y, levels)
+    low, upp, raw = _bounds(params, x, y)
     prob = expit(upp) - expit(low) + 1e-20
     f_low, f_upp = expit(low) * expit(-low), expit(upp) * expit(-upp)
     score = np.empty((len(y), x.shape[1] + levels - 1))

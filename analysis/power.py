@@ -16,15 +16,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import replace
 
 import numpy as np
 from scipy import stats
 
 from analysis.compare import wilcoxon
-from analysis.models import lmm_balanced
-from analysis.simulate import METHODS, Model, responses
-from study_app.contract import reversed_aspects
+from analysis.models import Z95, lmm_balanced
+from analysis.simulate import METHODS, Model, responses, reversed_mask
 
 TESTS = ("t_test", "wilcoxon", "lmm")
 CHUNK = 25  # simulated studies per task sent to a worker
@@ -34,13 +34,10 @@ def study_pvalues(rng: np.random.Generator, n: int, phrases: int, model: Model,
                   top: int = 6) -> tuple[dict[str, float], float]:
     """One simulated study: the p of each of `TESTS` for the method effect on the overall
     rating, and the study's d_z (mean participant difference / its SD)."""
-    from study_app.contract import aspects
-
     standard = rng.normal(0, model.participant_sd, n)
     presence = rng.normal(0, 1, n)
     resp = responses(rng, standard, presence, phrases, METHODS, model, top).astype(float)
-    rev = np.array([a in set(reversed_aspects()) for a in aspects()])
-    overall = np.where(rev, top - resp, resp).mean(axis=-1)  # (n, phrases, 2) in scale points
+    overall = np.where(reversed_mask(), top - resp, resp).mean(axis=-1)  # (n, phrases, 2) in scale points
     means = overall.mean(axis=1)
     diff = means[:, 1] - means[:, 0]
     sd = diff.std(ddof=1)
@@ -71,7 +68,7 @@ def wilson(k: int, n: int) -> tuple[float, float]:
     """Wilson 95% interval of a proportion k / n."""
     if n == 0:
         return 0.0, 1.0
-    z = 1.959963984540054
+    z = Z95
     p = k / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
@@ -91,22 +88,11 @@ def power_curve(sizes: list[int], effect: float, phrases: int = 3, icc: float | 
              for si, n in enumerate(sizes) for first in range(0, sims, CHUNK)]
     rejected = np.zeros((len(sizes), len(TESTS)), dtype=int)
     dz = [[] for _ in sizes]
-    done = 0
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = pool.map(_chunk, tasks)
-            for si, rej, d in results:
-                rejected[si] += rej
-                dz[si].append(d)
-                done += 1
-                if progress:
-                    progress(done, len(tasks))
-    else:
-        for task in tasks:
-            si, rej, d = _chunk(task)
+    with ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else nullcontext() as pool:
+        results = pool.map(_chunk, tasks) if pool else map(_chunk, tasks)
+        for done, (si, rej, d) in enumerate(results, 1):
             rejected[si] += rej
             dz[si].append(d)
-            done += 1
             if progress:
                 progress(done, len(tasks))
     rows = []

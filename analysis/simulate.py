@@ -53,12 +53,18 @@ class Model:
         return replace(self, participant_sd=self.noise_sd * float(np.sqrt(icc / (1 - icc))))
 
 
+def reversed_mask() -> np.ndarray:
+    """Per aspect (the contract's order): True where a high rating means bad lip motion."""
+    rev = set(reversed_aspects())
+    return np.array([a in rev for a in aspects()])
+
+
 def responses(rng: np.random.Generator, standard: np.ndarray, presence: np.ndarray, n_phrases: int,
               methods, model: Model, top: int = 6) -> np.ndarray:
     """Integer responses (0 .. ``top``) shaped (participants, phrases, methods, aspects), as
     answered (reversed aspects high when the lip motion looked bad)."""
     names = aspects()
-    rev = np.array([a in set(reversed_aspects()) for a in names])
+    rev = reversed_mask()
     sync = np.array([0.8 if a == "sync" else 0.0 for a in names])
     constraint = np.array([1.0 if m == "constraint" else 0.0 for m in methods])
     phrase = rng.normal(0, model.phrase_sd, n_phrases)

@@ -81,7 +81,7 @@ def _unavailable(engine: str, name: str) -> str | None:
     except InputError as e:
         return e.message
     if wanted not in festival.installed_voices():
-        package = festival.VOICES.get(name, (None, "a Festival voice package"))[1]
+        package = festival.package_of(name) or "a Festival voice package"
         return f"Festival has no voice {wanted} (Debian package {package})"
     return None
 

@@ -60,11 +60,26 @@ def _executable() -> str:
     return exe
 
 
+def _run_scheme(exe: str, script: str, tmp: str | Path, timeout: float) -> subprocess.CompletedProcess:
+    """``festival -b`` on a Scheme script of ours, written into the temp folder ``tmp``."""
+    path = Path(tmp) / "script.scm"
+    path.write_text(script, encoding="utf-8")
+    return subprocess.run([exe, "-b", str(path)], capture_output=True, text=True, timeout=timeout)
+
+
+def package_of(voice: str) -> str | None:
+    """The Debian package of a known voice, by its short or its Festival name."""
+    return next((pkg for short, (name, pkg) in VOICES.items() if voice in (short, name)), None)
+
+
 def version() -> str | None:
     """Festival's version (e.g. ``2.5.0``), or None where it is not installed."""
     exe = shutil.which("festival")
-    if exe is None:
-        return None
+    return None if exe is None else _version_of(exe)
+
+
+@lru_cache(maxsize=4)
+def _version_of(exe: str) -> str | None:
     try:
         out = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=20).stdout
     except (OSError, subprocess.TimeoutExpired):
@@ -90,10 +105,8 @@ def installed_voices() -> list[str]:
     if exe is None:
         return []
     with tempfile.TemporaryDirectory(prefix="lipsync-festival-") as tmp:
-        script = Path(tmp) / "voices.scm"
-        script.write_text('(format t "VOICES %l\\n" (voice.list))\n', encoding="utf-8")
         try:
-            out = subprocess.run([exe, "-b", str(script)], capture_output=True, text=True, timeout=60).stdout
+            out = _run_scheme(exe, '(format t "VOICES %l\\n" (voice.list))\n', tmp, 60).stdout
         except (OSError, subprocess.TimeoutExpired):
             return []
     m = re.search(r"VOICES \((.*)\)", out)
@@ -102,7 +115,7 @@ def installed_voices() -> list[str]:
 
 def voice_version(voice: str) -> str | None:
     """The Debian package version of a known voice (`VOICES`), where dpkg knows it."""
-    package = VOICES.get(voice, (None, None))[1]
+    package = package_of(voice)
     if package is None or shutil.which("dpkg-query") is None:
         return None
     try:
@@ -119,10 +132,8 @@ def voice_phones(voice: str) -> list[str]:
     name = voice_name(voice)
     exe = _executable()
     with tempfile.TemporaryDirectory(prefix="lipsync-festival-") as tmp:
-        script = Path(tmp) / "phones.scm"
-        script.write_text(f"(voice_{name})\n(format t \"PHONES %l\\n\" (mapcar car (car (cdr (assoc "
-                          "'phones (PhoneSet.description '(phones)))))))\n", encoding="utf-8")
-        r = subprocess.run([exe, "-b", str(script)], capture_output=True, text=True, timeout=120)
+        r = _run_scheme(exe, f"(voice_{name})\n(format t \"PHONES %l\\n\" (mapcar car (car (cdr (assoc "
+                             "'phones (PhoneSet.description '(phones)))))))\n", tmp, 120)
     m = re.search(r"PHONES \((.*)\)", r.stdout)
     if m is None:
         raise InputError(f"cannot read the phone set of Festival voice {name}: "
@@ -157,15 +168,14 @@ def synthesize(text: str, voice: str = "slt") -> tuple[np.ndarray, int, list[Seg
     exe = _executable()
     with tempfile.TemporaryDirectory(prefix="lipsync-festival-") as tmp:
         wav = Path(tmp) / "out.wav"
-        script = Path(tmp) / "say.scm"
-        script.write_text(_SCRIPT.format(voice=f"voice_{name}", text=_scheme_string(text),
-                                         wav=_scheme_string(str(wav))), encoding="utf-8")
+        script = _SCRIPT.format(voice=f"voice_{name}", text=_scheme_string(text),
+                                wav=_scheme_string(str(wav)))
         try:
-            r = subprocess.run([exe, "-b", str(script)], capture_output=True, text=True, timeout=300)
+            r = _run_scheme(exe, script, tmp, 300)
         except subprocess.TimeoutExpired:
             raise InputError("festival did not finish in 300 s", "festival") from None
         if f"unbound variable : voice_{name}" in r.stdout + r.stderr:
-            package = next((pkg for n, pkg in VOICES.values() if n == name), None)
+            package = package_of(name)
             have = ", ".join(installed_voices()) or "none"
             hint = f"install the Debian package {package}" if package else _INSTALL
             raise InputError(f"Festival has no voice {name!r} ({hint}; installed: {have})", "--voice")

@@ -22,10 +22,11 @@ import json
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from lipsync_core.errors import InputError
+from lipsync_core.methods import METHODS
 from lipsync_core.tomlkeys import check_keys
 
 EXPORTS = ("clip", "csv", "glb", "livelink", "mp4")
@@ -53,10 +54,9 @@ class Line:
     character: Path | None = None
     exports: tuple[str, ...] = ("clip",)
     error: str | None = None      # "line N column C: what was wrong"
-    extra: dict = field(default_factory=dict)
 
 
-def _defaults(manifest: Path) -> tuple[dict, Path | None]:
+def _defaults(manifest: Path) -> dict:
     for candidate in (manifest.with_suffix(".toml"), manifest.parent / "batch.toml",
                       manifest / "batch.toml"):
         if candidate.is_file() and candidate != manifest:
@@ -76,8 +76,8 @@ def _defaults(manifest: Path) -> tuple[dict, Path | None]:
             if isinstance(fps, bool) or not isinstance(fps, int | float) or not 1 <= fps <= 1000:
                 raise InputError(f"expected frames per second from 1 to 1000, got {fps!r}", str(candidate),
                                  "batch.fps")
-            return d, candidate
-    return dict(DEFAULTS), None
+            return d
+    return dict(DEFAULTS)
 
 
 def _rows(manifest: Path) -> list[tuple[int, dict]]:
@@ -151,8 +151,6 @@ def _check_line(n: int, row: dict, base: Path, d: dict) -> Line:
     if line.tags is not None and line.audio is None:
         return bad("tags", "hand-corrected tags need the recording they time (an audio column)")
     line.language = str(row.get("language") or d["language"]).strip()
-    from lipsync_core.methods import METHODS
-
     line.method = str(row.get("method") or d["method"]).strip()
     if line.method not in METHODS:
         return bad("method", f"expected one of {', '.join(METHODS)}, got {line.method!r}")
@@ -181,7 +179,7 @@ def read_manifest(path: str | Path) -> tuple[list[Line], dict, Path]:
     manifest = Path(path)
     if not manifest.exists():
         raise InputError("manifest not found", str(manifest))
-    defaults, _ = _defaults(manifest)
+    defaults = _defaults(manifest)
     base = manifest if manifest.is_dir() else manifest.parent
     rows = _rows(manifest)
     if not rows:
