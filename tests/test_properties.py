@@ -124,3 +124,22 @@ def test_contact_mode_keeps_every_contact_and_the_limit_elsewhere(tags, vmax):
             if e["parameter"] == p:  # a reported span really is over the limit, by what it says
                 i = int(np.searchsorted(curve.t, e["start"]))
                 assert peak[i] == pytest.approx(e["peak_velocity"]) and e["excess"] > 0
+
+
+@given(st.integers(2, 60), st.integers(0, 2**32 - 1), st.floats(0.5, 20.0), st.floats(0.0, 0.5))
+def test_windowed_qp_is_the_whole_tracks_optimum(n, seed, vmax, share):
+    """The contact pass solves its QP only around what must change; the result must be the
+    optimum of the QP over the whole track (same values to the solver's tolerance)."""
+    from lipsync_core.methods.velocity import _qp_keys, _qp_windows
+
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.03, 0.15, n))
+    v = rng.uniform(-1, 1, n) * rng.uniform(0.05, 1.0)
+    lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    req = rng.random(n) < share
+    lo[req], hi[req] = v[req] - 0.02, v[req] + 0.02
+    budget = 2 / 3 * vmax * np.diff(t)
+    whole, e_whole = _qp_keys(v, lo, hi, budget)
+    windowed, e_win = _qp_windows(v, lo, hi, budget)
+    assert np.abs(whole - windowed).max() < 1e-4  # fractions of travel: the solvers' tolerance
+    assert abs(e_whole.sum() - e_win.sum()) < 1e-4

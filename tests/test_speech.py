@@ -162,3 +162,37 @@ def test_long_recording_aligns_in_one_pass():
     pairs = match_phones([p.phoneme for p in truth], [p.phoneme for p in hyp])
     err = np.array([abs(hyp[j].start - truth[i].start) for i, j in pairs])
     assert len(pairs) > 0.9 * len(truth) and err.mean() < 0.03
+
+
+@pytest.mark.parametrize("text, pause", [
+    ("Nobody knows where the old map came from.", None),
+    ("Before you leave the office, please make sure that all the computers are switched off.",
+     (1.35, 1.49)),
+])
+def test_speech_parked_in_a_pause_is_aligned_again(tmp_path, monkeypatch, text, pause):
+    """pocketsphinx's defaults put a pause over "came" / "make" in these (espeak-ng, a fresh
+    process, so the audio is the same every run) and squeeze the word into 30 ms phones; the
+    aligner then tries again with pauses made unlikely. Real pauses stay."""
+    import json
+    import subprocess
+    import sys
+
+    import lipsync_core.speech.align as aligner
+
+    wav, tags = tmp_path / "a.wav", tmp_path / "a.json"
+    subprocess.run([sys.executable, "-m", "lipsync_core.cli", "say", text, "-o", str(wav),
+                    "--tags", str(tags)], check=True, capture_output=True)
+    truth = [t for t in json.loads(tags.read_text())["tags"] if t.get("phoneme") not in (None, "SIL")]
+    with monkeypatch.context() as m:
+        m.setattr(aligner, "PAUSE_PROBS", aligner.PAUSE_PROBS[:1])
+        with pytest.raises(InputError, match="aligned as silence"):
+            align_file(wav, text)
+    result = align_file(wav, text)
+    speech = [p for p in result.phones if p.phoneme != "SIL"]
+    errors = [abs(speech[j].start - truth[i]["time"])
+              for i, j in match_phones([t["phoneme"] for t in truth], [p.phoneme for p in speech])]
+    assert len(errors) >= 0.9 * len(truth)
+    assert np.mean(errors) < 0.025 and max(errors) < 0.12
+    pauses = [(p.start, p.end) for p in result.phones[1:-1] if p.phoneme == "SIL"]
+    if pause:
+        assert any(s < pause[1] and e > pause[0] for s, e in pauses)

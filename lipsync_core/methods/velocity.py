@@ -80,29 +80,31 @@ CONTACT_MAX_ROUNDS = 12
 EXCESS_COST = 1e3
 
 
-def _qp_keys(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """min sum (v - v0)^2 + EXCESS_COST sum e  s.t.  |v[i+1] - v[i]| <= budget[i] + e[i], e >= 0,
-    lo <= v <= hi (infinite bounds dropped). Clarabel (interior point, sparse). Returns v, e."""
+def _qp_keys(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray,
+             pairs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """min sum (v - v0)^2 + EXCESS_COST sum e  s.t.  |v[j] - v[i]| <= budget + e, e >= 0 for each
+    segment (i, j) of ``pairs`` (default: every neighbour pair), lo <= v <= hi (infinite bounds
+    dropped). Clarabel (interior point, sparse). Returns v and e (one per pair)."""
     import clarabel
     from scipy import sparse
 
-    n, m = len(v0), len(v0) - 1
-    eye_m = sparse.eye(m, format="csc")
-    diff = sparse.diags([-np.ones(m), np.ones(m)], [0, 1], shape=(m, n), format="csc")
-    rows = [sparse.hstack([diff, -eye_m]), sparse.hstack([-diff, -eye_m]),
-            sparse.hstack([sparse.csc_matrix((m, n)), -eye_m])]
-    rhs = [budget, budget, np.zeros(m)]
-    up, down = np.isfinite(hi), np.isfinite(lo)
-    eye_n = sparse.eye(n, format="csc")
-    if up.any():
-        rows.append(sparse.hstack([eye_n[up], sparse.csc_matrix((int(up.sum()), m))]))
-        rhs.append(hi[up])
-    if down.any():
-        rows.append(sparse.hstack([-eye_n[down], sparse.csc_matrix((int(down.sum()), m))]))
-        rhs.append(-lo[down])
-    A = sparse.vstack(rows, format="csc")
-    b = np.concatenate(rhs)
+    n = len(v0)
+    if pairs is None:
+        pairs = np.column_stack([np.arange(n - 1), np.arange(1, n)])
+    m = len(pairs)
+    up, down = np.flatnonzero(np.isfinite(hi)), np.flatnonzero(np.isfinite(lo))
+    # one sparse assembly (x = [v, e]): rows v[j] - v[i] - e <= b, v[i] - v[j] - e <= b, -e <= 0,
+    # v <= hi where finite, -v <= -lo where finite
+    r = np.arange(m)
+    e_col = n + r
+    rows = np.concatenate([r, r, r, m + r, m + r, m + r, 2 * m + r,
+                           3 * m + np.arange(len(up)), 3 * m + len(up) + np.arange(len(down))])
+    cols = np.concatenate([pairs[:, 1], pairs[:, 0], e_col, pairs[:, 0], pairs[:, 1], e_col, e_col,
+                           up, down])
+    vals = np.concatenate([np.ones(m), -np.ones(m), -np.ones(m), np.ones(m), -np.ones(m),
+                           -np.ones(m), -np.ones(m), np.ones(len(up)), -np.ones(len(down))])
+    A = sparse.csc_matrix((vals, (rows, cols)), shape=(3 * m + len(up) + len(down), n + m))
+    b = np.concatenate([budget, budget, np.zeros(m), hi[up], -lo[down]])
     P = sparse.diags(np.concatenate([np.full(n, 2.0), np.zeros(m)]), format="csc")
     q = np.concatenate([-2.0 * v0, np.full(m, EXCESS_COST)])
     settings = clarabel.DefaultSettings()
@@ -111,6 +113,65 @@ def _qp_keys(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray
     sol = clarabel.DefaultSolver(P, q, A, b, [clarabel.NonnegativeConeT(A.shape[0])], settings)
     x = np.asarray(sol.solve().x)
     return np.clip(x[:n], lo, hi), np.maximum(x[n:], 0.0)
+
+
+#: Keys added on each side of a stretch the QP must change, and again each time a window's
+#: solution presses on a segment just outside it.
+WINDOW_PAD = 2
+
+
+def _windows(need: np.ndarray, pad: np.ndarray) -> list[tuple[int, int]]:
+    """Merged [first, last] key index ranges around the keys in ``need``, each widened by its
+    ``pad`` (keys) on either side."""
+    n = len(need)
+    idx = np.flatnonzero(need)
+    out: list[list[int]] = []
+    for i in idx:
+        a, b = max(0, i - pad[i]), min(n - 1, i + pad[i])
+        if out and a <= out[-1][1] + 1:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return [(a, b) for a, b in out]
+
+
+def _qp_windows(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """`_qp_keys` over the whole track, solved on windows: the least-squares change is zero away
+    from the segments over budget and the keys out of bounds, so one QP over the windows around
+    them (segments inside each window only) gives the same optimum once no window's solution
+    presses on the segment that joins it to the unchanged curve (that segment's multiplier is
+    then zero, so the KKT conditions of the whole problem hold). Windows that do press grow."""
+    n = len(v0)
+    tol = 1e-12
+    over = np.abs(np.diff(v0)) > budget + tol
+    need = (v0 < lo - tol) | (v0 > hi + tol)
+    need[:-1] |= over
+    need[1:] |= over
+    if not need.any():
+        return v0.copy(), np.zeros(n - 1)
+    pad = np.full(n, WINDOW_PAD)
+    while True:
+        wins = _windows(need, pad)
+        keys = np.concatenate([np.arange(a, b + 1) for a, b in wins])
+        seg = np.concatenate([np.arange(a, b) for a, b in wins])   # segment i joins keys i, i+1
+        local = np.searchsorted(keys, seg)
+        v, e = _qp_keys(v0[keys], lo[keys], hi[keys], budget[seg],
+                        np.column_stack([local, local + 1]))
+        new = v0.copy()
+        new[keys] = v
+        pressed = False
+        for a, b in wins:
+            for i in ((a - 1,) if a > 0 else ()) + ((b,) if b < n - 1 else ()):
+                if abs(new[i + 1] - new[i]) > budget[i] + 1e-9:
+                    j = a if i == a - 1 else b
+                    need[j] = True
+                    pad[j] *= 2
+                    pressed = True
+        if not pressed:
+            excess = np.zeros(n - 1)
+            excess[seg] = e
+            return new, excess
 
 
 def contact_pass(t: np.ndarray, v: np.ndarray, max_velocity: float, lo: np.ndarray, hi: np.ndarray
@@ -137,7 +198,7 @@ def contact_pass(t: np.ndarray, v: np.ndarray, max_velocity: float, lo: np.ndarr
     excess = np.zeros(len(h))
     while rounds < CONTACT_MAX_ROUNDS:
         rounds += 1
-        new, excess = _qp_keys(out, lo, hi, factor * max_velocity * h)
+        new, excess = _qp_windows(out, lo, hi, factor * max_velocity * h)
         peak = segment_peak_speed(Curve.from_keys(t, new))
         over = (peak > max_velocity * (1 + 1e-9)) & (excess <= 1e-9)
         if not over.any():

@@ -40,6 +40,13 @@ MAX_MIN_DURATION_SHARE = 0.35
 #: silence, each louder than this fraction of the median speech phone's RMS. A stop's burst or
 #: a nasal's murmur at a silence's edge is far shorter.
 LOUD_SILENCE = (0.15, 0.35)
+#: pocketsphinx's probabilities of a silence and of a filler between words (``silprob``,
+#: ``fillprob``): its defaults, then those of the alignments tried in turn when an aligned pause
+#: holds at least `RETRY_LOUD_RUN` s of speech (real pauses survive even the last: their frames
+#: fit no phone). Lowering them for every line costs the Festival voices 1-3 ms of onset error
+#: (measured), so they are a retry.
+PAUSE_PROBS = ((0.005, 1e-8), (1e-6, 1e-8), (1e-10, 1e-10), (1e-20, 1e-20))
+RETRY_LOUD_RUN = 0.08
 
 
 @dataclass(frozen=True)
@@ -91,22 +98,24 @@ def espeak_pronunciation(word: str) -> str:
 
 
 class _Aligner:
-    """One pocketsphinx decoder per beam setting, created on first use (loading takes ~0.3 s),
-    and the words this module added to each (pocketsphinx can add words but not remove them)."""
+    """One pocketsphinx decoder per setting (beam index, `PAUSE_PROBS`), created on first
+    use (loading takes ~0.3 s), and the words this module added to each (pocketsphinx can add
+    words but not remove them)."""
 
     def __init__(self):
         self.lock = threading.Lock()
-        self.decoders: dict[int, object] = {}
-        self.added: dict[int, dict[str, str]] = {}
+        self.decoders: dict[tuple[int, float, float], object] = {}
+        self.added: dict[tuple[int, float, float], dict[str, str]] = {}
 
-    def decoder(self, i: int, fresh: bool = False):
-        if fresh or i not in self.decoders:
+    def decoder(self, key: tuple[int, float, float], fresh: bool = False):
+        if fresh or key not in self.decoders:
             import pocketsphinx
 
-            self.decoders[i] = pocketsphinx.Decoder(lm=None, bestpath=False, loglevel="FATAL",
-                                                    **BEAMS[i])
-            self.added[i] = {}
-        return self.decoders[i], self.added[i]
+            self.decoders[key] = pocketsphinx.Decoder(lm=None, bestpath=False, loglevel="FATAL",
+                                                      silprob=key[1], fillprob=key[2],
+                                                      **BEAMS[key[0]])
+            self.added[key] = {}
+        return self.decoders[key], self.added[key]
 
 
 _ALIGNER = _Aligner()
@@ -163,11 +172,35 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     words = [w for t in tokens for w in t.words]
     dictionary = dictionary or {}
 
+    aligned, oov = _align_words(pcm, words, dictionary, PAUSE_PROBS[0], source, duration)
+    phones, word_times = _phones(aligned, owner)
+    for probs in PAUSE_PROBS[1:]:
+        if _loud_silence(phones, x)[1] < RETRY_LOUD_RUN:
+            break
+        # the aligner parked speech in a pause and squeezed the words after it: align again with
+        # pauses made less likely, and keep that when it leaves no speech in a silence
+        try:
+            again = _phones(_align_words(pcm, words, dictionary, probs, source, duration)[0], owner)
+        except InputError:
+            continue
+        if _loud_silence(again[0], x)[1] < RETRY_LOUD_RUN:
+            phones, word_times = again
+    _check_plausible(phones, x, source)
+    if stops:
+        phones = refine_stops(phones, x, 16000)
+    return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov)
+
+
+def _align_words(pcm: bytes, words: list[str], dictionary: dict[str, str],
+                 probs: tuple[float, float], source: str, duration: float):
+    """pocketsphinx's alignment of ``words`` to ``pcm`` as (word, start frame, frames, phones)
+    tuples, and the words that took espeak-ng's pronunciation; the wider beam is tried when the
+    first fails. Raises `InputError` when neither aligns the transcript."""
     with _ALIGNER.lock:
         oov: dict[str, str] = {}
         result, got = None, None
         for i in range(len(BEAMS)):
-            dec, added = _ALIGNER.decoder(i)
+            dec, added = _ALIGNER.decoder((i, *probs))
             desired = {}
             for w in dict.fromkeys(words):
                 if w in dictionary:
@@ -175,7 +208,7 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
                 elif w in added or dec.lookup_word(w) is None:
                     desired[w] = espeak_pronunciation(w)
             if any(w in added and added[w] != p for w, p in desired.items()):
-                dec, added = _ALIGNER.decoder(i, fresh=True)
+                dec, added = _ALIGNER.decoder((i, *probs), fresh=True)
             for w, pron in desired.items():
                 if not pron:
                     raise InputError(f"no pronunciation for {w!r} (add it with --dict)", "--text")
@@ -198,9 +231,13 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
             raise InputError(f"alignment failed: the transcript ({len(words)} words) could not be "
                              f"matched to {duration:.2f} s of audio (wrong transcript or audio?)",
                              source)
-        aligned = [(w.name, w.start, w.duration, [(p.name, p.start, p.duration) for p in w])
-                   for w in result]
+        return ([(w.name, w.start, w.duration, [(p.name, p.start, p.duration) for p in w])
+                 for w in result], oov)
 
+
+def _phones(aligned: list, owner: list[Token]):
+    """Phones (silences of at least `MIN_SILENCE` as SIL) and (word, start, end) times, in
+    seconds, from `_align_words`'s tuples; words are labelled with their transcript tokens."""
     phones: list[AlignedPhone] = []
     word_times: list[tuple[str, float, float]] = []
     k = 0
@@ -216,10 +253,33 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
             if pname == "SIL":
                 continue
             phones.append(AlignedPhone(pname, pstart * FRAME, (pstart + pdur) * FRAME, token))
-    _check_plausible(phones, x, source)
-    if stops:
-        phones = refine_stops(phones, x, 16000)
-    return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov)
+    return phones, word_times
+
+
+def _rms(x: np.ndarray, a: float, b: float) -> float:
+    seg = x[int(a * 16000):int(b * 16000)]
+    return float(np.sqrt(np.mean(seg * seg))) if seg.size else 0.0
+
+
+def _loud_silence(phones: list[AlignedPhone], x: np.ndarray) -> tuple[AlignedPhone | None, float]:
+    """The aligned silence holding the longest run of speech-loud 10 ms frames (louder than
+    ``LOUD_SILENCE[1]`` of the median speech phone's RMS), and that run in seconds."""
+    speech = [p for p in phones if p.phoneme != "SIL"]
+    level = np.median([_rms(x, p.start, p.end) for p in speech]) if speech else 0.0
+    worst: tuple[AlignedPhone | None, float] = (None, 0.0)
+    for p in phones:
+        if p.phoneme != "SIL":
+            continue
+        seg = x[int(p.start * 16000):int(p.end * 16000)]
+        frames = seg[: len(seg) // 160 * 160].reshape(-1, 160)
+        loud = np.sqrt((frames * frames).mean(axis=1)) > LOUD_SILENCE[1] * level
+        run = best = 0
+        for flag in loud:
+            run = run + 1 if flag else 0
+            best = max(best, run)
+        if best * FRAME > worst[1]:
+            worst = (p, best * FRAME)
+    return worst
 
 
 def _check_plausible(phones: list[AlignedPhone], x: np.ndarray, source: str) -> None:
@@ -230,26 +290,10 @@ def _check_plausible(phones: list[AlignedPhone], x: np.ndarray, source: str) -> 
     if len(speech) >= 8 and short / len(speech) > MAX_MIN_DURATION_SHARE:
         raise InputError(f"alignment is implausible: {short} of {len(speech)} phones squeezed to the "
                          "30 ms minimum (does the transcript match the audio?)", source)
-
-    def rms(a: float, b: float) -> float:
-        seg = x[int(a * 16000):int(b * 16000)]
-        return float(np.sqrt(np.mean(seg * seg))) if seg.size else 0.0
-
-    level = np.median([rms(p.start, p.end) for p in speech]) if speech else 0.0
-    min_run, ratio = LOUD_SILENCE
-    for p in phones:
-        if p.phoneme != "SIL" or p.end - p.start < min_run:
-            continue
-        seg = x[int(p.start * 16000):int(p.end * 16000)]
-        frames = seg[: len(seg) // 160 * 160].reshape(-1, 160)
-        loud = np.sqrt((frames * frames).mean(axis=1)) > ratio * level
-        run = best = 0
-        for flag in loud:
-            run = run + 1 if flag else 0
-            best = max(best, run)
-        if best * FRAME >= min_run:
-            raise InputError(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript "
-                             "(it aligned as silence)", source)
+    p, run = _loud_silence(phones, x)
+    if p is not None and run >= LOUD_SILENCE[0]:
+        raise InputError(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript "
+                         "(it aligned as silence)", source)
 
 
 def tags_from_phones(phones: list, duration: float, visemes: VisemeSet | None = None,
