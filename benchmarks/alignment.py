@@ -43,6 +43,67 @@ def sentences() -> list[str]:
     return [s.strip() for s in lines if s.strip() and not s.startswith("#")]
 
 
+def rhubarb_phonetic(wav: Path, tmp: Path) -> dict[str, list[tuple[float, float]]]:
+    """Rhubarb's cue intervals per shape with its phonetic recognizer (no dialog text)."""
+    out = tmp / "phonetic.json"
+    subprocess.run([str(RHUBARB), "-q", "-r", "phonetic", "-f", "json", str(wav), "-o", str(out)],
+                   check=True, capture_output=True)
+    cues: dict[str, list[tuple[float, float]]] = {}
+    for c in json.loads(out.read_text())["mouthCues"]:
+        cues.setdefault(c["value"], []).append((c["start"], c["end"]))
+    return cues
+
+
+def cue_rates(truth: list, closed: list, labiodental: list) -> tuple[list, list, list]:
+    """Per true phone: P/B/M midpoints in a closed cue, F/V midpoints in a lip-teeth cue, and
+    every other speech phone's midpoint in a closed cue (a false closure)."""
+    def inside(p, cues):
+        m = (p.start + p.end) / 2
+        return any(a <= m < b for a, b in cues)
+    bil = [inside(p, closed) for p in truth if p.phoneme in ("P", "B", "M")]
+    lab = [inside(p, labiodental) for p in truth if p.phoneme in ("F", "V")]
+    false = [inside(p, closed) for p in truth if p.phoneme not in ("P", "B", "M", "SIL")]
+    return bil, lab, false
+
+
+def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: bool) -> None:
+    """No transcript: our phone recognizer against Rhubarb's phonetic one on the same audio."""
+    from lipsync_core.speech.accuracy import add_noise
+    from lipsync_core.speech.recognize import recognize
+    from lipsync_core.speech.tts import say
+
+    tmp = Path(tempfile.mkdtemp(prefix="lipsync-phonetic-"))
+    print("\nNo transcript (30 dB SNR): P/B/M in a closed cue / F/V in a lip-teeth cue / other "
+          "phones in a closed cue (false closures, lower is better); ours: PP and FF tags, "
+          "Rhubarb: shapes A and G")
+    print(f"{'voice':14} {'ours':>22} {'Rhubarb 1.13 phonetic':>24} {'our RTF':>8}")
+    for label, engine, name in voices:
+        ours, theirs, secs, audio_s = ([], [], []), ([], [], []), 0.0, 0.0
+        for i, text in enumerate(texts):
+            sp = say(text, voice=name, engine=engine)
+            x = add_noise(sp.audio / 32768.0, 30.0, i)
+            truth = list(sp.phones)
+            t0 = time.perf_counter()
+            rec = recognize(x, sp.sample_rate)
+            secs += time.perf_counter() - t0
+            audio_s += len(x) / sp.sample_rate
+            for acc, got in zip(ours, cue_rates(truth, viseme_intervals(rec.tags, "PP"),
+                                                viseme_intervals(rec.tags, "FF")), strict=True):
+                acc += got
+            if peer:
+                wav = tmp / f"{i}.wav"
+                write_wav(wav, x, sp.sample_rate)
+                cues = rhubarb_phonetic(wav, tmp)
+                for acc, got in zip(theirs, cue_rates(truth, cues.get("A", []), cues.get("G", [])),
+                                    strict=True):
+                    acc += got
+            print(f"  phonetic {label} {i + 1}/{len(texts)}", file=sys.stderr)
+
+        def fmt(t):
+            return " / ".join(f"{np.mean(v):.3f}" if v else "-" for v in t)
+        print(f"{label:14} {fmt(ours):>22} {fmt(theirs) if peer else '-':>24} {secs / audio_s:8.3f}")
+
+
 def run_rhubarb(wav: Path, text: str, tmp: Path) -> tuple[list[tuple[float, float]], float]:
     """Rhubarb's closed-mouth (A) cue intervals and its processing time (s)."""
     dialog = tmp / "dialog.txt"
@@ -63,20 +124,40 @@ def main() -> int:
     ap.add_argument("--voices", default="espeak,festival:slt,festival:kal",
                     help="ENGINE[:VOICE],... (default %(default)s; Festival's left out where it "
                          "is not installed)")
+    ap.add_argument("--json", help="with --roc: every case's findings as JSON here")
+    ap.add_argument("--command-time", action="store_true",
+                    help="instead: only the whole-process time of one `lipsync align`")
+    ap.add_argument("--phonetic", action="store_true",
+                    help="instead: phone recognition without a transcript, against Rhubarb's "
+                         "phonetic recognizer")
+    ap.add_argument("--roc", action="store_true",
+                    help="instead: the transcript checks' refusals over right, wrong, truncated and "
+                         "extra-word transcripts (benchmarks/confidence.py; --limit defaults to 12)")
     args = ap.parse_args()
+    if args.command_time:
+        command_time()
+        return 0
+    if args.roc:
+        from confidence import measure, print_roc
+
+        from lipsync_core.speech.align import MIN_CONFIDENCE
+
+        rows = measure(sentences()[: args.limit or 12])
+        print_roc(rows, MIN_CONFIDENCE)
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows), encoding="utf-8")
+        return 0
     texts = sentences()[: args.limit]
     peer = not args.no_peer and RHUBARB.exists()
+    if args.phonetic:
+        phonetic(texts, voice_list(args.voices), peer)
+        return 0
     if not args.no_peer and not RHUBARB.exists():
         print(f"Rhubarb not found at {RHUBARB} (run `make bench-align` to install it): peer columns "
               "left empty", file=sys.stderr)
-    voices = []
-    for v in args.voices.split(","):
-        engine, _, name = v.partition(":")
-        if engine == "festival" and shutil.which("festival") is None:
-            print(f"festival not installed: {v} left out (make festival)", file=sys.stderr)
-            continue
-        voices.append((v, engine, name or None))
+    voices = voice_list(args.voices)
     summaries = [(label, run_voice(label, engine, name, texts, peer)) for label, engine, name in voices]
+    command_time()
     print("\nBy voice (30 dB SNR; onset error on phones matched to the truth; targets: recovered "
           ">= 95%, mean <= 30 ms, p95 <= 60 ms)")
     head = (f"{'voice':14} {'recovered':>9} {'phones':>11} {'mean ms':>7} {'p95 ms':>6} {'RTF':>6} "
@@ -96,6 +177,45 @@ def main() -> int:
                      f"{sum(r['rh_hit'] for r in rows) / max(bil, 1):10.1%}")
         print(line)
     return 0
+
+
+def command_time(runs: int = 5) -> None:
+    """Whole-process `lipsync align` on a ~4 s line (interpreter start-up, imports, model and
+    dictionary load, alignment, writing the tags) beside the in-process alignment, medians."""
+    from lipsync_core.speech.align import align
+    from lipsync_core.speech.tts import say
+
+    text = "Maria and Peter bought three bicycles last summer, and they ride them every day."
+    sp = say(text)
+    tmp = Path(tempfile.mkdtemp(prefix="lipsync-cmd-"))
+    wav = tmp / "line.wav"
+    write_wav(wav, sp.audio / 32768.0, sp.sample_rate)
+    exe = Path(sys.executable).with_name("lipsync")
+    whole, inproc = [], []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run([str(exe), "align", str(wav), "--text", text, "-o", str(tmp / "t.json"),
+                        "--force"],
+                       check=True, capture_output=True)
+        whole.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        align(sp.audio / 32768.0, sp.sample_rate, text, force=True)
+        inproc.append(time.perf_counter() - t0)
+    print(f"\n`lipsync align` on a {len(sp.audio) / sp.sample_rate:.1f} s line, median of {runs}: "
+          f"whole process {np.median(whole):.2f} s (target < 0.8 s), in-process alignment "
+          f"{np.median(inproc) * 1000:.0f} ms")
+
+
+def voice_list(spec: str) -> list[tuple[str, str, str | None]]:
+    """(label, engine, voice) for ``ENGINE[:VOICE],...``; Festival's left out when not installed."""
+    voices = []
+    for v in spec.split(","):
+        engine, _, name = v.partition(":")
+        if engine == "festival" and shutil.which("festival") is None:
+            print(f"festival not installed: {v} left out (make festival)", file=sys.stderr)
+            continue
+        voices.append((v, engine, name or None))
+    return voices
 
 
 def run_voice(label: str, engine: str, voice: str | None, texts: list[str], peer: bool):

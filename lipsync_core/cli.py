@@ -177,8 +177,17 @@ def cmd_say(args) -> int:
 
 
 def cmd_align(args) -> int:
-    from lipsync_core.speech.align import align_file, parse_dictionary
     from lipsync_core.tags import write_tags
+
+    if not 0.0 <= args.min_confidence <= 1.0:
+        raise InputError(f"must be from 0 to 1, got {args.min_confidence:g}", "--min-confidence")
+    if args.text is None and args.text_file is None:
+        from lipsync_core.speech.recognize import recognize_file
+
+        result = recognize_file(args.audio, load_visemes(args.visemes))
+        write_tags(args.output, result.tags)
+        return 0
+    from lipsync_core.speech.align import align_file, parse_dictionary
 
     if args.text_file:
         try:
@@ -193,11 +202,14 @@ def cmd_align(args) -> int:
             dictionary = parse_dictionary(Path(args.dict).read_text(encoding="utf-8"), args.dict)
         except OSError as e:
             raise InputError(f"cannot read dictionary ({e.strerror})", args.dict) from None
-    result = align_file(args.audio, text, dictionary, load_visemes(args.visemes))
+    result = align_file(args.audio, text, dictionary, load_visemes(args.visemes),
+                        min_confidence=args.min_confidence, force=args.force)
     if result.oov:
         listed = ", ".join(f"{w} ({p})" for w, p in result.oov.items())
         print(f"lipsync align: warning: not in the dictionary, pronounced by espeak-ng rules: {listed}"
               " (add a --dict entry to override)", file=sys.stderr)
+    for problem in result.flagged:
+        print(f"lipsync align: warning (kept by --force): {problem}", file=sys.stderr)
     write_tags(args.output, result.tags)
     return 0
 
@@ -251,12 +263,20 @@ def register(commands) -> None:
     p.add_argument("--rate", type=int, default=16000, help="sample rate, Hz (default %(default)s)")
     p.add_argument("--visemes")
 
-    p = commands.add("align", "audio + transcript -> tags (pocketsphinx forced alignment)", cmd_align)
+    p = commands.add("align", "audio [+ transcript] -> tags (pocketsphinx forced alignment, or "
+                     "phone recognition without a transcript)", cmd_align)
     p.add_argument("audio", help="WAV, FLAC or OGG, any rate and channel count")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--text")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--text", help="the transcript (without it: phone recognition)")
     src.add_argument("--text-file")
     p.add_argument("--dict", help="extra pronunciations, CMU format: WORD PH PH ...")
+    from lipsync_core.speech.align import MIN_CONFIDENCE
+
+    p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
+                   help="refuse a transcript whose words' mean confidence is under this, 0-1 "
+                        "(default %(default)s)")
+    p.add_argument("--force", action="store_true",
+                   help="keep an alignment the checks doubt, with a warning per finding")
     p.add_argument("--visemes")
     p.add_argument("-o", "--output", required=True)
 

@@ -26,13 +26,15 @@ MIN_GAP = 1e-3
 
 @dataclass(frozen=True, slots=True)
 class Tag:
-    """A viseme onset at ``time`` seconds; ``phoneme``, ``word`` and ``end`` (s) are optional."""
+    """A viseme onset at ``time`` seconds; ``phoneme``, ``word``, ``end`` (s) and ``confidence``
+    (0-1: how well the audio fits the aligned word, from `lipsync align`) are optional."""
 
     time: float
     viseme: str
     phoneme: str | None = None
     word: str | None = None
     end: float | None = None
+    confidence: float | None = None
 
 
 @dataclass(frozen=True)
@@ -50,7 +52,7 @@ class TagTrack:
         out = []
         for t in self.tags:
             d = {"time": t.time, "viseme": t.viseme}
-            for k in ("phoneme", "word", "end"):
+            for k in ("phoneme", "word", "end", "confidence"):
                 if getattr(t, k) is not None:
                     d[k] = getattr(t, k)
             out.append(d)
@@ -120,7 +122,14 @@ def build_track(entries: list[dict], duration: float | None, visemes: VisemeSet 
             end = _number(end, source, where, "end")
             if end < t:
                 raise InputError(f"end {end} is before time {t}", source, where)
-        tags.append(Tag(t, viseme, phoneme, word, end))
+        confidence = e.get("confidence")
+        if confidence is not None:
+            if (isinstance(confidence, bool) or not isinstance(confidence, int | float)
+                    or not 0.0 <= confidence <= 1.0):
+                raise InputError(f"confidence must be a number from 0 to 1, got {confidence!r}",
+                                 source, where)
+            confidence = float(confidence)
+        tags.append(Tag(t, viseme, phoneme, word, end, confidence))
     if not tags:
         raise InputError("no tags", source, "tags")
     last = max(tags[-1].time, tags[-1].end or 0.0)
@@ -147,10 +156,10 @@ def parse_tags_json(obj: object, source: str = "tags.json", visemes: VisemeSet |
 
 def parse_tags_csv(text: str, source: str = "tags.csv", visemes: VisemeSet | None = None
                    ) -> TagTrack:
-    """Parse the CSV form: ``time,viseme`` rows, optionally ``phoneme,word,end`` columns, an
+    """Parse the CSV form: ``time,viseme`` rows, optionally ``phoneme,word,end,confidence`` columns, an
     optional header row. The duration is the last tag's end (or time)."""
     rows = list(csv.reader(io.StringIO(text)))
-    columns = ["time", "viseme", "phoneme", "word", "end"]
+    columns = ["time", "viseme", "phoneme", "word", "end", "confidence"]
     first = 0
     lines = [i + 1 for i in range(len(rows))]
     if rows and rows[0] and rows[0][0].strip().lower() == "time":
@@ -168,7 +177,7 @@ def parse_tags_csv(text: str, source: str = "tags.csv", visemes: VisemeSet | Non
         e: dict = {}
         for col, cell in zip(columns, row, strict=False):
             cell = cell.strip()
-            if col in ("time", "end") and cell:
+            if col in ("time", "end", "confidence") and cell:
                 try:
                     e[col] = float(cell)
                 except ValueError:
@@ -200,9 +209,11 @@ def write_tags(path: str | Path, track: TagTrack) -> None:
         return
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["time", "viseme", "phoneme", "word", "end"])
+    scored = any(t.confidence is not None for t in track.tags)  # the column only when it says something
+    w.writerow(["time", "viseme", "phoneme", "word", "end"] + (["confidence"] if scored else []))
     for t in track.tags:
         w.writerow([repr(t.time), t.viseme, t.phoneme or "", t.word or "",
-                    "" if t.end is None else repr(t.end)])
+                    "" if t.end is None else repr(t.end)]
+                   + (["" if t.confidence is None else repr(t.confidence)] if scored else []))
     write_atomic(path, buf.getvalue())
 

@@ -185,9 +185,11 @@ def test_speech_parked_in_a_pause_is_aligned_again(tmp_path, monkeypatch, text, 
     truth = [t for t in json.loads(tags.read_text())["tags"] if t.get("phoneme") not in (None, "SIL")]
     with monkeypatch.context() as m:
         m.setattr(aligner, "PAUSE_PROBS", aligner.PAUSE_PROBS[:1])
-        with pytest.raises(InputError, match="aligned as silence"):
+        with pytest.raises(InputError, match="aligned as a pause"):
             align_file(wav, text)
-    result = align_file(wav, text)
+    # espeak-ng's formant voice fits the acoustic model loosely: the confidence checks are not
+    # what this test is about
+    result = align_file(wav, text, force=True)
     speech = [p for p in result.phones if p.phoneme != "SIL"]
     errors = [abs(speech[j].start - truth[i]["time"])
               for i, j in match_phones([t["phoneme"] for t in truth], [p.phoneme for p in speech])]

@@ -10,7 +10,6 @@ minutes align in one pass (4 minutes of speech take about 15 s here).
 from __future__ import annotations
 
 import re
-import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -33,13 +32,9 @@ MIN_SILENCE = 0.08
 BEAMS = ({"beam": 1e-120, "wbeam": 1e-100, "pbeam": 1e-120},
          {"beam": 1e-200, "wbeam": 1e-160, "pbeam": 1e-200})
 _FILLERS = {"<sil>", "<s>", "</s>", "[NOISE]", "sil"}
-#: A transcript that does not match squeezes many phones to the HMM's 3-frame minimum; correct
-#: ones stay under ~20% on our test set (wrong ones over 45%).
-MAX_MIN_DURATION_SHARE = 0.35
-#: Untranscribed speech: a run of at least this many seconds of 10 ms frames, inside an aligned
-#: silence, each louder than this fraction of the median speech phone's RMS. A stop's burst or
-#: a nasal's murmur at a silence's edge is far shorter.
-LOUD_SILENCE = (0.15, 0.35)
+#: A 10 ms frame is speech-loud above this fraction of the median speech phone's RMS (the retry's
+#: test for speech parked in a pause).
+LOUD_RATIO = 0.35
 #: pocketsphinx's probabilities of a silence and of a filler between words (``silprob``,
 #: ``fillprob``): its defaults, then those of the alignments tried in turn when an aligned pause
 #: holds at least `RETRY_LOUD_RUN` s of speech (real pauses survive even the last: their frames
@@ -47,6 +42,35 @@ LOUD_SILENCE = (0.15, 0.35)
 #: (measured), so they are a retry.
 PAUSE_PROBS = ((0.005, 1e-8), (1e-6, 1e-8), (1e-10, 1e-10), (1e-20, 1e-20))
 RETRY_LOUD_RUN = 0.08
+#: A quiet pause at least this long (s) must survive a retry.
+KEEP_PAUSE = 0.25
+
+
+#: Goodness of pronunciation (GOP) of a stretch of the alignment: its acoustic score per 10 ms
+#: frame. pocketsphinx scores every frame against that frame's best senone, so the alignment's
+#: score already is the log-likelihood ratio between the aligned states and an unconstrained
+#: state loop over the same frames (0 = the best the acoustic model can say; units: its scaled
+#: log, base 1.0001 shifted 10 bits). A word's confidence is exp(GOP / GOP_SCALE), in (0, 1].
+GOP_SCALE = 50.0
+#: A transcript whose words' mean confidence (geometric: exp(mean GOP / GOP_SCALE)) is under
+#: this does not fit the audio (``--min-confidence``).
+MIN_CONFIDENCE = 0.4
+#: A word whose GOP is this far under the recording's median word is not in the audio: the
+#: reference is the recording itself, so a noisy room or a synthetic voice that the acoustic model
+#: fits less well lowers every word alike and trips nothing. The margin grows by WORD_DROP[1] per
+#: tenfold of words past ten, since a long recording's worst word is worse by chance alone.
+WORD_DROP = (60.0, 10.0)
+#: A phone of at least LONG_PHONE[0] s that fits worse than LONG_PHONE[1], in the last word or a
+#: word before a pause (where missing words are absorbed), has absorbed words the transcript is
+#: missing (a long phone that fits, a drawn-out final fricative or a held vowel, is speech; and
+#: inside a long recording a stray one is more likely an alignment slip than a missing word).
+LONG_PHONE = (0.3, -55.0)
+#: A pause of at least PAUSE[0] s that fits silence worse than PAUSE[1], or worse than the
+#: recording's median word by PAUSE[2], holds speech the transcript does not have.
+PAUSE = (0.15, -40.0, 30.0)
+#: The values above come from `benchmarks/alignment.py --roc` (docs/speech.md): right, wrong,
+#: truncated and extra-word transcripts over 7 voices (natural recordings among them) and 6
+#: conditions.
 
 
 @dataclass(frozen=True)
@@ -55,17 +79,23 @@ class AlignedPhone:
     start: float  # s
     end: float    # s
     word: str | None
+    confidence: float | None = None  # the word's (0-1)
+    gop: float | None = None         # this phone's (a pause's too)
+    word_index: int | None = None    # which word of the transcript
 
 
 @dataclass
 class Alignment:
-    """Phones with times (s), the tags built from them, and the words that needed a
-    pronunciation from espeak-ng (``oov``: word -> ARPAbet)."""
+    """Phones with times (s), the tags built from them, the words with their times and
+    confidence (0-1), the words that needed a pronunciation from espeak-ng (``oov``: word ->
+    ARPAbet), and, with ``force``, what the checks would have refused (``flagged``)."""
 
     phones: list[AlignedPhone]
     tags: TagTrack
     words: list[tuple[str, float, float]]
     oov: dict[str, str] = field(default_factory=dict)
+    confidence: list[float] = field(default_factory=list)
+    flagged: list[str] = field(default_factory=list)
 
 
 def parse_dictionary(text: str, source: str = "dictionary") -> dict[str, str]:
@@ -97,28 +127,62 @@ def espeak_pronunciation(word: str) -> str:
     return " ".join(phones)
 
 
-class _Aligner:
-    """One pocketsphinx decoder per setting (beam index, `PAUSE_PROBS`), created on first
-    use (loading takes ~0.3 s), and the words this module added to each (pocketsphinx can add
-    words but not remove them)."""
+@lru_cache(maxsize=1)
+def _cmu_text() -> str:
+    """The CMU dictionary pocketsphinx ships (130k words), as text."""
+    import os
 
-    def __init__(self):
-        self.lock = threading.Lock()
-        self.decoders: dict[tuple[int, float, float], object] = {}
-        self.added: dict[tuple[int, float, float], dict[str, str]] = {}
+    import pocketsphinx
 
-    def decoder(self, key: tuple[int, float, float], fresh: bool = False):
-        if fresh or key not in self.decoders:
-            import pocketsphinx
-
-            self.decoders[key] = pocketsphinx.Decoder(lm=None, bestpath=False, loglevel="FATAL",
-                                                      silprob=key[1], fillprob=key[2],
-                                                      **BEAMS[key[0]])
-            self.added[key] = {}
-        return self.decoders[key], self.added[key]
+    path = os.path.join(os.path.dirname(pocketsphinx.__file__), "model", "en-us", "cmudict-en-us.dict")
+    return Path(path).read_text(encoding="utf-8")
 
 
-_ALIGNER = _Aligner()
+def _dictionary(words: list[str], user: dict[str, str]) -> tuple[str, dict[str, str]]:
+    """A pronunciation dictionary for just ``words`` (CMU format) and the words that took
+    espeak-ng's pronunciation. The CMU dictionary's lines for them (every variant) are found by
+    one regular expression (~30 ms, where pocketsphinx takes ~150 ms to load all 130k words); a
+    user entry for a word the CMU dictionary has becomes one more variant the aligner may pick."""
+    wanted = sorted(set(words))
+    pattern = re.compile(r"^(" + "|".join(map(re.escape, wanted)) + r")(?:\(\d+\))? ([^\n]*)$", re.M)
+    lines, have = [], {}
+    for m in pattern.finditer(_cmu_text()):
+        have.setdefault(m.group(1), []).append(m.group(2).split())
+        lines.append(m.group(0))
+    oov: dict[str, str] = {}
+    for w in wanted:
+        if w in user:
+            pron = user[w]
+        elif w in have:
+            continue
+        else:
+            pron = oov[w] = espeak_pronunciation(w)
+        if not pron:
+            raise InputError(f"no pronunciation for {w!r} (add it with --dict)", "--text")
+        if pron.split() in have.get(w, []):
+            continue
+        k = len(have.get(w, []))
+        lines.append(f"{w}({k + 1}) {pron}" if k else f"{w} {pron}")
+    return "\n".join(lines) + "\n", oov
+
+
+def _decoder(dictionary_text: str, beam: int, probs: tuple[float, float]):
+    """A pocketsphinx decoder over ``dictionary_text``. A fresh one per alignment: a decoder
+    carries feature state from one utterance to the next (the same audio aligned after another
+    gave another path, measured), and with a transcript-sized dictionary it loads in ~30 ms."""
+    import tempfile
+
+    import pocketsphinx
+
+    with tempfile.NamedTemporaryFile("w", suffix=".dict", delete=False, encoding="utf-8") as f:
+        f.write(dictionary_text)
+    try:
+        return pocketsphinx.Decoder(lm=None, bestpath=False, loglevel="FATAL", dict=f.name,
+                                    silprob=probs[0], fillprob=probs[1], **BEAMS[beam])
+    finally:
+        Path(f.name).unlink(missing_ok=True)
+
+
 
 
 def _run(dec, pcm: bytes, words: list[str]):
@@ -140,26 +204,20 @@ def _run(dec, pcm: bytes, words: list[str]):
     return dec.get_alignment(), got
 
 
-def _add_alternative(dec, word: str, pron: str) -> None:
-    """Add ``pron`` as the next alternative ``word(k)`` of a dictionary word, unless it is one
-    already; the aligner then picks the variant that fits (a CMU entry cannot be replaced)."""
-    k = 1
-    while (have := dec.lookup_word(word if k == 1 else f"{word}({k})")) is not None:
-        if have.split() == pron.split():
-            return
-        k += 1
-    dec.add_word(f"{word}({k})", pron, True)
-
-
 def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str, str] | None = None,
-          visemes: VisemeSet | None = None, source: str = "audio", stops: bool = True) -> Alignment:
+          visemes: VisemeSet | None = None, source: str = "audio", stops: bool = True,
+          min_confidence: float = MIN_CONFIDENCE, force: bool = False) -> Alignment:
     """Align ``text`` to audio ``samples`` (float, frames x channels or mono, any rate).
 
     With ``stops`` (the default) each stop's onset is moved to the start of its closure where the
-    audio shows one (`lipsync_core.speech.boundaries`).
+    audio shows one (`lipsync_core.speech.boundaries`). Every word gets a confidence (0-1, see
+    `GOP_SCALE`), carried by its tags.
 
     Raises `InputError` (naming ``source``) when the transcript has no words, the alignment fails,
-    or the aligned words differ from the transcript: never returns partial tags.
+    the aligned words differ from the transcript, or `implausible` finds something (the words'
+    mean confidence under ``min_confidence``, a word far under the others, a long phone that does
+    not fit, a pause that holds speech): never returns partial
+    tags. With ``force`` the last three are listed in ``flagged`` instead.
     """
     visemes = visemes or default_visemes()
     tokens = normalize(text)
@@ -177,83 +235,115 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     for probs in PAUSE_PROBS[1:]:
         if _loud_silence(phones, x)[1] < RETRY_LOUD_RUN:
             break
-        # the aligner parked speech in a pause and squeezed the words after it: align again with
-        # pauses made less likely, and keep that when it leaves no speech in a silence
+        # the aligner may have parked speech in a pause (its beam pruned the right path) and
+        # squeezed the words after it: align again with pauses made less likely, and keep that
+        # when it leaves no speech in a pause and keeps every quiet pause of the first
         try:
             again = _phones(_align_words(pcm, words, dictionary, probs, source, duration)[0], owner)
         except InputError:
             continue
-        if _loud_silence(again[0], x)[1] < RETRY_LOUD_RUN:
+        if _loud_silence(again[0], x)[1] < RETRY_LOUD_RUN and _keeps_pauses(phones, again[0], x):
             phones, word_times = again
-    _check_plausible(phones, x, source)
+    problems = implausible(phones, min_confidence)
+    if problems and not force:
+        raise InputError("; ".join(problems) + " (is the transcript right? --force keeps the "
+                         "alignment, flagged)", source)
     if stops:
         phones = refine_stops(phones, x, 16000)
-    return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov)
+    by_word = {p.word_index: p.confidence for p in phones if p.word_index is not None}
+    confidence = [by_word[i] for i in range(len(word_times))]
+    return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov,
+                     confidence, problems)
 
 
 def _align_words(pcm: bytes, words: list[str], dictionary: dict[str, str],
                  probs: tuple[float, float], source: str, duration: float):
-    """pocketsphinx's alignment of ``words`` to ``pcm`` as (word, start frame, frames, phones)
-    tuples, and the words that took espeak-ng's pronunciation; the wider beam is tried when the
-    first fails. Raises `InputError` when neither aligns the transcript."""
-    with _ALIGNER.lock:
-        oov: dict[str, str] = {}
-        result, got = None, None
-        for i in range(len(BEAMS)):
-            dec, added = _ALIGNER.decoder((i, *probs))
-            desired = {}
-            for w in dict.fromkeys(words):
-                if w in dictionary:
-                    desired[w] = dictionary[w]
-                elif w in added or dec.lookup_word(w) is None:
-                    desired[w] = espeak_pronunciation(w)
-            if any(w in added and added[w] != p for w, p in desired.items()):
-                dec, added = _ALIGNER.decoder((i, *probs), fresh=True)
-            for w, pron in desired.items():
-                if not pron:
-                    raise InputError(f"no pronunciation for {w!r} (add it with --dict)", "--text")
-                if w not in dictionary:
-                    oov[w] = pron
-                if w in added:
-                    continue
-                if dec.lookup_word(w) is None:
-                    dec.add_word(w, pron, True)
-                    added[w] = pron
-                else:
-                    _add_alternative(dec, w, pron)
-            result, got = _run(dec, pcm, words)
-            if result is not None:
-                break
-        if result is None:
-            if got:
-                raise InputError(f"aligned words differ from the transcript: got {' '.join(got)!r}, "
-                                 f"expected {' '.join(words)!r}", source)
-            raise InputError(f"alignment failed: the transcript ({len(words)} words) could not be "
-                             f"matched to {duration:.2f} s of audio (wrong transcript or audio?)",
-                             source)
-        return ([(w.name, w.start, w.duration, [(p.name, p.start, p.duration) for p in w])
-                 for w in result], oov)
+    """pocketsphinx's alignment of ``words`` to ``pcm`` as (word, start frame, frames, score,
+    phones) tuples (phones as (name, start, frames, score)), and the words that took espeak-ng's
+    pronunciation; the wider beam is tried when the first fails. Raises `InputError` when
+    neither aligns the transcript."""
+    text, oov = _dictionary(words, dictionary)
+    result, got = None, None
+    for i in range(len(BEAMS)):
+        result, got = _run(_decoder(text, i, probs), pcm, words)
+        if result is not None:
+            break
+    if result is None:
+        if got:
+            raise InputError(f"aligned words differ from the transcript: got {' '.join(got)!r}, "
+                             f"expected {' '.join(words)!r}", source)
+        raise InputError(f"alignment failed: the transcript ({len(words)} words) could not be "
+                         f"matched to {duration:.2f} s of audio (wrong transcript or audio?)", source)
+    return ([(w.name, w.start, w.duration, w.score,
+              [(p.name, p.start, p.duration, p.score) for p in w]) for w in result], oov)
 
 
 def _phones(aligned: list, owner: list[Token]):
-    """Phones (silences of at least `MIN_SILENCE` as SIL) and (word, start, end) times, in
-    seconds, from `_align_words`'s tuples; words are labelled with their transcript tokens."""
+    """Phones (silences of at least `MIN_SILENCE` as SIL) with their GOP and their word's
+    confidence, and (word, start, end) times, in seconds, from `_align_words`'s tuples; words are
+    labelled with their transcript tokens."""
     phones: list[AlignedPhone] = []
     word_times: list[tuple[str, float, float]] = []
     k = 0
-    for name, start, dur, ph in aligned:
+    for name, start, dur, score, ph in aligned:
         if name in _FILLERS or not ph:
             if dur * FRAME >= MIN_SILENCE:
-                phones.append(AlignedPhone("SIL", start * FRAME, (start + dur) * FRAME, None))
+                phones.append(AlignedPhone("SIL", start * FRAME, (start + dur) * FRAME, None,
+                                           gop=score / max(dur, 1)))
             continue
         token = bare_word(owner[k].text) or owner[k].text
         k += 1
         word_times.append((token, start * FRAME, (start + dur) * FRAME))
-        for pname, pstart, pdur in ph:
+        conf = round(float(np.exp(min(score / max(dur, 1), 0.0) / GOP_SCALE)), 4)
+        for pname, pstart, pdur, pscore in ph:
             if pname == "SIL":
                 continue
-            phones.append(AlignedPhone(pname, pstart * FRAME, (pstart + pdur) * FRAME, token))
+            phones.append(AlignedPhone(pname, pstart * FRAME, (pstart + pdur) * FRAME, token, conf,
+                                       pscore / max(pdur, 1), k - 1))
     return phones, word_times
+
+
+def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDENCE) -> list[str]:
+    """What in an alignment the audio does not support, one line each (times in s): a transcript
+    whose words' mean confidence is under ``min_confidence``, words far under the recording's own
+    level (`WORD_DROP`), long phones that do not fit (`LONG_PHONE`: words were absorbed), and
+    pauses whose frames are speech (`PAUSE`)."""
+    out = []
+    words: dict[int, list[AlignedPhone]] = {}
+    for p in phones:
+        if p.word_index is not None:
+            words.setdefault(p.word_index, []).append(p)
+    if not words:
+        return out
+    gop = {i: GOP_SCALE * float(np.log(max(ps[0].confidence or 1e-9, 1e-9))) for i, ps in words.items()}
+    median = float(np.median(list(gop.values())))
+    mean_conf = float(np.exp(np.mean(list(gop.values())) / GOP_SCALE))
+
+    def named(ids):
+        return ", ".join(f"{words[i][0].word!r} {words[i][0].start:.2f}-{words[i][-1].end:.2f} s "
+                         f"({words[i][0].confidence:.2f})" for i in ids)
+    if mean_conf < min_confidence:
+        worst = sorted(gop, key=gop.get)[:5]
+        out.append(f"the transcript does not fit the audio: its words' mean confidence is "
+                   f"{mean_conf:.2f} (< {min_confidence:g}); least supported: {named(sorted(worst))}")
+    margin = WORD_DROP[0] + WORD_DROP[1] * float(np.log10(max(len(gop), 10) / 10))
+    dropped = [i for i, g in gop.items() if g < median - margin]
+    if dropped:
+        out.append(f"words the audio does not have (far under the recording's other words): "
+                   f"{named(dropped)}")
+    last = max(words)
+    before_pause = {phones[k].word_index for k in range(len(phones) - 1)
+                    if phones[k + 1].phoneme == "SIL" and phones[k].word_index is not None}
+    for p in phones:
+        if (p.phoneme != "SIL" and p.end - p.start >= LONG_PHONE[0] and p.gop is not None
+                and p.gop < LONG_PHONE[1] and (p.word_index == last or p.word_index in before_pause)):
+            out.append(f"{p.phoneme} of {p.word!r} held {p.end - p.start:.2f} s at {p.start:.2f} s "
+                       "(words missing from the transcript?)")
+        elif (p.phoneme == "SIL" and p.end - p.start >= PAUSE[0] and p.gop is not None
+              and (p.gop < PAUSE[1] or p.gop < median - PAUSE[2])):
+            out.append(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript (it "
+                       "aligned as a pause)")
+    return out
 
 
 def _rms(x: np.ndarray, a: float, b: float) -> float:
@@ -261,39 +351,48 @@ def _rms(x: np.ndarray, a: float, b: float) -> float:
     return float(np.sqrt(np.mean(seg * seg))) if seg.size else 0.0
 
 
-def _loud_silence(phones: list[AlignedPhone], x: np.ndarray) -> tuple[AlignedPhone | None, float]:
-    """The aligned silence holding the longest run of speech-loud 10 ms frames (louder than
-    ``LOUD_SILENCE[1]`` of the median speech phone's RMS), and that run in seconds."""
+def _keeps_pauses(before: list[AlignedPhone], after: list[AlignedPhone], x: np.ndarray) -> bool:
+    """Whether every quiet pause of ``before`` (at least `KEEP_PAUSE` s, no speech-loud run of
+    `RETRY_LOUD_RUN`) is still, at least half of it, a pause in ``after``: a retry may give up a
+    short breath to free a parked word, not a pause between sentences."""
+    sils = [(p.start, p.end) for p in after if p.phoneme == "SIL"]
+    level = _speech_level(before, x)
+    for p in before:
+        if p.phoneme != "SIL" or p.end - p.start < KEEP_PAUSE or _loud_run(p, x, level) >= RETRY_LOUD_RUN:
+            continue
+        kept = sum(max(0.0, min(p.end, b) - max(p.start, a)) for a, b in sils)
+        if kept < 0.5 * (p.end - p.start):
+            return False
+    return True
+
+
+def _speech_level(phones: list[AlignedPhone], x: np.ndarray) -> float:
+    """The median RMS of the speech phones."""
     speech = [p for p in phones if p.phoneme != "SIL"]
-    level = np.median([_rms(x, p.start, p.end) for p in speech]) if speech else 0.0
+    return float(np.median([_rms(x, p.start, p.end) for p in speech])) if speech else 0.0
+
+
+def _loud_run(p: AlignedPhone, x: np.ndarray, level: float) -> float:
+    """The longest run (s) of 10 ms frames in ``p`` louder than `LOUD_RATIO` of ``level``."""
+    seg = x[int(p.start * 16000):int(p.end * 16000)]
+    frames = seg[: len(seg) // 160 * 160].reshape(-1, 160)
+    loud = np.sqrt((frames * frames).mean(axis=1)) > LOUD_RATIO * level
+    run = best = 0
+    for flag in loud:
+        run = run + 1 if flag else 0
+        best = max(best, run)
+    return best * FRAME
+
+
+def _loud_silence(phones: list[AlignedPhone], x: np.ndarray) -> tuple[AlignedPhone | None, float]:
+    """The aligned silence holding the longest run of speech-loud frames (`_loud_run`), and that
+    run in seconds."""
+    level = _speech_level(phones, x)
     worst: tuple[AlignedPhone | None, float] = (None, 0.0)
     for p in phones:
-        if p.phoneme != "SIL":
-            continue
-        seg = x[int(p.start * 16000):int(p.end * 16000)]
-        frames = seg[: len(seg) // 160 * 160].reshape(-1, 160)
-        loud = np.sqrt((frames * frames).mean(axis=1)) > LOUD_SILENCE[1] * level
-        run = best = 0
-        for flag in loud:
-            run = run + 1 if flag else 0
-            best = max(best, run)
-        if best * FRAME > worst[1]:
-            worst = (p, best * FRAME)
+        if p.phoneme == "SIL" and (run := _loud_run(p, x, level)) > worst[1]:
+            worst = (p, run)
     return worst
-
-
-def _check_plausible(phones: list[AlignedPhone], x: np.ndarray, source: str) -> None:
-    """Forced alignment always 'succeeds' when the search reaches the end; reject the two ways a
-    mismatched transcript shows: phones squeezed to the minimum, or speech left in a silence."""
-    speech = [p for p in phones if p.phoneme != "SIL"]
-    short = sum(1 for p in speech if p.end - p.start <= 3 * FRAME + 1e-9)
-    if len(speech) >= 8 and short / len(speech) > MAX_MIN_DURATION_SHARE:
-        raise InputError(f"alignment is implausible: {short} of {len(speech)} phones squeezed to the "
-                         "30 ms minimum (does the transcript match the audio?)", source)
-    p, run = _loud_silence(phones, x)
-    if p is not None and run >= LOUD_SILENCE[0]:
-        raise InputError(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript "
-                         "(it aligned as silence)", source)
 
 
 def tags_from_phones(phones: list, duration: float, visemes: VisemeSet | None = None,
@@ -313,12 +412,16 @@ def tags_from_phones(phones: list, duration: float, visemes: VisemeSet | None = 
             e["viseme"] = "sil"
         if p.word:
             e["word"] = p.word
+        if getattr(p, "confidence", None) is not None:
+            e["confidence"] = p.confidence
         entries.append(e)
     return build_track(entries, max(duration, entries[-1]["end"]), visemes, source=source)
 
 
 def align_file(audio_path: str | Path, text: str, dictionary: dict[str, str] | None = None,
-               visemes: VisemeSet | None = None) -> Alignment:
+               visemes: VisemeSet | None = None, min_confidence: float = MIN_CONFIDENCE,
+               force: bool = False) -> Alignment:
     """`align` on an audio file (WAV, FLAC, OGG, ...)."""
     data, sr = read_audio(audio_path)
-    return align(data, sr, text, dictionary, visemes, source=str(audio_path))
+    return align(data, sr, text, dictionary, visemes, source=str(audio_path),
+                 min_confidence=min_confidence, force=force)

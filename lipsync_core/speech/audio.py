@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import soundfile as sf
-from scipy.signal import resample_poly
 
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
@@ -29,6 +28,8 @@ def to_mono(data: np.ndarray, sr: int, target: int = 16000) -> np.ndarray:
     x = data.mean(axis=1) if data.ndim == 2 else np.asarray(data, dtype=np.float64)
     if sr != target:
         g = np.gcd(int(sr), int(target))
+        from scipy.signal import resample_poly  # only here: importing scipy.signal costs ~1 s
+
         x = resample_poly(x, target // g, sr // g)
     return x
 

@@ -14,7 +14,6 @@ import re
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import resample_poly
 
 from lipsync_core.errors import InputError
 from lipsync_core.speech import festival
@@ -115,6 +114,8 @@ def say(text: str, voice: str | None = None, rate: int = 160, pitch: int = 50,
     tags = build_track(entries, duration, visemes, source=source)
     if sample_rate != sr:
         g = np.gcd(sample_rate, sr)
+        from scipy.signal import resample_poly  # only here: importing scipy.signal costs ~1 s
+
         audio = resample_poly(audio.astype(np.float64), sample_rate // g, sr // g)
         audio = np.clip(np.round(audio), -32768, 32767).astype(np.int16)
     return Speech(audio, sample_rate, phones, tags, unknown)

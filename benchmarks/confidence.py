@@ -1,0 +1,141 @@
+"""Does `lipsync align` refuse a transcript that does not fit the audio, and only then?
+
+    .venv/bin/python benchmarks/alignment.py --roc [--limit N]    # prints this module's table
+
+Cases: sentences of benchmarks/sentences.txt spoken by espeak-ng (160 wpm; 120 and 220 wpm; pitch
+30 and 70) and Festival's slt and kal, plus the natural human recordings of
+`benchmarks/natural_speech.py`; each clean, with white noise at 30, 20 and 10 dB SNR, with
+reverberation (an exponentially decaying noise tail, RT60 0.5 s) and through a lossy codec (Ogg
+Vorbis at its lowest quality). Each against four transcripts: the right one, a wrong one (the next
+sentence's), a truncated one (the last two words dropped) and one with two extra words. A case is
+refused when the alignment fails or `implausible` finds anything at the given minimum confidence.
+"""
+
+from __future__ import annotations
+
+import io
+import shutil
+import sys
+from collections.abc import Iterator
+
+import numpy as np
+
+KINDS = ("right", "wrong", "truncated", "extra")
+CONDITIONS = ("clean", "snr30", "snr20", "snr10", "reverb", "vorbis")
+THRESHOLDS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
+ESPEAK_VARIANTS = {"espeak": {}, "espeak 120wpm": {"rate": 120}, "espeak 220wpm": {"rate": 220},
+                   "espeak pitch30": {"pitch": 30}, "espeak pitch70": {"pitch": 70}}
+
+
+def degrade(x: np.ndarray, sr: int, condition: str, seed: int) -> np.ndarray:
+    """``x`` (float, mono) under ``condition`` (one of `CONDITIONS`)."""
+    from lipsync_core.speech.accuracy import add_noise
+
+    if condition.startswith("snr"):
+        return add_noise(x, float(condition[3:]), seed)
+    if condition == "reverb":
+        rng = np.random.default_rng(seed)
+        t = np.arange(int(0.5 * sr)) / sr
+        ir = rng.standard_normal(t.size) * np.exp(-6.9 * t / 0.5)  # -60 dB at 0.5 s
+        ir[0] = 1.0
+        from scipy.signal import fftconvolve
+
+        y = fftconvolve(x, ir / np.sqrt(np.sum(ir * ir)))[: len(x)]
+        return y / max(1e-9, np.abs(y).max()) * 0.9
+    if condition == "vorbis":
+        import soundfile as sf
+
+        buf = io.BytesIO()
+        sf.write(buf, x, sr, format="OGG", subtype="VORBIS", compression_level=1.0)
+        buf.seek(0)
+        return sf.read(buf)[0]
+    return x
+
+
+def transcripts(text: str, other: str) -> dict[str, str]:
+    words = text.split()
+    out = {"right": text, "wrong": other, "extra": text.rstrip(".?!") + " right away"}
+    if len(words) >= 4:
+        out["truncated"] = " ".join(words[:-2])
+    return out
+
+
+def voices(texts: list[str]) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
+    """(voice, index, float audio, rate, transcript) for every synthetic and natural recording."""
+    from lipsync_core.speech.tts import say
+
+    for label, kw in ESPEAK_VARIANTS.items():
+        for i, text in enumerate(texts):
+            sp = say(text, **kw)
+            yield label, i, sp.audio / 32768.0, sp.sample_rate, text
+    if shutil.which("festival"):
+        from lipsync_core.speech.festival import synthesize
+
+        for name in ("slt", "kal"):
+            for i, text in enumerate(texts):
+                audio, sr, _ = synthesize(text, name)
+                yield f"festival {name}", i, audio, sr, text
+    try:
+        from natural_speech import clips
+        for i, (_, x, sr, text) in enumerate(clips()):
+            yield "natural", i, np.asarray(x, float), sr, text
+    except OSError as e:
+        print(f"natural recordings left out ({e})", file=sys.stderr)
+
+
+def measure(texts: list[str]) -> list[dict]:
+    """One row per case: voice, condition, kind, and what the aligner found (``failed``; the
+    lowest word confidence; the threshold-free findings)."""
+    from lipsync_core.errors import InputError
+    from lipsync_core.speech.align import align, implausible
+
+    rows = []
+    by_voice: dict[str, list] = {}
+    for v in voices(texts):
+        by_voice.setdefault(v[0], []).append(v)
+    for label, items in by_voice.items():
+        for n, (_, i, x, sr, text) in enumerate(items):
+            other = items[(n + 1) % len(items)][4]
+            for condition in CONDITIONS:
+                y = degrade(x, sr, condition, seed=i)
+                for kind, tr in transcripts(text, other).items():
+                    row = {"voice": label, "condition": condition, "kind": kind, "failed": False,
+                           "min_confidence": 1.0, "other": [], "confidence": []}
+                    try:
+                        a = align(y, sr, tr, force=True)
+                        row["confidence"] = a.confidence
+                        row["phones"] = [(q.phoneme, round(q.end - q.start, 3), q.gop,
+                                          q.word_index) for q in a.phones]
+                        row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
+                        row["other"] = implausible(a.phones, 0.0)
+                    except InputError:
+                        row["failed"] = True
+                    rows.append(row)
+            print(f"  {label} {n + 1}/{len(items)}", file=sys.stderr)
+    return rows
+
+
+def refused(row: dict, threshold: float) -> bool:
+    return row["failed"] or bool(row["other"]) or row["min_confidence"] < threshold
+
+
+def print_roc(rows: list[dict], default: float) -> None:
+    print("\nTranscript checks: share refused, by transcript kind and minimum confidence "
+          f"(default {default:g}; target: every wrong and truncated one refused, no right one)")
+    print(f"{'kind':10} {'cases':>6} " + " ".join(f"{t:>6g}" for t in THRESHOLDS))
+    for kind in KINDS:
+        sel = [r for r in rows if r["kind"] == kind]
+        print(f"{kind:10} {len(sel):6d} " + " ".join(
+            f"{np.mean([refused(r, t) for r in sel]):6.3f}" for t in THRESHOLDS))
+    print(f"\nAt the default {default:g}, by voice and condition (right refused / wrong accepted / "
+          "truncated accepted / extra accepted):")
+    groups = sorted({(r["voice"], r["condition"]) for r in rows})
+    for voice, cond in groups:
+        sel = [r for r in rows if r["voice"] == voice and r["condition"] == cond]
+        cells = []
+        for kind in KINDS:
+            k = [r for r in sel if r["kind"] == kind]
+            bad = sum(refused(r, default) for r in k) if kind == "right" else sum(
+                not refused(r, default) for r in k)
+            cells.append(f"{bad}/{len(k)}")
+        print(f"  {voice:16} {cond:7} " + "  ".join(f"{c:>7}" for c in cells))

@@ -1,0 +1,148 @@
+"""Alignment confidence on audio that is not espeak-ng's: natural human recordings (pocketsphinx's
+own test data, `benchmarks/natural_speech.py`, fetched by `make test`) and Festival speech; and
+phone recognition without a transcript."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from conftest import ROOT
+from lipsync_core.errors import InputError
+from lipsync_core.speech.align import align
+from lipsync_core.tags import parse_tags_csv, parse_tags_json
+
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from natural_speech import CACHE, clips  # noqa: E402
+
+natural = pytest.mark.skipif(not (CACHE / "done").exists(),
+                             reason="natural recordings not fetched (make natural-speech)")
+
+
+@pytest.fixture(scope="module")
+def recordings():
+    return clips()
+
+
+@natural
+def test_natural_recordings_right_transcripts_pass_with_confident_words(recordings):
+    for name, x, sr, text in recordings:
+        a = align(x, sr, text, source=name)
+        assert a.flagged == [] and len(a.confidence) == len(a.words)
+        assert all(0.0 < c <= 1.0 for c in a.confidence)
+        tagged = [t for t in a.tags.tags if t.word]
+        assert tagged and all(t.confidence is not None for t in tagged)
+
+
+@natural
+def test_natural_recordings_wrong_and_truncated_transcripts_are_refused(recordings):
+    """At the default operating point (docs/speech.md: chosen so that no right transcript of the
+    benchmark's natural recordings is refused), most wrong and truncated ones are."""
+    long = [r for r in recordings if len(r[3].split()) >= 6]
+    assert len(long) >= 5
+
+    def refused(x, sr, text, name):
+        try:
+            align(x, sr, text, source=name)
+        except InputError as e:
+            assert "transcript" in e.message
+            return True
+        return False
+    wrong = [refused(x, sr, long[(k + 1) % len(long)][3], name)
+             for k, (name, x, sr, _) in enumerate(long)]
+    short = [refused(x, sr, " ".join(text.split()[:-2]), name) for name, x, sr, text in long]
+    assert sum(wrong) == len(long)
+    assert sum(short) >= len(long) - 1
+
+
+@natural
+def test_force_keeps_a_doubtful_alignment_and_says_what_is_wrong(recordings, tmp_path):
+    long = [r for r in recordings if len(r[3].split()) >= 6]
+    name, x, sr, text = long[0]
+    wav = tmp_path / "a.wav"
+    sf.write(wav, x, sr)
+    cli = [sys.executable, "-m", "lipsync_core.cli", "align", str(wav), "--text", long[1][3]]
+    r = subprocess.run(cli + ["-o", str(tmp_path / "no.json")], capture_output=True, text=True)
+    assert r.returncode == 2 and "transcript" in r.stderr and not (tmp_path / "no.json").exists()
+    r = subprocess.run(cli + ["-o", str(tmp_path / "yes.csv"), "--force"], capture_output=True,
+                       text=True)
+    assert r.returncode == 0 and "kept by --force" in r.stderr
+    track = parse_tags_csv((tmp_path / "yes.csv").read_text())
+    assert "does not fit" in r.stderr or "does not have" in r.stderr
+    assert min(t.confidence for t in track.tags if t.confidence is not None) < 0.4
+    r = subprocess.run(cli + ["-o", str(tmp_path / "x.json"), "--min-confidence", "1.5"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--min-confidence" in r.stderr
+
+
+def test_confidence_in_tags_is_validated():
+    head = {"format": "lipsync.tags", "version": 1, "duration": 1.0}
+    ok = {**head, "tags": [{"time": 0, "viseme": "sil", "confidence": 0.5}]}
+    assert parse_tags_json(ok).tags[0].confidence == 0.5
+    for bad in (1.5, -0.1, "high", True, float("nan")):
+        with pytest.raises(InputError, match="confidence"):
+            parse_tags_json({**head, "tags": [{"time": 0, "viseme": "sil", "confidence": bad}]})
+
+
+@pytest.mark.skipif(subprocess.run(["which", "festival"], capture_output=True).returncode != 0,
+                    reason="festival not installed")
+@pytest.mark.parametrize("voice", ["slt", "kal"])
+def test_festival_speech_right_passes_wrong_is_refused(voice):
+    from lipsync_core.speech.festival import synthesize
+
+    texts = ["The quick brown fox jumps over the lazy dog.",
+             "Please call Stella and ask her to bring these things with her from the store."]
+    for k, text in enumerate(texts):
+        audio, sr, _ = synthesize(text, voice)
+        assert align(audio, sr, text).flagged == []
+        with pytest.raises(InputError, match="transcript"):
+            align(audio, sr, texts[1 - k])
+
+
+@pytest.mark.skipif(subprocess.run(["which", "festival"], capture_output=True).returncode != 0,
+                    reason="festival not installed")
+def test_no_transcript_recognizes_phones_with_confidence(tmp_path):
+    """Phone recognition on Festival's slt (espeak-ng's formant voice defeats pocketsphinx's
+    acoustic model, as it does Rhubarb's: see the alignment benchmark)."""
+    wav, tags = tmp_path / "a.wav", tmp_path / "truth.json"
+    text = "Bob may buy my big blue boat, if Fiona finds five of them."
+    subprocess.run([sys.executable, "-m", "lipsync_core.cli", "say", text, "-o", str(wav),
+                    "--tags", str(tags), "--engine", "festival", "--voice", "slt"],
+                   check=True, capture_output=True)
+    out = tmp_path / "rec.json"
+    r = subprocess.run([sys.executable, "-m", "lipsync_core.cli", "align", str(wav), "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rec = json.loads(out.read_text())["tags"]
+    truth = json.loads(tags.read_text())["tags"]
+    assert all("word" not in t for t in rec)
+    assert all(0 < t["confidence"] <= 1 for t in rec if t["viseme"] != "sil")
+
+    def hits(phonemes, viseme):
+        cues = [(t["time"], t["end"]) for t in rec if t["viseme"] == viseme]
+        mids = [(t["time"] + t["end"]) / 2 for t in truth if t.get("phoneme") in phonemes]
+        return np.mean([any(a <= m < b for a, b in cues) for m in mids])
+
+    assert hits(("P", "B", "M"), "PP") >= 0.6
+    assert hits(("F", "V"), "FF") >= 0.6
+
+
+@natural
+def test_first_alignment_of_a_process_matches_a_later_one(recordings, tmp_path):
+    """A command's first decoder loads only the transcript's words of the CMU dictionary; the
+    result must be the one the whole dictionary gives."""
+    from lipsync_core.speech.align import align_file
+
+    name, x, sr, text = recordings[0]
+    wav = tmp_path / "a.wav"
+    sf.write(wav, x, sr)
+    out = tmp_path / "cli.json"
+    r = subprocess.run([sys.executable, "-m", "lipsync_core.cli", "align", str(wav), "--text", text,
+                        "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    align(*recordings[1][1:3], recordings[1][3])  # this process now holds a whole-dictionary decoder
+    here = align_file(wav, text).tags.to_json()
+    assert json.loads(out.read_text()) == json.loads(json.dumps(here))
