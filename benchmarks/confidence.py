@@ -22,7 +22,7 @@ import numpy as np
 
 KINDS = ("right", "wrong", "truncated", "extra")
 CONDITIONS = ("clean", "snr30", "snr20", "snr10", "reverb", "vorbis")
-THRESHOLDS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
+THRESHOLDS = (0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6)
 ESPEAK_VARIANTS = {"espeak": {}, "espeak 120wpm": {"rate": 120}, "espeak 220wpm": {"rate": 220},
                    "espeak pitch30": {"pitch": 30}, "espeak pitch70": {"pitch": 70}}
 
@@ -116,11 +116,17 @@ def measure(texts: list[str]) -> list[dict]:
 
 
 def refused(row: dict, threshold: float) -> bool:
-    return row["failed"] or bool(row["other"]) or row["min_confidence"] < threshold
+    """The aligner's verdict at ``min_confidence`` = ``threshold``: ``other`` holds what
+    `implausible` finds at 0 (everything but the mean-confidence rule)."""
+    if row["failed"] or row["other"]:
+        return True
+    conf = row["confidence"]
+    return bool(conf) and float(np.exp(np.mean(np.log(np.maximum(conf, 1e-9))))) < threshold
 
 
 def print_roc(rows: list[dict], default: float) -> None:
-    print("\nTranscript checks: share refused, by transcript kind and minimum confidence "
+    print("\nTranscript checks: share refused, by transcript kind and --min-confidence (the words' "
+          "mean confidence; the other checks as they are) "
           f"(default {default:g}; target: every wrong and truncated one refused, no right one)")
     print(f"{'kind':10} {'cases':>6} " + " ".join(f"{t:>6g}" for t in THRESHOLDS))
     for kind in KINDS:

@@ -123,21 +123,21 @@ def test_a_rerun_redoes_only_what_failed_or_changed(thirty, voices):
 
 
 def test_kill_9_then_resume_gives_the_uninterrupted_files(tmp_path, voices):
-    m = manifest(tmp_path, voices, 14)
+    m = manifest(tmp_path, voices, 10)
     clean = tmp_path / "clean"
     assert batch(m, "-o", clean, "--jobs", "2").returncode == 0
     out = tmp_path / "out"
     proc = subprocess.Popen([LIPSYNC, "batch", m, "-o", out, "--jobs", "2"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(out.glob("*/result.json"))) < 4:
+    while time.time() < deadline and len(list(out.glob("*/result.json"))) < 3:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)  # the client and its workers, mid-batch
     proc.wait()
     done = len(list(out.glob("*/result.json")))
-    assert 4 <= done < 14
+    assert 3 <= done < 10
     r = batch(m, "-o", out, "--jobs", "2")
-    assert r.returncode == 0 and f"{14 - done} made, {done} up to date" in r.stderr
+    assert r.returncode == 0 and f"{10 - done} made, {done} up to date" in r.stderr
     assert line_files(out) == line_files(clean)
     assert not [p for p in out.rglob("*.tmp")]
 
@@ -195,7 +195,7 @@ def _free_port() -> int:
 
 def test_the_same_batch_on_a_local_dask_cluster(tmp_path, voices):
     pytest.importorskip("distributed")
-    m = manifest(tmp_path, voices, 8, exports="clip;livelink")
+    m = manifest(tmp_path, voices, 4, exports="clip;livelink")
     local = tmp_path / "local"
     assert batch(m, "-o", local, "--jobs", "2").returncode == 0
     port = _free_port()

@@ -10,6 +10,7 @@ minutes align in one pass (4 minutes of speech take about 15 s here).
 from __future__ import annotations
 
 import re
+import statistics
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -316,7 +317,7 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
     if not words:
         return out
     gop = {i: GOP_SCALE * float(np.log(max(ps[0].confidence or 1e-9, 1e-9))) for i, ps in words.items()}
-    median = float(np.median(list(gop.values())))
+    median = statistics.median(gop.values())
     mean_conf = float(np.exp(np.mean(list(gop.values())) / GOP_SCALE))
 
     def named(ids):
@@ -369,7 +370,8 @@ def _keeps_pauses(before: list[AlignedPhone], after: list[AlignedPhone], x: np.n
 def _speech_level(phones: list[AlignedPhone], x: np.ndarray) -> float:
     """The median RMS of the speech phones."""
     speech = [p for p in phones if p.phoneme != "SIL"]
-    return float(np.median([_rms(x, p.start, p.end) for p in speech])) if speech else 0.0
+    # statistics, not numpy: np.median imports numpy.ma (~20 ms of a one-line command)
+    return statistics.median(_rms(x, p.start, p.end) for p in speech) if speech else 0.0
 
 
 def _loud_run(p: AlignedPhone, x: np.ndarray, level: float) -> float:
