@@ -12,7 +12,7 @@ from importlib import resources
 from pathlib import Path
 
 from lipsync_core.errors import InputError
-from lipsync_core.speech.phonemes import ipa_to_arpabet
+from lipsync_core.speech.phonemes import ipa_to_arpabet, ipa_visemes
 from lipsync_core.tags import MIN_GAP, TagTrack, build_track, parse_tags_csv
 from lipsync_core.visemes import VisemeSet, default_visemes, normalize_phoneme
 
@@ -36,13 +36,23 @@ def label_entry(label: str, visemes: VisemeSet, source: str, where: str) -> dict
         return {"viseme": "sil", "phoneme": "SIL"}
     if s in visemes:
         return {"viseme": s}
-    if _ARPABET.match(s) and visemes.viseme_for_phoneme(s):
+    # lower-case "y" is IPA's rounded vowel (French "lune", German "über"), upper-case "Y" the
+    # ARPAbet glide; every other one- or two-letter ARPAbet label reads the same either way
+    if _ARPABET.match(s) and visemes.viseme_for_phoneme(s) and s != "y":
         return {"phoneme": normalize_phoneme(s)}
     try:
-        arpa = ipa_to_arpabet(s)
-    except KeyError as e:
-        raise InputError(f"label {s!r}: unknown symbol {e.args[0]!r} (expected ARPAbet, IPA or a "
-                         "viseme name)", source, where) from None
+        arpa = ipa_to_arpabet(s)  # English IPA (Montreal Forced Aligner's English models) first
+    except KeyError:
+        arpa = None
+    if arpa is None:  # any other language: by place, manner, height and rounding
+        try:
+            segments = ipa_visemes(s)
+        except KeyError as e:
+            raise InputError(f"label {s!r}: unknown symbol {e.args[0]!r} (expected ARPAbet, IPA or "
+                             "a viseme name)", source, where) from None
+        if segments:
+            return {"viseme": segments[0][1], "phoneme": s}
+        arpa = []
     if not arpa:
         return {"viseme": "sil", "phoneme": "SIL"}
     return {"phoneme": arpa[0]}

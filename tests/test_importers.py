@@ -171,3 +171,64 @@ def test_fuzz_textgrid(text):
 def test_fuzz_rhubarb(text):
     with contextlib.suppress(InputError):
         parse_rhubarb(text)
+
+
+# The IPA chart's pulmonic consonants and vowels, each with what its class must look like on
+# the face; a future edit of data/ipa_visemes.toml that breaks one fails here.
+IPA_EXPECTED = {
+    "PP": "p b m ɸ β ʙ", "FF": "f v ɱ ʋ", "TH": "θ ð", "DD": "t d ʈ ɖ",
+    "SS": "s z", "CH": "ʃ ʒ ʂ ʐ ɕ ʑ", "nn": "n ɳ l ɭ ʎ ɲ", "RR": "r ɾ ɹ ɻ ʀ",
+    "kk": "k g c ɟ q ɢ x ɣ χ ʁ ç ʝ ŋ ɴ h ɦ ʔ ħ ʕ",
+    "ou": "w y ʏ ʉ u ʊ", "oh": "ø œ o ɔ ɒ", "ih": "j i ɪ ɨ ɯ", "E": "e ɛ",
+    "aa": "ə ɐ ʌ æ a ɑ",
+}
+
+
+def test_every_ipa_symbol_maps_by_its_class():
+    from lipsync_core.speech.phonemes import ipa_viseme_table, ipa_visemes
+
+    for viseme, symbols in IPA_EXPECTED.items():
+        for sym in symbols.split():
+            got = ipa_visemes(sym)
+            assert len(got) == 1 and got[0][1] == viseme, sym
+    table = ipa_viseme_table()
+    rounded = set("y ʏ ʉ u ʊ ø œ ɵ ɞ o ɔ ɶ ɒ w ɥ".split())
+    for sym, viseme in table.items():
+        if sym in rounded:
+            assert viseme in ("ou", "oh"), sym        # rounded sounds narrow
+        elif viseme in ("ou", "oh"):
+            assert sym in rounded or sym == "ʍ", sym  # and nothing else does
+    # diacritics, length, stress, tone and tie bars do not change the class
+    for label, viseme in (("bʲ", "PP"), ("ˈaː", "aa"), ("ɛ̃", "E"), ("t͡ʃ", "CH"), ("pʰ", "PP"),
+                          ("ɔ̃", "oh"), ("a˥˩", "aa"), ("m̩", "PP"), ("v̥", "FF")):
+        assert ipa_visemes(label)[0][1] == viseme, label
+    with pytest.raises(KeyError):
+        ipa_visemes("ǃ")  # a click: not in the table, named
+
+
+def _textgrid(labels: list[str], step: float = 0.1) -> str:
+    n = len(labels)
+    rows = []
+    for i, lab in enumerate(labels):
+        rows += [f"{i * step:.3f}", f"{(i + 1) * step:.3f}", f'"{lab}"']
+    return ("File type = \"ooTextFile\"\nObject class = \"TextGrid\"\n\n0\n"
+            f"{n * step:.3f}\n<exists>\n1\n\"IntervalTier\"\n\"phones\"\n0\n{n * step:.3f}\n{n}\n"
+            + "\n".join(rows) + "\n")
+
+
+@pytest.mark.parametrize("labels, visemes", [
+    # French "bonjour, une fenêtre" as Montreal Forced Aligner's French IPA model writes it
+    (["", "b", "ɔ̃", "ʒ", "u", "ʁ", "y", "n", "f", "ə", "n", "ɛ", "t", "ʁ", ""],
+     ["sil", "PP", "oh", "CH", "ou", "kk", "ou", "nn", "FF", "aa", "nn", "E", "DD", "kk", "sil"]),
+    # German "schöne Pfeife"
+    (["ʃ", "øː", "n", "ə", "pf", "aɪ̯", "f", "ə"],
+     ["CH", "oh", "nn", "aa", "PP", "aa", "FF", "aa"]),
+])
+def test_ipa_textgrids_of_other_languages_import(labels, visemes):
+    tr = parse_textgrid(_textgrid(labels))
+    got = [t.viseme for t in tr.tags]
+    # neighbours with the same viseme merge into one tag
+    want = [v for i, v in enumerate(visemes) if i == 0 or v != visemes[i - 1]]
+    assert got == want
+    with pytest.raises(InputError, match="unknown symbol"):
+        parse_textgrid(_textgrid(["b", "ǃ"]))
