@@ -166,10 +166,13 @@ def cmd_say(args) -> int:
                      pitch=50 if args.pitch is None else args.pitch, sample_rate=args.rate,
                      visemes=load_visemes(args.visemes), engine=args.engine)
     except EspeakError as e:
-        raise InputError(str(e), "espeak-ng") from None
+        from lipsync_core.speech.espeak import voices
+
+        listed = f" (espeak-ng's voices: {', '.join(voices())})" if "unknown" in str(e) else ""
+        raise InputError(f"{e}{listed}", "--voice" if listed else "espeak-ng") from None
     if speech.unknown:
-        print(f"lipsync say: warning: espeak phonemes without an ARPAbet mapping (taken as AH): "
-              f"{' '.join(sorted(set(speech.unknown)))}", file=sys.stderr)
+        print(f"lipsync say: warning: espeak phonemes without a viseme mapping (taken as a neutral "
+              f"vowel): {' '.join(sorted(set(speech.unknown)))}", file=sys.stderr)
     write_wav(args.output, speech.audio, speech.sample_rate)
     if args.tags:
         write_tags(args.tags, speech.tags)
@@ -256,8 +259,9 @@ def register(commands) -> None:
     p.add_argument("--engine", choices=["espeak", "festival"], default="espeak",
                    help="espeak-ng (formant, robotic) or Festival (slt: HTS, trained on a human "
                         "speaker; default %(default)s)")
-    p.add_argument("--voice", help="espeak-ng voice (default en-us), or Festival voice: slt, kal "
-                                   "or an installed one's name (default slt)")
+    p.add_argument("--voice", help="espeak-ng voice, any language it speaks (default en-us; fr, de, "
+                                   "es, ...: visemes from its IPA), or Festival voice: slt, kal or an "
+                                   "installed one's name (default slt)")
     p.add_argument("--speed", type=int, help="espeak only: words per minute (default 160)")
     p.add_argument("--pitch", type=int, help="espeak only: 0-100 (default 50)")
     p.add_argument("--rate", type=int, default=16000, help="sample rate, Hz (default %(default)s)")

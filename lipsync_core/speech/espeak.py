@@ -16,7 +16,7 @@ import numpy as np
 
 _EVENT_WORD, _EVENT_SENTENCE, _EVENT_END, _EVENT_PHONEME = 1, 2, 5, 7
 _AUDIO_OUTPUT_SYNCHRONOUS = 2
-_INIT_PHONEME_EVENTS, _INIT_DONT_EXIT = 0x0001, 0x8000
+_INIT_PHONEME_EVENTS, _INIT_PHONEME_IPA, _INIT_DONT_EXIT = 0x0001, 0x0002, 0x8000
 _POS_CHARACTER, _CHARS_UTF8 = 1, 1
 _RATE, _PITCH = 1, 3
 
@@ -75,17 +75,25 @@ class _Espeak:
         self.lib.espeak_TextToPhonemes.restype = ctypes.c_char_p
         self.lib.espeak_TextToPhonemes.argtypes = [ctypes.POINTER(ctypes.c_char_p), ctypes.c_int,
                                                    ctypes.c_int]
-        data = espeakng_loader.get_data_path().encode()
-        self.rate = self.lib.espeak_Initialize(_AUDIO_OUTPUT_SYNCHRONOUS, 0, data,
-                                               _INIT_PHONEME_EVENTS | _INIT_DONT_EXIT)
-        if self.rate <= 0:
-            raise EspeakError("espeak-ng failed to initialise")
+        self._data = espeakng_loader.get_data_path().encode()
         self._chunks: list[np.ndarray] = []
         self._events: list[tuple[int, int, int, int, bytes]] = []
         self._cb = _CALLBACK(self._on_audio)  # kept alive as long as the library may call it
-        self.lib.espeak_SetSynthCallback(self._cb)
         self.lock = threading.Lock()
-        self.voice: str | None = None
+        self.ipa: bool | None = None
+        self._start(ipa=False)
+
+    def _start(self, ipa: bool) -> None:
+        """(Re)initialise the library: phoneme events carry mnemonics, or IPA with ``ipa`` (a
+        flag of the initialisation, so switching means starting again)."""
+        if self.ipa is not None:
+            self.lib.espeak_Terminate()
+        flags = _INIT_PHONEME_EVENTS | _INIT_DONT_EXIT | (_INIT_PHONEME_IPA if ipa else 0)
+        self.rate = self.lib.espeak_Initialize(_AUDIO_OUTPUT_SYNCHRONOUS, 0, self._data, flags)
+        if self.rate <= 0:
+            raise EspeakError("espeak-ng failed to initialise")
+        self.lib.espeak_SetSynthCallback(self._cb)
+        self.ipa, self.voice = ipa, None
 
     def _on_audio(self, wav, n, events) -> int:
         if n > 0:
@@ -117,14 +125,18 @@ def engine() -> _Espeak:
         return _engine
 
 
-def synthesize(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50) -> Synthesis:
+def synthesize(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50,
+               ipa: bool = False) -> Synthesis:
     """Speak ``text``: int16 audio and the phoneme and word events espeak-ng produced.
 
-    ``rate`` in words per minute (80-450), ``pitch`` 0-100. Word events' text positions are
+    ``rate`` in words per minute (80-450), ``pitch`` 0-100. Phoneme events name espeak's
+    mnemonics, or with ``ipa`` the phonemes in IPA (pauses as ""). Word events' text positions are
     0-based character offsets into ``text``.
     """
     e = engine()
     with e.lock:
+        if e.ipa != ipa:
+            e._start(ipa)
         e.set_voice(voice)
         e.lib.espeak_SetParameter(_RATE, int(rate), 0)
         e.lib.espeak_SetParameter(_PITCH, int(pitch), 0)
@@ -147,6 +159,8 @@ def text_to_phonemes(text: str, voice: str = "en-us") -> list[str]:
     """espeak-ng's phoneme mnemonics for ``text`` (one clause), stress marks kept."""
     e = engine()
     with e.lock:
+        if e.ipa:
+            e._start(False)
         e.set_voice(voice)
         buf = ctypes.c_char_p(text.encode("utf-8"))
         out: list[str] = []
@@ -158,6 +172,30 @@ def text_to_phonemes(text: str, voice: str = "en-us") -> list[str]:
             if res:
                 out.extend(res.decode("utf-8", "replace").split())
     return out
+
+
+class _Voice(ctypes.Structure):
+    _fields_ = [("name", ctypes.c_char_p), ("languages", ctypes.c_char_p),
+                ("identifier", ctypes.c_char_p), ("gender", ctypes.c_ubyte), ("age", ctypes.c_ubyte),
+                ("variant", ctypes.c_ubyte), ("xx1", ctypes.c_ubyte), ("score", ctypes.c_int),
+                ("spare", ctypes.c_void_p)]
+
+
+def voices() -> list[str]:
+    """The language names of every espeak-ng voice (``en-us``, ``fr-fr``, ``de`` ...), sorted:
+    what ``--voice`` accepts."""
+    e = engine()
+    with e.lock:
+        e.lib.espeak_ListVoices.restype = ctypes.POINTER(ctypes.POINTER(_Voice))
+        e.lib.espeak_ListVoices.argtypes = [ctypes.c_void_p]
+        arr = e.lib.espeak_ListVoices(None)
+        out, i = set(), 0
+        while arr[i]:
+            langs = arr[i].contents.languages  # a priority byte, then the language name
+            if langs and len(langs) > 1:
+                out.add(langs[1:].decode("utf-8", "replace"))
+            i += 1
+    return sorted(out)
 
 
 def version() -> str:

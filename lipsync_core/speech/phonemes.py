@@ -57,7 +57,7 @@ def ipa_to_arpabet(label: str) -> list[str]:
 
 
 #: Combining marks and modifier letters dropped before an IPA viseme lookup (tone letters too).
-_IPA_MODIFIERS = set("ˈˌːˑʰʷʲˠˤʼ˞ˀ˥˦˧˨˩ⁿˡ‿.")
+_IPA_MODIFIERS = set("ˈˌːˑʰʷʲˠˤʼ˞ˀ˥˦˧˨˩ⁿˡ‿.-")  # "-": espeak marks a syllable edge
 
 
 @cache

@@ -11,7 +11,7 @@ they are.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -34,12 +34,14 @@ _FRAME = 0.005  # s
 
 @dataclass(frozen=True)
 class Phone:
-    """An ARPAbet phone with its onset and end (s), and the transcript word it belongs to."""
+    """A phone with its onset and end (s) and the transcript word it belongs to: ARPAbet for
+    English; for another language its IPA, with the viseme `ipa_visemes` gives it."""
 
     phoneme: str
     start: float
     end: float
     word: str | None
+    viseme: str | None = None
 
 
 @dataclass
@@ -50,7 +52,7 @@ class Speech:
     sample_rate: int
     phones: list[Phone]
     tags: TagTrack
-    unknown: list[str] = field(default_factory=list)  # espeak mnemonics with no ARPAbet mapping
+    unknown: list[str] = field(default_factory=list)  # espeak phonemes with no mapping
 
 
 def _frame_rms(audio: np.ndarray, sr: int) -> np.ndarray:
@@ -98,9 +100,12 @@ def say(text: str, voice: str | None = None, rate: int = 160, pitch: int = 50,
     if engine == "festival":
         audio, sr, phones = _festival_phones(text, voice)
         unknown, source = [], f"festival {voice}"
-    else:
+    elif voice.lower().startswith("en"):
         audio, sr, phones, unknown = _espeak_phones(text, voice, rate, pitch)
         source = "espeak-ng"
+    else:  # any other language: espeak's IPA through the language-independent table
+        audio, sr, phones, unknown = _espeak_ipa_phones(text, voice, rate, pitch)
+        source = f"espeak-ng {voice}"
     duration = len(audio) / sr
     entries = []
     if not phones or phones[0].start >= MIN_GAP:
@@ -108,6 +113,8 @@ def say(text: str, voice: str | None = None, rate: int = 160, pitch: int = 50,
                         "end": phones[0].start if phones else duration})
     for p in phones:
         e = {"time": round(p.start, 6), "phoneme": p.phoneme, "end": round(p.end, 6)}
+        if p.viseme:
+            e["viseme"] = p.viseme
         if p.word:
             e["word"] = p.word
         entries.append(e)
@@ -140,18 +147,57 @@ def _festival_phones(text: str, voice: str) -> tuple[np.ndarray, int, list[Phone
     return pcm, sr, phones
 
 
-def _espeak_phones(text: str, voice: str, rate: int, pitch: int
-                   ) -> tuple[np.ndarray, int, list[Phone], list[str]]:
-    """espeak-ng's int16 audio, its rate, its phonemes as phones (stops from their closures) and
-    the mnemonics it produced that have no ARPAbet mapping."""
-    syn = synthesize(text, voice, rate, pitch)
+#: IPA symbols whose onset is a closure (plosives; an affricate starts with one).
+IPA_STOPS = frozenset("p b t d k g ɡ c ɟ q ɢ ʈ ɖ".split())
+#: espeak's IPA events name a pause "": one at least this long (s) is a silence tag.
+IPA_MIN_PAUSE = 0.08
+
+
+def _espeak_ipa_phones(text: str, voice: str, rate: int, pitch: int
+                       ) -> tuple[np.ndarray, int, list[Phone], list[str]]:
+    """espeak-ng's audio for a voice of any language, its phonemes in IPA as phones with their
+    visemes (`ipa_visemes`: a diphthong takes its first part's), stops from their closures as in
+    English, and the IPA it produced that the table does not know (spoken as "aa")."""
+    from lipsync_core.speech.phonemes import ipa_visemes
+
+    syn = synthesize(text, voice, rate, pitch, ipa=True)
     sr = syn.sample_rate
     duration = len(syn.audio) / sr
     rms = _frame_rms(syn.audio, sr)
-    loud = np.percentile(rms, 90) if rms.size else 0.0
-    floor = SILENCE_RATIO * loud
+    floor = SILENCE_RATIO * (np.percentile(rms, 90) if rms.size else 0.0)
+    word_at = _word_finder(text, syn.words)
+    phones: list[Phone] = []
+    unknown: list[str] = []
+    events = syn.phonemes
+    for i, ev in enumerate(events):
+        start = ev.sample / sr
+        end = events[i + 1].sample / sr if i + 1 < len(events) else duration
+        if end - start < MIN_GAP:
+            continue
+        if not ev.mnemonic.strip():
+            if end - start >= IPA_MIN_PAUSE:
+                phones.append(Phone("SIL", start, end, None, "sil"))
+            continue
+        try:
+            segments = ipa_visemes(ev.mnemonic)
+        except KeyError:
+            unknown.append(ev.mnemonic)
+            segments = [(ev.mnemonic, "aa")]
+        if not segments:
+            continue
+        if segments[0][0][0] in IPA_STOPS:
+            earliest = (phones[-1].start + MIN_GAP) if phones else 0.0
+            start = closure_onset(rms, 1 / _FRAME, start, floor, earliest)
+            if phones and phones[-1].end > start:
+                phones[-1] = replace(phones[-1], end=start)
+        phones.append(Phone(ev.mnemonic, start, end, word_at(ev.sample), segments[0][1]))
+    return syn.audio, sr, phones, unknown
+
+
+def _word_finder(text: str, events: list):
+    """sample -> the transcript token whose espeak word event began last before it."""
     spans = _token_spans(text)
-    words = sorted(syn.words, key=lambda w: w.sample)
+    words = sorted(events, key=lambda w: w.sample)
 
     def word_at(sample: int) -> str | None:
         best = None
@@ -166,7 +212,20 @@ def _espeak_phones(text: str, voice: str, rate: int, pitch: int
             if a <= best.start < b:
                 return tok or None
         return None
+    return word_at
 
+
+def _espeak_phones(text: str, voice: str, rate: int, pitch: int
+                   ) -> tuple[np.ndarray, int, list[Phone], list[str]]:
+    """espeak-ng's int16 audio, its rate, its phonemes as phones (stops from their closures) and
+    the mnemonics it produced that have no ARPAbet mapping."""
+    syn = synthesize(text, voice, rate, pitch)
+    sr = syn.sample_rate
+    duration = len(syn.audio) / sr
+    rms = _frame_rms(syn.audio, sr)
+    loud = np.percentile(rms, 90) if rms.size else 0.0
+    floor = SILENCE_RATIO * loud
+    word_at = _word_finder(text, syn.words)
     phones: list[Phone] = []
     unknown: list[str] = []
     events = syn.phonemes
