@@ -73,7 +73,8 @@ async function shot(name) {
   shots.push(name);
 }
 
-async function waitState(pred, what, seconds = 30) {
+// A wait, not a speed check: on a loaded, shared machine a save can take many seconds.
+async function waitState(pred, what, seconds = 90) {
   const until = Date.now() + seconds * 1000;
   let st;
   while (Date.now() < until) {
