@@ -146,3 +146,12 @@ def test_first_alignment_of_a_process_matches_a_later_one(recordings, tmp_path):
     align(*recordings[1][1:3], recordings[1][3])  # this process now holds a whole-dictionary decoder
     here = align_file(wav, text).tags.to_json()
     assert json.loads(out.read_text()) == json.loads(json.dumps(here))
+
+
+@natural
+def test_recognition_does_not_depend_on_what_came_before(recordings):
+    from lipsync_core.speech.recognize import recognize
+
+    first = recognize(*recordings[0][1:3]).tags.to_json()
+    recognize(*recordings[1][1:3])
+    assert recognize(*recordings[0][1:3]).tags.to_json() == first

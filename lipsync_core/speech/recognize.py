@@ -10,7 +10,6 @@ as in the aligner (`lipsync_core.speech.boundaries`).
 from __future__ import annotations
 
 import math
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -28,21 +27,25 @@ LOG_BASE = 1.0001
 #: Phone-loop settings: the language-model weight keeps the recognizer from chattering (many
 #: one-frame phones); measured on the alignment benchmark's sentences.
 LOOP = {"lw": 2.0, "beam": 1e-20, "pbeam": 1e-20}
-_LOCK = threading.Lock()
-_DECODER: list = []
 
 
 def _decoder():
-    if not _DECODER:
-        import os
+    """A fresh phone-loop decoder: a decoder carries feature state from one utterance to the next
+    (see `lipsync_core.speech.align._decoder`), so none is kept. The phone search needs no word
+    dictionary; a one-word one keeps pocketsphinx from loading all 130k words (~0.15 s)."""
+    import os
+    import tempfile
 
-        import pocketsphinx
+    import pocketsphinx
 
-        model = os.path.join(os.path.dirname(pocketsphinx.__file__), "model", "en-us",
-                             "en-us-phone.lm.bin")
-        _DECODER.append(pocketsphinx.Decoder(allphone=model, lm=None, backtrace=True,
-                                             loglevel="FATAL", **LOOP))
-    return _DECODER[0]
+    model = os.path.join(os.path.dirname(pocketsphinx.__file__), "model", "en-us", "en-us-phone.lm.bin")
+    with tempfile.NamedTemporaryFile("w", suffix=".dict", delete=False, encoding="utf-8") as f:
+        f.write("a AH\n")
+    try:
+        return pocketsphinx.Decoder(allphone=model, lm=None, backtrace=True, loglevel="FATAL",
+                                    dict=f.name, **LOOP)
+    finally:
+        os.unlink(f.name)
 
 
 def recognize(samples: np.ndarray, sample_rate: int, visemes: VisemeSet | None = None,
@@ -52,12 +55,11 @@ def recognize(samples: np.ndarray, sample_rate: int, visemes: VisemeSet | None =
     visemes = visemes or default_visemes()
     x = to_mono(samples, sample_rate, 16000)
     duration = len(x) / 16000
-    with _LOCK:
-        dec = _decoder()
-        dec.start_utt()
-        dec.process_raw(to_int16(x).tobytes(), full_utt=True)
-        dec.end_utt()
-        segs = [(s.word, s.start_frame, s.end_frame - s.start_frame + 1, s.ascore) for s in dec.seg()]
+    dec = _decoder()
+    dec.start_utt()
+    dec.process_raw(to_int16(x).tobytes(), full_utt=True)
+    dec.end_utt()
+    segs = [(s.word, s.start_frame, s.end_frame - s.start_frame + 1, s.ascore) for s in dec.seg()]
     known = set(CMU_PHONEMES)
     phones: list[AlignedPhone] = []
     closure_from = None
