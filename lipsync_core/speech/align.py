@@ -167,10 +167,11 @@ def _dictionary(words: list[str], user: dict[str, str]) -> tuple[str, dict[str, 
     return "\n".join(lines) + "\n", oov
 
 
-def _decoder(dictionary_text: str, beam: int, probs: tuple[float, float]):
-    """A pocketsphinx decoder over ``dictionary_text``. A fresh one per alignment: a decoder
-    carries feature state from one utterance to the next (the same audio aligned after another
-    gave another path, measured), and with a transcript-sized dictionary it loads in ~30 ms."""
+def new_decoder(dictionary_text: str, **config):
+    """A fresh pocketsphinx decoder (``config``: its options) over ``dictionary_text`` (CMU
+    format). Fresh every time: a decoder carries feature state from one utterance to the next
+    (the same audio aligned after another gave another path, measured), and with a small
+    dictionary it loads in ~30 ms."""
     import tempfile
 
     import pocketsphinx
@@ -178,12 +179,15 @@ def _decoder(dictionary_text: str, beam: int, probs: tuple[float, float]):
     with tempfile.NamedTemporaryFile("w", suffix=".dict", delete=False, encoding="utf-8") as f:
         f.write(dictionary_text)
     try:
-        return pocketsphinx.Decoder(lm=None, bestpath=False, loglevel="FATAL", dict=f.name,
-                                    silprob=probs[0], fillprob=probs[1], **BEAMS[beam])
+        return pocketsphinx.Decoder(loglevel="FATAL", dict=f.name, **config)
     finally:
         Path(f.name).unlink(missing_ok=True)
 
 
+def _decoder(dictionary_text: str, beam: int, probs: tuple[float, float]):
+    """The aligner's decoder for one beam setting and pause probabilities."""
+    return new_decoder(dictionary_text, lm=None, bestpath=False, silprob=probs[0], fillprob=probs[1],
+                       **BEAMS[beam])
 
 
 def _run(dec, pcm: bytes, words: list[str]):

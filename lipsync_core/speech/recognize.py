@@ -14,7 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from lipsync_core.speech.align import FRAME, GOP_SCALE, MIN_SILENCE, AlignedPhone, Alignment, tags_from_phones
+from lipsync_core.speech.align import (
+    FRAME,
+    GOP_SCALE,
+    MIN_SILENCE,
+    AlignedPhone,
+    Alignment,
+    new_decoder,
+    tags_from_phones,
+)
 from lipsync_core.speech.audio import read_audio, to_int16, to_mono
 from lipsync_core.speech.boundaries import refine_stops
 from lipsync_core.speech.tts import STOPS
@@ -30,22 +38,14 @@ LOOP = {"lw": 2.0, "beam": 1e-20, "pbeam": 1e-20}
 
 
 def _decoder():
-    """A fresh phone-loop decoder: a decoder carries feature state from one utterance to the next
-    (see `lipsync_core.speech.align._decoder`), so none is kept. The phone search needs no word
-    dictionary; a one-word one keeps pocketsphinx from loading all 130k words (~0.15 s)."""
+    """A fresh phone-loop decoder (`new_decoder`). The phone search needs no word dictionary; a
+    one-word one keeps pocketsphinx from loading all 130k words (~0.15 s)."""
     import os
-    import tempfile
 
     import pocketsphinx
 
     model = os.path.join(os.path.dirname(pocketsphinx.__file__), "model", "en-us", "en-us-phone.lm.bin")
-    with tempfile.NamedTemporaryFile("w", suffix=".dict", delete=False, encoding="utf-8") as f:
-        f.write("a AH\n")
-    try:
-        return pocketsphinx.Decoder(allphone=model, lm=None, backtrace=True, loglevel="FATAL",
-                                    dict=f.name, **LOOP)
-    finally:
-        os.unlink(f.name)
+    return new_decoder("a AH\n", allphone=model, lm=None, backtrace=True, **LOOP)
 
 
 def recognize(samples: np.ndarray, sample_rate: int, visemes: VisemeSet | None = None,

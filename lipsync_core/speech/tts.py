@@ -161,17 +161,11 @@ def _espeak_ipa_phones(text: str, voice: str, rate: int, pitch: int
     from lipsync_core.speech.phonemes import ipa_visemes
 
     syn = synthesize(text, voice, rate, pitch, ipa=True)
-    sr = syn.sample_rate
-    duration = len(syn.audio) / sr
-    rms = _frame_rms(syn.audio, sr)
-    floor = SILENCE_RATIO * (np.percentile(rms, 90) if rms.size else 0.0)
+    closure = _ClosureFinder(syn.audio, syn.sample_rate)
     word_at = _word_finder(text, syn.words)
     phones: list[Phone] = []
     unknown: list[str] = []
-    events = syn.phonemes
-    for i, ev in enumerate(events):
-        start = ev.sample / sr
-        end = events[i + 1].sample / sr if i + 1 < len(events) else duration
+    for ev, start, end in _timed(syn):
         if end - start < MIN_GAP:
             continue
         if not ev.mnemonic.strip():
@@ -186,12 +180,32 @@ def _espeak_ipa_phones(text: str, voice: str, rate: int, pitch: int
         if not segments:
             continue
         if segments[0][0][0] in IPA_STOPS:
-            earliest = (phones[-1].start + MIN_GAP) if phones else 0.0
-            start = closure_onset(rms, 1 / _FRAME, start, floor, earliest)
-            if phones and phones[-1].end > start:
-                phones[-1] = replace(phones[-1], end=start)
+            start = closure.start(phones, start)
         phones.append(Phone(ev.mnemonic, start, end, word_at(ev.sample), segments[0][1]))
-    return syn.audio, sr, phones, unknown
+    return syn.audio, syn.sample_rate, phones, unknown
+
+
+def _timed(syn) -> list:
+    """(event, start, end) in seconds for each phoneme event: it lasts until the next one."""
+    sr, ev = syn.sample_rate, syn.phonemes
+    ends = [e.sample / sr for e in ev[1:]] + [len(syn.audio) / sr]
+    return [(e, e.sample / sr, end) for e, end in zip(ev, ends, strict=True)]
+
+
+class _ClosureFinder:
+    """Moves a stop's onset from espeak's release back to its closure (`closure_onset`) in one
+    utterance's audio, and ends the phone before it there."""
+
+    def __init__(self, audio: np.ndarray, sr: int):
+        self.rms = _frame_rms(audio, sr)
+        self.floor = SILENCE_RATIO * (np.percentile(self.rms, 90) if self.rms.size else 0.0)
+
+    def start(self, phones: list[Phone], release: float) -> float:
+        earliest = (phones[-1].start + MIN_GAP) if phones else 0.0
+        start = closure_onset(self.rms, 1 / _FRAME, release, self.floor, earliest)
+        if phones and phones[-1].end > start:
+            phones[-1] = replace(phones[-1], end=start)
+        return start
 
 
 def _word_finder(text: str, events: list):
@@ -220,18 +234,11 @@ def _espeak_phones(text: str, voice: str, rate: int, pitch: int
     """espeak-ng's int16 audio, its rate, its phonemes as phones (stops from their closures) and
     the mnemonics it produced that have no ARPAbet mapping."""
     syn = synthesize(text, voice, rate, pitch)
-    sr = syn.sample_rate
-    duration = len(syn.audio) / sr
-    rms = _frame_rms(syn.audio, sr)
-    loud = np.percentile(rms, 90) if rms.size else 0.0
-    floor = SILENCE_RATIO * loud
+    closure = _ClosureFinder(syn.audio, syn.sample_rate)
     word_at = _word_finder(text, syn.words)
     phones: list[Phone] = []
     unknown: list[str] = []
-    events = syn.phonemes
-    for i, ev in enumerate(events):
-        start = ev.sample / sr
-        end = events[i + 1].sample / sr if i + 1 < len(events) else duration
+    for ev, start, end in _timed(syn):
         arpa = espeak_to_arpabet(ev.mnemonic)
         if arpa is None:
             unknown.append(ev.mnemonic)
@@ -240,13 +247,10 @@ def _espeak_phones(text: str, voice: str, rate: int, pitch: int
             continue
         word = None if arpa == ["SIL"] else word_at(ev.sample)
         if arpa[0] in STOPS:
-            earliest = (phones[-1].start + MIN_GAP) if phones else 0.0
-            start = closure_onset(rms, 1 / _FRAME, start, floor, earliest)
-            if phones and phones[-1].end > start:
-                phones[-1] = Phone(phones[-1].phoneme, phones[-1].start, start, phones[-1].word)
+            start = closure.start(phones, start)
         if len(arpa) == 2:
             cut = start + espeak_split() * (end - start)
             phones += [Phone(arpa[0], start, cut, word), Phone(arpa[1], cut, end, word)]
         else:
             phones.append(Phone(arpa[0], start, end, word))
-    return syn.audio, sr, phones, unknown
+    return syn.audio, syn.sample_rate, phones, unknown
