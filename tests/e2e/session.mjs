@@ -22,7 +22,10 @@ const profile = mkdtempSync(join(tmpdir(), 'lipsync-e2e-'));
 let seed = 12345;
 const rand = (n) => { seed = (seed * 1103515245 + 12345) % 2147483648; return seed % n; };
 
-const context = await chromium.launchPersistentContext(profile, launchOptions({ width: 960, height: 540 }));
+// Small in VR: on SwiftShader an XR frame (both eyes) costs about its pixels, and a whole
+// session is some thousand frames (480x270 halves the session's time against 960x540).
+const viewport = mode === 'vr' ? { width: 480, height: 270 } : { width: 960, height: 540 };
+const context = await chromium.launchPersistentContext(profile, launchOptions(viewport));
 if (mode === 'vr') await context.addInitScript({ path: await buildEmulator(join(profile, 'emulator.js')) });
 const page = context.pages()[0] || await context.newPage();
 const errors = [];
