@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from conftest import tag_tracks, tag_tracks_with_end
 from lipsync_core import rig
 from lipsync_core.checks import check_constraints
-from lipsync_core.curves import evaluate, segment_peak_speed
+from lipsync_core.curves import Curve, evaluate, segment_peak_speed
 from lipsync_core.intervals import held_constraints, held_interval
 from lipsync_core.methods import SolverOptions, animate
 from lipsync_core.metrics import contact_rates
@@ -126,20 +126,80 @@ def test_contact_mode_keeps_every_contact_and_the_limit_elsewhere(tags, vmax):
                 assert peak[i] == pytest.approx(e["peak_velocity"]) and e["excess"] > 0
 
 
-@given(st.integers(2, 60), st.integers(0, 2**32 - 1), st.floats(0.5, 20.0), st.floats(0.0, 0.5))
-def test_windowed_qp_is_the_whole_tracks_optimum(n, seed, vmax, share):
-    """The contact pass solves its QP only around what must change; the result must be the
-    optimum of the QP over the whole track (same values to the solver's tolerance)."""
-    from lipsync_core.methods.velocity import _qp_keys, _qp_windows
+def contact_objective(v, v0, budget):
+    from lipsync_core.methods.velocity import EXCESS_COST
 
+    return float(((v - v0) ** 2).sum() + EXCESS_COST * np.maximum(np.abs(np.diff(v)) - budget, 0).sum())
+
+
+def random_contact_program(n, seed, vmax, share):
     rng = np.random.default_rng(seed)
     t = np.cumsum(rng.uniform(0.03, 0.15, n))
     v = rng.uniform(-1, 1, n) * rng.uniform(0.05, 1.0)
-    lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    lo, hi = np.full(n, -1.0), np.full(n, 1.0)  # the rig's range
     req = rng.random(n) < share
     lo[req], hi[req] = v[req] - 0.02, v[req] + 0.02
-    budget = 2 / 3 * vmax * np.diff(t)
-    whole, e_whole = _qp_keys(v, lo, hi, budget)
-    windowed, e_win = _qp_windows(v, lo, hi, budget)
-    assert np.abs(whole - windowed).max() < 1e-4  # fractions of travel: the solvers' tolerance
-    assert abs(e_whole.sum() - e_win.sum()) < 1e-4
+    exact = req & (rng.random(n) < 0.3)  # absolute requirements: lo == hi
+    lo[exact] = hi[exact] = v[exact]
+    return v, lo, hi, 2 / 3 * vmax * np.diff(t)
+
+
+@given(st.integers(2, 80), st.integers(0, 2**32 - 1), st.floats(0.5, 20.0), st.floats(0.0, 0.5))
+def test_the_windowed_chain_solver_finds_the_general_solvers_optimum(n, seed, vmax, share):
+    """The contact pass solves its program only around what must change, with an interior point
+    on the chain's tridiagonal structure; the result must be the optimum a general solver
+    finds over the whole track: values to 1e-3 of travel (the L1 excess cost makes the
+    objective flat enough that both solvers' 1e-9 tolerances leave up to 1e-4 in the values),
+    and no worse an objective than a 1e-6 error per key would cost at the excess's price."""
+    from lipsync_core.methods.contact_qp import solve_general_qp
+    from lipsync_core.methods.velocity import EXCESS_COST, _qp_windows
+
+    v, lo, hi, budget = random_contact_program(n, seed, vmax, share)
+    whole = np.clip(solve_general_qp(v, lo, hi, budget, np.ones(n - 1, dtype=bool), EXCESS_COST)[0], lo, hi)
+    windowed, _ = _qp_windows(v, lo, hi, budget)
+    assert np.all((windowed >= lo) & (windowed <= hi))
+    f_whole, f_win = contact_objective(whole, v, budget), contact_objective(windowed, v, budget)
+    assert f_win <= f_whole + 1e-6 * EXCESS_COST * n, (f_win, f_whole)
+    assert np.abs(whole - windowed).max() < 1e-3
+
+
+@given(st.integers(2, 400), st.integers(0, 2**32 - 1), st.floats(0.5, 20.0), st.floats(0.0, 0.5),
+       st.floats(0.0, 0.3))
+def test_the_chain_solver_and_the_general_solver_agree(n, seed, vmax, share, unlinked):
+    """Both solvers of the contact program (the size picks one): the same optimum, with some
+    neighbour pairs unlinked as between concatenated tracks."""
+    from lipsync_core.methods.contact_qp import solve_chain_qp, solve_general_qp
+    from lipsync_core.methods.velocity import EXCESS_COST
+
+    v, lo, hi, budget = random_contact_program(n, seed, vmax, share)
+    linked = np.random.default_rng(seed).random(n - 1) >= unlinked
+    chain = np.clip(solve_chain_qp(v, lo, hi, budget, linked, EXCESS_COST)[0], lo, hi)
+    general = np.clip(solve_general_qp(v, lo, hi, budget, linked, EXCESS_COST)[0], lo, hi)
+    assert np.abs(chain - general).max() < 1e-3
+    slack = np.where(linked, budget, np.inf)
+    f_chain, f_general = contact_objective(chain, v, slack), contact_objective(general, v, slack)
+    assert abs(f_chain - f_general) <= 1e-6 * EXCESS_COST * n, (f_chain, f_general)
+
+
+@given(st.integers(2, 300), st.integers(0, 2**32 - 1), st.floats(0.5, 20.0), st.floats(0.0, 0.5))
+def test_tracks_solved_together_are_each_solved_alone(n, seed, vmax, share):
+    """Tracks are concatenated into one program with their joins unlinked: each must come out
+    as it does alone."""
+    from lipsync_core.methods.velocity import contact_pass, contact_pass_many
+
+    rng = np.random.default_rng(seed)
+    tracks = []
+    for k in range(3):
+        v, lo, hi, _ = random_contact_program(max(2, n // (k + 1)), seed + k, vmax, share)
+        t = np.cumsum(rng.uniform(0.03, 0.15, len(v)))
+        tracks.append((t, v, vmax * (1 + k), lo, hi))
+    together = contact_pass_many(tracks)
+    for (t, v0, limit, lo, hi), (v, _, _, spans) in zip(tracks, together, strict=True):
+        alone = contact_pass(t, v0, limit, lo, hi)[0]
+        # the rounds' budget tightening may take another path, so: the same guarantees, and
+        # about as small a change
+        assert np.all((v >= lo) & (v <= hi))
+        peak = segment_peak_speed(Curve.from_keys(t, v))
+        assert {float(t[i]) for i in np.flatnonzero(peak > limit * (1 + 1e-6))} == {sp["start"] for sp in spans}
+        change, change_alone = ((v - v0) ** 2).sum(), ((alone - v0) ** 2).sum()
+        assert change <= 1.05 * change_alone + 1e-6, (change, change_alone)

@@ -29,7 +29,7 @@ from lipsync_core.constraints import BOUND_KINDS, TOLERANCE, Constraint
 from lipsync_core.curves import Curve, evaluate, hermite, pchip_tangent, tangent_at
 from lipsync_core.intervals import held_table
 from lipsync_core.methods.options import SolverOptions, split_tracks, start_end_keys
-from lipsync_core.methods.velocity import contact_pass, paper_pass, strict_pass
+from lipsync_core.methods.velocity import contact_pass_many, paper_pass, strict_pass
 from lipsync_core.tags import TagTrack
 from lipsync_core.visemes import VisemeSet, default_visemes
 
@@ -173,16 +173,20 @@ def solve_track(keyframes: list[tuple[float, Constraint]], duration: float, para
     """Solve one parameter track: ``keyframes`` are (time s, constraint) in time order;
     ``required`` flags the ones the contact velocity mode keeps (default: none)."""
     times = [t for t, _ in keyframes]
-    return _solve(times, [c for _, c in keyframes], duration, param, opts, max_velocity,
-                  required or [False] * len(times))
+    return _solve_all({param: (times, [c for _, c in keyframes], required or [False] * len(times))},
+                      duration, opts, {param: max_velocity})[param]
 
 
-def _solve(times: list[float], cons: list[Constraint], duration: float, param: str,
-           opts: SolverOptions, max_velocity: float, required: list[bool]
-           ) -> tuple[Curve, TrackReport]:
+#: A contact-mode track waiting for the joint velocity pass: keys, limit, key bounds, report.
+_Contact = tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, TrackReport]
+
+
+def _track_keys(times: list[float], cons: list[Constraint], duration: float, param: str,
+                opts: SolverOptions, max_velocity: float, required: list[bool]
+                ) -> tuple[np.ndarray, np.ndarray, TrackReport, _Contact | None]:
+    """One track's keys through the bound passes and, in paper or strict mode, the velocity
+    pass; in contact mode the track is returned for `contact_pass_many` instead."""
     rep = TrackReport(keyframes=len(times))
-    if not times:
-        return Curve.from_keys([0.0], [0.0]), TrackReport(keys=1)
     lo_p, hi_p = rig.value_range(param)
     kt, kv, rep.neutral_keys = _absolute_keys(times, cons, duration, opts)
     kt, kv, rep.bound_keys = _bound_pass(kt, kv, times, cons)
@@ -208,6 +212,7 @@ def _solve(times: list[float], cons: list[Constraint], duration: float, param: s
     rep.recheck_rounds, rep.recheck_keys = rounds, added
     rep.bound_keys += added
 
+    contact = None
     if math.isfinite(max_velocity):
         if opts.velocity_mode == "paper":
             va, rep.velocity_keys_moved = paper_pass(ta, va, max_velocity)
@@ -217,14 +222,45 @@ def _solve(times: list[float], cons: list[Constraint], duration: float, param: s
         else:
             ta, va, klo, khi = _required_keys(ta, va, times, cons, required, lo_p, hi_p)
             rep.required_keys = int(np.count_nonzero((klo > lo_p) | (khi < hi_p)))
-            va, rep.velocity_keys_moved, rep.velocity_sweeps, spans = contact_pass(
-                ta, va, max_velocity, klo, khi)
-            rep.velocity_exceeded = [{"parameter": param, **sp} for sp in spans]
-    va = np.clip(va, lo_p, hi_p)
+            contact = (ta, va, max_velocity, klo, khi, rep)
+    return ta, va, rep, contact
+
+
+def _final_curve(ta: np.ndarray, va: np.ndarray, times: list[float], param: str, rep: TrackReport
+                 ) -> tuple[Curve, TrackReport]:
+    va = np.clip(va, *rig.value_range(param))
     if not ta.size:  # only bounds that neutral already meets, and no room for start/end keys
         ta, va = np.array([times[0]]), np.zeros(1)
     rep.keys = len(ta)
     return Curve.from_keys(ta, va), rep
+
+
+def _solve_all(tracks: dict[str, tuple[list[float], list[Constraint], list[bool]]], duration: float,
+               opts: SolverOptions, velocities: dict[str, float]
+               ) -> dict[str, tuple[Curve, TrackReport]]:
+    """Every track's curve and report; contact-mode tracks share one velocity program."""
+    keys, contact = {}, {}
+    for param, (times, cons, required) in tracks.items():
+        if not times:
+            keys[param] = None
+            continue
+        ta, va, rep, job = _track_keys(times, cons, duration, param, opts, velocities[param], required)
+        keys[param] = (ta, va, rep)
+        if job is not None:
+            contact[param] = job
+    solved = contact_pass_many([job[:5] for job in contact.values()])
+    for (param, job), (va, moved, rounds, spans) in zip(contact.items(), solved, strict=True):
+        rep = job[5]
+        rep.velocity_keys_moved, rep.velocity_sweeps = moved, rounds
+        rep.velocity_exceeded = [{"parameter": param, **sp} for sp in spans]
+        keys[param] = (job[0], va, rep)
+    out = {}
+    for param, k in keys.items():
+        if k is None:
+            out[param] = Curve.from_keys([0.0], [0.0]), TrackReport(keys=1)
+        else:
+            out[param] = _final_curve(k[0], k[1], tracks[param][0], param, k[2])
+    return out
 
 
 def solve_constraint(tags: TagTrack, visemes: VisemeSet | None = None,
@@ -237,9 +273,9 @@ def solve_constraint(tags: TagTrack, visemes: VisemeSet | None = None,
     velocities = opts.velocities()
     curves, reports = {}, {}
     held = held_table(tags, visemes, opts.spans)
-    for param, (times, cons, required) in split_tracks(tags, visemes, held=held).items():
-        curves[param], reports[param] = _solve(times, cons, tags.duration, param, opts,
-                                               velocities[param], required)
+    for param, (curve, rep) in _solve_all(split_tracks(tags, visemes, held=held), tags.duration,
+                                          opts, velocities).items():
+        curves[param], reports[param] = curve, rep
     check = check_constraints(curves, tags, visemes, held=held)
     velocity_on = any(math.isfinite(v) for v in velocities.values())
     meta = {

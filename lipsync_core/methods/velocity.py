@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from lipsync_core.curves import Curve, segment_peak_speed
+from lipsync_core.methods.contact_qp import solve_contact_qp
 
 #: Sweeps of the strict pass before it falls back to one uniform scale of the whole track.
 STRICT_MAX_SWEEPS = 64
@@ -78,100 +79,99 @@ CONTACT_MAX_ROUNDS = 12
 #: Cost of one unit of slope excess against squared change of key values: high enough that the
 #: limit gives way only where a requirement cannot be met otherwise (an exact L1 penalty).
 EXCESS_COST = 1e3
-
-
-def _qp_keys(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray,
-             pairs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """min sum (v - v0)^2 + EXCESS_COST sum e  s.t.  |v[j] - v[i]| <= budget + e, e >= 0 for each
-    segment (i, j) of ``pairs`` (default: every neighbour pair), lo <= v <= hi (infinite bounds
-    dropped). Clarabel (interior point, sparse). Returns v and e (one per pair)."""
-    import clarabel
-    from scipy import sparse
-
-    n = len(v0)
-    if pairs is None:
-        pairs = np.column_stack([np.arange(n - 1), np.arange(1, n)])
-    m = len(pairs)
-    up, down = np.flatnonzero(np.isfinite(hi)), np.flatnonzero(np.isfinite(lo))
-    # one sparse assembly (x = [v, e]): rows v[j] - v[i] - e <= b, v[i] - v[j] - e <= b, -e <= 0,
-    # v <= hi where finite, -v <= -lo where finite
-    r = np.arange(m)
-    e_col = n + r
-    rows = np.concatenate([r, r, r, m + r, m + r, m + r, 2 * m + r,
-                           3 * m + np.arange(len(up)), 3 * m + len(up) + np.arange(len(down))])
-    cols = np.concatenate([pairs[:, 1], pairs[:, 0], e_col, pairs[:, 0], pairs[:, 1], e_col, e_col,
-                           up, down])
-    vals = np.concatenate([np.ones(m), -np.ones(m), -np.ones(m), np.ones(m), -np.ones(m),
-                           -np.ones(m), -np.ones(m), np.ones(len(up)), -np.ones(len(down))])
-    A = sparse.csc_matrix((vals, (rows, cols)), shape=(3 * m + len(up) + len(down), n + m))
-    b = np.concatenate([budget, budget, np.zeros(m), hi[up], -lo[down]])
-    P = sparse.diags(np.concatenate([np.full(n, 2.0), np.zeros(m)]), format="csc")
-    q = np.concatenate([-2.0 * v0, np.full(m, EXCESS_COST)])
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-9
-    sol = clarabel.DefaultSolver(P, q, A, b, [clarabel.NonnegativeConeT(A.shape[0])], settings)
-    x = np.asarray(sol.solve().x)
-    return np.clip(x[:n], lo, hi), np.maximum(x[n:], 0.0)
-
-
 #: Keys added on each side of a stretch the QP must change, and again each time a window's
 #: solution presses on a segment just outside it.
 WINDOW_PAD = 2
+#: A peak within this fraction of the limit is at the limit: round 1's budgets put many peaks
+#: exactly on it, and the interior point's last digits must not decide another round.
+PEAK_TOLERANCE = 1e-6
 
 
-def _windows(need: np.ndarray, pad: np.ndarray) -> list[tuple[int, int]]:
-    """Merged [first, last] key index ranges around the keys in ``need``, each widened by its
-    ``pad`` (keys) on either side."""
+def _windows(need: np.ndarray, pad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merged [first, last] key index ranges (two arrays) around the keys in ``need``, each
+    widened by its ``pad`` (keys) on either side; touching ranges merge."""
     n = len(need)
     idx = np.flatnonzero(need)
-    out: list[list[int]] = []
-    for i in idx:
-        a, b = max(0, i - pad[i]), min(n - 1, i + pad[i])
-        if out and a <= out[-1][1] + 1:
-            out[-1][1] = max(out[-1][1], b)
-        else:
-            out.append([a, b])
-    return [(a, b) for a, b in out]
+    a = np.maximum(idx - pad[idx], 0)
+    b = np.minimum(idx + pad[idx], n - 1)
+    order = np.argsort(a, kind="stable")
+    a, b = a[order], np.maximum.accumulate(b[order])
+    first = np.ones(len(a), dtype=bool)
+    first[1:] = a[1:] > b[:-1] + 1
+    last = np.append(first[1:], True)
+    return a[first], b[last]
 
 
-def _qp_windows(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray
+def _cover(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    """Mask of the n keys inside any of the ranges [a, b] (disjoint)."""
+    mark = np.zeros(n + 1, dtype=int)
+    np.add.at(mark, a, 1)
+    np.add.at(mark, b + 1, -1)
+    return np.cumsum(mark[:-1]) > 0
+
+
+def _qp_windows(v0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.ndarray,
+                real: np.ndarray | None = None, cache: dict | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """`_qp_keys` over the whole track, solved on windows: the least-squares change is zero away
-    from the segments over budget and the keys out of bounds, so one QP over the windows around
-    them (segments inside each window only) gives the same optimum once no window's solution
-    presses on the segment that joins it to the unchanged curve (that segment's multiplier is
-    then zero, so the KKT conditions of the whole problem hold). Windows that do press grow."""
+    """min sum (v - v0)^2 + EXCESS_COST sum e  s.t.  |v[i+1] - v[i]| <= budget[i] + e[i], e >= 0
+    on every ``real`` segment (default: all; the joins of concatenated tracks are not),
+    lo <= v <= hi. Returns v and e (one per segment).
+
+    Solved on windows: the least-squares change is zero away from the segments over budget and
+    the keys out of bounds, so the program over the windows around them (segments inside each
+    window only) has the same optimum once no window's solution presses on a segment that joins
+    it to the unchanged curve (that segment's multiplier is then zero, so the KKT conditions of
+    the whole problem hold). Windows that do press grow. The windows that need solving are one
+    `solve_contact_qp`; ``cache`` (filled here) keeps, between calls on the same track, the
+    windows whose extent and budgets did not change."""
     n = len(v0)
+    real = np.ones(n - 1, dtype=bool) if real is None else real
+    cache = {} if cache is None else cache
     tol = 1e-12
-    over = np.abs(np.diff(v0)) > budget + tol
+    over = real & (np.abs(np.diff(v0)) > budget + tol)
     need = (v0 < lo - tol) | (v0 > hi + tol)
     need[:-1] |= over
     need[1:] |= over
     if not need.any():
         return v0.copy(), np.zeros(n - 1)
     pad = np.full(n, WINDOW_PAD)
+    if "budget" in cache:
+        changed = np.concatenate([[0], np.cumsum(cache["budget"] != budget)])
+        done_codes, done_v, done_e = cache["codes"], cache["v"], cache["e"]
+    else:
+        changed, done_codes = np.zeros(n, dtype=int), np.zeros(0, dtype=int)
+        done_v, done_e = v0, np.zeros(n - 1)
     while True:
-        wins = _windows(need, pad)
-        keys = np.concatenate([np.arange(a, b + 1) for a, b in wins])
-        seg = np.concatenate([np.arange(a, b) for a, b in wins])   # segment i joins keys i, i+1
-        local = np.searchsorted(keys, seg)
-        v, e = _qp_keys(v0[keys], lo[keys], hi[keys], budget[seg],
-                        np.column_stack([local, local + 1]))
+        a, b = _windows(need, pad)
+        codes = a * n + b
+        reuse = np.isin(codes, done_codes) & (changed[b] == changed[a])
         new = v0.copy()
-        new[keys] = v
-        pressed = False
-        for a, b in wins:
-            for i in ((a - 1,) if a > 0 else ()) + ((b,) if b < n - 1 else ()):
-                if abs(new[i + 1] - new[i]) > budget[i] + 1e-9:
-                    j = a if i == a - 1 else b
-                    need[j] = True
-                    pad[j] *= 2
-                    pressed = True
-        if not pressed:
-            excess = np.zeros(n - 1)
-            excess[seg] = e
+        excess = np.zeros(n - 1)
+        keep = _cover(a[reuse], b[reuse], n)
+        new[keep] = done_v[keep]
+        inside = keep[:-1] & keep[1:]
+        excess[inside] = done_e[inside]
+        solve = _cover(a[~reuse], b[~reuse], n)
+        keys = np.flatnonzero(solve)
+        if keys.size:
+            linked = (np.diff(keys) == 1) & real[keys[:-1]]
+            v, e = solve_contact_qp(v0[keys], lo[keys], hi[keys], budget[keys[:-1]], linked,
+                                    EXCESS_COST)
+            new[keys] = np.clip(v, lo[keys], hi[keys])
+            excess[keys[:-1][linked]] = e[linked]
+        done_codes, done_v, done_e = codes, new, excess
+        changed = np.zeros(n, dtype=int)
+        # the segments joining each window to the curve outside it
+        edge = np.concatenate([a - 1, b])
+        inner = np.concatenate([a, b])
+        ok = (edge >= 0) & (edge < n - 1)
+        edge, inner = edge[ok], inner[ok]
+        pressed = real[edge] & (np.abs(new[edge + 1] - new[edge]) > budget[edge] + 1e-9)
+        if not pressed.any():
+            cache.update(budget=budget.copy(), codes=codes, v=new, e=excess)
             return new, excess
+        need[inner[pressed]] = True
+        pad[inner[pressed]] *= 2
 
 
 def contact_pass(t: np.ndarray, v: np.ndarray, max_velocity: float, lo: np.ndarray, hi: np.ndarray
@@ -184,29 +184,69 @@ def contact_pass(t: np.ndarray, v: np.ndarray, max_velocity: float, lo: np.ndarr
     limit (a segment between zero-tangent keys peaks at 1.5x its secant) and tightened where the
     exact peak speed of the resulting curve still exceeds the limit. Returns the values, the keys
     changed, the rounds, and the segments over the limit: ``{start, end, peak_velocity, excess}``
-    (s, travel/s).
+    (s, travel/s). `contact_pass_many` does several tracks in one program.
     """
-    out = np.asarray(v, dtype=float)
-    if not math.isfinite(max_velocity) or len(out) < 2:
-        return out.copy(), 0, 0, []
-    h = np.diff(t)
+    return contact_pass_many([(t, v, max_velocity, lo, hi)])[0]
+
+
+def contact_pass_many(tracks: list[tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]]
+                      ) -> list[tuple[np.ndarray, int, int, list[dict]]]:
+    """`contact_pass` of each (t, v, max_velocity, lo, hi) in ``tracks``, all tracks in one
+    convex program per round (they are independent: the joins between them are unlinked)."""
+    results: list = [None] * len(tracks)
+    todo = []
+    for k, (t, v, vmax, lo, hi) in enumerate(tracks):
+        out = np.asarray(v, dtype=float)
+        if (not math.isfinite(vmax) or len(out) < 2
+                or (not (segment_peak_speed(Curve.from_keys(t, out)) > vmax).any()
+                    and np.all((out >= lo) & (out <= hi)))):
+            results[k] = (out.copy(), 0, 0, [])
+        else:
+            todo.append(k)
+    if not todo:
+        return results
+    ts = [np.asarray(tracks[k][0], dtype=float) for k in todo]
+    v0 = np.concatenate([np.asarray(tracks[k][1], dtype=float) for k in todo])
+    lo = np.concatenate([np.asarray(tracks[k][3], dtype=float) for k in todo])
+    hi = np.concatenate([np.asarray(tracks[k][4], dtype=float) for k in todo])
+    # per segment of the concatenation; a join between two tracks is a dummy segment
+    h = np.concatenate([np.append(np.diff(t), 1.0) for t in ts])[:-1]
+    vmax = np.concatenate([np.full(len(t), tracks[k][2]) for k, t in zip(todo, ts, strict=True)])[:-1]
+    real = np.ones(len(v0) - 1, dtype=bool)
+    start = np.cumsum([0] + [len(t) for t in ts])
+    real[start[1:-1] - 1] = False
+
+    def peaks(values: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(values) - 1)
+        for i, t in enumerate(ts):
+            a, b = start[i], start[i + 1]
+            out[a:b - 1] = segment_peak_speed(Curve.from_keys(t, values[a:b]))
+        return out
+
     factor = np.full(len(h), 2.0 / 3.0)
-    rounds, new = 0, out.copy()
-    peak = segment_peak_speed(Curve.from_keys(t, out))
-    if not (peak > max_velocity).any() and np.all((out >= lo) & (out <= hi)):
-        return out.copy(), 0, 0, []
-    excess = np.zeros(len(h))
-    while rounds < CONTACT_MAX_ROUNDS:
-        rounds += 1
-        new, excess = _qp_windows(out, lo, hi, factor * max_velocity * h)
-        peak = segment_peak_speed(Curve.from_keys(t, new))
-        over = (peak > max_velocity * (1 + 1e-9)) & (excess <= 1e-9)
+    rounds = np.zeros(len(todo), dtype=int)
+    track_of = np.repeat(np.arange(len(todo)), np.diff(start))[:-1]
+    live = np.ones(len(todo), dtype=bool)
+    cache: dict = {}
+    for _ in range(CONTACT_MAX_ROUNDS):
+        rounds[live] += 1
+        new, excess = _qp_windows(v0, lo, hi, factor * vmax * h, real, cache)
+        peak = peaks(new)
+        # a segment the program let exceed its budget keeps its peak: a requirement needs it
+        # (1e-7: well above the interior point's residue on segments that need no excess)
+        over = real & (peak > vmax * (1 + PEAK_TOLERANCE)) & (excess <= 1e-7)
         if not over.any():
             break
+        live = np.zeros(len(todo), dtype=bool)
+        live[track_of[over]] = True
         # a little past the exact ratio: a segment's peak also moves with its neighbours' keys
-        factor[over] *= max_velocity / peak[over] * 0.97
-    over = peak > max_velocity * (1 + 1e-6)
-    spans = [{"start": float(t[i]), "end": float(t[i + 1]), "peak_velocity": float(peak[i]),
-              "excess": float(peak[i] - max_velocity)} for i in np.flatnonzero(over)]
-    moved = int(np.count_nonzero(np.abs(new - out) > 1e-12))
-    return new, moved, rounds, spans
+        factor[over] *= vmax[over] / peak[over] * 0.97
+    for i, k in enumerate(todo):
+        a, b = start[i], start[i + 1]
+        t, vk, pk = ts[i], new[a:b], peak[a:b - 1]
+        bad = pk > tracks[k][2] * (1 + PEAK_TOLERANCE)
+        spans = [{"start": float(t[j]), "end": float(t[j + 1]), "peak_velocity": float(pk[j]),
+                  "excess": float(pk[j] - tracks[k][2])} for j in np.flatnonzero(bad)]
+        moved = int(np.count_nonzero(np.abs(vk - v0[a:b]) > 1e-12))
+        results[k] = (vk, moved, int(rounds[i]), spans)
+    return results
