@@ -24,6 +24,26 @@ def cmd_character(args) -> int:
     return 0
 
 
+def cmd_character_inspect(args) -> int:
+    import json
+
+    from stimuli.avatar import format_report, inspect_avatar
+
+    report = inspect_avatar(args.avatar, validate=not args.no_validate)
+    print(json.dumps(report, indent=1) if args.json else format_report(report))
+    if not report["usable"]:
+        return fail("character inspect", f"{args.avatar}: no face set lipsync can drive (no lipsync "
+                    "rig, ARKit blendshapes, Oculus visemes or VRM expressions)", 2)
+    return 0
+
+
+def cmd_character_sample(args) -> int:
+    from stimuli.sample_avatars import write_sample_avatar
+
+    write_sample_avatar(args.convention, args.output)
+    return 0
+
+
 def cmd_visemes_sheet(args) -> int:
     from stimuli.video import png_bytes, visemes_sheet
 
@@ -117,6 +137,15 @@ def cmd_batch(args) -> int:
 def register(commands) -> None:
     p = commands.add("character", "write the character (glTF 2.0 binary with morph targets)", cmd_character)
     p.add_argument("-o", "--output", required=True, help="head.glb")
+    p = commands.add_verb(("character", "inspect"), "an avatar (glTF/GLB/VRM): meshes, morph targets, "
+                          "face conventions and what each can show; exit 2 if none", cmd_character_inspect)
+    p.add_argument("avatar", help="AVATAR.glb, .vrm or .gltf")
+    p.add_argument("--json", action="store_true", help="the report as JSON")
+    p.add_argument("--no-validate", action="store_true", help="skip the Khronos glTF-Validator")
+    p = commands.add_verb(("character", "sample"), "our head as an avatar in one convention (arkit, "
+                          "oculus, vrm1, vrm0), to try a pipeline on", cmd_character_sample)
+    p.add_argument("convention", choices=("arkit", "oculus", "vrm1", "vrm0"))
+    p.add_argument("-o", "--output", required=True, help="AVATAR.glb or .vrm")
 
     p = commands.add("visemes-sheet", "contact sheet of every viseme's full pose", cmd_visemes_sheet)
     p.add_argument("--visemes")

@@ -1,0 +1,258 @@
+"""Users' avatars (glTF 2.0 / GLB / VRM): what a file holds, and which face convention can
+drive it (`avatar_conventions.toml`). Read with pygltflib: the document, accessors, skins and
+extensions, not a second hand-written parser."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+from lipsync_core.errors import InputError
+from stimuli import arkit
+
+#: Extensions whose data we cannot decode here: compressed geometry and GPU texture formats.
+UNDECODABLE = {
+    "EXT_meshopt_compression": "meshopt-compressed buffers",
+    "KHR_draco_mesh_compression": "Draco-compressed meshes",
+    "KHR_texture_basisu": "Basis Universal (KTX2) textures",
+}
+CONVERT_HINT = ("convert it first, e.g. `npx @gltf-transform/cli copy IN OUT` (decompresses "
+                "meshopt and Draco) and `npx @gltf-transform/cli png IN OUT` (textures)")
+
+
+@lru_cache(maxsize=1)
+def conventions() -> dict:
+    return tomllib.loads(resources.files("stimuli").joinpath("avatar_conventions.toml").read_text())
+
+
+@dataclass
+class AvatarMesh:
+    """One glTF mesh: the nodes that show it, its size, its morph targets (by name)."""
+
+    name: str
+    index: int
+    nodes: list[int]
+    primitives: int
+    vertices: int
+    triangles: int
+    targets: list[str]
+    skinned: bool
+
+
+def read_avatar(path: str | Path):
+    """The glTF document of a .glb, .vrm (a GLB) or .gltf file (a pygltflib ``GLTF2``)."""
+    from pygltflib import GLTF2
+
+    p = Path(path)
+    try:
+        head = p.open("rb").read(4)
+    except OSError as e:
+        raise InputError(f"cannot read the avatar ({e.strerror})", str(path)) from None
+    try:
+        gltf = GLTF2().load_binary(str(p)) if head == b"glTF" else GLTF2().load_json(str(p))
+    except Exception as e:  # pygltflib raises whatever its parser meets
+        raise InputError(f"not a readable glTF 2.0 file ({type(e).__name__}: {e})", str(path)) from None
+    if gltf is None or not gltf.asset or not str(gltf.asset.version).startswith("2"):
+        raise InputError("not a glTF 2.0 file (asset.version must be 2.0)", str(path))
+    return gltf
+
+
+def _target_names(mesh) -> list[str]:
+    """Morph target names: ``mesh.extras.targetNames`` (three.js, Blender), else the first
+    primitive's ``extras.targetNames``; unnamed targets are ``target<i>``."""
+    count = max((len(p.targets or []) for p in mesh.primitives), default=0)
+    for extras in [mesh.extras] + [p.extras for p in mesh.primitives]:
+        names = (extras or {}).get("targetNames") if isinstance(extras, dict) else None
+        if names and len(names) == count:
+            return [str(n) for n in names]
+    return [f"target{i}" for i in range(count)]
+
+
+def avatar_meshes(gltf) -> list[AvatarMesh]:
+    out = []
+    for i, mesh in enumerate(gltf.meshes or []):
+        nodes = [k for k, n in enumerate(gltf.nodes or []) if n.mesh == i]
+        verts = tris = 0
+        for p in mesh.primitives:
+            n = gltf.accessors[p.attributes.POSITION].count if p.attributes.POSITION is not None else 0
+            verts += n
+            if p.mode in (None, 4):
+                tris += (gltf.accessors[p.indices].count if p.indices is not None else n) // 3
+        skinned = any(gltf.nodes[k].skin is not None for k in nodes)
+        out.append(AvatarMesh(mesh.name or f"mesh{i}", i, nodes, len(mesh.primitives), verts, tris,
+                              _target_names(mesh), skinned))
+    return out
+
+
+def _lower(names) -> set[str]:
+    return {n.lower() for n in names}
+
+
+def _capabilities(blendshapes: set[str], visemes: set[str]) -> tuple[list[str], list[str]]:
+    can, cannot = [], []
+    for name, need in conventions()["capabilities"].items():
+        ok = (need["blendshapes"] and all(b in blendshapes for b in need["blendshapes"])) or \
+             any(v in visemes for v in need["visemes"])
+        (can if ok else cannot).append(name)
+    return can, cannot
+
+
+def _own(meshes: list[AvatarMesh]) -> dict | None:
+    from lipsync_core import rig
+
+    c = conventions()["conventions"]["lipsync"]
+    ours = _lower(rig.BLENDSHAPES)
+    on = [m for m in meshes if len(_lower(m.targets) & ours) >= c["detect_min"]]
+    if not on:
+        return None
+    have = set().union(*(_lower(m.targets) for m in on)) & ours
+    can, cannot = _capabilities(have, set())
+    return {"convention": "lipsync", "label": c["label"], "meshes": [m.name for m in on],
+            "found": len(have), "of": len(ours),
+            "missing": sorted(b for b in rig.BLENDSHAPES if b not in have),
+            "can_show": can, "cannot_show": cannot}
+
+
+def _arkit(meshes: list[AvatarMesh]) -> dict | None:
+    c = conventions()["conventions"]["arkit"]
+    mouth = _lower(c["mouth_and_jaw"])
+    on = [m for m in meshes if len(_lower(m.targets) & mouth) >= c["detect_min"]]
+    if not on:
+        return None
+    have = set().union(*(_lower(m.targets) for m in on))
+    table = arkit.table()
+    ours = {b for b, targets in table["map"].items() if all(t.lower() in have for t in targets)}
+    missing = sorted(n for n in table["arkit"] if n.lower() not in have)
+    can, cannot = _capabilities(ours, set())
+    return {"convention": "arkit", "label": c["label"], "meshes": [m.name for m in on],
+            "found": len(table["arkit"]) - len(missing), "of": len(table["arkit"]),
+            "missing": missing, "can_show": can, "cannot_show": cannot}
+
+
+def _oculus(meshes: list[AvatarMesh]) -> dict | None:
+    c = conventions()["conventions"]["oculus"]
+    names = {k.lower(): v for k, v in c["targets"].items()}
+    on = [m for m in meshes if len(_lower(m.targets) & set(names)) >= c["detect_min"]]
+    if not on:
+        return None
+    have = set().union(*(_lower(m.targets) for m in on)) & set(names)
+    can, cannot = _capabilities(set(), {names[n] for n in have})
+    return {"convention": "oculus", "label": c["label"], "meshes": [m.name for m in on],
+            "found": len(have), "of": len(names),
+            "missing": sorted(k for k in c["targets"] if k.lower() not in have),
+            "can_show": can, "cannot_show": cannot}
+
+
+def _vrm_expressions(gltf, version: str) -> dict[str, list[tuple[int, int, float]]]:
+    """Preset expression -> [(mesh index, morph target index, weight)] of a VRM 1.0 or 0.x file."""
+    ext = (gltf.extensions or {})
+    out: dict[str, list[tuple[int, int, float]]] = {}
+    if version == "vrm1":
+        for name, expr in ((ext.get("VRMC_vrm") or {}).get("expressions") or {}).get("preset", {}).items():
+            binds = []
+            for b in expr.get("morphTargetBinds") or []:
+                node = gltf.nodes[b["node"]] if 0 <= b.get("node", -1) < len(gltf.nodes or []) else None
+                if node is not None and node.mesh is not None:
+                    binds.append((node.mesh, int(b["index"]), float(b.get("weight", 1.0))))
+            out[name] = binds
+    else:
+        groups = ((ext.get("VRM") or {}).get("blendShapeMaster") or {}).get("blendShapeGroups") or []
+        for g in groups:
+            preset = str(g.get("presetName", "")).lower()
+            if preset and preset != "unknown":
+                # VRM 0.x weights are 0..100
+                out[preset] = [(int(b["mesh"]), int(b["index"]), float(b.get("weight", 100)) / 100)
+                               for b in g.get("binds") or []]
+    return out
+
+
+def _vrm(gltf, meshes: list[AvatarMesh], version: str) -> dict | None:
+    c = conventions()["conventions"][version]
+    if c["extension"] not in (gltf.extensions or {}):
+        return None
+    expr = _vrm_expressions(gltf, version)
+    vowels = {k: v for k, v in c["expressions"].items() if expr.get(k)}
+    can, cannot = _capabilities(set(), set(vowels.values()))
+    used = sorted({meshes[mesh].name for binds in expr.values() for mesh, _, _ in binds
+                   if mesh < len(meshes)})
+    return {"convention": version, "label": c["label"], "meshes": used,
+            "found": len(vowels), "of": len(c["expressions"]),
+            "missing": sorted(k for k in c["expressions"] if k not in vowels),
+            "blink": bool(expr.get(c["blink"])), "can_show": can, "cannot_show": cannot}
+
+
+def detect_conventions(gltf, meshes: list[AvatarMesh] | None = None) -> list[dict]:
+    """Every face convention the file carries, each with the meshes that carry it, how much of
+    it is there, and what of speech it can and cannot show."""
+    meshes = meshes if meshes is not None else avatar_meshes(gltf)
+    found = [_own(meshes), _arkit(meshes), _oculus(meshes),
+             _vrm(gltf, meshes, "vrm1"), _vrm(gltf, meshes, "vrm0")]
+    return [d for d in found if d]
+
+
+def inspect_avatar(path: str | Path, validate: bool = True) -> dict:
+    """A report on an avatar file: meshes (morph targets, skinning), detected conventions,
+    extensions (used, required, and those we cannot decode), and the Khronos validator's
+    counts. ``usable`` is False when no convention was found."""
+    gltf = read_avatar(path)
+    meshes = avatar_meshes(gltf)
+    found = detect_conventions(gltf, meshes)
+    required = list(gltf.extensionsRequired or [])
+    report = {
+        "file": str(path),
+        "generator": gltf.asset.generator,
+        "meshes": [asdict(m) for m in meshes],
+        "skins": len(gltf.skins or []),
+        "nodes": len(gltf.nodes or []),
+        "textures": len(gltf.textures or []),
+        "extensions_used": list(gltf.extensionsUsed or []),
+        "extensions_required": required,
+        "undecodable": {e: f"{UNDECODABLE[e]}: {CONVERT_HINT}"
+                        for e in (gltf.extensionsUsed or []) if e in UNDECODABLE},
+        "conventions": found,
+        "usable": bool(found),
+    }
+    if validate:
+        from stimuli.validate import validate_gltf
+
+        try:
+            issues = validate_gltf(path)["issues"]
+            report["validator"] = {"errors": issues["numErrors"], "warnings": issues["numWarnings"],
+                                   "first": [m["message"] for m in issues.get("messages", [])
+                                             if m.get("severity") == 0][:5]}
+        except RuntimeError as e:
+            report["validator"] = {"not_run": str(e)}
+    return report
+
+
+def format_report(r: dict) -> str:
+    """The report as text for a terminal."""
+    lines = [f"{r['file']}  ({r['generator'] or 'unknown generator'})",
+             f"  {len(r['meshes'])} meshes, {r['nodes']} nodes, {r['skins']} skins, {r['textures']} textures"]
+    for m in r["meshes"]:
+        lines.append(f"  mesh {m['name']}: {m['primitives']} primitives, {m['vertices']:,} vertices, "
+                     f"{m['triangles']:,} triangles, {len(m['targets'])} morph targets"
+                     f"{', skinned' if m['skinned'] else ''}")
+    if r["extensions_used"]:
+        req = r["extensions_required"]
+        lines.append(f"  extensions: {', '.join(r['extensions_used'])}"
+                     + (f" (required: {', '.join(req)})" if req else ""))
+    for ext, why in r["undecodable"].items():
+        lines.append(f"  cannot decode {ext} ({why})")
+    if not r["conventions"]:
+        lines.append("  no face convention found: no lipsync rig, ARKit blendshapes, Oculus visemes or "
+                     "VRM expressions")
+    for c in r["conventions"]:
+        lines.append(f"  {c['label']}: {c['found']} of {c['of']} on {', '.join(c['meshes']) or '-'}")
+        if c["missing"]:
+            lines.append(f"    missing: {', '.join(c['missing'])}")
+        lines.append(f"    can show: {', '.join(c['can_show']) or '-'}")
+        lines.append(f"    cannot show: {', '.join(c['cannot_show']) or '-'}")
+    v = r.get("validator")
+    if v:
+        lines.append(f"  glTF-Validator: {v['not_run']}" if "not_run" in v else
+                     f"  glTF-Validator: {v['errors']} errors, {v['warnings']} warnings")
+    return "\n".join(lines)
