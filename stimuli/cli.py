@@ -62,9 +62,25 @@ def cmd_export(args) -> int:
         write_atomic(args.output, livelink_csv(clips[0], args.fps))
         return 0
     if not args.character:
-        raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`)",
-                         "--character")
-    export_clips(clips, args.character, args.output, audio=args.audio)
+        raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`, "
+                         "or give your avatar)", "--character")
+    from stimuli.gltf import read_glb
+
+    doc, _ = read_glb(args.character)
+    if doc.get("extras", {}).get("generator") == "lipsync character" and not args.retarget:
+        export_clips(clips, args.character, args.output, audio=args.audio)  # exact cubic keys
+        return 0
+    from stimuli.avatar_export import export_to_avatar
+    from stimuli.retarget import load_table
+
+    retarget = load_table(args.retarget) if args.retarget else None
+    names = [Path(p).name.split(".")[0] for p in args.clips]
+    summary = export_to_avatar(list(zip(names, clips, strict=True)), args.character, args.output,
+                               retarget=retarget, fps=args.fps)
+    for c in summary["clips"]:
+        print(f"{c['name']}: {c['frames']} frames into nodes {summary['nodes']} ({summary['convention']}, "
+              f"{summary['retarget']}); residual median {c['residual_median']:.3f}, "
+              f"max {c['residual_max']:.3f}", file=sys.stderr)
     return 0
 
 
@@ -155,9 +171,13 @@ def register(commands) -> None:
     p = commands.add("export", "clips -> character glb with one animation per clip, or a "
                                "Live Link Face CSV (-o x.csv)", cmd_export)
     p.add_argument("clips", nargs="+")
-    p.add_argument("--character", help="the character glb (`lipsync character`)")
+    p.add_argument("--character", help="the character glb (`lipsync character`) or your avatar "
+                                       "(.glb/.vrm with ARKit, Oculus-viseme or VRM face shapes)")
+    p.add_argument("--retarget", help="a lipsync.retarget TOML table: our blendshapes -> your "
+                                      "avatar's morph targets (default: from the detected convention)")
     p.add_argument("--audio", help="audio file to reference in each animation's extras")
-    p.add_argument("--fps", type=float, default=60.0, help="Live Link CSV frame rate")
+    p.add_argument("--fps", type=float, default=60.0, help="frame rate of a Live Link CSV or of the "
+                                                          "keys in an avatar")
     p.add_argument("-o", "--output", required=True, help="anim.glb or livelink.csv")
 
     p = commands.add("render", "clip + audio -> mp4 (H.264 + AAC)", cmd_render)

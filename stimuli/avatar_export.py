@@ -1,0 +1,166 @@
+"""Clips into a user's avatar file: the file as it was (nodes, skins, materials, textures,
+extensions, extras, its own animations) plus one morph-weight animation per clip on every node
+whose mesh carries the face set, the weights retargeted (`stimuli.retarget`) and sampled at a
+fixed rate (LINEAR keys: a viseme fit has no closed-form spline)."""
+
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from lipsync_core.clip import Clip
+from lipsync_core.errors import InputError
+from stimuli.avatar import avatar_meshes, conventions, detect_conventions, read_avatar
+from stimuli.retarget import (
+    Retarget,
+    arkit_retarget,
+    clip_blendshape_weights,
+    own_retarget,
+    retarget_weights,
+    viseme_retarget,
+)
+
+_FLOAT = 5126
+
+
+def choose_retarget(gltf, meshes=None) -> tuple[Retarget, str]:
+    """The retarget for the first convention found (our rig, ARKit, Oculus, VRM 1.0, VRM 0.x)
+    and that convention's name; no convention -> InputError."""
+    found = detect_conventions(gltf, meshes)
+    if not found:
+        raise InputError("no face set lipsync can drive (`lipsync character inspect` tells what the "
+                         "file holds; give --retarget TABLE.toml for other names)", "--character")
+    kind = found[0]["convention"]
+    c = conventions()["conventions"]
+    if kind == "lipsync":
+        return own_retarget(), kind
+    if kind == "arkit":
+        return arkit_retarget(), kind
+    if kind == "oculus":
+        return viseme_retarget(c["oculus"]["targets"], "oculus"), kind
+    return viseme_retarget(dict(c[kind]["expressions"]), kind), kind
+
+
+def _vrm_binds(gltf, kind: str) -> dict[str, list[tuple[int, int, float]]]:
+    from stimuli.avatar import _vrm_expressions
+
+    return _vrm_expressions(gltf, kind)
+
+
+def morph_weights(gltf, meshes, target_weights: dict[str, np.ndarray], kind: str, frames: int
+                  ) -> dict[int, np.ndarray]:
+    """mesh index -> (frames x its morph targets) from the retarget's named weights: by morph
+    target name (case-insensitive), or for VRM through its expressions' binds."""
+    out: dict[int, np.ndarray] = {}
+    if kind in ("vrm1", "vrm0"):
+        for expr, binds in _vrm_binds(gltf, kind).items():
+            if expr not in target_weights:
+                continue
+            for mesh, index, weight in binds:
+                if mesh < len(meshes) and index < len(meshes[mesh].targets):
+                    m = out.setdefault(mesh, np.zeros((frames, len(meshes[mesh].targets))))
+                    m[:, index] += weight * target_weights[expr]
+    else:
+        lower = {k.lower(): v for k, v in target_weights.items()}
+        for m in meshes:
+            cols = [lower.get(name.lower()) for name in m.targets]
+            if sum(c is not None for c in cols) == 0:
+                continue
+            out[m.index] = np.stack([c if c is not None else np.zeros(frames) for c in cols], axis=1)
+    return {k: np.clip(v, 0.0, 1.0) for k, v in out.items()}
+
+
+def _append(blob: bytearray, gltf, data: bytes) -> int:
+    from pygltflib import BufferView
+
+    while len(blob) % 4:
+        blob.append(0)
+    gltf.bufferViews.append(BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data)))
+    blob.extend(data)
+    return len(gltf.bufferViews) - 1
+
+
+def _accessor(blob: bytearray, gltf, values: np.ndarray, bounds: bool = False) -> int:
+    from pygltflib import Accessor
+
+    arr = np.ascontiguousarray(values, dtype=np.float32).reshape(-1)
+    acc = Accessor(bufferView=_append(blob, gltf, arr.tobytes()), componentType=_FLOAT,
+                   count=int(arr.size), type="SCALAR")
+    if bounds:
+        acc.min, acc.max = [float(arr.min())], [float(arr.max())]
+    gltf.accessors.append(acc)
+    return len(gltf.accessors) - 1
+
+
+def export_to_avatar(clips: list[tuple[str, Clip]], avatar: str | Path, out: str | Path,
+                     retarget: Retarget | None = None, fps: float = 60.0) -> dict:
+    """Write ``avatar`` plus one animation per (name, clip) to ``out`` (GLB or VRM, atomically).
+    Returns a summary: the convention used, the meshes and nodes animated, and per clip the
+    median and largest retarget residual (our blendshape weights)."""
+    from pygltflib import Animation, AnimationChannel, AnimationChannelTarget, AnimationSampler
+
+    if not (fps > 0 and np.isfinite(fps)):
+        raise InputError(f"frame rate {fps} must be a positive number", "--fps")
+    gltf = read_avatar(avatar)
+    if not str(avatar).lower().endswith((".glb", ".vrm")) and gltf.buffers and gltf.buffers[0].uri:
+        raise InputError("export writes into a binary avatar (.glb or .vrm); convert a .gltf with "
+                         "external buffers first (e.g. `npx @gltf-transform/cli copy in.gltf out.glb`)",
+                         str(avatar))
+    meshes = avatar_meshes(gltf)
+    # a table given by the user drives morph targets by name
+    retarget, kind = choose_retarget(gltf, meshes) if retarget is None else (retarget, "names")
+    blob = bytearray(gltf.binary_blob() or b"")
+    if not gltf.buffers:
+        from pygltflib import Buffer
+
+        gltf.buffers.append(Buffer(byteLength=0))
+    summary = {"convention": kind, "retarget": retarget.source, "clips": []}
+    animated: set[int] = set()
+    for name, clip in clips:
+        times = np.arange(0.0, clip.duration + 0.5 / fps, 1.0 / fps)
+        times[-1] = min(times[-1], clip.duration) if len(times) > 1 else times[-1]
+        tw, residual = retarget_weights(clip_blendshape_weights(clip, times), retarget)
+        per_mesh = morph_weights(gltf, meshes, tw, kind, len(times))
+        if not per_mesh:
+            raise InputError(f"none of the retarget's targets ({', '.join(retarget.targets[:6])}, ...) "
+                             "is a morph target of this avatar", "--retarget")
+        t_acc = _accessor(blob, gltf, times, bounds=True)
+        samplers, channels = [], []
+        for mesh_index, w in per_mesh.items():
+            out_acc = _accessor(blob, gltf, w)
+            for node in meshes[mesh_index].nodes:
+                samplers.append(AnimationSampler(input=t_acc, output=out_acc, interpolation="LINEAR"))
+                channels.append(AnimationChannel(sampler=len(samplers) - 1,
+                                                 target=AnimationChannelTarget(node=node, path="weights")))
+                animated.add(node)
+        gltf.animations.append(Animation(name=name, samplers=samplers, channels=channels,
+                                         extras={"method": clip.method, "duration": clip.duration,
+                                                 "retarget": retarget.source, "fps": fps}))
+        summary["clips"].append({"name": name, "frames": len(times),
+                                 "residual_median": float(np.median(residual)),
+                                 "residual_max": float(residual.max())})
+    summary["nodes"] = sorted(animated)
+    for acc in gltf.accessors:  # pygltflib writes its default byteOffset 0 even without a view
+        if acc.bufferView is None:
+            acc.byteOffset = None
+    while len(blob) % 4:
+        blob.append(0)
+    gltf.buffers[0].byteLength = len(blob)
+    gltf.set_binary_blob(bytes(blob))
+    out = Path(out)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".glb", dir=out.parent or ".")
+    os.close(fd)
+    try:
+        gltf.save_binary(tmp)
+        with open(tmp, "rb") as f:
+            if struct.unpack("<4s", f.read(4))[0] != b"glTF":
+                raise RuntimeError("pygltflib wrote no GLB")
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return summary

@@ -1,0 +1,201 @@
+"""Users' characters: inspecting avatars, retargeting our rig to their face sets, and exporting
+clips into their files. The avatars are our own head in each convention (`lipsync character
+sample`), so the right answers are known."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from conftest import EXAMPLE
+from lipsync_core import rig
+from lipsync_core.errors import InputError
+from lipsync_core.methods import animate
+from lipsync_core.tags import read_tags
+from stimuli.avatar import inspect_avatar, read_avatar
+from stimuli.avatar_export import choose_retarget, export_to_avatar
+from stimuli.gltf import read_glb
+from stimuli.retarget import _nnls_rows, clip_blendshape_weights, load_table, retarget_weights
+from stimuli.sample_avatars import CONVENTIONS, write_sample_avatar
+from stimuli.validate import validate_gltf
+
+LIPSYNC = Path(sys.executable).with_name("lipsync")
+
+
+def run(*args):
+    return subprocess.run([LIPSYNC, *map(str, args)], capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def avatars(tmp_path_factory):
+    d = tmp_path_factory.mktemp("avatars")
+    out = {}
+    for c in CONVENTIONS:
+        out[c] = d / f"{c}.{'vrm' if c.startswith('vrm') else 'glb'}"
+        write_sample_avatar(c, out[c])
+    return out
+
+
+@pytest.fixture(scope="module")
+def clips():
+    tags = read_tags(EXAMPLE)  # "Nice job": the /b/ of job seals
+    return [("constraint", animate(tags, "constraint")), ("baseline", animate(tags, "baseline"))]
+
+
+def test_inspect_finds_each_convention_and_what_it_cannot_show(avatars):
+    found = {c: inspect_avatar(p, validate=False)["conventions"] for c, p in avatars.items()}
+    assert {c: [d["convention"] for d in f] for c, f in found.items()} == {c: [c] for c in CONVENTIONS}
+    arkit, oculus, vrm1, vrm0 = (found[c][0] for c in CONVENTIONS)
+    assert (arkit["found"], arkit["of"], oculus["found"], oculus["of"]) == (52, 52, 15, 15)
+    assert "tongue raise (T, D, N, L, TH)" in arkit["cannot_show"]  # ARKit has no tongue raise
+    assert "lip seal (P, B, M)" in arkit["can_show"] and "lip seal (P, B, M)" in oculus["can_show"]
+    for vrm in (vrm1, vrm0):  # five vowels: no seal, no lip-teeth contact
+        assert vrm["found"] == 5 and vrm["blink"]
+        assert {"lip seal (P, B, M)", "lower lip to teeth (F, V)"} <= set(vrm["cannot_show"])
+
+
+def test_inspect_command_reports_and_refuses_a_file_without_a_face_set(avatars, tmp_path):
+    r = run("character", "inspect", avatars["oculus"], "--json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["validator"]["errors"] == 0 and report["meshes"][0]["triangles"] > 10_000
+    # the same head with its morph targets unnamed: nothing to drive
+    gltf = read_avatar(avatars["oculus"])
+    gltf.meshes[0].extras = {}
+    bare = tmp_path / "bare.glb"
+    gltf.save_binary(str(bare))
+    r = run("character", "inspect", bare, "--no-validate")
+    assert r.returncode == 2 and str(bare) in r.stderr and "no face set" in r.stderr
+    junk = tmp_path / "junk.glb"
+    junk.write_bytes(b"glTF\x02\x00\x00\x00garbage")
+    r = run("character", "inspect", junk)
+    assert r.returncode == 2 and str(junk) in r.stderr
+
+
+#: glTF's defaults: pygltflib writes them out, which changes nothing a reader sees.
+DEFAULTS = {"emissiveFactor": [0.0, 0.0, 0.0], "alphaMode": "OPAQUE", "alphaCutoff": 0.5,
+            "doubleSided": False, "byteOffset": 0, "normalized": False, "mode": 4,
+            "extensions": {}, "extras": {}}
+
+
+def semantic(x):
+    """A glTF JSON value with its spelled-out defaults removed."""
+    if isinstance(x, dict):
+        return {k: semantic(v) for k, v in x.items() if v is not None and DEFAULTS.get(k, object()) != v}
+    if isinstance(x, list):
+        return [semantic(v) for v in x]
+    return x
+
+
+def _read_weights(path: Path, animation: int) -> tuple[np.ndarray, np.ndarray]:
+    gltf = read_avatar(path)
+    blob = gltf.binary_blob()
+
+    def data(index):
+        acc = gltf.accessors[index]
+        view = gltf.bufferViews[acc.bufferView]
+        return np.frombuffer(blob, np.float32, acc.count, view.byteOffset + (acc.byteOffset or 0))
+    s = gltf.animations[animation].samplers[0]
+    t = data(s.input)
+    return t, data(s.output).reshape(len(t), -1)
+
+
+def test_export_keeps_the_file_and_adds_retargeted_weights(avatars, clips, tmp_path):
+    for c, src in avatars.items():
+        out = tmp_path / f"out-{src.name}"
+        summary = export_to_avatar(clips, src, out)
+        before, after = validate_gltf(src)["issues"], validate_gltf(out)["issues"]
+        assert after["numErrors"] == 0 and after["numWarnings"] == before["numWarnings"], (c, after["messages"][:3])
+        a, b = read_avatar(src), read_avatar(out)
+        assert len(b.animations) == len(a.animations) + 2
+        (ja, _), (jb, _) = read_glb(src), read_glb(out)
+        for key in ("scene", "scenes", "nodes", "meshes", "materials", "extensions", "extensionsUsed", "extras"):
+            assert semantic(ja.get(key)) == semantic(jb.get(key)), (c, key)
+        retarget, kind = choose_retarget(a)
+        assert kind == c and summary["convention"] == c
+        t, got = _read_weights(out, 0)
+        want, _ = retarget_weights(clip_blendshape_weights(clips[0][1], t.astype(float)), retarget)
+        names = a.meshes[0].extras["targetNames"]
+        if c in ("vrm1", "vrm0"):  # expressions bound one-to-one to the shapes, in preset order
+            want = {names[i]: w for i, w in enumerate(want.values())}
+        expect = np.stack([want.get(n, np.zeros(len(t))) for n in names], axis=1).astype(np.float32)
+        assert np.abs(got - expect).max() <= 1e-6, c  # float32 keys (times and weights)
+        # exporting again into the result keeps what the first export added
+        export_to_avatar(clips[:1], out, tmp_path / f"again-{src.name}")
+        assert len(read_avatar(tmp_path / f"again-{src.name}").animations) == len(b.animations) + 1
+
+
+def test_a_seal_survives_on_a_viseme_only_avatar(clips):
+    """Oculus visemes: wherever our lips are pressed shut for the /b/ of job, PP is high."""
+    from stimuli.avatar import conventions
+    from stimuli.retarget import viseme_retarget
+
+    clip = clips[0][1]
+    t = np.arange(0, clip.duration, 1 / 120)
+    ours = clip_blendshape_weights(clip, t)
+    w, residual = retarget_weights(ours, viseme_retarget(conventions()["conventions"]["oculus"]["targets"], "oculus"))
+    pressed = (ours["mouth_close"] >= 0.2) & (rig.measure("lip_aperture", clip.evaluate(t)) <= rig.CONTACTS["seal_max_aperture"])
+    assert pressed.sum() >= 5
+    assert w["viseme_PP"][pressed].min() >= 0.8
+    assert w["viseme_PP"][~pressed & (ours["mouth_close"] < 0.05)].max() < 0.5
+    assert residual.shape == t.shape and np.all(residual >= 0)
+
+
+def test_the_batched_nnls_matches_scipys_active_set(tmp_path):
+    rng = np.random.default_rng(3)
+    A = np.abs(rng.normal(size=(17, 15))) * (rng.random((17, 15)) < 0.4)
+    B = np.abs(rng.normal(size=(17, 40)))
+    x = _nnls_rows(A, B)
+    for j in range(B.shape[1]):
+        ref, _ = nnls(A, B[:, j])
+        f = np.linalg.norm(A @ x[:, j] - B[:, j])
+        assert f <= np.linalg.norm(A @ ref - B[:, j]) + 1e-4
+
+
+@pytest.mark.parametrize("body, where", [
+    ('format = "other"\nversion = 1', "format"),
+    ('format = "lipsync.retarget"\nversion = 7', "version"),
+    ('format = "lipsync.retarget"\nversion = 1\ntargets = ["A"]\n[map]\nnot_ours = { A = 1.0 }', "map.not_ours"),
+    ('format = "lipsync.retarget"\nversion = 1\ntargets = ["A"]\n[map]\njaw_down = { B = 1.0 }', "map.jaw_down.B"),
+    ('format = "lipsync.retarget"\nversion = 1\ntargets = ["A"]\n[map]\njaw_down = { A = "x" }', "map.jaw_down.A"),
+    ('format = "lipsync.retarget"\nversion = 1\n[visemes]\nMouth_P = "XX"', "visemes.Mouth_P"),
+    ('format = "lipsync.retarget"\nversion = 1\ntargets = [', ""),
+])
+def test_a_bad_retarget_table_names_the_file_and_key(tmp_path, body, where):
+    p = tmp_path / "map.toml"
+    p.write_text(body)
+    with pytest.raises(InputError) as e:
+        load_table(p)
+    assert str(p) in str(e.value) and where in str(e.value)
+
+
+def test_a_users_own_names_through_a_table(avatars, clips, tmp_path):
+    """An avatar whose shapes have names no convention knows: a table maps our blendshapes onto
+    them, and the CLI exports through it."""
+    gltf = read_avatar(avatars["arkit"])
+    names = gltf.meshes[0].extras["targetNames"]
+    gltf.meshes[0].extras = {"targetNames": [f"Face.{n}" for n in names]}
+    custom = tmp_path / "custom.glb"
+    gltf.save_binary(str(custom))
+    assert run("character", "inspect", custom, "--no-validate").returncode == 2
+    table = tmp_path / "custom.toml"
+    table.write_text('format = "lipsync.retarget"\nversion = 1\ntargets = ["Face.jawOpen", "Face.mouthClose"]\n'
+                     "[map]\njaw_down = { \"Face.jawOpen\" = 1.0 }\nmouth_close = { \"Face.mouthClose\" = 1.0 }\n")
+    clip_file = tmp_path / "nj.clip.json"
+    assert run("animate", EXAMPLE, "-o", clip_file).returncode == 0
+    out = tmp_path / "custom-out.glb"
+    r = run("export", clip_file, "--character", custom, "--retarget", table, "-o", out)
+    assert r.returncode == 0, r.stderr
+    t, got = _read_weights(out, 0)
+    ours = clip_blendshape_weights(clips[0][1], t.astype(float))
+    cols = [f"Face.{n}" for n in names]
+    assert np.allclose(got[:, cols.index("Face.jawOpen")], np.clip(ours["jaw_down"], 0, 1), atol=1e-6)
+    assert not got[:, cols.index("Face.mouthFunnel")].any()
+    bad = tmp_path / "bad.toml"
+    bad.write_text('format = "lipsync.retarget"\nversion = 1\ntargets = ["Nope"]\n[map]\njaw_down = { Nope = 1.0 }\n')
+    r = run("export", clip_file, "--character", custom, "--retarget", bad, "-o", tmp_path / "x.glb")
+    assert r.returncode == 2 and "--retarget" in r.stderr and not (tmp_path / "x.glb").exists()
