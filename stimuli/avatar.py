@@ -10,6 +10,8 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from lipsync_core.errors import InputError
 from stimuli import arkit
 
@@ -256,3 +258,53 @@ def format_report(r: dict) -> str:
         lines.append(f"  glTF-Validator: {v['not_run']}" if "not_run" in v else
                      f"  glTF-Validator: {v['errors']} errors, {v['warnings']} warnings")
     return "\n".join(lines)
+
+
+_COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
+               5126: np.float32}
+_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+
+
+def binary_of(gltf) -> bytes:
+    """The file's one binary buffer (a GLB's chunk, or a .gltf's data URI or .bin made one)."""
+    from pygltflib import BufferFormat
+
+    blob = gltf.binary_blob()
+    if blob is None and gltf.buffers:
+        gltf.convert_buffers(BufferFormat.BINARYBLOB)
+        blob = gltf.binary_blob()
+    return blob or b""
+
+
+def _raw(gltf, blob: bytes, view_index: int, offset: int, count: int, dtype, width: int) -> np.ndarray:
+    view = gltf.bufferViews[view_index]
+    item = np.dtype(dtype).itemsize * width
+    stride = view.byteStride or item
+    start = (view.byteOffset or 0) + offset
+    if count == 0:
+        return np.zeros((0, width), dtype)
+    raw = np.frombuffer(blob, np.uint8, count=stride * (count - 1) + item, offset=start)
+    rows = np.lib.stride_tricks.as_strided(raw, (count, item), (stride, 1))
+    return np.ascontiguousarray(rows).view(dtype).reshape(count, width)
+
+
+def accessor_data(gltf, blob: bytes, index: int) -> np.ndarray:
+    """An accessor's elements as a (count x width) array (count for SCALAR): strided views,
+    sparse substitutions and normalized integers (as floats 0..1 or -1..1) handled."""
+    acc = gltf.accessors[index]
+    dtype, width = _COMPONENTS[acc.componentType], _WIDTHS[acc.type]
+    if acc.bufferView is not None:
+        out = _raw(gltf, blob, acc.bufferView, acc.byteOffset or 0, acc.count, dtype, width)
+    else:
+        out = np.zeros((acc.count, width), dtype)
+    if acc.sparse is not None and acc.sparse.count:
+        sp = acc.sparse
+        idx = _raw(gltf, blob, sp.indices.bufferView, sp.indices.byteOffset or 0, sp.count,
+                   _COMPONENTS[sp.indices.componentType], 1)[:, 0]
+        vals = _raw(gltf, blob, sp.values.bufferView, sp.values.byteOffset or 0, sp.count, dtype, width)
+        out = out.copy()
+        out[idx.astype(np.int64)] = vals
+    if acc.normalized and np.issubdtype(dtype, np.integer):
+        info = np.iinfo(dtype)
+        out = np.maximum(out.astype(np.float64) / info.max, -1.0)
+    return out[:, 0] if width == 1 else out

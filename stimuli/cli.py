@@ -40,7 +40,7 @@ def cmd_character_inspect(args) -> int:
 def cmd_character_sample(args) -> int:
     from stimuli.sample_avatars import write_sample_avatar
 
-    write_sample_avatar(args.convention, args.output)
+    write_sample_avatar(args.convention, args.output, skinned=args.skinned)
     return 0
 
 
@@ -92,10 +92,16 @@ def cmd_render(args) -> int:
     if not Path(args.audio).exists():
         raise InputError("audio file not found", args.audio)
     size = parse_size(args.size)
+    retarget = None
+    if args.retarget:
+        from stimuli.retarget import load_table
+
+        retarget = load_table(args.retarget)
     try:
         with progress(f"render {Path(args.output).name}") as bar:
             n = render_video(clip, args.audio, args.output, size, args.fps, other,
-                             progress=bar, msaa=args.msaa, crf=args.crf, view=args.view)
+                             progress=bar, msaa=args.msaa, crf=args.crf, view=args.view,
+                             avatar=args.character, retarget=retarget)
     except EncodeError as e:
         return fail("render", str(e))
     print(f"{args.output}: {n} frames at {args.fps:g} fps", file=sys.stderr)
@@ -161,6 +167,8 @@ def register(commands) -> None:
     p = commands.add_verb(("character", "sample"), "our head as an avatar in one convention (arkit, "
                           "oculus, vrm1, vrm0), to try a pipeline on", cmd_character_sample)
     p.add_argument("convention", choices=("arkit", "oculus", "vrm1", "vrm0"))
+    p.add_argument("--skinned", action="store_true", help="skinned (one joint, centimetres, Z up, a "
+                                                          "bind pose far from identity) and textured")
     p.add_argument("-o", "--output", required=True, help="AVATAR.glb or .vrm")
 
     p = commands.add("visemes-sheet", "contact sheet of every viseme's full pose", cmd_visemes_sheet)
@@ -190,6 +198,9 @@ def register(commands) -> None:
                    help="4: multisampled edges, about half the speed on a CPU rasterizer (default 0)")
     p.add_argument("--view", default="face",
                    help="camera: face (default), mouth or three-quarter (stimuli/views.toml)")
+    p.add_argument("--character", help="your avatar (.glb/.vrm): rendered at its rest pose, the face "
+                                       "framed from what its morph targets move (default: our head)")
+    p.add_argument("--retarget", help="a lipsync.retarget table for --character (default: its convention)")
     p.add_argument("--crf", type=int, default=18, choices=range(0, 52), metavar="0-51",
                    help="H.264 constant quality, lower is better (default 18, visually lossless)")
     p.add_argument("-o", "--output", required=True)

@@ -7,8 +7,9 @@
 - **Viseme-only sets** (the 15 Oculus visemes, VRM's five vowels): at every frame, the
   non-negative viseme weights whose combined pose best matches ours (least squares over our
   blendshape weights, each viseme's pose its full pose from `visemes.toml`), the contacts
-  weighted up so that a seal or a lip-teeth contact is matched before the rest; the residual is
-  reported. Weights are clipped to [0, 1].
+  weighted up so that a seal or a lip-teeth contact is matched before the rest, and the lip
+  aperture as one more heavily weighted row (so a set without a closing shape keeps the lips
+  together where ours seal); the residual is reported. Weights are clipped to [0, 1].
 """
 
 from __future__ import annotations
@@ -26,6 +27,10 @@ from stimuli.character import TARGETS
 
 #: Weight of each of our blendshapes in the viseme fit (the rest count 1): the contacts first.
 FIT_WEIGHTS = {"mouth_close": 4.0, "lower_lip_in": 3.0, "jaw_down": 2.0, "tongue_up": 1.5}
+#: Weight of the lip aperture (rig.toml's measure) as one more row of the fit: a set with no
+#: closing shape (VRM's vowels) then keeps the lips together where ours are sealed, rather
+#: than opening them to match the jaw.
+APERTURE_WEIGHT = 6.0
 
 
 @dataclass
@@ -116,6 +121,18 @@ def _viseme_matrix(visemes: list[str]) -> np.ndarray:
     return out
 
 
+def _aperture_row() -> np.ndarray:
+    """rig.toml's lip aperture as a row over our blendshape weights (signed parameters split
+    into their two blendshapes)."""
+    row = np.zeros(len(TARGETS))
+    table = rig.blendshape_table()
+    for param, k in rig.MEASURES["lip_aperture"].items():
+        row[TARGETS.index(table[param]["positive"])] += k
+        if table[param]["negative"]:
+            row[TARGETS.index(table[param]["negative"])] -= k
+    return row
+
+
 def _nnls_rows(A: np.ndarray, B: np.ndarray, iters: int = 400) -> np.ndarray:
     """min ||A x - b||, x >= 0, for every column b of B at once (projected gradient with
     Nesterov momentum on the shared Gram matrix; exact enough after a few hundred steps at
@@ -150,7 +167,10 @@ def retarget_weights(ours: dict[str, np.ndarray], target: Retarget
     names = list(target.visemes or {})
     V = _viseme_matrix([target.visemes[k] for k in names])  # (k, T)
     scale = np.array([FIT_WEIGHTS.get(t, 1.0) for t in TARGETS])[:, None]
-    x = np.clip(_nnls_rows(scale * V.T, scale * w), 0.0, 1.0)  # (k, n)
+    ap = _aperture_row()
+    A = np.vstack([scale * V.T, APERTURE_WEIGHT * (ap @ V.T)[None, :]])
+    B = np.vstack([scale * w, APERTURE_WEIGHT * (ap @ w)[None, :]])
+    x = np.clip(_nnls_rows(A, B), 0.0, 1.0)  # (k, n)
     residual = np.linalg.norm(V.T @ x - w, axis=0)
     return {name: x[i] for i, name in enumerate(names)}, residual
 

@@ -120,6 +120,124 @@ def sample_avatar_builder(convention: str) -> GlbBuilder:
     return b
 
 
-def write_sample_avatar(convention: str, path: str | Path) -> None:
-    """Write our head in ``convention`` (one of `CONVENTIONS`) to ``path`` (.glb or .vrm)."""
-    sample_avatar_builder(convention).write(path)
+#: The skinned variant's file space: centimetres, Z up (as a Blender export without its axis
+#: conversion), under an armature node that turns it back: a bind pose far from identity.
+_ZUP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # y-up -> z-up
+_CM = 100.0
+
+
+def _texture_png() -> bytes:
+    """A skin-toned texture with fine stripes, so a render shows whether it was sampled."""
+    import io
+
+    from PIL import Image
+
+    h, w = 64, 64
+    img = np.empty((h, w, 3), np.uint8)
+    img[:] = (214, 170, 146)
+    img[:, ::8] = (150, 200, 150)  # green stripes: nothing else in the scene is this hue
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def make_skinned(b: GlbBuilder) -> None:
+    """Turn a sample into a skinned, textured avatar that shows the same head: vertices in
+    centimetres with Z up, one joint whose world matrix times its inverse bind matrix maps them
+    back, TEXCOORD_0 from a projection of the head, and a base-colour texture on the skin."""
+    from stimuli.gltf import _ARRAY_BUFFER
+
+    doc = b.doc
+    bin_ = b.bin
+    accessors = doc["accessors"]
+
+    def rows(i):
+        acc = accessors[i]
+        view = doc["bufferViews"][acc["bufferView"]]
+        data = np.frombuffer(bytes(bin_), np.float32, acc["count"] * 3, view.get("byteOffset", 0))
+        return data.reshape(-1, 3)
+
+    def put(view_index: int, values: np.ndarray) -> None:  # same size, in place
+        start = doc["bufferViews"][view_index].get("byteOffset", 0)
+        data = np.ascontiguousarray(values, np.float32).tobytes()
+        bin_[start:start + len(data)] = data
+
+    def rewrite(i, f):  # accessor i's rows through f, in place (bounds updated)
+        out = f(rows(i).astype(float))
+        put(accessors[i]["bufferView"], out)
+        if "min" in accessors[i]:
+            accessors[i]["min"] = [float(x) for x in out.astype(np.float32).min(axis=0)]
+            accessors[i]["max"] = [float(x) for x in out.astype(np.float32).max(axis=0)]
+        return i
+
+    skin = next(i for i, m in enumerate(doc["materials"]) if m.get("name") == "skin")
+    for prim in doc["meshes"][0]["primitives"]:
+        at = prim["attributes"]
+        p = rows(at["POSITION"]).astype(float)
+        uv = np.column_stack([0.5 + np.arctan2(p[:, 0], p[:, 2] + 1e-9) / (2 * np.pi),
+                              0.5 - p[:, 1] / 0.4])
+        at["POSITION"] = rewrite(at["POSITION"], lambda v: _CM * v @ _ZUP.T)
+        at["NORMAL"] = rewrite(at["NORMAL"], lambda v: v @ _ZUP.T)
+        if prim["material"] == skin:
+            at["TEXCOORD_0"] = b.accessor(uv.astype(np.float32), "VEC2", _ARRAY_BUFFER)
+        n = len(p)
+        joints = np.zeros((n, 4), np.uint8)
+        view = b._view(joints.tobytes(), _ARRAY_BUFFER)
+        accessors.append({"bufferView": view, "componentType": 5121, "count": n, "type": "VEC4"})
+        at["JOINTS_0"] = len(accessors) - 1
+        weights = np.zeros((n, 4), np.float32)
+        weights[:, 0] = 1.0
+        at["WEIGHTS_0"] = b.accessor(weights, "VEC4", _ARRAY_BUFFER)
+        for t in prim.get("targets", []):
+            for key in ("POSITION", "NORMAL"):
+                acc = accessors[t[key]]
+                if "sparse" in acc:
+                    sp = acc["sparse"]
+                    vview = doc["bufferViews"][sp["values"]["bufferView"]]
+                    vals = np.frombuffer(bytes(bin_), np.float32, sp["count"] * 3,
+                                         vview.get("byteOffset", 0)).reshape(-1, 3).astype(float)
+                    vals = (_CM if key == "POSITION" else 1.0) * vals @ _ZUP.T
+                    put(sp["values"]["bufferView"], vals)
+                    if key == "POSITION":
+                        full = np.vstack([vals, np.zeros((1, 3))]) if sp["count"] < acc["count"] else vals
+                        acc["min"] = [float(x) for x in full.min(axis=0)]
+                        acc["max"] = [float(x) for x in full.max(axis=0)]
+    # armature: a root that turns Z-up into Y-up and scales centimetres to metres, a head joint
+    armature = {"name": "Armature", "rotation": [-0.7071067811865476, 0.0, 0.0, 0.7071067811865476],
+                "scale": [0.01, 0.01, 0.01], "children": [len(doc["nodes"]) + 1]}
+    head_joint = {"name": "Head", "translation": [0.0, 0.0, 160.0]}
+    doc["nodes"] += [armature, head_joint]
+    doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 2)
+    from stimuli.avatar_render import _node_matrix
+
+    class _N:  # the two nodes as _node_matrix reads them
+        def __init__(self, d):
+            self.matrix = None
+            self.translation, self.rotation = d.get("translation"), d.get("rotation")
+            self.scale = d.get("scale")
+
+    joint_world = _node_matrix(_N(armature)) @ _node_matrix(_N(head_joint))
+    to_world = np.eye(4)
+    to_world[:3, :3] = _ZUP.T / _CM  # file space -> our head's metres, Y up
+    ibm = np.linalg.inv(joint_world) @ to_world
+    doc["skins"] = [{"joints": [len(doc["nodes"]) - 1],
+                     "inverseBindMatrices": b.accessor(ibm.T.reshape(1, 16).astype(np.float32), "MAT4"),
+                     "skeleton": len(doc["nodes"]) - 2}]
+    doc["nodes"][0]["skin"] = 0
+    png = b._view(_texture_png())
+    doc["images"] = [{"bufferView": png, "mimeType": "image/png"}]
+    doc["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]
+    doc["textures"] = [{"sampler": 0, "source": 0}]
+    for m in doc["materials"]:
+        if m.get("name") == "skin":
+            m["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
+            m["pbrMetallicRoughness"]["baseColorFactor"] = [1.0, 1.0, 1.0, 1.0]
+
+
+def write_sample_avatar(convention: str, path: str | Path, skinned: bool = False) -> None:
+    """Write our head in ``convention`` (one of `CONVENTIONS`) to ``path`` (.glb or .vrm);
+    ``skinned``: the skinned, textured variant (`make_skinned`)."""
+    b = sample_avatar_builder(convention)
+    if skinned:
+        make_skinned(b)
+    b.write(path)

@@ -134,12 +134,15 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
                  fps: float = 30.0, compare: Clip | None = None, labels: tuple[str, str] | None = None,
                  character: Character | None = None,
                  progress: Callable[[int, int], None] | None = None, msaa: int = 0,
-                 crf: int = 18, preset: str = "veryfast", view: str = "face") -> int:
+                 crf: int = 18, preset: str = "veryfast", view: str = "face",
+                 avatar: str | Path | None = None, retarget=None) -> int:
     """Render ``clip`` (and ``compare`` beside it) with ``audio`` to an mp4. Returns the frames.
 
     The video has round(duration x fps) frames, frame k showing the curves at k / fps; H.264 at
     constant quality ``crf`` (18: visually lossless) with x264's ``preset``; ``msaa`` 4 smooths
-    edges at about half the speed; ``view`` names a camera of ``stimuli/views.toml``. The audio
+    edges at about half the speed; ``view`` names a camera of ``stimuli/views.toml`` (on a user's
+    ``avatar``, how much of the frame the face fills: `AvatarRenderer`, retargeted by
+    ``retarget`` or its detected convention). The audio
     is muxed in a second ffmpeg pass as AAC, and the file appears only when complete (temp
     file, then rename)."""
     import imageio_ffmpeg
@@ -157,7 +160,12 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     msaa = check_msaa(msaa)
     character = character or build_character()
     tile_w = width // 2 if compare is not None else width
-    r = FaceRenderer(character, tile_w, height, msaa=msaa, **cam)
+    if avatar is not None:
+        from stimuli.avatar_render import AvatarRenderer
+
+        r = AvatarRenderer(avatar, tile_w, height, retarget=retarget, view=view)
+    else:
+        r = FaceRenderer(character, tile_w, height, msaa=msaa, **cam)
     n = max(1, int(round(duration * fps)))
     clips = [clip] if compare is None else [clip, compare]
     names = (labels or (clip.method, compare.method)) if compare is not None else ()

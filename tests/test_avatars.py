@@ -41,6 +41,13 @@ def avatars(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def skinned(tmp_path_factory):
+    path = tmp_path_factory.mktemp("skinned") / "skinned.glb"
+    assert run("character", "sample", "arkit", "--skinned", "-o", path).returncode == 0
+    return path
+
+
+@pytest.fixture(scope="module")
 def clips():
     tags = read_tags(EXAMPLE)  # "Nice job": the /b/ of job seals
     return [("constraint", animate(tags, "constraint")), ("baseline", animate(tags, "baseline"))]
@@ -113,7 +120,8 @@ def test_export_keeps_the_file_and_adds_retargeted_weights(avatars, clips, tmp_p
         a, b = read_avatar(src), read_avatar(out)
         assert len(b.animations) == len(a.animations) + 2
         (ja, _), (jb, _) = read_glb(src), read_glb(out)
-        for key in ("scene", "scenes", "nodes", "meshes", "materials", "extensions", "extensionsUsed", "extras"):
+        for key in ("scene", "scenes", "nodes", "meshes", "materials", "skins", "images", "textures",
+                    "samplers", "extensions", "extensionsUsed", "extras"):
             assert semantic(ja.get(key)) == semantic(jb.get(key)), (c, key)
         retarget, kind = choose_retarget(a)
         assert kind == c and summary["convention"] == c
@@ -199,3 +207,74 @@ def test_a_users_own_names_through_a_table(avatars, clips, tmp_path):
     bad.write_text('format = "lipsync.retarget"\nversion = 1\ntargets = ["Nope"]\n[map]\njaw_down = { Nope = 1.0 }\n')
     r = run("export", clip_file, "--character", custom, "--retarget", bad, "-o", tmp_path / "x.glb")
     assert r.returncode == 2 and "--retarget" in r.stderr and not (tmp_path / "x.glb").exists()
+
+
+def cavity(img):
+    """Pixels of the lit mouth interior (its dark red); the background is bluish grey."""
+    r, g, b = (img[..., k].astype(int) for k in range(3))
+    return int(((r > 45) & (r < 140) & (g < 85) & (b < 90) & (r - g > 15)).sum())
+
+
+def test_the_b_of_job_is_sealed_on_every_avatar(avatars, skinned, clips):
+    """Rendered at its seal, the /b/ of "job" shows no more of the mouth's interior than the
+    rest pose, on each convention and on the skinned, textured variant (five vowels cannot seal,
+    but the fit keeps VRM's lips together); the open /aa/ of "job" shows it."""
+    from stimuli.avatar_render import AvatarRenderer
+    from stimuli.video import frame_weights
+
+    clip = clips[0][1]
+    t = np.arange(0, clip.duration, 1 / 120)
+    ap = rig.measure("lip_aperture", clip.evaluate(t))
+    seal = float(t[np.argmin(np.where(t > 0.7, ap, np.inf))])  # the /b/ of job
+    opened = float(t[np.argmax(np.where((t > 0.55) & (t < 0.8), ap, -np.inf))])  # its vowel
+    for name, path in {**avatars, "skinned": skinned}.items():
+        r = AvatarRenderer(path, 320, 240, view="mouth")
+        try:
+            rest, b, aa = (r.render(frame_weights(clip, x)) for x in (0.0, seal, opened))
+        finally:
+            r.close()
+        assert cavity(b) <= cavity(rest) + 20, (name, cavity(b), cavity(rest))
+        assert cavity(aa) > cavity(rest) + 200, (name, cavity(aa), cavity(rest))
+
+
+def test_the_skinned_textured_variant(skinned, avatars, tmp_path, clips):
+    """Skinning at the rest pose and the texture are applied: the head stands upright in the
+    same place as the plain file's, with the texture's green stripes; it inspects as skinned and
+    exports with its skin kept."""
+    from stimuli.avatar_render import AvatarRenderer
+
+    report = inspect_avatar(skinned)
+    assert report["skins"] == 1 and report["textures"] == 1 and report["meshes"][0]["skinned"]
+    assert report["validator"]["errors"] == 0 and report["validator"]["warnings"] == 0
+    frames, bounds = [], []
+    for path in (skinned, avatars["arkit"]):
+        r = AvatarRenderer(path, 320, 240)
+        frames.append(r.render({}))
+        bounds.append(r.face_bounds())
+        r.close()
+    for k in range(3):  # the same face bounds and facing, metres, Y up
+        assert np.allclose(bounds[0][k], bounds[1][k], atol=1e-4), (bounds[0], bounds[1])
+    green = [int(((f[..., 1].astype(int) - f[..., 0]) > 8).sum()) for f in frames]
+    assert green[0] > 200 and green[1] < 20, green
+    out = tmp_path / "skinned-talking.glb"
+    export_to_avatar(clips, skinned, out)
+    assert validate_gltf(out)["issues"]["numErrors"] == 0
+    assert len(read_avatar(out).skins) == 1
+
+
+def test_render_command_on_an_avatar_and_a_compressed_file(avatars, tmp_path):
+    wav, tags, clip = tmp_path / "j.wav", tmp_path / "j.tags.json", tmp_path / "j.clip.json"
+    assert run("say", "Job", "-o", wav, "--tags", tags).returncode == 0
+    assert run("animate", tags, "-o", clip).returncode == 0
+    out = tmp_path / "j.mp4"
+    r = run("render", clip, "--audio", wav, "--character", avatars["oculus"], "--size", "320x240", "-o", out)
+    assert r.returncode == 0 and out.stat().st_size > 1000, r.stderr
+    gltf = read_avatar(avatars["oculus"])
+    gltf.extensionsUsed = ["EXT_meshopt_compression"]
+    gltf.extensionsRequired = ["EXT_meshopt_compression"]
+    packed = tmp_path / "packed.glb"
+    gltf.save_binary(str(packed))
+    r = run("render", clip, "--audio", wav, "--character", packed, "-o", tmp_path / "x.mp4")
+    assert r.returncode == 2 and "EXT_meshopt_compression" in r.stderr and "gltf-transform" in r.stderr
+    assert not (tmp_path / "x.mp4").exists()
+    assert "EXT_meshopt_compression" in inspect_avatar(packed, validate=False)["undecodable"]

@@ -1,0 +1,387 @@
+"""Offscreen rendering of a user's avatar: every mesh node at the file's rest pose (skinned
+meshes through their joints and inverse bind matrices), base colour factors and textures, the
+face framed automatically, morph weights from our rig through the avatar's retarget. The GL
+context and framebuffers are the face renderer's (`stimuli.render`).
+
+What is posed on the CPU: the rest pose once (skinning is a fixed matrix per vertex at rest), and
+each frame only the vertices the face's morph targets move, added in world space.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import io
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lipsync_core.errors import InputError
+from stimuli.avatar import (
+    CONVERT_HINT,
+    UNDECODABLE,
+    accessor_data,
+    avatar_meshes,
+    binary_of,
+    read_avatar,
+)
+from stimuli.render import AMBIENT, BACKGROUND, FOV_Y, LIGHTS, _context, _shader, look_at, perspective
+from stimuli.retarget import Retarget, retarget_weights
+
+#: The face fills this share of the frame's height (the face's bounds: what its morph targets move).
+FACE_SHARE = {"face": 0.42, "mouth": 0.85, "three-quarter": 0.5}
+
+
+@dataclass
+class _Item:
+    """One primitive of one mesh node, in world space at rest."""
+
+    mesh: int
+    positions: np.ndarray  # (n x 3) float32, world metres
+    normals: np.ndarray
+    uvs: np.ndarray  # (n x 2) float32 (zeros without TEXCOORD_0)
+    indices: np.ndarray  # (m x 3) uint32
+    color: np.ndarray  # base colour factor, RGBA linear
+    image: np.ndarray | None  # base colour texture, RGBA uint8, top row first
+    moved: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # vertices the targets move
+    deltas: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (targets x 3 len(moved))
+    vao: int = 0
+    buffers: list = field(default_factory=list)
+    texture: int = 0
+
+
+def _node_matrix(node) -> np.ndarray:
+    if node.matrix:
+        return np.array(node.matrix, float).reshape(4, 4).T  # glTF stores column-major
+    t = np.eye(4)
+    t[:3, 3] = node.translation or (0, 0, 0)
+    x, y, z, w = node.rotation or (0, 0, 0, 1)
+    r = np.eye(4)
+    r[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    s = np.diag([*(node.scale or (1, 1, 1)), 1.0])
+    return t @ r @ s
+
+
+def world_matrices(gltf) -> dict[int, np.ndarray]:
+    """Node index -> world matrix, for the nodes of the default scene."""
+    out: dict[int, np.ndarray] = {}
+    scene = gltf.scenes[gltf.scene or 0] if gltf.scenes else None
+    roots = list(scene.nodes) if scene else list(range(len(gltf.nodes)))
+    stack = [(n, np.eye(4)) for n in roots]
+    while stack:
+        k, parent = stack.pop()
+        out[k] = parent @ _node_matrix(gltf.nodes[k])
+        stack += [(c, out[k]) for c in gltf.nodes[k].children or []]
+    return out
+
+
+def _image(gltf, blob: bytes, material) -> np.ndarray | None:
+    from PIL import Image
+
+    info = material.pbrMetallicRoughness.baseColorTexture if material.pbrMetallicRoughness else None
+    if info is None:
+        return None
+    tex = gltf.textures[info.index]
+    if tex.source is None:
+        return None
+    img = gltf.images[tex.source]
+    if img.bufferView is not None:
+        view = gltf.bufferViews[img.bufferView]
+        data = blob[(view.byteOffset or 0):(view.byteOffset or 0) + view.byteLength]
+    elif img.uri and img.uri.startswith("data:"):
+        import base64
+
+        data = base64.b64decode(img.uri.split(",", 1)[1])
+    else:
+        base = Path(getattr(gltf, "_path", "") or ".")
+        data = (base / img.uri).read_bytes()
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGBA"))
+
+
+def _skin_matrices(gltf, blob, node, world) -> np.ndarray:
+    skin = gltf.skins[node.skin]
+    ibm = (accessor_data(gltf, blob, skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+           if skin.inverseBindMatrices is not None else np.tile(np.eye(4), (len(skin.joints), 1, 1)))
+    return np.stack([world[j] @ ibm[i] for i, j in enumerate(skin.joints)])
+
+
+def load_items(gltf, face_meshes: set[int]) -> list[_Item]:
+    """Every primitive of every mesh node, posed at rest in world space; the morph target
+    deltas of the face meshes' primitives kept (world space) for the vertices they move."""
+    blob = binary_of(gltf)
+    world = world_matrices(gltf)
+    items = []
+    for k, node in enumerate(gltf.nodes or []):
+        if node.mesh is None or k not in world:
+            continue
+        mesh = gltf.meshes[node.mesh]
+        joints = _skin_matrices(gltf, blob, node, world) if node.skin is not None else None
+        for prim in mesh.primitives:
+            if prim.mode not in (None, 4):
+                continue  # lines and points: not part of a face
+            a = prim.attributes
+            pos = accessor_data(gltf, blob, a.POSITION).astype(float)
+            n = len(pos)
+            if joints is not None and a.JOINTS_0 is not None and a.WEIGHTS_0 is not None:
+                jw = accessor_data(gltf, blob, a.WEIGHTS_0).astype(float)
+                jw /= np.maximum(jw.sum(axis=1, keepdims=True), 1e-12)
+                ji = accessor_data(gltf, blob, a.JOINTS_0).astype(int)
+                per_vertex = np.einsum("nk,nkij->nij", jw, joints[ji])
+            else:
+                per_vertex = np.broadcast_to(world[k], (n, 4, 4))
+            lin = per_vertex[:, :3, :3]
+            wpos = np.einsum("nij,nj->ni", lin, pos) + per_vertex[:, :3, 3]
+            idx = (accessor_data(gltf, blob, prim.indices).astype(np.uint32).reshape(-1, 3)
+                   if prim.indices is not None else np.arange(n, dtype=np.uint32).reshape(-1, 3))
+            if a.NORMAL is not None:
+                nrm = np.einsum("nij,nj->ni", np.linalg.inv(lin).transpose(0, 2, 1),
+                                accessor_data(gltf, blob, a.NORMAL).astype(float))
+            else:
+                from stimuli.character import vertex_normals
+
+                nrm = vertex_normals(wpos, idx.astype(np.int64))
+            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+            uv = (accessor_data(gltf, blob, a.TEXCOORD_0).astype(np.float32)
+                  if a.TEXCOORD_0 is not None else np.zeros((n, 2), np.float32))
+            material = gltf.materials[prim.material] if prim.material is not None else None
+            pbr = material.pbrMetallicRoughness if material else None
+            color = np.array(pbr.baseColorFactor if pbr and pbr.baseColorFactor else (0.8, 0.8, 0.8, 1.0),
+                             np.float32)
+            item = _Item(node.mesh, wpos.astype(np.float32), nrm.astype(np.float32), uv, idx, color,
+                         _image(gltf, blob, material) if material else None)
+            if node.mesh in face_meshes and prim.targets:
+                deltas = [np.einsum("nij,nj->ni", lin, accessor_data(gltf, blob, t["POSITION"]).astype(float))
+                          if t.get("POSITION") is not None else np.zeros((n, 3)) for t in prim.targets]
+                moved = np.flatnonzero(np.any([np.any(d != 0, axis=1) for d in deltas], axis=0))
+                item.moved = moved
+                item.deltas = np.stack([d[moved].reshape(-1) for d in deltas])
+            items.append(item)
+    return items
+
+
+class AvatarRenderer:
+    """Renders a user's avatar posed by our blendshape weights (name -> 0..1, as `FaceRenderer`
+    takes them) to RGB frames; ``retarget`` and ``kind`` as `stimuli.avatar_export` chooses them
+    (default: from the detected convention); ``view`` sets how much of the frame the face fills."""
+
+    def __init__(self, avatar: str | Path, width: int = 1280, height: int = 720,
+                 retarget: Retarget | None = None, view: str = "face"):
+        from OpenGL import GL
+
+        from stimuli.avatar_export import choose_retarget
+
+        self.gl = GL
+        self.width, self.height, self.msaa = int(width), int(height), 0
+        self.gltf = read_avatar(avatar)
+        for ext in self.gltf.extensionsRequired or []:
+            if ext in UNDECODABLE:
+                raise InputError(f"needs {ext} ({UNDECODABLE[ext]}), which lipsync cannot decode: "
+                                 f"{CONVERT_HINT}", str(avatar))
+        self.meshes = avatar_meshes(self.gltf)
+        if retarget is None:
+            self.retarget, self.kind = choose_retarget(self.gltf, self.meshes)
+        else:
+            self.retarget, self.kind = retarget, "names"
+        from stimuli.avatar import detect_conventions
+
+        found = detect_conventions(self.gltf, self.meshes)
+        names = {n for d in found for n in d["meshes"]}
+        face = ({m.index for m in self.meshes if m.name in names}
+                or {m.index for m in self.meshes if m.targets})
+        self.items = load_items(self.gltf, face)
+        if not self.items:
+            raise InputError("no triangle meshes to draw", str(avatar))
+        _context()
+        self.program = self._program()
+        self._locations: dict[str, int] = {}
+        self._create_buffers()
+        from stimuli.render import FaceRenderer
+
+        FaceRenderer._framebuffers(self)  # the same offscreen targets
+        self._frame(view)
+        self._last: tuple | None = None
+
+    # --- set-up ---------------------------------------------------------------------------
+
+    def _program(self) -> int:
+        GL = self.gl
+        prog = GL.glCreateProgram()
+        shaders = (_shader(GL, GL.GL_VERTEX_SHADER, "avatar.vert"),
+                   _shader(GL, GL.GL_FRAGMENT_SHADER, "avatar.frag"))
+        for s in shaders:
+            GL.glAttachShader(prog, s)
+        GL.glLinkProgram(prog)
+        for s in shaders:
+            GL.glDeleteShader(s)
+        if not GL.glGetProgramiv(prog, GL.GL_LINK_STATUS):
+            raise RuntimeError(GL.glGetProgramInfoLog(prog).decode(errors="replace"))
+        return prog
+
+    def _loc(self, name: str) -> int:
+        if name not in self._locations:
+            self._locations[name] = self.gl.glGetUniformLocation(self.program, name)
+        return self._locations[name]
+
+    def _create_buffers(self) -> None:
+        GL = self.gl
+        for it in self.items:
+            it.vao = GL.glGenVertexArrays(1)
+            GL.glBindVertexArray(it.vao)
+            it.buffers = list(GL.glGenBuffers(4))
+            for loc, (data, size) in enumerate(((it.positions, 3), (it.normals, 3), (it.uvs, 2))):
+                GL.glBindBuffer(GL.GL_ARRAY_BUFFER, it.buffers[loc])
+                arr = np.ascontiguousarray(data, np.float32)
+                GL.glBufferData(GL.GL_ARRAY_BUFFER, arr.nbytes, arr,
+                                GL.GL_DYNAMIC_DRAW if loc == 0 and it.moved.size else GL.GL_STATIC_DRAW)
+                GL.glVertexAttribPointer(loc, size, GL.GL_FLOAT, False, 0, ctypes.c_void_p(0))
+                GL.glEnableVertexAttribArray(loc)
+            GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, it.buffers[3])
+            idx = np.ascontiguousarray(it.indices, np.uint32)
+            GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, idx.nbytes, idx, GL.GL_STATIC_DRAW)
+            if it.image is not None:
+                it.texture = GL.glGenTextures(1)
+                GL.glBindTexture(GL.GL_TEXTURE_2D, it.texture)
+                img = np.ascontiguousarray(it.image)
+                GL.glPixelStorei(GL.GL_UNPACK_ALIGNMENT, 1)
+                GL.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_RGBA8, img.shape[1], img.shape[0], 0,
+                                GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, img)
+                GL.glGenerateMipmap(GL.GL_TEXTURE_2D)
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_LINEAR)
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MAG_FILTER, GL.GL_LINEAR)
+        GL.glBindVertexArray(0)
+
+    def face_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(min, max, front): the bounds of what the face's morph targets move (all vertices of
+        the face meshes if none moves), and the mean direction its surface faces."""
+        pts, nrm = [], []
+        for it in self.items:
+            if it.moved.size:
+                pts.append(it.positions[it.moved])
+                nrm.append(it.normals[it.moved])
+        if not pts:
+            pts = [it.positions for it in self.items]
+            nrm = [it.normals for it in self.items]
+        p, n = np.concatenate(pts), np.concatenate(nrm)
+        front = n.mean(axis=0)
+        front[1] = 0.0  # a level camera
+        length = np.linalg.norm(front)
+        front = front / length if length > 1e-6 else np.array([0.0, 0.0, 1.0])
+        return p.min(axis=0), p.max(axis=0), front
+
+    def _frame(self, view: str) -> None:
+        lo, hi, front = self.face_bounds()
+        center = (lo + hi) / 2
+        extent = max(hi[1] - lo[1], hi[0] - lo[0], 1e-3)
+        share = FACE_SHARE.get(view, FACE_SHARE["face"])
+        distance = extent / share / (2 * np.tan(np.radians(FOV_Y) / 2))
+        eye = center + distance * (front + np.array([0.0, 0.05, 0.0]))
+        proj = perspective(FOV_Y, self.width / self.height, near=distance * 0.05, far=distance * 20)
+        proj[1] *= -1  # draw upside down, so the rows read back top row first
+        vp = (proj @ np.linalg.inv(look_at(eye, center))).astype(np.float32)
+        # the lights turn with the camera: key from the camera's upper right
+        cam = look_at(eye, center)[:3, :3]
+        dirs = np.array([cam @ (np.asarray(d, float) / np.linalg.norm(d)) for d, _, _ in LIGHTS])
+        cols = np.array([np.asarray(c) * i for _, i, c in LIGHTS], float)
+        GL = self.gl
+        GL.glUseProgram(self.program)
+        GL.glUniformMatrix4fv(self._loc("view_projection"), 1, True, vp)
+        GL.glUniform3fv(self._loc("ambient"), 1, np.asarray(AMBIENT, np.float32))
+        GL.glUniform3fv(self._loc("light_dir"), 3, dirs.astype(np.float32))
+        GL.glUniform3fv(self._loc("light_color"), 3, cols.astype(np.float32))
+        GL.glUniform1i(self._loc("base_texture"), 0)
+        GL.glUseProgram(0)
+
+    # --- per frame ------------------------------------------------------------------------
+
+    def morph_weights(self, weights: dict[str, float]) -> dict[int, np.ndarray]:
+        """mesh index -> its morph target weights for our blendshape ``weights``."""
+        from stimuli.avatar_export import morph_weights
+
+        ours = {k: np.array([float(v)]) for k, v in weights.items()}
+        if not ours:
+            ours = {"mouth_open": np.zeros(1)}
+        tw, _ = retarget_weights(ours, self.retarget)
+        return {k: v[0] for k, v in morph_weights(self.gltf, self.meshes, tw, self.kind, 1).items()}
+
+    def _pose(self, weights: dict[str, float]) -> list[tuple[int, np.ndarray]]:
+        key = tuple(sorted((k, round(float(v), 9)) for k, v in weights.items()))
+        if key == self._last:
+            return []
+        self._last = key
+        per_mesh = self.morph_weights(weights)
+        out = []
+        for it in self.items:
+            if not it.moved.size:
+                continue
+            w = per_mesh.get(it.mesh)
+            pos = it.positions.copy()
+            if w is not None and np.any(w):
+                pos[it.moved] += (w[:len(it.deltas)] @ it.deltas).reshape(-1, 3).astype(np.float32)
+            out.append((it.buffers[0], pos))
+        return out
+
+    def _draw(self, uploads: list[tuple[int, np.ndarray]]) -> None:
+        GL = self.gl
+        _context()
+        for vbo, data in uploads:
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
+            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, np.ascontiguousarray(data, np.float32))
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._draw_fb)
+        GL.glViewport(0, 0, self.width, self.height)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glDisable(GL.GL_CULL_FACE)  # avatars' winding and sidedness vary
+        GL.glClearColor(*BACKGROUND, 1.0)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        GL.glUseProgram(self.program)
+        for it in self.items:
+            GL.glUniform4fv(self._loc("base_color"), 1, it.color)
+            GL.glUniform1i(self._loc("textured"), int(it.texture != 0))
+            if it.texture:
+                GL.glActiveTexture(GL.GL_TEXTURE0)
+                GL.glBindTexture(GL.GL_TEXTURE_2D, it.texture)
+            GL.glBindVertexArray(it.vao)
+            GL.glDrawElements(GL.GL_TRIANGLES, it.indices.size, GL.GL_UNSIGNED_INT, None)
+        GL.glBindVertexArray(0)
+        GL.glFlush()
+
+    def _read(self) -> np.ndarray:
+        from stimuli.render import FaceRenderer
+
+        return FaceRenderer._read(self)
+
+    def render(self, weights: dict[str, float]) -> np.ndarray:
+        self._draw(self._pose(weights))
+        return self._read()
+
+    def frames(self, weights: Iterable[dict[str, float]]) -> Iterator[np.ndarray]:
+        drawn = False
+        for w in weights:
+            uploads = self._pose(w)
+            if drawn:
+                yield self._read()
+            self._draw(uploads)
+            drawn = True
+        if drawn:
+            yield self._read()
+
+    @property
+    def triangles(self) -> int:
+        return sum(len(it.indices) for it in self.items)
+
+    def close(self) -> None:
+        GL = self.gl
+        if not self.items:
+            return
+        _context()
+        for it in self.items:
+            GL.glDeleteBuffers(4, it.buffers)
+            GL.glDeleteVertexArrays(1, [it.vao])
+            if it.texture:
+                GL.glDeleteTextures([it.texture])
+        GL.glDeleteRenderbuffers(len(self._rbs), self._rbs)
+        GL.glDeleteFramebuffers(1, [self._draw_fb])
+        GL.glDeleteProgram(self.program)
+        self.items = []
