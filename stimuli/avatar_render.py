@@ -44,6 +44,8 @@ class _Item:
     indices: np.ndarray  # (m x 3) uint32
     color: np.ndarray  # base colour factor, RGBA linear
     image: np.ndarray | None  # base colour texture, RGBA uint8, top row first
+    double_sided: bool = False  # glTF's default: back faces culled
+    material: str = ""
     moved: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # vertices the targets move
     deltas: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (targets x 3 len(moved))
     vao: int = 0
@@ -151,7 +153,8 @@ def load_items(gltf, face_meshes: set[int]) -> list[_Item]:
             color = np.array(pbr.baseColorFactor if pbr and pbr.baseColorFactor else (0.8, 0.8, 0.8, 1.0),
                              np.float32)
             item = _Item(node.mesh, wpos.astype(np.float32), nrm.astype(np.float32), uv, idx, color,
-                         _image(gltf, blob, material) if material else None)
+                         _image(gltf, blob, material) if material else None,
+                         bool(material and material.doubleSided), (material.name or "") if material else "")
             if node.mesh in face_meshes and prim.targets:
                 deltas = [np.einsum("nij,nj->ni", lin, accessor_data(gltf, blob, t["POSITION"]).astype(float))
                           if t.get("POSITION") is not None else np.zeros((n, 3)) for t in prim.targets]
@@ -159,16 +162,20 @@ def load_items(gltf, face_meshes: set[int]) -> list[_Item]:
                 item.moved = moved
                 item.deltas = np.stack([d[moved].reshape(-1) for d in deltas])
             items.append(item)
-    return items
+    # big occluders first, so the rasterizer's early depth test skips what they hide
+    return sorted(items, key=lambda it: -len(it.indices))
 
 
 class AvatarRenderer:
     """Renders a user's avatar posed by our blendshape weights (name -> 0..1, as `FaceRenderer`
     takes them) to RGB frames; ``retarget`` and ``kind`` as `stimuli.avatar_export` chooses them
-    (default: from the detected convention); ``view`` sets how much of the frame the face fills."""
+    (default: from the detected convention); ``view`` sets how much of the frame the face fills;
+    ``colors`` replaces materials' base colours and textures by name (linear RGB), e.g. to mark
+    the inside of the mouth in a frame."""
 
     def __init__(self, avatar: str | Path, width: int = 1280, height: int = 720,
-                 retarget: Retarget | None = None, view: str = "face"):
+                 retarget: Retarget | None = None, view: str = "face",
+                 colors: dict[str, tuple[float, float, float]] | None = None):
         from OpenGL import GL
 
         from stimuli.avatar_export import choose_retarget
@@ -194,6 +201,10 @@ class AvatarRenderer:
         self.items = load_items(self.gltf, face)
         if not self.items:
             raise InputError("no triangle meshes to draw", str(avatar))
+        for it in self.items:
+            if it.material in (colors or {}):
+                it.color = np.array([*colors[it.material], 1.0], np.float32)
+                it.image = None
         _context()
         self.program = self._program()
         self._locations: dict[str, int] = {}
@@ -306,7 +317,7 @@ class AvatarRenderer:
         tw, _ = retarget_weights(ours, self.retarget)
         return {k: v[0] for k, v in morph_weights(self.gltf, self.meshes, tw, self.kind, 1).items()}
 
-    def _pose(self, weights: dict[str, float]) -> list[tuple[int, np.ndarray]]:
+    def _pose(self, weights: dict[str, float]) -> list[tuple[int, int, np.ndarray]]:
         key = tuple(sorted((k, round(float(v), 9)) for k, v in weights.items()))
         if key == self._last:
             return []
@@ -317,26 +328,31 @@ class AvatarRenderer:
             if not it.moved.size:
                 continue
             w = per_mesh.get(it.mesh)
-            pos = it.positions.copy()
-            if w is not None and np.any(w):
-                pos[it.moved] += (w[:len(it.deltas)] @ it.deltas).reshape(-1, 3).astype(np.float32)
-            out.append((it.buffers[0], pos))
+            lo, hi = int(it.moved[0]), int(it.moved[-1]) + 1  # only the span the targets move
+            pos = it.positions[lo:hi].copy()
+            if w is not None:
+                w = w[:len(it.deltas)]
+                on = np.flatnonzero(w)  # most targets rest at 0 in any one frame
+                if on.size:
+                    pos[it.moved - lo] += (w[on] @ it.deltas[on]).reshape(-1, 3).astype(np.float32)
+            out.append((it.buffers[0], lo * 12, pos))
         return out
 
-    def _draw(self, uploads: list[tuple[int, np.ndarray]]) -> None:
+    def _draw(self, uploads: list[tuple[int, int, np.ndarray]]) -> None:
         GL = self.gl
         _context()
-        for vbo, data in uploads:
+        for vbo, offset, data in uploads:
             GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
-            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, np.ascontiguousarray(data, np.float32))
+            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, offset, data.nbytes, data)
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._draw_fb)
         GL.glViewport(0, 0, self.width, self.height)
         GL.glEnable(GL.GL_DEPTH_TEST)
-        GL.glDisable(GL.GL_CULL_FACE)  # avatars' winding and sidedness vary
+        GL.glFrontFace(GL.GL_CW)  # the projection flips y, which flips the winding
         GL.glClearColor(*BACKGROUND, 1.0)
         GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
         GL.glUseProgram(self.program)
         for it in self.items:
+            (GL.glDisable if it.double_sided else GL.glEnable)(GL.GL_CULL_FACE)
             GL.glUniform4fv(self._loc("base_color"), 1, it.color)
             GL.glUniform1i(self._loc("textured"), int(it.texture != 0))
             if it.texture:

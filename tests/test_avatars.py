@@ -209,10 +209,15 @@ def test_a_users_own_names_through_a_table(avatars, clips, tmp_path):
     assert r.returncode == 2 and "--retarget" in r.stderr and not (tmp_path / "x.glb").exists()
 
 
+#: The inside of our head's mouth painted blue: nothing else in a frame is (the background is
+#: a bluish grey, the skinned sample's stripes green).
+INSIDE = {"cavity": (0.0, 0.0, 1.0), "teeth": (0.0, 0.0, 1.0), "tongue": (0.0, 0.0, 1.0)}
+
+
 def cavity(img):
-    """Pixels of the lit mouth interior (its dark red); the background is bluish grey."""
+    """Pixels of the inside of the mouth (painted blue)."""
     r, g, b = (img[..., k].astype(int) for k in range(3))
-    return int(((r > 45) & (r < 140) & (g < 85) & (b < 90) & (r - g > 15)).sum())
+    return int(((b > r + 40) & (b > g + 40)).sum())
 
 
 def test_the_b_of_job_is_sealed_on_every_avatar(avatars, skinned, clips):
@@ -228,7 +233,7 @@ def test_the_b_of_job_is_sealed_on_every_avatar(avatars, skinned, clips):
     seal = float(t[np.argmin(np.where(t > 0.7, ap, np.inf))])  # the /b/ of job
     opened = float(t[np.argmax(np.where((t > 0.55) & (t < 0.8), ap, -np.inf))])  # its vowel
     for name, path in {**avatars, "skinned": skinned}.items():
-        r = AvatarRenderer(path, 320, 240, view="mouth")
+        r = AvatarRenderer(path, 320, 240, view="mouth", colors=INSIDE)
         try:
             rest, b, aa = (r.render(frame_weights(clip, x)) for x in (0.0, seal, opened))
         finally:
