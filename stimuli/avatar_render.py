@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import io
-from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +25,16 @@ from stimuli.avatar import (
     binary_of,
     read_avatar,
 )
-from stimuli.render import AMBIENT, BACKGROUND, FOV_Y, LIGHTS, _context, _shader, look_at, perspective
+from stimuli.render import (
+    AMBIENT,
+    FOV_Y,
+    LIGHTS,
+    OffscreenRenderer,
+    _context,
+    _program,
+    look_at,
+    perspective,
+)
 from stimuli.retarget import Retarget, retarget_weights
 
 #: The face fills this share of the frame's height (the face's bounds: what its morph targets move).
@@ -166,7 +174,7 @@ def load_items(gltf, face_meshes: set[int]) -> list[_Item]:
     return sorted(items, key=lambda it: -len(it.indices))
 
 
-class AvatarRenderer:
+class AvatarRenderer(OffscreenRenderer):
     """Renders a user's avatar posed by our blendshape weights (name -> 0..1, as `FaceRenderer`
     takes them) to RGB frames; ``retarget`` and ``kind`` as `stimuli.avatar_export` chooses them
     (default: from the detected convention); ``view`` sets how much of the frame the face fills;
@@ -206,30 +214,14 @@ class AvatarRenderer:
                 it.color = np.array([*colors[it.material], 1.0], np.float32)
                 it.image = None
         _context()
-        self.program = self._program()
+        self.program = _program(GL, "avatar.frag", "avatar.vert")
         self._locations: dict[str, int] = {}
         self._create_buffers()
-        from stimuli.render import FaceRenderer
-
-        FaceRenderer._framebuffers(self)  # the same offscreen targets
+        self._framebuffers()
         self._frame(view)
         self._last: tuple | None = None
 
     # --- set-up ---------------------------------------------------------------------------
-
-    def _program(self) -> int:
-        GL = self.gl
-        prog = GL.glCreateProgram()
-        shaders = (_shader(GL, GL.GL_VERTEX_SHADER, "avatar.vert"),
-                   _shader(GL, GL.GL_FRAGMENT_SHADER, "avatar.frag"))
-        for s in shaders:
-            GL.glAttachShader(prog, s)
-        GL.glLinkProgram(prog)
-        for s in shaders:
-            GL.glDeleteShader(s)
-        if not GL.glGetProgramiv(prog, GL.GL_LINK_STATUS):
-            raise RuntimeError(GL.glGetProgramInfoLog(prog).decode(errors="replace"))
-        return prog
 
     def _loc(self, name: str) -> int:
         if name not in self._locations:
@@ -340,16 +332,7 @@ class AvatarRenderer:
 
     def _draw(self, uploads: list[tuple[int, int, np.ndarray]]) -> None:
         GL = self.gl
-        _context()
-        for vbo, offset, data in uploads:
-            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
-            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, offset, data.nbytes, data)
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._draw_fb)
-        GL.glViewport(0, 0, self.width, self.height)
-        GL.glEnable(GL.GL_DEPTH_TEST)
-        GL.glFrontFace(GL.GL_CW)  # the projection flips y, which flips the winding
-        GL.glClearColor(*BACKGROUND, 1.0)
-        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        self._begin_frame(uploads)
         GL.glUseProgram(self.program)
         for it in self.items:
             (GL.glDisable if it.double_sided else GL.glEnable)(GL.GL_CULL_FACE)
@@ -362,26 +345,6 @@ class AvatarRenderer:
             GL.glDrawElements(GL.GL_TRIANGLES, it.indices.size, GL.GL_UNSIGNED_INT, None)
         GL.glBindVertexArray(0)
         GL.glFlush()
-
-    def _read(self) -> np.ndarray:
-        from stimuli.render import FaceRenderer
-
-        return FaceRenderer._read(self)
-
-    def render(self, weights: dict[str, float]) -> np.ndarray:
-        self._draw(self._pose(weights))
-        return self._read()
-
-    def frames(self, weights: Iterable[dict[str, float]]) -> Iterator[np.ndarray]:
-        drawn = False
-        for w in weights:
-            uploads = self._pose(w)
-            if drawn:
-                yield self._read()
-            self._draw(uploads)
-            drawn = True
-        if drawn:
-            yield self._read()
 
     @property
     def triangles(self) -> int:

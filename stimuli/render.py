@@ -112,9 +112,9 @@ def _shader(gl, kind, name: str) -> int:
     return s
 
 
-def _program(gl, fragment: str) -> int:
+def _program(gl, fragment: str, vertex: str = "face.vert") -> int:
     prog = gl.glCreateProgram()
-    shaders = (_shader(gl, gl.GL_VERTEX_SHADER, "face.vert"), _shader(gl, gl.GL_FRAGMENT_SHADER, fragment))
+    shaders = (_shader(gl, gl.GL_VERTEX_SHADER, vertex), _shader(gl, gl.GL_FRAGMENT_SHADER, fragment))
     for s in shaders:
         gl.glAttachShader(prog, s)
     gl.glLinkProgram(prog)
@@ -172,7 +172,89 @@ def _groups(character: Character) -> list[_Group]:
     return out
 
 
-class FaceRenderer:
+class OffscreenRenderer:
+    """What the renderers share: offscreen framebuffers of ``width`` x ``height`` (``msaa``
+    samples, resolved into a plain one to read), reading a frame back, and pipelined frames.
+    A subclass gives ``_pose(weights) -> uploads`` (pure numpy) and ``_draw(uploads)``."""
+
+    width: int
+    height: int
+    msaa: int = 0
+
+    def _framebuffers(self) -> None:
+        GL = self.gl
+        w, h, s = self.width, self.height, self.msaa
+
+        def fbo(samples):
+            fb = GL.glGenFramebuffers(1)
+            GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fb)
+            rbs = GL.glGenRenderbuffers(2)
+            for rb, fmt, attach in zip(rbs, (GL.GL_RGBA8, GL.GL_DEPTH_COMPONENT24),
+                                       (GL.GL_COLOR_ATTACHMENT0, GL.GL_DEPTH_ATTACHMENT), strict=True):
+                GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
+                if samples:
+                    GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, samples, fmt, w, h)
+                else:
+                    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, fmt, w, h)
+                GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, attach, GL.GL_RENDERBUFFER, rb)
+            if GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER) != GL.GL_FRAMEBUFFER_COMPLETE:
+                raise RuntimeError(f"offscreen framebuffer {w}x{h} (msaa {samples}) is incomplete")
+            return fb, list(rbs)
+
+        self._draw_fb, self._rbs = fbo(s)
+        self._read_fb = self._draw_fb
+        if s:
+            self._read_fb, more = fbo(0)
+            self._rbs += more
+
+    def _begin_frame(self, uploads: list[tuple[int, int, np.ndarray]]) -> None:
+        """Upload (buffer, byte offset, data) of each posed part, then bind and clear the frame:
+        depth test and back-face culling on."""
+        GL = self.gl
+        _context()
+        for vbo, offset, data in uploads:
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
+            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, offset, data.nbytes, data)
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._draw_fb)
+        GL.glViewport(0, 0, self.width, self.height)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glEnable(GL.GL_CULL_FACE)
+        GL.glFrontFace(GL.GL_CW)  # the projection flips y, which flips the winding
+        GL.glClearColor(*BACKGROUND, 1.0)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+
+    def _read(self) -> np.ndarray:
+        """The drawn frame (waits for the rasterizer), a new array."""
+        GL = self.gl
+        _context()
+        frame = np.empty((self.height, self.width, 3), np.uint8)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._read_fb)
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+        GL.glReadPixels(0, 0, self.width, self.height, GL.GL_RGB, GL.GL_UNSIGNED_BYTE, frame)
+        return frame
+
+    def render(self, weights: dict[str, float]) -> np.ndarray:
+        """One frame with the morph target ``weights`` (name -> 0..1); unknown names are ignored."""
+        self._draw(self._pose(weights))
+        return self._read()
+
+    def frames(self, weights: Iterable[dict[str, float]]) -> Iterator[np.ndarray]:
+        """The frames of a sequence of weights, as `render` would give them one by one, with
+        the next frame's posing (and whatever produces ``weights``) overlapping the
+        rasterizer's drawing of the current one."""
+        drawn = False
+        for w in weights:
+            uploads = self._pose(w)
+            if drawn:
+                yield self._read()
+            self._draw(uploads)
+            drawn = True
+        if drawn:
+            yield self._read()
+
+
+
+class FaceRenderer(OffscreenRenderer):
     """Renders ``character`` posed by target weights to RGB frames (height x width x 3, uint8).
 
     ``distance`` (m) and ``yaw`` (rad, + turns the camera to the character's left) place the
@@ -230,32 +312,6 @@ class FaceRenderer:
             idx = np.ascontiguousarray(g.faces, dtype=np.uint32)
             GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, idx.nbytes, idx, GL.GL_STATIC_DRAW)
         GL.glBindVertexArray(0)
-
-    def _framebuffers(self) -> None:
-        GL = self.gl
-        w, h, s = self.width, self.height, self.msaa
-
-        def fbo(samples):
-            fb = GL.glGenFramebuffers(1)
-            GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fb)
-            rbs = GL.glGenRenderbuffers(2)
-            for rb, fmt, attach in zip(rbs, (GL.GL_RGBA8, GL.GL_DEPTH_COMPONENT24),
-                                       (GL.GL_COLOR_ATTACHMENT0, GL.GL_DEPTH_ATTACHMENT), strict=True):
-                GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
-                if samples:
-                    GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, samples, fmt, w, h)
-                else:
-                    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, fmt, w, h)
-                GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, attach, GL.GL_RENDERBUFFER, rb)
-            if GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER) != GL.GL_FRAMEBUFFER_COMPLETE:
-                raise RuntimeError(f"offscreen framebuffer {w}x{h} (msaa {samples}) is incomplete")
-            return fb, list(rbs)
-
-        self._draw_fb, self._rbs = fbo(s)
-        self._read_fb = self._draw_fb
-        if s:
-            self._read_fb, more = fbo(0)
-            self._rbs += more
 
     # --- per frame ------------------------------------------------------------------------
 
@@ -324,17 +380,7 @@ class FaceRenderer:
         """Upload the posed vertices, issue the frame's draw calls and flush: the rasterizer
         (llvmpipe's threads) draws while the caller goes on."""
         GL = self.gl
-        _context()
-        for vbo, offset, data in uploads:
-            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
-            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, offset, data.nbytes, data)
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._draw_fb)
-        GL.glViewport(0, 0, self.width, self.height)
-        GL.glEnable(GL.GL_DEPTH_TEST)
-        GL.glEnable(GL.GL_CULL_FACE)
-        GL.glFrontFace(GL.GL_CW)  # the projection flips y, which flips the winding
-        GL.glClearColor(*BACKGROUND, 1.0)
-        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        self._begin_frame(uploads)
         for g, (program, uniforms) in zip(self.groups, self._materials, strict=True):
             color, shininess, specular, shade = uniforms
             GL.glUseProgram(program)
@@ -351,35 +397,6 @@ class FaceRenderer:
             w, h = self.width, self.height
             GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
         GL.glFlush()
-
-    def _read(self) -> np.ndarray:
-        """The drawn frame (waits for the rasterizer), a new array."""
-        GL = self.gl
-        _context()
-        frame = np.empty((self.height, self.width, 3), np.uint8)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._read_fb)
-        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
-        GL.glReadPixels(0, 0, self.width, self.height, GL.GL_RGB, GL.GL_UNSIGNED_BYTE, frame)
-        return frame
-
-    def render(self, weights: dict[str, float]) -> np.ndarray:
-        """One frame with the morph target ``weights`` (name -> 0..1); unknown names are ignored."""
-        self._draw(self._pose(weights))
-        return self._read()
-
-    def frames(self, weights: Iterable[dict[str, float]]) -> Iterator[np.ndarray]:
-        """The frames of a sequence of weights, as `render` would give them one by one, with
-        the next frame's posing (and whatever produces ``weights``) overlapping the
-        rasterizer's drawing of the current one."""
-        drawn = False
-        for w in weights:
-            uploads = self._pose(w)
-            if drawn:
-                yield self._read()
-            self._draw(uploads)
-            drawn = True
-        if drawn:
-            yield self._read()
 
     def close(self) -> None:
         """Release this renderer's buffers and program (the GL context itself is shared)."""
