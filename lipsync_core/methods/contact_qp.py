@@ -12,14 +12,15 @@ concatenating them and leaving the pairs between them unlinked.
 `solve_contact_qp` picks the solver by size, by measurement (benchmarks/contact_qp.py): a general
 sparse interior point (Clarabel) starts faster (1.5 ms at 20 keys against 4.8 ms) but grows by
 about 40 us a key, the chain solver by about 13 us a key after a fixed 5 ms (Python's share of
-its ~15 iterations); they cross between 100 and 200 keys (10,000 keys: 134 against 438 ms).
+its ~15 iterations, one tridiagonal factorization each for the predictor's and the corrector's
+solves); they cross between 100 and 200 keys (10,000 keys: 98 against 466 ms).
 Tests hold each to the other's optimum.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dptsv
+from scipy.linalg.lapack import dpttrf, dpttrs
 
 #: Stop when the complementarity gap per constraint and the residuals are below these.
 TOL_GAP = 1e-10
@@ -42,18 +43,18 @@ def solve_chain_qp(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.nda
     n = len(a)
     pair = np.flatnonzero(linked)
     m = len(pair)
-    left, right = pair, pair + 1
     b = np.asarray(budget, dtype=float)[pair]
     lo, hi = np.asarray(lo, dtype=float).copy(), np.asarray(hi, dtype=float).copy()
     fixed = np.isfinite(lo) & np.isfinite(hi) & (hi - lo < MIN_WIDTH)
     at = 0.5 * (lo[fixed] + hi[fixed])
     lo[fixed], hi[fixed] = -np.inf, np.inf
-    free_pair = ~(fixed[left] | fixed[right])
     U, L = np.flatnonzero(np.isfinite(hi)), np.flatnonzero(np.isfinite(lo))
     hU, lL = hi[U], lo[L]
 
+    all_linked = m == n - 1
+
     def Gx(v, e):  # the constraint rows: (d - e, -d - e, -e, v[U], -v[L])
-        d = v[right] - v[left]
+        d = np.diff(v) if all_linked else (v[1:] - v[:-1])[pair]
         return np.concatenate([d - e, -d - e, -e, v[U], -v[L]])
 
     def parts(z):  # the rows' blocks: slope up, slope down, excess, upper bounds, lower bounds
@@ -62,9 +63,10 @@ def solve_chain_qp(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.nda
     def GTz(z):
         z1, z2, z3, z4, z5 = parts(z)
         gv = np.zeros(n)
-        y = z1 - z2
-        gv[right] += y
-        gv[left] -= y
+        y = np.zeros(n - 1)
+        y[pair] = z1 - z2
+        gv[1:] += y
+        gv[:-1] -= y
         gv[U] += z4
         gv[L] -= z5
         return gv, -(z1 + z2 + z3)
@@ -79,33 +81,42 @@ def solve_chain_qp(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.nda
     # central path make the iterates zig-zag across it).
     v = a.copy()
     v[fixed] = at
-    e = np.maximum(np.abs(v[right] - v[left]) - b, 0.0) + 1.0
+    e = np.maximum(np.abs(v[pair + 1] - v[pair]) - b, 0.0) + 1.0
     s = np.maximum(h - Gx(v, e), 1e-2)
     z = (cost / 3.0) / s
 
-    def newton(w, rv, re, rz):
-        """Solve [P + G'WG] dx = (rv, re) - G'(rz) for dx, eliminating e (diagonal block)."""
+    def factor(w):
+        """The Newton matrix P + G'WG with e eliminated (its block is diagonal): a tridiagonal
+        matrix in v, factored once (LAPACK dpttrf) for the predictor's and corrector's solves."""
         w1, w2, w3, w4, w5 = parts(w)
-        gv, ge = GTz(rz)
-        rv, re = rv - gv, re - ge
         hee = w1 + w2 + w3
-        c = (4.0 * w1 * w2 + w3 * (w1 + w2)) / hee
-        k = (w2 - w1) / hee  # H_ev / H_ee
+        c = np.zeros(n - 1)  # per neighbour pair; unlinked pairs couple nothing
+        c[pair] = (4.0 * w1 * w2 + w3 * (w1 + w2)) / hee
         diag = np.full(n, 2.0)
         diag[U] += w4
         diag[L] += w5
-        diag[left] += c
-        diag[right] += c
-        off = np.zeros(n - 1)
-        off[pair] = np.where(free_pair, -c, 0.0)
+        diag[:-1] += c
+        diag[1:] += c
+        off = -c
+        off[fixed[:-1] | fixed[1:]] = 0.0
         diag[fixed] = 1.0
-        y = k * re  # r_v - H_ve H_ee^-1 r_e, with H_ve = (w2 - w1) u
-        rhs = rv.copy()
-        rhs[right] -= y
-        rhs[left] += y
+        d, du, _ = dpttrf(diag, off)
+        return d, du, hee, (w2 - w1) / hee, w2 - w1
+
+    def newton(f, rv, re, rz):
+        """Solve [P + G'WG] dx = (rv, re) - G'(rz) for dx with the factors ``f``."""
+        d, du, hee, k, w21 = f
+        gv, ge = GTz(rz)
+        rv, re = rv - gv, re - ge
+        y = np.zeros(n - 1)
+        y[pair] = k * re  # r_v - H_ve H_ee^-1 r_e, with H_ve = (w2 - w1) u
+        rhs = rv
+        rhs[1:] -= y
+        rhs[:-1] += y
         rhs[fixed] = 0.0
-        dv = dptsv(diag, off, rhs)[2]  # LAPACK's symmetric positive definite tridiagonal solve
-        de = (re - (w2 - w1) * (dv[right] - dv[left])) / hee
+        dv = dpttrs(d, du, rhs)[0]
+        dd = np.diff(dv) if all_linked else (dv[1:] - dv[:-1])[pair]
+        de = (re - w21 * dd) / hee
         return dv, de
 
     def step_to_boundary(x, dx):  # the largest step keeping x + step * dx >= 0
@@ -136,13 +147,14 @@ def solve_chain_qp(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: np.nda
         w = np.minimum(np.maximum(z / s, 1e-14), 1e14)
         # predictor (affine) then corrector (Mehrotra): dz = W (G dx + rp) + rc / s
         rc = -s * z
-        dv, de = newton(w, -rd_v, -rd_e, w * rp + rc / s)
+        f = factor(w)
+        dv, de = newton(f, -rd_v, -rd_e, w * rp + rc / s)
         dz = w * (Gx(dv, de) + rp) + rc / s
         ds = (rc - s * dz) / z
         alpha = min(1.0, step_to_boundary(s, ds), step_to_boundary(z, dz))
         sigma = (float(np.sum((s + alpha * ds) * (z + alpha * dz))) / N / mu) ** 3
         rc = -s * z + sigma * mu - ds * dz
-        dv, de = newton(w, -rd_v, -rd_e, w * rp + rc / s)
+        dv, de = newton(f, -rd_v, -rd_e, w * rp + rc / s)
         dz = w * (Gx(dv, de) + rp) + rc / s
         ds = (rc - s * dz) / z
         alpha = min(1.0, 0.99 * min(step_to_boundary(s, ds), step_to_boundary(z, dz)))
