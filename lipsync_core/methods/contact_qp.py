@@ -12,8 +12,8 @@ concatenating them and leaving the pairs between them unlinked.
 `solve_contact_qp` picks the solver by size, by measurement (benchmarks/contact_qp.py): a general
 sparse interior point (Clarabel) starts faster (1.5 ms at 20 keys against 4.8 ms) but grows by
 about 40 us a key, the chain solver by about 13 us a key after a fixed 5 ms (Python's share of
-its ~15 iterations, one tridiagonal factorization each for the predictor's and the corrector's
-solves); they cross between 100 and 200 keys (10,000 keys: 98 against 466 ms).
+its ~15 iterations, each one tridiagonal factorization shared by the predictor's and the
+corrector's solves); they cross between 100 and 200 keys (10,000 keys: 98 against 466 ms).
 Tests hold each to the other's optimum.
 """
 
