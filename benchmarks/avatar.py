@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/avatar.py
 
 The avatar is our head as the skinned, textured ARKit sample (`lipsync character sample arkit
---skinned`: 43k triangles, 52 morph targets), with a 2048 x 2048 noise texture added to bring
-the file to about 20 MB; the clip is 10 s of synthetic speech (benchmarks/solver.py's timing).
+--skinned`: 43k triangles, 52 morph targets) with a torso of 8k triangles under it (50k in all)
+and a 2048 x 2048 RGBA noise texture on the torso, bringing the file over 20 MB; the clip is 10
+s of synthetic speech (benchmarks/solver.py's timing).
 Export: the whole `export_to_avatar` (read, retarget 600 frames, write). Render: frames per second
 of `AvatarRenderer` at 1280x720 over the clip's first 90 frames (posing and drawing, no encoding).
 """
@@ -33,15 +34,23 @@ from stimuli.video import frame_weights  # noqa: E402
 def big_avatar(path: Path) -> int:
     from PIL import Image
 
+    from stimuli.character import _ellipsoid, vertex_normals
+    from stimuli.gltf import Material, Primitive
+
     b = sample_avatar_builder("arkit")
     make_skinned(b)
-    noise = np.random.default_rng(0).integers(0, 255, (2048, 2048, 3), dtype=np.uint8)
+    noise = np.random.default_rng(0).integers(0, 255, (2048, 2048, 4), dtype=np.uint8)
     buf = io.BytesIO()
     Image.fromarray(noise).save(buf, format="PNG", compress_level=1)
+    v, f = _ellipsoid((0.0, -0.45, 0.0), (0.2, 0.3, 0.12), rows=64, cols=64)
+    torso = Material("torso", (0.3, 0.35, 0.5, 1.0))
+    b.mesh("torso", [Primitive(v, vertex_normals(v, f), f.astype(np.uint32), "torso")], {"torso": torso}, [])
     b.doc["images"].append({"bufferView": b._view(buf.getvalue()), "mimeType": "image/png"})
     b.doc["textures"].append({"sampler": 0, "source": len(b.doc["images"]) - 1})
-    b.doc["materials"].append({"name": "detail", "pbrMetallicRoughness": {"baseColorTexture": {
-        "index": len(b.doc["textures"]) - 1}}})
+    b.doc["materials"][-1]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": len(b.doc["textures"]) - 1}
+    uv = np.column_stack([np.arctan2(v[:, 0], v[:, 2]) / (2 * np.pi) + 0.5, (v[:, 1] + 0.75) / 0.6])
+    attributes = b.doc["meshes"][-1]["primitives"][0]["attributes"]
+    attributes["TEXCOORD_0"] = b.accessor(uv.astype(np.float32), "VEC2")
     b.write(path)
     return path.stat().st_size
 

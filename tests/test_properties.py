@@ -148,9 +148,10 @@ def random_contact_program(n, seed, vmax, share):
 def test_the_windowed_chain_solver_finds_the_general_solvers_optimum(n, seed, vmax, share):
     """The contact pass solves its program only around what must change, with an interior point
     on the chain's tridiagonal structure; the result must be the optimum a general solver
-    finds over the whole track: values to 1e-3 of travel (the L1 excess cost makes the
-    objective flat enough that both solvers' 1e-9 tolerances leave up to 1e-4 in the values),
-    and no worse an objective than a 1e-6 error per key would cost at the excess's price."""
+    finds over the whole track: no worse an objective than a 1e-6 error per key would cost at
+    the excess's price, and values to 5e-3 of travel. (Values are known less well than the
+    objective: with the quadratic's modulus 2, |v - v*|^2 <= f(v) - f*, and the excess's price
+    makes f large, so both solvers' 1e-9 relative tolerances leave about 1e-3 in the values.)"""
     from lipsync_core.methods.contact_qp import solve_general_qp
     from lipsync_core.methods.velocity import EXCESS_COST, _qp_windows
 
@@ -160,7 +161,7 @@ def test_the_windowed_chain_solver_finds_the_general_solvers_optimum(n, seed, vm
     assert np.all((windowed >= lo) & (windowed <= hi))
     f_whole, f_win = contact_objective(whole, v, budget), contact_objective(windowed, v, budget)
     assert f_win <= f_whole + 1e-6 * EXCESS_COST * n, (f_win, f_whole)
-    assert np.abs(whole - windowed).max() < 1e-3
+    assert np.abs(whole - windowed).max() < 5e-3
 
 
 @given(st.integers(2, 400), st.integers(0, 2**32 - 1), st.floats(0.5, 20.0), st.floats(0.0, 0.5),
@@ -175,7 +176,7 @@ def test_the_chain_solver_and_the_general_solver_agree(n, seed, vmax, share, unl
     linked = np.random.default_rng(seed).random(n - 1) >= unlinked
     chain = np.clip(solve_chain_qp(v, lo, hi, budget, linked, EXCESS_COST)[0], lo, hi)
     general = np.clip(solve_general_qp(v, lo, hi, budget, linked, EXCESS_COST)[0], lo, hi)
-    assert np.abs(chain - general).max() < 1e-3
+    assert np.abs(chain - general).max() < 5e-3  # see the windowed test's note on values
     slack = np.where(linked, budget, np.inf)
     f_chain, f_general = contact_objective(chain, v, slack), contact_objective(general, v, slack)
     assert abs(f_chain - f_general) <= 1e-6 * EXCESS_COST * n, (f_chain, f_general)

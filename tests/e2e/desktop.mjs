@@ -22,7 +22,7 @@ const state = () => study(() => window.__study.state());
 const frames = (n) => study((k) => window.__study.frames(k), n);
 const out = { errors, units: {} };
 
-async function waitFor(pred, what, seconds = 30) {
+async function waitFor(pred, what, seconds = 90) { // a wait, not a speed check
   const until = Date.now() + seconds * 1000;
   while (Date.now() < until) {
     const st = await state();
@@ -78,11 +78,17 @@ for (const token of tokens) {
     m.neutralBefore = neutral(st.mouth);
     m.lookBefore = st.playLook;
     await click('play');
-    const during = await waitFor((s) => s.playing, 'playback to start');
-    await frames(5);
-    m.lookDuring = (await state()).playLook;
+    // The mouth is watched from the first frame of playback: on a loaded machine a short
+    // phrase can be over within a few frames.
     m.movedDuring = false;
-    const end = await waitFor((s) => { if (!neutral(s.mouth)) m.movedDuring = true; return !s.playing; }, 'playback to end');
+    const watch = (s) => { if (!neutral(s.mouth)) m.movedDuring = true; };
+    const during = await waitFor((s) => { watch(s); return s.playing; }, 'playback to start');
+    for (let i = 0; i < 5; i++) {
+      watch(await state());
+      await frames(1);
+    }
+    m.lookDuring = (await state()).playLook;
+    const end = await waitFor((s) => { watch(s); return !s.playing; }, 'playback to end');
     await frames(2);
     const after = await state();
     m.neutralAfter = neutral(after.mouth);
