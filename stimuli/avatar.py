@@ -265,19 +265,31 @@ _COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5
 _WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
-def binary_of(gltf) -> bytes:
-    """The file's one binary buffer (a GLB's chunk, or a .gltf's data URI or .bin made one)."""
-    from pygltflib import BufferFormat
+def binary_of(gltf) -> list[bytes]:
+    """The file's buffers, in order: a GLB's binary chunk, a data URI's bytes, or a .gltf's
+    external file (relative to the .gltf's folder)."""
+    import base64
+    import urllib.parse
 
-    blob = gltf.binary_blob()
-    if blob is None and gltf.buffers:
-        gltf.convert_buffers(BufferFormat.BINARYBLOB)
-        blob = gltf.binary_blob()
-    return blob or b""
+    out = []
+    for i, buf in enumerate(gltf.buffers or []):
+        if buf.uri is None:
+            out.append(gltf.binary_blob() or b"")
+        elif buf.uri.startswith("data:"):
+            out.append(base64.b64decode(buf.uri.split(",", 1)[1]))
+        else:
+            path = Path(getattr(gltf, "_path", None) or ".") / urllib.parse.unquote(buf.uri)
+            try:
+                out.append(path.read_bytes())
+            except OSError as e:
+                raise InputError(f"buffer {i}: cannot read {path} ({e.strerror})",
+                                 f"buffers[{i}].uri") from None
+    return out
 
 
-def _raw(gltf, blob: bytes, view_index: int, offset: int, count: int, dtype, width: int) -> np.ndarray:
+def _raw(gltf, blob, view_index: int, offset: int, count: int, dtype, width: int) -> np.ndarray:
     view = gltf.bufferViews[view_index]
+    blob = blob[view.buffer or 0] if isinstance(blob, list) else blob
     item = np.dtype(dtype).itemsize * width
     stride = view.byteStride or item
     start = (view.byteOffset or 0) + offset
@@ -288,9 +300,17 @@ def _raw(gltf, blob: bytes, view_index: int, offset: int, count: int, dtype, wid
     return np.ascontiguousarray(rows).view(dtype).reshape(count, width)
 
 
-def accessor_data(gltf, blob: bytes, index: int) -> np.ndarray:
+def accessor_data(gltf, blob, index: int) -> np.ndarray:
     """An accessor's elements as a (count x width) array (count for SCALAR): strided views,
-    sparse substitutions and normalized integers (as floats 0..1 or -1..1) handled."""
+    sparse substitutions and normalized integers (as floats 0..1 or -1..1) handled. ``blob``:
+    `binary_of`'s buffers (or one buffer's bytes). Data outside its buffer -> InputError."""
+    try:
+        return _accessor_data(gltf, blob, index)
+    except (ValueError, IndexError, KeyError, TypeError) as e:
+        raise InputError(f"cannot be read ({e})", f"accessors[{index}]") from None
+
+
+def _accessor_data(gltf, blob, index: int) -> np.ndarray:
     acc = gltf.accessors[index]
     dtype, width = _COMPONENTS[acc.componentType], _WIDTHS[acc.type]
     if acc.bufferView is not None:

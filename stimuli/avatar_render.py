@@ -100,7 +100,8 @@ def _image(gltf, blob: bytes, material) -> np.ndarray | None:
     img = gltf.images[tex.source]
     if img.bufferView is not None:
         view = gltf.bufferViews[img.bufferView]
-        data = blob[(view.byteOffset or 0):(view.byteOffset or 0) + view.byteLength]
+        buf = blob[view.buffer or 0] if isinstance(blob, list) else blob
+        data = buf[(view.byteOffset or 0):(view.byteOffset or 0) + view.byteLength]
     elif img.uri and img.uri.startswith("data:"):
         import base64
 

@@ -64,10 +64,10 @@ def cmd_export(args) -> int:
     if not args.character:
         raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`, "
                          "or give your avatar)", "--character")
-    from stimuli.gltf import read_glb
+    from stimuli.avatar import read_avatar
 
-    doc, _ = read_glb(args.character)
-    if doc.get("extras", {}).get("generator") == "lipsync character" and not args.retarget:
+    extras = read_avatar(args.character).extras or {}
+    if isinstance(extras, dict) and extras.get("generator") == "lipsync character" and not args.retarget:
         export_clips(clips, args.character, args.output, audio=args.audio)  # exact cubic keys
         return 0
     from stimuli.avatar_export import export_to_avatar

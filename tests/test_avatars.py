@@ -283,3 +283,32 @@ def test_render_command_on_an_avatar_and_a_compressed_file(avatars, tmp_path):
     assert r.returncode == 2 and "EXT_meshopt_compression" in r.stderr and "gltf-transform" in r.stderr
     assert not (tmp_path / "x.mp4").exists()
     assert "EXT_meshopt_compression" in inspect_avatar(packed, validate=False)["undecodable"]
+
+
+def test_a_gltf_with_an_external_buffer(avatars, clips, tmp_path):
+    """The JSON form with its .bin beside it: inspected and rendered like the GLB; export
+    (which writes one binary file) asks for a GLB; a missing .bin is named."""
+    from stimuli.avatar_render import AvatarRenderer
+
+    doc, blob = read_glb(avatars["oculus"])
+    doc["buffers"] = [{"byteLength": len(blob), "uri": "head%20data.bin"}]
+    (tmp_path / "head data.bin").write_bytes(blob)
+    path = tmp_path / "head.gltf"
+    path.write_text(json.dumps(doc))
+    report = inspect_avatar(path, validate=False)
+    assert [c["convention"] for c in report["conventions"]] == ["oculus"]
+    frames = []
+    for p in (path, avatars["oculus"]):
+        r = AvatarRenderer(p, 160, 120)
+        frames.append(r.render({"jaw_down": 0.5}))
+        r.close()
+    assert np.array_equal(frames[0], frames[1])
+    with pytest.raises(InputError, match="binary avatar"):
+        export_to_avatar(clips[:1], path, tmp_path / "out.glb")
+    (tmp_path / "head data.bin").unlink()
+    clip_file = tmp_path / "c.clip.json"
+    assert run("animate", EXAMPLE, "-o", clip_file).returncode == 0
+    r = run("render", clip_file, "--audio", tmp_path / "none.wav", "--character", path, "-o", tmp_path / "x.mp4")
+    assert r.returncode == 2
+    with pytest.raises(InputError, match="head data.bin"):
+        AvatarRenderer(path, 160, 120)
