@@ -53,6 +53,15 @@ def read_avatar(path: str | Path):
         head = p.open("rb").read(4)
     except OSError as e:
         raise InputError(f"cannot read the avatar ({e.strerror})", str(path)) from None
+    if head != b"glTF":  # JSON: pygltflib would take any JSON as an empty glTF
+        import json
+
+        try:
+            version = str(json.loads(p.read_text(encoding="utf-8")).get("asset", {}).get("version", ""))
+        except (ValueError, AttributeError, UnicodeDecodeError):
+            version = ""
+        if not version.startswith("2"):
+            raise InputError("not a glTF 2.0 file (a GLB, VRM or .gltf with asset.version 2.0)", str(path))
     try:
         gltf = GLTF2().load_binary(str(p)) if head == b"glTF" else GLTF2().load_json(str(p))
     except Exception as e:  # pygltflib raises whatever its parser meets

@@ -386,7 +386,7 @@ def test_cli_character_export_render_errors(tmp_path):
     assert r.returncode == 2 and "none.wav" in r.stderr
     assert not (tmp_path / "v.mp4").exists()
     r = run("export", tmp_path / "c.json", "--character", tmp_path / "c.json", "-o", tmp_path / "b.glb")
-    assert r.returncode == 2 and "not a binary glTF" in r.stderr
+    assert r.returncode == 2 and "not a glTF 2.0 file" in r.stderr and "c.json" in r.stderr
     r = run("visemes-sheet", "-o", tmp_path / "sheet.png")
     assert r.returncode == 0 and (tmp_path / "sheet.png").read_bytes()[:4] == b"\x89PNG"
     r = run("visemes-sheet", "--side", "-o", tmp_path / "side.png")
