@@ -157,7 +157,7 @@ def _oculus(meshes: list[AvatarMesh]) -> dict | None:
             "can_show": can, "cannot_show": cannot}
 
 
-def _vrm_expressions(gltf, version: str) -> dict[str, list[tuple[int, int, float]]]:
+def vrm_expressions(gltf, version: str) -> dict[str, list[tuple[int, int, float]]]:
     """Preset expression -> [(mesh index, morph target index, weight)] of a VRM 1.0 or 0.x file."""
     ext = (gltf.extensions or {})
     out: dict[str, list[tuple[int, int, float]]] = {}
@@ -184,7 +184,7 @@ def _vrm(gltf, meshes: list[AvatarMesh], version: str) -> dict | None:
     c = conventions()["conventions"][version]
     if c["extension"] not in (gltf.extensions or {}):
         return None
-    expr = _vrm_expressions(gltf, version)
+    expr = vrm_expressions(gltf, version)
     vowels = {k: v for k, v in c["expressions"].items() if expr.get(k)}
     can, cannot = _capabilities(set(), set(vowels.values()))
     used = sorted({meshes[mesh].name for binds in expr.values() for mesh, _, _ in binds

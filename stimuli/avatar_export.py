@@ -45,22 +45,24 @@ def choose_retarget(gltf, meshes=None) -> tuple[Retarget, str]:
     return viseme_retarget(dict(c[kind]["expressions"]), kind), kind
 
 
-def _vrm_binds(gltf, kind: str) -> dict[str, list[tuple[int, int, float]]]:
-    from stimuli.avatar import _vrm_expressions
+def expression_binds(gltf, kind: str) -> dict[str, list[tuple[int, int, float]]] | None:
+    """For a VRM ``kind``, its expressions' morph target binds (`morph_weights` drives targets
+    through them); None for conventions that drive targets by name."""
+    from stimuli.avatar import vrm_expressions
 
-    return _vrm_expressions(gltf, kind)
+    return vrm_expressions(gltf, kind) if kind in ("vrm1", "vrm0") else None
 
 
-def morph_weights(gltf, meshes, target_weights: dict[str, np.ndarray], kind: str, frames: int
+def morph_weights(meshes, target_weights: dict[str, np.ndarray], binds, frames: int
                   ) -> dict[int, np.ndarray]:
     """mesh index -> (frames x its morph targets) from the retarget's named weights: by morph
-    target name (case-insensitive), or for VRM through its expressions' binds."""
+    target name (case-insensitive), or through ``binds`` (`expression_binds`) for VRM."""
     out: dict[int, np.ndarray] = {}
-    if kind in ("vrm1", "vrm0"):
-        for expr, binds in _vrm_binds(gltf, kind).items():
+    if binds is not None:
+        for expr, to_targets in binds.items():
             if expr not in target_weights:
                 continue
-            for mesh, index, weight in binds:
+            for mesh, index, weight in to_targets:
                 if mesh < len(meshes) and index < len(meshes[mesh].targets):
                     m = out.setdefault(mesh, np.zeros((frames, len(meshes[mesh].targets))))
                     m[:, index] += weight * target_weights[expr]
@@ -119,12 +121,13 @@ def export_to_avatar(clips: list[tuple[str, Clip]], avatar: str | Path, out: str
 
         gltf.buffers.append(Buffer(byteLength=0))
     summary = {"convention": kind, "retarget": retarget.source, "clips": []}
+    binds = expression_binds(gltf, kind)
     animated: set[int] = set()
     for name, clip in clips:
         times = np.arange(0.0, clip.duration + 0.5 / fps, 1.0 / fps)
         times[-1] = min(times[-1], clip.duration) if len(times) > 1 else times[-1]
         tw, residual = retarget_weights(clip_blendshape_weights(clip, times), retarget)
-        per_mesh = morph_weights(gltf, meshes, tw, kind, len(times))
+        per_mesh = morph_weights(meshes, tw, binds, len(times))
         if not per_mesh:
             raise InputError(f"none of the retarget's targets ({', '.join(retarget.targets[:6])}, ...) "
                              "is a morph target of this avatar", "--retarget")

@@ -64,14 +64,19 @@ class _Item:
 def _node_matrix(node) -> np.ndarray:
     if node.matrix:
         return np.array(node.matrix, float).reshape(4, 4).T  # glTF stores column-major
+    return trs_matrix(node.translation, node.rotation, node.scale)
+
+
+def trs_matrix(translation=None, rotation=None, scale=None) -> np.ndarray:
+    """A glTF node's local matrix from translation, rotation (quaternion x, y, z, w), scale."""
     t = np.eye(4)
-    t[:3, 3] = node.translation or (0, 0, 0)
-    x, y, z, w = node.rotation or (0, 0, 0, 1)
+    t[:3, 3] = translation or (0, 0, 0)
+    x, y, z, w = rotation or (0, 0, 0, 1)
     r = np.eye(4)
     r[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
-    s = np.diag([*(node.scale or (1, 1, 1)), 1.0])
+    s = np.diag([*(scale or (1, 1, 1)), 1.0])
     return t @ r @ s
 
 
@@ -202,6 +207,9 @@ class AvatarRenderer(OffscreenRenderer):
         else:
             self.retarget, self.kind = retarget, "names"
         from stimuli.avatar import detect_conventions
+        from stimuli.avatar_export import expression_binds
+
+        self._binds = expression_binds(self.gltf, self.kind)  # resolved once, used every frame
 
         found = detect_conventions(self.gltf, self.meshes)
         names = {n for d in found for n in d["meshes"]}
@@ -308,7 +316,7 @@ class AvatarRenderer(OffscreenRenderer):
         if not ours:
             ours = {"mouth_open": np.zeros(1)}
         tw, _ = retarget_weights(ours, self.retarget)
-        return {k: v[0] for k, v in morph_weights(self.gltf, self.meshes, tw, self.kind, 1).items()}
+        return {k: v[0] for k, v in morph_weights(self.meshes, tw, self._binds, 1).items()}
 
     def _pose(self, weights: dict[str, float]) -> list[tuple[int, int, np.ndarray]]:
         key = tuple(sorted((k, round(float(v), 9)) for k, v in weights.items()))

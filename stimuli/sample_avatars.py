@@ -208,15 +208,10 @@ def make_skinned(b: GlbBuilder) -> None:
     head_joint = {"name": "Head", "translation": [0.0, 0.0, 160.0]}
     doc["nodes"] += [armature, head_joint]
     doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 2)
-    from stimuli.avatar_render import _node_matrix
+    from stimuli.avatar_render import trs_matrix
 
-    class _N:  # the two nodes as _node_matrix reads them
-        def __init__(self, d):
-            self.matrix = None
-            self.translation, self.rotation = d.get("translation"), d.get("rotation")
-            self.scale = d.get("scale")
-
-    joint_world = _node_matrix(_N(armature)) @ _node_matrix(_N(head_joint))
+    joint_world = (trs_matrix(None, armature["rotation"], armature["scale"])
+                   @ trs_matrix(head_joint["translation"]))
     to_world = np.eye(4)
     to_world[:3, :3] = _ZUP.T / _CM  # file space -> our head's metres, Y up
     ibm = np.linalg.inv(joint_world) @ to_world
