@@ -163,3 +163,14 @@ def test_per_parameter_velocity():
         O(max_velocity={"jaw": 2.0})
     with pytest.raises(ValueError, match="twice the ramp"):
         O(pause_threshold=0.1, ramp=0.12)
+
+
+@pytest.mark.parametrize("mode", ["paper", "strict", "contact"])
+def test_a_lone_instant_at_zero_in_every_velocity_mode(mode):
+    """Found by hypothesis in CI: one PP at t=0 with no duration leaves some tracks with no
+    keys at all, which the contact mode's required-key lookup indexed into."""
+    from lipsync_core.tags import Tag, TagTrack
+    clip = animate(TagTrack(0.0, (Tag(0.0, "PP"),)), "constraint",
+                   options=SolverOptions(max_velocity=5.0, velocity_mode=mode))
+    assert clip.meta["constraints"]["all_met"]
+    assert all(c.t.size >= 1 for c in clip.curves.values())

@@ -154,7 +154,9 @@ def _required_keys(kt: np.ndarray, kv: np.ndarray, times: list[float], cons: lis
     if req:
         rt = np.array([t for t, _ in req])
         at = np.searchsorted(kt, rt)
-        have = (at < len(kt)) & (np.abs(kt[np.minimum(at, len(kt) - 1)] - rt) <= 1e-12)
+        # A track whose bounds neutral already meets can reach here with no keys at all.
+        have = ((at < len(kt)) & (np.abs(kt[np.minimum(at, len(kt) - 1)] - rt) <= 1e-12)
+                if kt.size else np.zeros(rt.size, dtype=bool))
         missing = rt[~have]
         if missing.size:
             values = evaluate(Curve.from_keys(kt, kv), missing) if kt.size else np.zeros(missing.size)
