@@ -15,14 +15,7 @@ import numpy as np
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
 from stimuli.avatar import avatar_meshes, conventions, detect_conventions, read_avatar
-from stimuli.retarget import (
-    Retarget,
-    arkit_retarget,
-    clip_blendshape_weights,
-    own_retarget,
-    retarget_weights,
-    viseme_retarget,
-)
+from stimuli.retarget import Retarget, arkit_retarget, own_retarget, viseme_retarget
 
 _FLOAT = 5126
 
@@ -105,6 +98,8 @@ def export_to_avatar(clips: list[tuple[str, Clip]], avatar: str | Path, out: str
     median and largest retarget residual (our blendshape weights)."""
     from pygltflib import Animation, AnimationChannel, AnimationChannelTarget, AnimationSampler
 
+    from stimuli.avatar_weights import AvatarFace, sample_times
+
     if not (fps > 0 and np.isfinite(fps)):
         raise InputError(f"frame rate {fps} must be a positive number", "--fps")
     gltf = read_avatar(avatar)
@@ -121,16 +116,11 @@ def export_to_avatar(clips: list[tuple[str, Clip]], avatar: str | Path, out: str
 
         gltf.buffers.append(Buffer(byteLength=0))
     summary = {"convention": kind, "retarget": retarget.source, "clips": []}
-    binds = expression_binds(gltf, kind)
+    face = AvatarFace(gltf, meshes, retarget, kind, expression_binds(gltf, kind))
     animated: set[int] = set()
     for name, clip in clips:
-        times = np.arange(0.0, clip.duration + 0.5 / fps, 1.0 / fps)
-        times[-1] = min(times[-1], clip.duration) if len(times) > 1 else times[-1]
-        tw, residual = retarget_weights(clip_blendshape_weights(clip, times), retarget)
-        per_mesh = morph_weights(meshes, tw, binds, len(times))
-        if not per_mesh:
-            raise InputError(f"none of the retarget's targets ({', '.join(retarget.targets[:6])}, ...) "
-                             "is a morph target of this avatar", "--retarget")
+        times = sample_times(clip.duration, fps)
+        per_mesh, residual = face.morphs(clip, times)
         t_acc = _accessor(blob, gltf, times, bounds=True)
         samplers, channels = [], []
         for mesh_index, w in per_mesh.items():

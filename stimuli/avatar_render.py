@@ -41,6 +41,11 @@ from stimuli.retarget import Retarget, retarget_weights
 FACE_SHARE = {"face": 0.42, "mouth": 0.85, "three-quarter": 0.5}
 
 
+class MorphFrame(dict):
+    """mesh index -> {morph target index: weight}: the avatar's own weights for one frame
+    (`stimuli.avatar_weights.weights_at`), drawn as they are, with no retarget."""
+
+
 @dataclass
 class _Item:
     """One primitive of one mesh node, in world space at rest."""
@@ -180,6 +185,49 @@ def load_items(gltf, face_meshes: set[int]) -> list[_Item]:
     return sorted(items, key=lambda it: -len(it.indices))
 
 
+def face_bounds(items: list[_Item]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(min, max, front), world metres: the bounds of what the face's morph targets move (all
+    vertices of the face meshes if none moves), and the level direction its surface faces."""
+    pts, nrm = [], []
+    for it in items:
+        if it.moved.size:
+            pts.append(it.positions[it.moved])
+            nrm.append(it.normals[it.moved])
+    if not pts:
+        pts = [it.positions for it in items]
+        nrm = [it.normals for it in items]
+    p, n = np.concatenate(pts), np.concatenate(nrm)
+    front = n.mean(axis=0)
+    front[1] = 0.0  # a level camera
+    length = np.linalg.norm(front)
+    front = front / length if length > 1e-6 else np.array([0.0, 0.0, 1.0])
+    return p.min(axis=0), p.max(axis=0), front
+
+
+def face_items(gltf, meshes) -> list[_Item]:
+    """`load_items` with the meshes that carry the detected face set (all with morph targets
+    when none is detected) as the face."""
+    from stimuli.avatar import detect_conventions
+
+    names = {n for d in detect_conventions(gltf, meshes) for n in d["meshes"]}
+    face = {m.index for m in meshes if m.name in names} or {m.index for m in meshes if m.targets}
+    return load_items(gltf, face)
+
+
+def placement(gltf, meshes) -> dict:
+    """Where the avatar's face is, for a viewer that places it (the study client, the editor):
+    the face's bounds and the direction it faces (`face_bounds`) and the whole avatar's bounds
+    at rest, world metres, glTF axes (+y up)."""
+    items = face_items(gltf, meshes)
+    if not items:
+        raise InputError("no triangle meshes to draw", "character")
+    lo, hi, front = face_bounds(items)
+    every = np.concatenate([it.positions for it in items])
+    r = lambda v: [round(float(x), 6) for x in v]  # noqa: E731
+    return {"face_min": r(lo), "face_max": r(hi), "front": r(front),
+            "min": r(every.min(axis=0)), "max": r(every.max(axis=0))}
+
+
 class AvatarRenderer(OffscreenRenderer):
     """Renders a user's avatar posed by our blendshape weights (name -> 0..1, as `FaceRenderer`
     takes them) to RGB frames; ``retarget`` and ``kind`` as `stimuli.avatar_export` chooses them
@@ -206,16 +254,10 @@ class AvatarRenderer(OffscreenRenderer):
             self.retarget, self.kind = choose_retarget(self.gltf, self.meshes)
         else:
             self.retarget, self.kind = retarget, "names"
-        from stimuli.avatar import detect_conventions
         from stimuli.avatar_export import expression_binds
 
         self._binds = expression_binds(self.gltf, self.kind)  # resolved once, used every frame
-
-        found = detect_conventions(self.gltf, self.meshes)
-        names = {n for d in found for n in d["meshes"]}
-        face = ({m.index for m in self.meshes if m.name in names}
-                or {m.index for m in self.meshes if m.targets})
-        self.items = load_items(self.gltf, face)
+        self.items = face_items(self.gltf, self.meshes)
         if not self.items:
             raise InputError("no triangle meshes to draw", str(avatar))
         for it in self.items:
@@ -266,22 +308,8 @@ class AvatarRenderer(OffscreenRenderer):
         GL.glBindVertexArray(0)
 
     def face_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(min, max, front): the bounds of what the face's morph targets move (all vertices of
-        the face meshes if none moves), and the mean direction its surface faces."""
-        pts, nrm = [], []
-        for it in self.items:
-            if it.moved.size:
-                pts.append(it.positions[it.moved])
-                nrm.append(it.normals[it.moved])
-        if not pts:
-            pts = [it.positions for it in self.items]
-            nrm = [it.normals for it in self.items]
-        p, n = np.concatenate(pts), np.concatenate(nrm)
-        front = n.mean(axis=0)
-        front[1] = 0.0  # a level camera
-        length = np.linalg.norm(front)
-        front = front / length if length > 1e-6 else np.array([0.0, 0.0, 1.0])
-        return p.min(axis=0), p.max(axis=0), front
+        """(min, max, front): `face_bounds` of this renderer's avatar."""
+        return face_bounds(self.items)
 
     def _frame(self, view: str) -> None:
         lo, hi, front = self.face_bounds()
@@ -318,12 +346,16 @@ class AvatarRenderer(OffscreenRenderer):
         tw, _ = retarget_weights(ours, self.retarget)
         return {k: v[0] for k, v in morph_weights(self.meshes, tw, self._binds, 1).items()}
 
-    def _pose(self, weights: dict[str, float]) -> list[tuple[int, int, np.ndarray]]:
-        key = tuple(sorted((k, round(float(v), 9)) for k, v in weights.items()))
+    def _pose(self, weights: dict) -> list[tuple[int, int, np.ndarray]]:
+        """``weights``: our blendshape weights (name -> 0..1), retargeted here, or a
+        `MorphFrame` of the avatar's own weights (an avatar-weights document's frame)."""
+        morphs = isinstance(weights, MorphFrame)
+        key = (morphs, tuple(sorted((k, round(float(v), 9)) for k, v in weights.items())) if not morphs
+               else tuple((k, tuple(sorted(v.items()))) for k, v in sorted(weights.items())))
         if key == self._last:
             return []
         self._last = key
-        per_mesh = self.morph_weights(weights)
+        per_mesh = self._dense(weights) if morphs else self.morph_weights(weights)
         out = []
         for it in self.items:
             if not it.moved.size:
@@ -337,6 +369,16 @@ class AvatarRenderer(OffscreenRenderer):
                 if on.size:
                     pos[it.moved - lo] += (w[on] @ it.deltas[on]).reshape(-1, 3).astype(np.float32)
             out.append((it.buffers[0], lo * 12, pos))
+        return out
+
+    def _dense(self, frame: MorphFrame) -> dict[int, np.ndarray]:
+        out = {}
+        for mesh, weights in frame.items():
+            if mesh < len(self.meshes):
+                w = out[mesh] = np.zeros(len(self.meshes[mesh].targets))
+                for j, v in weights.items():
+                    if j < len(w):
+                        w[j] = v
         return out
 
     def _draw(self, uploads: list[tuple[int, int, np.ndarray]]) -> None:

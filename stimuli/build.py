@@ -30,7 +30,7 @@ from stimuli import voice
 
 FORMAT = "lipsync.stimuli"
 SPEC_FORMAT = "lipsync.stimuli-spec"
-BIT_STABLE = {"wav", "tags", "clip", "glb", "character"}
+BIT_STABLE = {"wav", "tags", "clip", "glb", "character", "weights"}
 _PACKAGES = ("numpy", "scipy", "pyrender", "imageio-ffmpeg", "espeakng-loader", "pocketsphinx",
              "matplotlib")
 
@@ -66,7 +66,7 @@ def code_sha() -> str:
 _SOLVER_KEYS = ("max_velocity", "velocity_mode", "spans", "pause_threshold", "ramp")
 _OPTIONS = dict.fromkeys(_SOLVER_KEYS)
 SPEC_KEYS = {
-    "format": None, "version": None, "seed": None, "methods": None,
+    "format": None, "version": None, "seed": None, "methods": None, "character": None, "retarget": None,
     "solver": {**_OPTIONS, ANY: {"method": None, **_OPTIONS}},
     "voice": voice.KEYS,
     "silence": {"lead_in": None, "tail": None},
@@ -162,6 +162,9 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
             raise InputError(f"expected seconds from 0 to 5, got {v!r}", src, f"silence.{k}")
     spec.setdefault("voice", {})
     voice.check(spec["voice"], src)
+    from stimuli.set_character import check_character
+
+    check_character(spec, path.parent, src)
     spec.setdefault("render", {})
     if "msaa" in spec["render"]:
         from stimuli.video import check_msaa
@@ -246,8 +249,22 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
         done += 1
         b.progress(done, steps, label)
 
-    char_sha = b.make("character.glb", "character", _hash("character", b.code),
-                      lambda p: write_character(p))
+    face = character = None
+    if "character" in spec:  # the user's avatar, copied as it is; each stimulus gets its weights
+        from stimuli.avatar_weights import AvatarFace
+        from stimuli.set_character import manifest_entry, retarget_of
+
+        retarget = retarget_of(spec, base)
+        src_avatar = base / spec["character"]
+        avatar_key = _hash("avatar", sha256_file(src_avatar),
+                           sha256_file(base / spec["retarget"]) if "retarget" in spec else None)
+        char_sha = b.make("character.glb", "character", avatar_key,
+                          lambda p: write_atomic(p, src_avatar.read_bytes()))
+        face = AvatarFace.open(out / "character.glb", retarget)
+        character = manifest_entry(spec, base, out / "character.glb", face, sha256_file)
+    else:
+        char_sha = b.make("character.glb", "character", _hash("character", b.code),
+                          lambda p: write_character(p))
     tick("character")
     entries = []
     lead, tail = spec["silence"]["lead_in"], spec["silence"]["tail"]
@@ -309,24 +326,45 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
             clip = read_clip(out / clip_rel)
             rates = interval_rates(clip, tags)
             warnings += [f"{pid}/{m}: {w}" for w in rate_warnings(rates)]
-            glb_rel = f"{pid}/{m}.glb"
-            b.make(glb_rel, "glb", _hash("glb", char_sha, clip_sha, wav_rel),
-                   lambda p, c=clip, w=wav_rel: export_clips([c], out / "character.glb", p,
-                                                            audio=Path(w).name))
-            tick(f"{pid}: {m} glb")
+            if face is None:
+                glb_rel = f"{pid}/{m}.glb"
+                b.make(glb_rel, "glb", _hash("glb", char_sha, clip_sha, wav_rel),
+                       lambda p, c=clip, w=wav_rel: export_clips([c], out / "character.glb", p,
+                                                                audio=Path(w).name))
+                tick(f"{pid}: {m} glb")
+                files = {"clip": clip_rel, "glb": glb_rel}
+            else:
+                # Not a copy of the user's avatar per stimulus (`lipsync export --character`
+                # makes one): the weights the client plays and the video shows.
+                from stimuli.avatar_weights import FPS, weights_document
+
+                weights_rel = f"{pid}/{m}.weights.json"
+                b.make(weights_rel, "weights", _hash("weights", char_sha, clip_sha, FPS, b.code),
+                       lambda p, c=clip: write_json(p, weights_document(c, face)))
+                tick(f"{pid}: {m} weights")
+                files = {"clip": clip_rel, "weights": weights_rel}
             plot_rel = f"{pid}/{m}.curves.png"
             b.make(plot_rel, "plot", _hash("plot", clip_sha, tags_sha, b.code),
                    lambda p, c=clip, t=tags: write_atomic(p, figure_png(plot_curves([c], t, visemes))))
             tick(f"{pid}: {m} plot")
-            files = {"clip": clip_rel, "glb": glb_rel, "plot": plot_rel, "solver": solver,
-                     "options": options.to_meta(), "rates": rates}
+            files |= {"plot": plot_rel, "solver": solver, "options": options.to_meta(), "rates": rates}
             if render:
                 from stimuli.video import render_video
 
                 mp4_rel = f"{pid}/{m}.mp4"
-                b.make(mp4_rel, "video", _hash("mp4", clip_sha, wav_sha, b.size, b.fps, b.msaa, b.code),
-                       lambda p, c=clip, w=wav_rel: render_video(c, out / w, p, frame_size, b.fps,
-                                                                 msaa=b.msaa))
+                if face is None:
+                    video_key = _hash("mp4", clip_sha, wav_sha, b.size, b.fps, b.msaa, b.code)
+
+                    def video(p, c=clip, w=wav_rel):
+                        render_video(c, out / w, p, frame_size, b.fps, msaa=b.msaa)
+                else:  # the avatar plays the weights file the client plays
+                    weights_sha = b.files[files["weights"]]["sha256"]
+                    video_key = _hash("mp4", weights_sha, char_sha, wav_sha, b.size, b.fps, b.code)
+
+                    def video(p, c=clip, w=wav_rel, doc=files["weights"]):
+                        render_video(c, out / w, p, frame_size, b.fps, avatar=out / "character.glb",
+                                     morphs=json.loads((out / doc).read_text()))
+                b.make(mp4_rel, "video", video_key, video)
                 tick(f"{pid}: {m} video")
                 files["video"] = mp4_rel
             entry["methods"][m] = files
@@ -341,7 +379,7 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
         "format": FORMAT, "version": 1, "seed": spec["seed"], "spec": spec,
         "spec_sha256": _hash(spec), "visemes_sha256": visemes.sha256, "code_sha256": b.code,
         "lipsync_version": __version__, "python": platform.python_version(), "packages": versions,
-        "voice": speaker, "methods": methods, "phrases": entries,
+        "voice": speaker, "character": character, "methods": methods, "phrases": entries,
         "render": {"size": b.size, "fps": b.fps, "msaa": b.msaa} if render else None,
         "bit_stable": sorted(BIT_STABLE), "files": dict(sorted(b.files.items())),
     }

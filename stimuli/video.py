@@ -135,14 +135,16 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
                  character: Character | None = None,
                  progress: Callable[[int, int], None] | None = None, msaa: int = 0,
                  crf: int = 18, preset: str = "veryfast", view: str = "face",
-                 avatar: str | Path | None = None, retarget=None) -> int:
+                 avatar: str | Path | None = None, retarget=None, morphs: dict | None = None) -> int:
     """Render ``clip`` (and ``compare`` beside it) with ``audio`` to an mp4. Returns the frames.
 
     The video has round(duration x fps) frames, frame k showing the curves at k / fps; H.264 at
     constant quality ``crf`` (18: visually lossless) with x264's ``preset``; ``msaa`` 4 smooths
     edges at about half the speed; ``view`` names a camera of ``stimuli/views.toml`` (on a user's
     ``avatar``, how much of the frame the face fills: `AvatarRenderer`, retargeted by
-    ``retarget`` or its detected convention). The audio
+    ``retarget`` or its detected convention; or, with ``morphs``, an avatar-weights document of
+    ``clip`` played as it is, `stimuli.avatar_weights`, so the video shows the numbers the study
+    client plays). The audio
     is muxed in a second ffmpeg pass as AAC, and the file appears only when complete (temp
     file, then rename)."""
     import imageio_ffmpeg
@@ -179,7 +181,15 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     encoder = None
     try:
         encoder = _Encoder(silent, (width, height), fps, crf, preset)
-        weights = (frame_weights(c, k / fps) for k in range(n) for c in clips)
+        if morphs is not None:
+            if avatar is None or compare is not None:
+                raise ValueError("morphs plays one clip on an avatar")
+            from stimuli.avatar_render import MorphFrame
+            from stimuli.avatar_weights import weights_at
+
+            weights = (MorphFrame(weights_at(morphs, k / fps)) for k in range(n))
+        else:
+            weights = (frame_weights(c, k / fps) for k in range(n) for c in clips)
         tiles: list[np.ndarray] = []
         done = 0
         for tile in r.frames(weights):

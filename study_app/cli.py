@@ -117,7 +117,7 @@ def cmd_edit(args) -> int:
     audio = Path(args.audio)
     tags = Path(args.tags) if args.tags else audio.with_name(audio.stem + ".tags.json")
     check_port("127.0.0.1", args.port)
-    app = create_editor_app(audio, tags, args.text, args.visemes, args.character)
+    app = create_editor_app(audio, tags, args.text, args.visemes, args.character, retarget=args.retarget)
     print(f"lipsync edit: http://127.0.0.1:{args.port}/edit/  (tags: {tags}; Ctrl-C stops)", flush=True)
     uvicorn.run(app, host="127.0.0.1", port=args.port, log_level="warning")
     return 0
@@ -148,5 +148,7 @@ def register(commands) -> None:
     p.add_argument("--tags", help="tags file to edit and save (default: AUDIO's name .tags.json)")
     p.add_argument("--text", help="the transcript, for Auto-tag")
     p.add_argument("--visemes", help="visemes TOML (default: the bundled set)")
-    p.add_argument("--character", help="character glb for the preview (default: `lipsync character`'s)")
+    p.add_argument("--character", help="character for the preview: our head's glb (default: `lipsync "
+                   "character`'s) or your avatar (.glb/.vrm, retargeted as `lipsync export --character`)")
+    p.add_argument("--retarget", help="retarget table TOML for --character (default: its convention)")
     p.add_argument("--port", type=int, default=8770)

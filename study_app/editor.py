@@ -67,9 +67,10 @@ def velocity_limited(clip, limit: float) -> list[dict]:
 
 
 def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: float | None,
-                  velocity_mode: str) -> dict:
+                  velocity_mode: str, face=None) -> dict:
     """Every requested method's clip (Hermite keys: the page evaluates them per pixel), its
-    constraint violations and its velocity-limited spans."""
+    constraint violations and its velocity-limited spans; with ``face`` (a user's avatar,
+    `stimuli.avatar_weights.AvatarFace`) also the avatar's weights, as a stimulus set has them."""
     opts = SolverOptions(max_velocity=max_velocity or math.inf, velocity_mode=velocity_mode)
     out = {}
     for m in methods:
@@ -83,12 +84,33 @@ def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: f
             "checked": check.checked,
             "limited": velocity_limited(clip, max_velocity) if max_velocity else [],
         }
+        if face is not None:
+            from stimuli.avatar_weights import weights_document
+
+            out[m]["weights"] = weights_document(clip, face)
     return {"methods": out}
+
+
+def _avatar(character, retarget) -> tuple[object, dict]:
+    """The preview's character: our head (driven by the clip's blendshapes), or a user's avatar
+    (driven by weights retargeted here, `stimuli.avatar_weights`) and where its face is."""
+    if character is None:
+        if retarget is not None:
+            raise InputError("--retarget needs --character (the avatar it drives)", "--retarget")
+        return None, {"kind": "head"}
+    from stimuli.avatar_render import placement
+    from stimuli.avatar_weights import AvatarFace
+    from stimuli.retarget import load_table
+
+    face = AvatarFace.open(character, load_table(retarget) if retarget else None)
+    if face.kind == "lipsync":  # our own rig's names: the clip drives it directly
+        return None, {"kind": "head"}
+    return face, {"kind": "avatar", "convention": face.kind, "placement": placement(face.gltf, face.meshes)}
 
 
 def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None = None,
                       visemes_path: str | Path | None = None, character: str | Path | None = None,
-                      cache: str | Path | None = None) -> FastAPI:
+                      cache: str | Path | None = None, retarget: str | Path | None = None) -> FastAPI:
     audio, tags_path = Path(audio), Path(tags_path)
     if not audio.is_file():
         raise InputError("no such audio file", str(audio))
@@ -98,6 +120,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     samples, sr = read_audio(audio)
     duration = len(samples) / sr
     cache = Path(cache) if cache else tags_path.parent / ".lipsync-edit"
+    face, face_info = _avatar(character, retarget)
     app = FastAPI(title="lipsync edit", version="1")
 
     @app.exception_handler(InputError)
@@ -141,13 +164,17 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     def character_file() -> Response:
         return FileResponse(character_glb(), media_type="model/gltf-binary")
 
+    @app.get("/api/edit/character/info")
+    def character_info() -> dict:
+        return face_info
+
     def parse(doc: dict):
         return parse_tags_json(doc, "the edited tags", visemes)
 
     @app.post("/api/edit/solve")
     async def solve(s: Solve) -> Response:  # on the loop: a thread hop costs more than the solve
         t0 = time.perf_counter()
-        out = solve_payload(parse(s.tags), visemes, s.methods, s.max_velocity, s.velocity_mode)
+        out = solve_payload(parse(s.tags), visemes, s.methods, s.max_velocity, s.velocity_mode, face)
         out["solve_ms"] = (time.perf_counter() - t0) * 1000
         # Serialized here: FastAPI's encoder walks every float of the curves (~10 ms a line).
         return Response(json.dumps(out, separators=(",", ":")), media_type="application/json")
@@ -179,10 +206,18 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
         out = tags_path.with_name(f"{stem}.{e.method}.{suffix}")
         if e.kind == "clip":
             write_clip(out, clip)
+        elif e.kind == "glb" and face is not None:  # the user's file with the clip added
+            from stimuli.avatar_export import export_to_avatar
+
+            export_to_avatar([(e.method, clip)], character, out, face.retarget)
         elif e.kind == "glb":
             from stimuli.export import export_clips
 
             export_clips([clip], character_glb(), out, audio=audio.name)
+        elif face is not None:
+            from stimuli.video import render_video
+
+            render_video(clip, audio, out, avatar=character, retarget=face.retarget)
         else:
             from stimuli.video import render_video
 

@@ -126,6 +126,13 @@ def create_app(
     data, stimuli = Path(data), Path(stimuli)
     protocol = load_protocol(protocol_path)
     conditions, manifest, stimuli_sha = load_stimuli(stimuli)
+    try:  # a set the protocol cannot order is refused now, not as a 500 at the first enrolment
+        from study_app.design import trial_order
+
+        trial_order(conditions, protocol.scheme, 0, 0)
+    except ValueError as e:
+        raise InputError(f"{e} ({len(conditions)} trials over {len({p for p, _ in conditions})} "
+                         f"phrases; {protocol.scheme} ordering)", str(stimuli)) from None
     store = Store(data)
     study = Study(protocol, store, conditions, stimuli_sha)
     token = experimenter_token or secrets.token_urlsafe(18)
@@ -144,7 +151,8 @@ def create_app(
     files = {}  # (phrase, method) or the practice's id -> its files
     for ph in manifest["phrases"]:
         for m, f in ph["methods"].items():
-            files[(ph["id"], m)] = {"audio": ph["audio"], "clip": f["clip"]}
+            files[(ph["id"], m)] = {"audio": ph["audio"], "clip": f["clip"]} | (
+                {"weights": f["weights"]} if "weights" in f else {})
             if ph.get("practice"):  # the practice trial shows the first method, as the export records
                 files.setdefault(f"practice-{ph['id']}", files[(ph["id"], m)])
 
@@ -212,6 +220,8 @@ def create_app(
             clip = json.loads((stimuli / entry["clip"]).read_text())
             clip["method"], clip["meta"] = key, {}
             return JSONResponse(clip)
+        if kind == "weights":  # the avatar's weights: no method or solver in them (avatar_weights)
+            return FileResponse(stimuli / entry[kind], media_type="application/json")
         return FileResponse(stimuli / entry[kind], media_type="audio/wav")
 
     glb = {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}
@@ -221,6 +231,16 @@ def create_app(
     def character(t: str = Depends(participant_token)):
         study.participant(t)
         return FileResponse(stimuli / "character.glb", media_type="model/gltf-binary")
+
+    # What the client needs to place and drive the set's character: our head (driven by the
+    # clip through /api/rig), or the user's avatar (driven by each stimulus's weights file).
+    face = manifest.get("character") or {"kind": "head"}
+    face = {k: face[k] for k in ("kind", "convention", "weights_fps", "placement") if k in face}
+
+    @app.get("/api/character/info", responses=problems(401))
+    def character_info(t: str = Depends(participant_token)) -> dict:
+        study.participant(t)
+        return face
 
     @app.get("/api/rig")
     def rig_table() -> dict:

@@ -61,6 +61,8 @@ export class Api {
   rig() { return this.request('GET', '/api/rig'); }
   clip(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/clip`); }
   audio(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/audio`); }
+  weights(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/weights`); }
+  characterInfo() { return this.request('GET', '/api/character/info'); }
   characterUrl() { return `${this.base}/api/character`; }
 
   // A telemetry batch: it carries its own batch_id, so sending it again (a retry, a crash in

@@ -11,7 +11,8 @@ import { Input } from './input.js';
 import { Panel } from './panel.js';
 import { Playback } from './playback.js';
 import { FrameStats } from './stats.js';
-import { buildStage, DESKTOP_VIEW, EYE_HEIGHT, PANEL_SIZE, placeCharacter, placePanel } from './stage.js';
+import { weightsSampler } from './avatar.js';
+import { buildStage, DESKTOP_VIEW, PANEL_SIZE, placePanel, placeSetCharacter } from './stage.js';
 import { Telemetry } from './telemetry.js';
 import { makeView, stepTitle } from './views.js';
 
@@ -43,12 +44,14 @@ class Client {
 
   async start() {
     await this.api.next(); // the token first: a bad link is refused here, and said plainly
-    const [rig, gltf] = await Promise.all([
+    const [rig, info, gltf] = await Promise.all([
       this.api.rig(),
+      this.api.characterInfo(),
       new GLTFLoader().setRequestHeader(this.api.headers()).loadAsync(this.api.characterUrl()),
     ]);
     this.rig = rig;
-    this.character = placeCharacter(this.stage.scene, gltf);
+    this.characterInfo = info;
+    this.character = placeSetCharacter(this.stage, gltf, info);
     window.addEventListener('keydown', (e) => this.key(e));
     this.setupVR();
     this.stage.renderer.setAnimationLoop((t, xrFrame) => this.tick(t, xrFrame));
@@ -67,7 +70,7 @@ class Client {
     this.telemetry.log('unit_shown', { resumed: Boolean(resumed && stored), mode: this.mode() });
     this.sampler = null;
     this.playback.stop();
-    this.character?.setWeights({});
+    this.character?.rest();
     if (unit.kind === 'trial') await this.loadStimulus(unit.payload.stimulus);
     this.view = makeView(unit, draft, this.env(unit));
     this.saveDraft();
@@ -100,8 +103,11 @@ class Client {
   }
 
   async loadStimulus(stimulus) {
-    const [clip, audio] = await Promise.all([this.api.clip(stimulus), this.api.audio(stimulus)]);
-    this.sampler = clipSampler(clip, this.rig);
+    // Our head plays the clip through the rig's blendshapes; an avatar its weights file.
+    const avatar = this.characterInfo.kind === 'avatar';
+    const [face, audio] = await Promise.all([
+      avatar ? this.api.weights(stimulus) : this.api.clip(stimulus), this.api.audio(stimulus)]);
+    this.sampler = avatar ? weightsSampler(face) : clipSampler(face, this.rig);
     await this.playback.load(audio);
   }
 
@@ -148,7 +154,7 @@ class Client {
     if (e.target.closest && e.target.closest('#form')) return;
     if (this.stage.renderer.xr.isPresenting || !this.view) return;
     if (e.key === ' ' || e.key === 'p') { e.preventDefault(); this.play('keyboard'); return; }
-    if (e.key === 'f') { this.input.closeUp(this.character.root.position.clone().setY(EYE_HEIGHT)); return; }
+    if (e.key === 'f') { this.input.closeUp(this.character.faceCenter.clone()); return; }
     if ('wasd'.includes(e.key.toLowerCase()) && e.key.length === 1) return;
     if (this.view.key(e)) e.preventDefault();
   }
@@ -231,8 +237,10 @@ class Client {
     // The face is neutral whenever the phrase is not playing: a pose held before or after
     // playback would differ between a phrase's methods and hint at the condition.
     const playing = Boolean(this.sampler && this.playback.playing);
-    if (playing) this.character.setWeights(this.sampler(this.playback.time()));
-    else if (this.wasPlaying) this.character.setWeights({});
+    if (playing) {
+      this.posedAt = this.playback.time();
+      this.character.pose(this.sampler(this.posedAt));
+    } else if (this.wasPlaying) this.character.rest();
     this.wasPlaying = playing;
     this.stage.showPlaying(playing);
     const { renderer, scene, camera } = this.stage;
@@ -265,6 +273,7 @@ function expose(client) {
       standVisible: client.stage.stand.visible,
       rows: client.view?.rows().map((r) => ({ id: r.id, n: r.n, value: r.value ?? null, kind: r.kind || 'options' })) ?? [],
       mouth: client.character ? client.character.meshes[0].morphTargetInfluences.slice() : [],
+      character: client.characterInfo?.kind ?? null,
       head: client.stage.camera.getWorldPosition(new Vector3()).toArray(),
     }),
     // World point -> the rig's (the XR reference space's) coordinates, and -> page pixels.
@@ -315,6 +324,14 @@ function expose(client) {
       return Math.abs(b.y - a.y) / 2 * client.stage.renderer.domElement.getBoundingClientRect().height;
     },
     texts: () => client.panel.texts.map((t) => t.text),
+    // An avatar's morph target influences by glTF mesh index (the first node's), and the
+    // playback clock (s), read in the same frame: tests compare them with the weights file.
+    morphs: () => ({
+      t: client.playback.playing ? client.posedAt : null,
+      meshes: client.character?.byMesh ? Object.fromEntries([...client.character.byMesh].map(
+        ([k, ms]) => [k, Array.from(ms[0].morphTargetInfluences)])) : {},
+    }),
+    faceCenter: () => client.character?.faceCenter.toArray() ?? null,
     stats: () => client.stats.summary(),
     resetStats: () => client.stats.reset(),
   };

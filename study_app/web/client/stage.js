@@ -3,6 +3,8 @@
 import * as THREE from 'three';
 import { mergeGeometries } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
 
+import { placeAvatar } from './avatar.js';
+
 export const EYE_HEIGHT = 1.6; // m, the character's eye line
 export const ROOM = { width: 6, depth: 6, height: 3 }; // m
 export const CHARACTER_AT = new THREE.Vector3(-0.42, 0, -1.15); // feet; faces +z, the participant
@@ -150,7 +152,7 @@ export function buildStage(canvasParent) {
     if (play.material.map !== map) { play.material.map = map; play.material.needsUpdate = true; }
   };
   const playLook = () => (play.material.map === looks.playing ? 'playing' : 'idle');
-  return { renderer, scene, camera, rig, floor, play, stand, setPlayVisible, showPlaying, playLook };
+  return { renderer, scene, camera, rig, floor, body, play, stand, setPlayVisible, showPlaying, playLook };
 }
 
 // Places the panel beside the character, turned towards where the participant stands.
@@ -160,23 +162,29 @@ export function placePanel(scene, panel) {
   scene.add(panel.mesh);
 }
 
-// The character glb: the head at eye height over the body, facing the participant. Returns
-// setWeights({name: weight}) for its morph targets (by the names the rig uses).
+// Our head (`lipsync character`): at eye height over the body, facing the participant.
+// pose({name: weight}) sets its morph targets by the names the rig uses (a clip's sample).
 export function placeCharacter(scene, gltf) {
   const root = gltf.scene;
   root.position.copy(CHARACTER_AT).setY(EYE_HEIGHT - 0.028); // the glb's eyes sit 28 mm over its origin
   scene.add(root);
   const meshes = [];
   root.traverse((o) => { if (o.isMesh && o.morphTargetDictionary) meshes.push(o); });
-  return {
-    root,
-    meshes,
-    setWeights(weights) {
-      for (const m of meshes) {
-        const dict = m.morphTargetDictionary;
-        const inf = m.morphTargetInfluences;
-        for (const name in dict) inf[dict[name]] = weights[name] || 0;
-      }
-    },
+  const pose = (weights) => {
+    for (const m of meshes) {
+      const dict = m.morphTargetDictionary;
+      const inf = m.morphTargetInfluences;
+      for (const name in dict) inf[dict[name]] = weights[name] || 0;
+    }
   };
+  return { root, meshes, faceCenter: CHARACTER_AT.clone().setY(EYE_HEIGHT), pose, rest: () => pose({}) };
+}
+
+// The set's character: our head, or the user's avatar (`avatar.js`; its own body replaces
+// the stand-in torso).
+export function placeSetCharacter(stage, gltf, info) {
+  if (info.kind !== 'avatar') return placeCharacter(stage.scene, gltf);
+  const c = placeAvatar(stage.scene, gltf, info, CHARACTER_AT, EYE_HEIGHT);
+  stage.body.visible = !c.hasBody;
+  return c;
 }

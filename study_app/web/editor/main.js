@@ -2,6 +2,7 @@
 // curves redrawn, a 3D preview in sync with the audio, undo/redo, save and export.
 import WaveSurfer from 'wavesurfer.js';
 
+import { weightsSampler } from '../client/avatar.js';
 import { clipSampler } from '../client/clip.js';
 import { drawCurves, solvedValue } from './curves.js';
 import { History } from './history.js';
@@ -156,7 +157,9 @@ class Editor {
       this.solved = res;
       this.solvedVersion = version;
       this.solvedAt = performance.now();
-      this.samplers = Object.fromEntries(Object.entries(res.methods).map(([m, d]) => [m, clipSampler(d.clip, this.rig)]));
+      // A user's avatar plays the weights the server retargeted; our head the clip itself.
+      this.samplers = Object.fromEntries(Object.entries(res.methods).map(([m, d]) => [m,
+        d.weights ? weightsSampler(d.weights) : clipSampler(d.clip, this.rig)]));
       drawCurves($('curves'), this);
       // Where each edit's time went, for the e2e test's report.
       this.phaseLog.push({ before_request_ms: tReq - editAt, request_ms: tRes - tReq, server_ms: res.solve_ms,
@@ -196,7 +199,7 @@ class Editor {
     const settledSolve = this.ws.isPlaying() || performance.now() - (this.solvedAt || 0) > 150;
     if (sampler && this.preview && key !== this.previewKey && settledSolve) {
       this.previewKey = key;
-      this.preview.setWeights(sampler(this.playhead));
+      this.preview.pose(sampler(this.playhead));
       this.preview.render();
     }
     if (this.playhead !== this.lastDrawnPlayhead) { this.lastDrawnPlayhead = this.playhead; this.redraw(); }
@@ -222,7 +225,8 @@ class Editor {
 function fillSelect(sel, items) { for (const v of items) { const o = document.createElement('option'); o.value = o.textContent = v; sel.append(o); } }
 
 async function main() {
-  const [state, rig] = await Promise.all([api('GET', '/api/edit/state'), api('GET', '/api/rig')]);
+  const [state, rig, face] = await Promise.all([api('GET', '/api/edit/state'), api('GET', '/api/rig'),
+    api('GET', '/api/edit/character/info')]);
   const ed = new Editor(state, rig);
   window.__editor = ed;
   $('file').textContent = `${state.audio} → ${state.tags_path}`;
@@ -243,7 +247,7 @@ async function main() {
   ed.ws.on('zoom', () => ed.updateView());
   ed.ws.on('ready', () => ed.updateView());
   ed.lane = new Lane($('lane'), ed);
-  try { ed.preview = await makePreview($('preview'), '/api/edit/character'); } catch (e) { ed.status(`no 3D preview: ${e.message}`, true); }
+  try { ed.preview = await makePreview($('preview'), '/api/edit/character', face); } catch (e) { ed.status(`no 3D preview: ${e.message}`, true); }
   window.addEventListener('resize', () => ed.updateView());
 
   $('start-empty').onclick = () => { $('error').hidden = true; };

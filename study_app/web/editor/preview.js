@@ -1,9 +1,12 @@
-// The 3D preview: the character's face framed close, posed every frame from the clip at the
-// audio's current time.
+// The 3D preview: the character's face framed close, posed every frame at the audio's current
+// time: our head from the clip's blendshapes, a user's avatar from the weights the server
+// retargeted (the study client's `avatar.js`, so it stands as it would in the study).
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 
-export async function makePreview(canvas, url) {
+import { faceFrame, placeAvatar } from '../client/avatar.js';
+
+export async function makePreview(canvas, url, info = { kind: 'head' }) {
   const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
   renderer.outputColorSpace = THREE.SRGBColorSpace;
   const scene = new THREE.Scene();
@@ -18,11 +21,25 @@ export async function makePreview(canvas, url) {
   rim.position.set(-0.4, 0.5, -1.0);
   scene.add(key, rim);
   const gltf = await new GLTFLoader().loadAsync(url);
+  if (info.kind === 'avatar') {
+    // The face where our head's is (its eyes 28 mm over the origin), so the camera above
+    // frames it; a face larger or smaller than ours moves the camera back or in.
+    const face = placeAvatar(scene, gltf, info, new THREE.Vector3(0, 0, 0), 0.028);
+    face.root.position.y = 0.028 - 0.048 - faceFrame(info.placement).center.y;
+    const height = info.placement.face_max[1] - info.placement.face_min[1];
+    camera.position.multiplyScalar(Math.max(0.5, height / 0.145));
+    camera.lookAt(0, -0.03, 0.03);
+    return {
+      pose: (frame) => face.pose(frame),
+      render() { renderer.render(scene, camera); },
+      influences() { return face.meshes[0].morphTargetInfluences.slice(); },
+    };
+  }
   scene.add(gltf.scene);
   const meshes = [];
   gltf.scene.traverse((o) => { if (o.isMesh && o.morphTargetDictionary) meshes.push(o); });
   return {
-    setWeights(weights) {
+    pose(weights) {
       for (const m of meshes) for (const name in m.morphTargetDictionary) m.morphTargetInfluences[m.morphTargetDictionary[name]] = weights[name] || 0;
     },
     render() { renderer.render(scene, camera); },

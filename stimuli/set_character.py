@@ -1,0 +1,72 @@
+"""A stimulus set's character when the spec names the user's avatar (``character = "x.glb"``,
+optionally ``retarget = "table.toml"``): checked when the spec is read, so a set never stops
+half-built over it, and described in the manifest (its hash, convention, retarget and where
+its face is, for the study client to place it)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from lipsync_core.errors import InputError
+
+#: Avatar files a set takes as they are (a .gltf with side files would need packing first).
+SUFFIXES = (".glb", ".vrm")
+
+
+def check_character(spec: dict, base: Path, src: str) -> None:
+    """Raise InputError (naming the spec and its key) unless the spec's character and retarget,
+    if given, are an avatar the set can play and render, and a table that drives it."""
+    from stimuli.avatar import CONVERT_HINT, UNDECODABLE, avatar_meshes, read_avatar
+    from stimuli.avatar_export import choose_retarget
+
+    if "retarget" in spec and "character" not in spec:
+        raise InputError("retarget needs character = \"avatar.glb\" (the avatar it drives)", src, "retarget")
+    if "character" not in spec:
+        return
+    rel = spec["character"]
+    if not isinstance(rel, str) or not rel.lower().endswith(SUFFIXES):
+        raise InputError(f"expected the path of a .glb or .vrm avatar, got {rel!r} (a .gltf: "
+                         "`npx @gltf-transform/cli copy in.gltf out.glb` packs it)", src, "character")
+    path = base / rel
+    if not path.is_file():
+        raise InputError(f"avatar file not found: {rel}", src, "character")
+    try:
+        gltf = read_avatar(path)
+        for ext in gltf.extensionsRequired or []:
+            if ext in UNDECODABLE:  # the set's video must render it, and the client show it
+                raise InputError(f"needs {ext} ({UNDECODABLE[ext]}), which lipsync cannot decode: "
+                                 f"{CONVERT_HINT}", str(path))
+        meshes = avatar_meshes(gltf)
+        if "retarget" in spec:
+            table = spec["retarget"]
+            if not isinstance(table, str) or not (base / table).is_file():
+                raise InputError(f"retarget table not found: {table!r}", src, "retarget")
+            from stimuli.retarget import load_table
+
+            load_table(base / table)
+        else:
+            choose_retarget(gltf, meshes)
+    except InputError as e:
+        raise InputError(f"character {rel}: {e}", src, "character") from None
+
+
+def retarget_of(spec: dict, base: Path):
+    """The spec's retarget table (None: the avatar's detected convention)."""
+    from stimuli.retarget import load_table
+
+    return load_table(base / spec["retarget"]) if "retarget" in spec else None
+
+
+def manifest_entry(spec: dict, base: Path, copied: Path, face, sha256_file) -> dict:
+    """The manifest's ``character``: source file and hash, convention, retarget, placement."""
+    from stimuli.avatar_render import placement
+    from stimuli.avatar_weights import FPS
+
+    table = spec.get("retarget")
+    return {
+        "kind": "avatar", "file": copied.name, "source": spec["character"],
+        "source_sha256": sha256_file(base / spec["character"]), "convention": face.kind,
+        "retarget": ({"source": table, "sha256": sha256_file(base / table)} if table
+                     else {"source": face.retarget.source}),
+        "weights_fps": FPS, "placement": placement(face.gltf, face.meshes),
+    }

@@ -1,0 +1,84 @@
+// A user's avatar as the stimulus set gives it (the study client and the editor's preview):
+// turned to face +z and placed by the face bounds the set measured (`stimuli.avatar_render.
+// placement`), and driven by a stimulus's weights file (lipsync.avatar-weights: the avatar's
+// own morph target weights at a fixed rate, linear between samples, the numbers the set's
+// video shows). No retarget runs here: the set's build did it once, in Python.
+import * as THREE from 'three';
+
+// Our own head's face bounds centre sits this far below its eye line (m): a head-only avatar
+// is placed so its face centre is where ours would be.
+export const FACE_BELOW_EYES = 0.048;
+// An avatar reaching this far below its face (m) has a body: it stands on the floor instead.
+const BODY_BELOW_FACE = 0.6;
+
+// The turn (rad about +y) that makes the face look along +z, and the face centre and lowest
+// point after it, in the avatar's units (glTF: metres, +y up).
+export function faceFrame(placement) {
+  const [fx, , fz] = placement.front;
+  const yaw = -Math.atan2(fx, fz);
+  const c = new THREE.Vector3().fromArray(placement.face_min).add(new THREE.Vector3().fromArray(placement.face_max)).multiplyScalar(0.5);
+  c.applyAxisAngle(new THREE.Vector3(0, 1, 0), yaw);
+  return { yaw, center: c, lowest: placement.min[1], hasBody: c.y - placement.min[1] > BODY_BELOW_FACE };
+}
+
+// mesh index (glTF) -> three meshes drawing it (one per primitive, per node using the mesh).
+function meshesByIndex(gltf) {
+  const out = new Map();
+  gltf.scene.traverse((o) => {
+    const a = gltf.parser.associations.get(o);
+    if (!o.isMesh || !o.morphTargetInfluences || !a || a.meshes === undefined) return;
+    if (!out.has(a.meshes)) out.set(a.meshes, []);
+    out.get(a.meshes).push(o);
+  });
+  return out;
+}
+
+// A function t (s) -> [{mesh, targets, values}] for a weights document; the arrays it returns
+// are reused from call to call (no garbage per frame).
+export function weightsSampler(doc) {
+  if (doc.format !== 'lipsync.avatar-weights' || doc.version !== 1) throw new Error('not an avatar weights file');
+  const { fps, frames } = doc;
+  const tracks = doc.meshes.map((m) => ({
+    mesh: m.mesh, targets: m.targets, n: m.targets.length,
+    w: Float32Array.from(m.weights.flat()), values: new Float32Array(m.targets.length),
+  }));
+  return (t) => {
+    const x = Math.min(Math.max(t * fps, 0), frames - 1);
+    const k = Math.min(Math.floor(x), frames - 1);
+    const k1 = Math.min(k + 1, frames - 1);
+    const s = x - k;
+    for (const tr of tracks) {
+      for (let j = 0; j < tr.n; j++) tr.values[j] = (1 - s) * tr.w[k * tr.n + j] + s * tr.w[k1 * tr.n + j];
+    }
+    return tracks;
+  };
+}
+
+// Places the avatar with its face where ours would be (x, z of `at`; a body on the floor, a
+// head at `eyeHeight`) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest}.
+export function placeAvatar(scene, gltf, info, at, eyeHeight) {
+  const root = gltf.scene;
+  const f = faceFrame(info.placement);
+  root.rotation.y = f.yaw;
+  const y = f.hasBody ? -f.lowest : eyeHeight - FACE_BELOW_EYES - f.center.y;
+  root.position.set(at.x - f.center.x, y, at.z - f.center.z);
+  scene.add(root);
+  const byMesh = meshesByIndex(gltf);
+  const meshes = [...byMesh.keys()].sort((a, b) => a - b).flatMap((k) => byMesh.get(k));
+  // Zero, not the file's default weights: the set's video draws the targets from zero too.
+  const rest = () => { for (const m of meshes) m.morphTargetInfluences.fill(0); };
+  rest();
+  return {
+    root, meshes, byMesh, hasBody: f.hasBody,
+    faceCenter: new THREE.Vector3(at.x, y + f.center.y, at.z),
+    pose(frame) {
+      for (const tr of frame) {
+        for (const m of byMesh.get(tr.mesh) || []) {
+          const inf = m.morphTargetInfluences;
+          for (let j = 0; j < tr.n; j++) if (tr.targets[j] < inf.length) inf[tr.targets[j]] = tr.values[j];
+        }
+      }
+    },
+    rest,
+  };
+}
