@@ -160,10 +160,10 @@ def load_items(gltf, face_meshes: set[int]) -> list[_Item]:
             if a.NORMAL is not None:
                 nrm = np.einsum("nij,nj->ni", np.linalg.inv(lin).transpose(0, 2, 1),
                                 accessor_data(gltf, blob, a.NORMAL).astype(float))
-            else:
-                from stimuli.character import vertex_normals
+            else:  # glTF says flat normals then; smooth ones light a face better, from trimesh
+                import trimesh
 
-                nrm = vertex_normals(wpos, idx.astype(np.int64))
+                nrm = trimesh.Trimesh(wpos, idx.astype(np.int64), process=False).vertex_normals.copy()
             nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
             uv = (accessor_data(gltf, blob, a.TEXCOORD_0).astype(np.float32)
                   if a.TEXCOORD_0 is not None else np.zeros((n, 2), np.float32))

@@ -312,3 +312,24 @@ def test_a_gltf_with_an_external_buffer(avatars, clips, tmp_path):
     assert r.returncode == 2
     with pytest.raises(InputError, match="head data.bin"):
         AvatarRenderer(path, 160, 120)
+
+
+def test_an_avatar_without_normals_is_lit_smooth(avatars, tmp_path):
+    """A file without NORMAL gets smooth vertex normals (trimesh's), lit close to the file's own."""
+    from stimuli.avatar_render import AvatarRenderer
+
+    gltf = read_avatar(avatars["oculus"])
+    for mesh in gltf.meshes:
+        for prim in mesh.primitives:
+            prim.attributes.NORMAL = None
+    bare = tmp_path / "no-normals.glb"
+    gltf.save_binary(str(bare))
+    frames = []
+    for path in (avatars["oculus"], bare):
+        r = AvatarRenderer(path, 160, 120)
+        try:
+            frames.append(r.render({}).astype(int))
+        finally:
+            r.close()
+    diff = np.abs(frames[0] - frames[1]).mean()
+    assert 0 < diff < 4, diff  # the same shading to a few levels, not flat facets or black
