@@ -27,24 +27,19 @@ from solver import synthetic_phones, to_tags  # noqa: E402
 from lipsync_core.methods import animate  # noqa: E402
 from stimuli.avatar_export import export_to_avatar  # noqa: E402
 from stimuli.avatar_render import AvatarRenderer  # noqa: E402
-from stimuli.sample_avatars import make_skinned, sample_avatar_builder  # noqa: E402
+from stimuli.sample_avatars import add_torso, make_skinned, sample_avatar_builder  # noqa: E402
 from stimuli.video import frame_weights  # noqa: E402
 
 
 def big_avatar(path: Path) -> int:
     from PIL import Image
 
-    from stimuli.character import _ellipsoid, vertex_normals
-    from stimuli.gltf import Material, Primitive
-
     b = sample_avatar_builder("arkit")
     make_skinned(b)
+    v = add_torso(b)
     noise = np.random.default_rng(0).integers(0, 255, (2048, 2048, 4), dtype=np.uint8)
     buf = io.BytesIO()
     Image.fromarray(noise).save(buf, format="PNG", compress_level=1)
-    v, f = _ellipsoid((0.0, -0.45, 0.0), (0.2, 0.3, 0.12), rows=64, cols=64)
-    torso = Material("torso", (0.3, 0.35, 0.5, 1.0))
-    b.mesh("torso", [Primitive(v, vertex_normals(v, f), f.astype(np.uint32), "torso")], {"torso": torso}, [])
     b.doc["images"].append({"bufferView": b._view(buf.getvalue()), "mimeType": "image/png"})
     b.doc["textures"].append({"sampler": 0, "source": len(b.doc["images"]) - 1})
     b.doc["materials"][-1]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": len(b.doc["textures"]) - 1}

@@ -40,7 +40,7 @@ def cmd_character_inspect(args) -> int:
 def cmd_character_sample(args) -> int:
     from stimuli.sample_avatars import write_sample_avatar
 
-    write_sample_avatar(args.convention, args.output, skinned=args.skinned)
+    write_sample_avatar(args.convention, args.output, skinned=args.skinned, torso=args.torso)
     return 0
 
 
@@ -169,6 +169,7 @@ def register(commands) -> None:
     p.add_argument("convention", choices=("arkit", "oculus", "vrm1", "vrm0"))
     p.add_argument("--skinned", action="store_true", help="skinned (one joint, centimetres, Z up, a "
                                                           "bind pose far from identity) and textured")
+    p.add_argument("--torso", action="store_true", help="with a torso under the head (a bust)")
     p.add_argument("-o", "--output", required=True, help="AVATAR.glb or .vrm")
 
     p = commands.add("visemes-sheet", "contact sheet of every viseme's full pose", cmd_visemes_sheet)

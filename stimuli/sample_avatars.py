@@ -229,10 +229,26 @@ def make_skinned(b: GlbBuilder) -> None:
             m["pbrMetallicRoughness"]["baseColorFactor"] = [1.0, 1.0, 1.0, 1.0]
 
 
-def write_sample_avatar(convention: str, path: str | Path, skinned: bool = False) -> None:
+def add_torso(b: GlbBuilder) -> np.ndarray:
+    """A torso under the head (an ellipsoid of 8k triangles from the neck down to 0.75 m below
+    the eyes): a bust, which a viewer must not mistake for a full body to stand on the floor.
+    Returns its vertices (m)."""
+    from stimuli.character import _ellipsoid, vertex_normals
+    from stimuli.gltf import Material, Primitive
+
+    v, f = _ellipsoid((0.0, -0.45, 0.0), (0.2, 0.3, 0.12), rows=64, cols=64)
+    torso = Material("torso", (0.3, 0.35, 0.5, 1.0))
+    b.mesh("torso", [Primitive(v, vertex_normals(v, f), f.astype(np.uint32), "torso")], {"torso": torso}, [])
+    return v
+
+
+def write_sample_avatar(convention: str, path: str | Path, skinned: bool = False,
+                        torso: bool = False) -> None:
     """Write our head in ``convention`` (one of `CONVENTIONS`) to ``path`` (.glb or .vrm);
-    ``skinned``: the skinned, textured variant (`make_skinned`)."""
+    ``skinned``: the skinned, textured variant (`make_skinned`); ``torso``: with a bust."""
     b = sample_avatar_builder(convention)
     if skinned:
         make_skinned(b)
+    if torso:
+        add_torso(b)
     b.write(path)

@@ -40,26 +40,31 @@ for (const arg of process.argv.slice(2)) {
     r.kind = st.kind;
     r.character = st.character;
     r.mode = st.mode;
+    r.standIn = st.standIn;
     r.restBefore = still(await study(() => window.__study.morphs()));
+    r.faceWorld = await study(() => window.__study.faceCenter());
     r.face = await study(() => window.__study.project(window.__study.faceCenter()));
     r.viewport = viewport;
     if (process.env.AVATAR_SHOTS) await page.screenshot({ path: join(process.env.AVATAR_SHOTS, `${name}.png`) });
-    // Watched from the first frame: a short phrase on a loaded machine is over in a few frames
-    // (in VR with software GL an XR frame takes a good part of a second), so it is played
-    // again, up to three times, until a frame has caught the mouth well open.
+    // Watched from the first frame: a short phrase on a loaded machine is over in a few frames,
+    // so it is played again, up to eight times, until a frame has caught the mouth well open
+    // and three frames of playback are in. In VR (software GL, both eyes: half a second a
+    // frame here) the first frame after Play lands past the phrase's one word; twice is enough
+    // to see the weights applied and the avatar drawn.
     const open = () => r.samples.some((m) => Object.values(m.meshes).some((inf) => inf.some((w) => w > 0.3)));
-    for (r.plays = 1; r.plays <= 3; r.plays++) {
+    for (r.plays = 1; r.plays <= (vr ? 2 : 8); r.plays++) {
       await study(() => window.__study.play());
       let seen = 0;
       for (let i = 0; i < 4000; i++) {
         const m = await study(() => window.__study.frames(1).then(() => window.__study.morphs()));
         if (m.t !== null) { r.samples.push(m); seen++; } else if (seen) break;
       }
-      if (open()) break;
+      if (open() && r.samples.length >= 3) break;
       await study(() => window.__study.frames(2));
     }
     await study(() => window.__study.frames(3));
     r.restAfter = still(await study(() => window.__study.morphs()));
+    r.stats = await study(() => window.__study.stats());
   } catch (e) {
     r.errors.push(`driver: ${e.message}`);
   }

@@ -5,11 +5,15 @@
 // video shows). No retarget runs here: the set's build did it once, in Python.
 import * as THREE from 'three';
 
-// Our own head's face bounds centre sits this far below its eye line (m): a head-only avatar
-// is placed so its face centre is where ours would be.
+// Our own head's face bounds centre sits this far below its eye line (m): an avatar is placed
+// so its face centre is where ours would be...
 export const FACE_BELOW_EYES = 0.048;
-// An avatar reaching this far below its face (m) has a body: it stands on the floor instead.
-const BODY_BELOW_FACE = 0.6;
+// ...unless its feet would then be within this much (m) of the floor: a full body stands on
+// the floor at its own height. A bust or a head stays at our face's height.
+const FEET_SNAP = 0.25;
+// An avatar reaching this far below its face (m) has shoulders of its own: the stand-in torso
+// goes.
+const BODY_BELOW_FACE = 0.3;
 
 // The turn (rad about +y) that makes the face look along +z, and the face centre and lowest
 // point after it, in the avatar's units (glTF: metres, +y up).
@@ -19,6 +23,13 @@ export function faceFrame(placement) {
   const c = new THREE.Vector3().fromArray(placement.face_min).add(new THREE.Vector3().fromArray(placement.face_max)).multiplyScalar(0.5);
   c.applyAxisAngle(new THREE.Vector3(0, 1, 0), yaw);
   return { yaw, center: c, lowest: placement.min[1], hasBody: c.y - placement.min[1] > BODY_BELOW_FACE };
+}
+
+// The avatar root's height: its face at our face's height, or its feet on the floor when
+// they are nearly there already.
+export function rootHeight(f, eyeHeight) {
+  const y = eyeHeight - FACE_BELOW_EYES - f.center.y;
+  return Math.abs(y + f.lowest) < FEET_SNAP ? -f.lowest : y;
 }
 
 // mesh index (glTF) -> three meshes drawing it (one per primitive, per node using the mesh).
@@ -54,13 +65,12 @@ export function weightsSampler(doc) {
   };
 }
 
-// Places the avatar with its face where ours would be (x, z of `at`; a body on the floor, a
-// head at `eyeHeight`) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest}.
+// Places the avatar with its face where ours would be (x, z of `at`; `rootHeight`) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest}.
 export function placeAvatar(scene, gltf, info, at, eyeHeight) {
   const root = gltf.scene;
   const f = faceFrame(info.placement);
   root.rotation.y = f.yaw;
-  const y = f.hasBody ? -f.lowest : eyeHeight - FACE_BELOW_EYES - f.center.y;
+  const y = rootHeight(f, eyeHeight);
   root.position.set(at.x - f.center.x, y, at.z - f.center.z);
   scene.add(root);
   const byMesh = meshesByIndex(gltf);

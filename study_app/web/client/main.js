@@ -274,6 +274,7 @@ function expose(client) {
       rows: client.view?.rows().map((r) => ({ id: r.id, n: r.n, value: r.value ?? null, kind: r.kind || 'options' })) ?? [],
       mouth: client.character ? client.character.meshes[0].morphTargetInfluences.slice() : [],
       character: client.characterInfo?.kind ?? null,
+      standIn: client.stage.body.visible, // our stand-in torso under the character
       head: client.stage.camera.getWorldPosition(new Vector3()).toArray(),
     }),
     // World point -> the rig's (the XR reference space's) coordinates, and -> page pixels.
