@@ -37,8 +37,11 @@ from stimuli.render import (
 )
 from stimuli.retarget import Retarget, retarget_weights
 
-#: The face fills this share of the frame's height (the face's bounds: what its morph targets move).
-FACE_SHARE = {"face": 0.42, "mouth": 0.85, "three-quarter": 0.5}
+#: The mouth (what the articulators' targets move: `face_bounds`) fills this share of the
+#: frame's height, the frame's centre this share of the mouth's extent above the mouth's
+#: centre: on our head, the framing of `stimuli/views.toml`'s face, mouth and 3/4 views.
+FACE_SHARE = {"face": 0.329, "mouth": 0.665, "three-quarter": 0.391}
+FACE_ABOVE_MOUTH = 0.266
 
 
 class MorphFrame(dict):
@@ -105,9 +108,11 @@ def _image(gltf, blob: bytes, material) -> np.ndarray | None:
     if info is None:
         return None
     tex = gltf.textures[info.index]
-    if tex.source is None:
+    # EXT_texture_webp keeps its image in the extension (``source`` is then a fallback or none)
+    source = (tex.extensions or {}).get("EXT_texture_webp", {}).get("source", tex.source)
+    if source is None:
         return None
-    img = gltf.images[tex.source]
+    img = gltf.images[source]
     if img.bufferView is not None:
         view = gltf.bufferViews[img.bufferView]
         buf = blob[view.buffer or 0] if isinstance(blob, list) else blob
@@ -185,14 +190,32 @@ def load_items(gltf, face_meshes: set[int]) -> list[_Item]:
     return sorted(items, key=lambda it: -len(it.indices))
 
 
-def face_bounds(items: list[_Item]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(min, max, front), world metres: the bounds of what the face's morph targets move (all
-    vertices of the face meshes if none moves), and the level direction its surface faces."""
+#: A vertex counts as part of the face when some target moves it by this share of the largest
+#: move of any: the far tails of smooth displacement fields (and whether a file quantizes them
+#: to zero) do not widen the bounds.
+FACE_SHARE_OF_MOVE = 0.1
+
+
+def face_bounds(items: list[_Item], driven: dict[int, np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(min, max, front), world metres: the bounds of what the face's morph targets move (only
+    the ``driven`` ones, mesh index -> target indices, if given; all vertices of the face
+    meshes if none moves), and the level direction its surface faces."""
     pts, nrm = [], []
-    for it in items:
-        if it.moved.size:
-            pts.append(it.positions[it.moved])
-            nrm.append(it.normals[it.moved])
+
+    def move(it: _Item) -> np.ndarray:  # per moved vertex, its largest move by a counted target
+        rows = it.deltas if driven is None else it.deltas[driven.get(it.mesh, np.zeros(0, int))]
+        if not len(rows):
+            return np.zeros(it.moved.size)
+        return np.linalg.norm(rows.reshape(len(rows), -1, 3), axis=2).max(axis=0)
+
+    moving = [(it, move(it)) for it in items if it.moved.size]
+    largest = max((float(m.max()) for _, m in moving), default=0.0)
+    for it, m in moving:
+        keep = it.moved[(m >= FACE_SHARE_OF_MOVE * largest) & (m > 0)]
+        if keep.size:
+            pts.append(it.positions[keep])
+            nrm.append(it.normals[keep])
     if not pts:
         pts = [it.positions for it in items]
         nrm = [it.normals for it in items]
@@ -214,17 +237,18 @@ def face_items(gltf, meshes) -> list[_Item]:
     return load_items(gltf, face)
 
 
-def placement(gltf, meshes) -> dict:
-    """Where the avatar's face is, for a viewer that places it (the study client, the editor):
-    the face's bounds and the direction it faces (`face_bounds`) and the whole avatar's bounds
-    at rest, world metres, glTF axes (+y up)."""
-    items = face_items(gltf, meshes)
+def placement(face) -> dict:
+    """Where an avatar's mouth is, for a viewer that places it (the study client, the editor):
+    the bounds of what the targets lipsync drives move (`face_bounds`; not blinks or brows,
+    which some conventions have and some not), the direction the face looks, and the whole
+    avatar's bounds at rest; world metres, glTF axes (+y up). ``face``: an `AvatarFace`."""
+    items = face_items(face.gltf, face.meshes)
     if not items:
         raise InputError("no triangle meshes to draw", "character")
-    lo, hi, front = face_bounds(items)
+    lo, hi, front = face_bounds(items, face.driven())
     every = np.concatenate([it.positions for it in items])
     r = lambda v: [round(float(x), 6) for x in v]  # noqa: E731
-    return {"face_min": r(lo), "face_max": r(hi), "front": r(front),
+    return {"mouth_min": r(lo), "mouth_max": r(hi), "front": r(front),
             "min": r(every.min(axis=0)), "max": r(every.max(axis=0))}
 
 
@@ -258,6 +282,9 @@ class AvatarRenderer(OffscreenRenderer):
 
         self._binds = expression_binds(self.gltf, self.kind)  # resolved once, used every frame
         self.items = face_items(self.gltf, self.meshes)
+        from stimuli.avatar_weights import AvatarFace
+
+        self._driven = AvatarFace(self.gltf, self.meshes, self.retarget, self.kind, self._binds).driven()
         if not self.items:
             raise InputError("no triangle meshes to draw", str(avatar))
         for it in self.items:
@@ -308,13 +335,13 @@ class AvatarRenderer(OffscreenRenderer):
         GL.glBindVertexArray(0)
 
     def face_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(min, max, front): `face_bounds` of this renderer's avatar."""
-        return face_bounds(self.items)
+        """(min, max, front): `face_bounds` of this renderer's avatar's mouth."""
+        return face_bounds(self.items, self._driven)
 
     def _frame(self, view: str) -> None:
         lo, hi, front = self.face_bounds()
-        center = (lo + hi) / 2
         extent = max(hi[1] - lo[1], hi[0] - lo[0], 1e-3)
+        center = (lo + hi) / 2 + np.array([0.0, FACE_ABOVE_MOUTH * extent, 0.0])
         share = FACE_SHARE.get(view, FACE_SHARE["face"])
         distance = extent / share / (2 * np.tan(np.radians(FOV_Y) / 2))
         eye = center + distance * (front + np.array([0.0, 0.05, 0.0]))

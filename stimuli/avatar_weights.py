@@ -57,6 +57,19 @@ class AvatarFace:
             kind = "names"  # a user's table drives morph targets by name
         return cls(gltf, meshes, retarget, kind, expression_binds(gltf, kind))
 
+    def driven(self) -> dict[int, np.ndarray]:
+        """mesh index -> the morph target indices the rig's articulators drive through the
+        retarget (a table's ``blink`` row is not an articulator)."""
+        from lipsync_core import rig
+        from stimuli.avatar_export import morph_weights
+
+        r = self.retarget
+        ours = {s for p in rig.blendshape_table().values() for s in p.values() if s}
+        names = (set(r.visemes) if r.kind == "visemes"
+                 else {t for k, row in (r.table or {}).items() if k in ours for t in row})
+        ones = {n: np.ones(1) for n in names}
+        return {k: np.flatnonzero(w[0] > 0) for k, w in morph_weights(self.meshes, ones, self.binds, 1).items()}
+
     def morphs(self, clip: Clip, times: np.ndarray) -> tuple[dict[int, np.ndarray], np.ndarray]:
         """mesh index -> (len(times) x its morph targets) weights of ``clip`` at ``times`` (s),
         and the retarget's residual per frame; InputError when no target is the avatar's."""

@@ -68,5 +68,5 @@ def manifest_entry(spec: dict, base: Path, copied: Path, face, sha256_file) -> d
         "source_sha256": sha256_file(base / spec["character"]), "convention": face.kind,
         "retarget": ({"source": table, "sha256": sha256_file(base / table)} if table
                      else {"source": face.retarget.source}),
-        "weights_fps": FPS, "placement": placement(face.gltf, face.meshes),
+        "weights_fps": FPS, "placement": placement(face),
     }

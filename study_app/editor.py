@@ -105,7 +105,7 @@ def _avatar(character, retarget) -> tuple[object, dict]:
     face = AvatarFace.open(character, load_table(retarget) if retarget else None)
     if face.kind == "lipsync":  # our own rig's names: the clip drives it directly
         return None, {"kind": "head"}
-    return face, {"kind": "avatar", "convention": face.kind, "placement": placement(face.gltf, face.meshes)}
+    return face, {"kind": "avatar", "convention": face.kind, "placement": placement(face)}
 
 
 def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None = None,

@@ -79,8 +79,14 @@ def test_the_manifest_hashes_the_avatar_and_each_stimulus_has_weights(sets):
     assert c["kind"] == "avatar" and c["convention"] == "oculus" and c["source"] == "oculus.glb"
     assert (folder / "character.glb").read_bytes() == (base / "oculus.glb").read_bytes()
     assert m["files"]["character.glb"]["sha256"] == c["source_sha256"]
-    lo, hi = np.array(c["placement"]["face_min"]), np.array(c["placement"]["face_max"])
+    lo, hi = np.array(c["placement"]["mouth_min"]), np.array(c["placement"]["mouth_max"])
     assert (hi - lo)[1] > 0.05 and abs(c["placement"]["front"][2]) > 0.9  # our head faces +z
+    # our head's mouth, 79 mm below its eyes (which are 28 mm over its origin): the client's
+    # MOUTH_BELOW_EYES; the same on every convention of it (blinks and brows not counted)
+    for name, (_, other) in built.items():
+        p = other["character"]["placement"]
+        mouth = (np.array(p["mouth_min"]) + np.array(p["mouth_max"])) / 2
+        assert abs(mouth[1] - (0.028 - 0.079)) < 0.002, (name, mouth)
     for ph in m["phrases"]:
         for method, f in ph["methods"].items():
             assert "glb" not in f  # no copy of the user's avatar per stimulus
@@ -233,7 +239,7 @@ def test_the_study_page_plays_a_trial_on_each_avatar(servers, sets):
         assert res["mode"] == ("vr" if name.endswith("_vr") else "desktop")
         assert res["restBefore"] and res["restAfter"], name
         assert res["standIn"] == (variant != "bust"), name  # a bust brings its own shoulders
-        assert abs(res["faceWorld"][1] - (1.6 - 0.048)) < 1e-6, name  # at our face's height
+        assert abs(res["faceWorld"][1] - 1.6) < 1e-6, name  # its eye line at our head's
         if not name.endswith("_vr"):  # the face's centre is in the window
             x, y = res["face"]
             assert 0 < x < res["viewport"]["width"] and 0 < y < res["viewport"]["height"], (name, res["face"])

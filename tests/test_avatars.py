@@ -2,6 +2,7 @@
 clips into their files. The avatars are our own head in each convention (`lipsync character
 sample`), so the right answers are known."""
 
+import io
 import json
 import subprocess
 import sys
@@ -333,3 +334,102 @@ def test_an_avatar_without_normals_is_lit_smooth(avatars, tmp_path):
             r.close()
     diff = np.abs(frames[0] - frames[1]).mean()
     assert 0 < diff < 4, diff  # the same shading to a few levels, not flat facets or black
+
+
+def _append_view(gltf, blob: bytearray, data: bytes) -> int:
+    from pygltflib import BufferView
+
+    while len(blob) % 4:
+        blob.append(0)
+    gltf.bufferViews.append(BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data)))
+    blob.extend(data)
+    return len(gltf.bufferViews) - 1
+
+
+def _no_default_offsets(gltf) -> None:
+    """pygltflib writes byteOffset 0 on accessors without a bufferView (sparse ones): invalid."""
+    for acc in gltf.accessors:
+        if acc.bufferView is None:
+            acc.byteOffset = None
+
+
+def _quantize(gltf, blob: bytearray, index: int, dtype) -> int:
+    """A copy of float accessor ``index`` as normalized ``dtype`` (KHR_mesh_quantization)."""
+    from pygltflib import Accessor
+
+    from stimuli.avatar import accessor_data
+
+    values = accessor_data(gltf, [bytes(blob)], index)
+    q = np.round(np.clip(values, -1, 1) * np.iinfo(dtype).max).astype(dtype)
+    width = q.shape[1] if q.ndim == 2 else 1
+    row = q.dtype.itemsize * width
+    pad = (-row) % 4  # vertex attributes are 4-byte aligned per element
+    rows = np.zeros((len(q), row + pad), np.uint8)
+    rows[:, :row] = q.reshape(len(q), -1).view(np.uint8)
+    view = _append_view(gltf, blob, rows.tobytes())
+    gltf.bufferViews[view].byteStride = row + pad
+    old = gltf.accessors[index]
+    gltf.accessors.append(Accessor(bufferView=view, componentType={np.int16: 5122, np.int8: 5120}[dtype],
+                                   normalized=True, count=old.count, type=old.type,
+                                   min=[int(x) for x in q.min(axis=0)] if old.min else None,  # raw, as glTF says
+                                   max=[int(x) for x in q.max(axis=0)] if old.max else None))
+    return len(gltf.accessors) - 1
+
+
+def test_quantized_geometry_and_webp_textures_are_decoded(skinned, avatars, tmp_path):
+    """KHR_mesh_quantization (positions, normals and morph deltas as normalized integers) and
+    EXT_texture_webp (the texture only as WebP) render as the plain file does."""
+    from PIL import Image
+    from pygltflib import Image as GImage
+
+    from stimuli.avatar_render import AvatarRenderer, _image
+
+    gltf = read_avatar(avatars["oculus"])
+    blob = bytearray(gltf.binary_blob())
+    for mesh in gltf.meshes:
+        for prim in mesh.primitives:
+            prim.attributes.POSITION = _quantize(gltf, blob, prim.attributes.POSITION, np.int16)
+            prim.attributes.NORMAL = _quantize(gltf, blob, prim.attributes.NORMAL, np.int8)
+            for target in prim.targets or []:
+                target["POSITION"] = _quantize(gltf, blob, target["POSITION"], np.int16)
+    gltf.extensionsUsed = [*(gltf.extensionsUsed or []), "KHR_mesh_quantization"]
+    gltf.extensionsRequired = [*(gltf.extensionsRequired or []), "KHR_mesh_quantization"]
+    gltf.buffers[0].byteLength = len(blob)
+    gltf.set_binary_blob(bytes(blob))
+    quantized = tmp_path / "quantized.glb"
+    _no_default_offsets(gltf)
+    gltf.save_binary(str(quantized))
+
+    textured = read_avatar(skinned)
+    blob = bytearray(textured.binary_blob())
+    png = _image(textured, [bytes(blob)], next(m for m in textured.materials if m.name == "skin"))
+    buf = io.BytesIO()
+    Image.fromarray(png).save(buf, format="WEBP", lossless=True)
+    textured.images.append(GImage(bufferView=_append_view(textured, blob, buf.getvalue()), mimeType="image/webp"))
+    for tex in textured.textures:
+        tex.extensions = {"EXT_texture_webp": {"source": len(textured.images) - 1}}
+        tex.source = None
+    textured.extensionsUsed = [*(textured.extensionsUsed or []), "EXT_texture_webp"]
+    textured.extensionsRequired = [*(textured.extensionsRequired or []), "EXT_texture_webp"]
+    textured.buffers[0].byteLength = len(blob)
+    textured.set_binary_blob(bytes(blob))
+    webp = tmp_path / "webp.glb"
+    _no_default_offsets(textured)
+    textured.save_binary(str(webp))
+
+    clip = animate(read_tags(EXAMPLE), "constraint")
+    from stimuli.video import frame_weights
+
+    for plain, variant in ((avatars["oculus"], quantized), (skinned, webp)):
+        frames = []
+        for path in (plain, variant):
+            r = AvatarRenderer(path, 160, 120, view="mouth")
+            try:
+                frames.append([r.render(frame_weights(clip, t)).astype(int) for t in (0.0, 0.62)])
+            finally:
+                r.close()
+        for a, b in zip(*frames, strict=True):
+            assert np.abs(a - b).mean() < 1.0, (variant.name, np.abs(a - b).mean())
+        assert np.abs(frames[1][0] - frames[1][1]).mean() > 1.0  # and the mouth still moves
+    assert validate_gltf(quantized)["issues"]["numErrors"] == 0
+    assert validate_gltf(webp)["issues"]["numErrors"] == 0

@@ -5,9 +5,9 @@
 // video shows). No retarget runs here: the set's build did it once, in Python.
 import * as THREE from 'three';
 
-// Our own head's face bounds centre sits this far below its eye line (m): an avatar is placed
-// so its face centre is where ours would be...
-export const FACE_BELOW_EYES = 0.048;
+// Our own head's mouth (the bounds of what its articulators' targets move) is centred this far
+// below its eye line (m): an avatar is placed so its mouth is where ours would be...
+export const MOUTH_BELOW_EYES = 0.079;
 // ...unless its feet would then be within this much (m) of the floor: a full body stands on
 // the floor at its own height. A bust or a head stays at our face's height.
 const FEET_SNAP = 0.25;
@@ -15,20 +15,20 @@ const FEET_SNAP = 0.25;
 // goes.
 const BODY_BELOW_FACE = 0.3;
 
-// The turn (rad about +y) that makes the face look along +z, and the face centre and lowest
-// point after it, in the avatar's units (glTF: metres, +y up).
+// The turn (rad about +y) that makes the face look along +z, and the mouth's centre and the
+// lowest point after it, in the avatar's units (glTF: metres, +y up).
 export function faceFrame(placement) {
   const [fx, , fz] = placement.front;
   const yaw = -Math.atan2(fx, fz);
-  const c = new THREE.Vector3().fromArray(placement.face_min).add(new THREE.Vector3().fromArray(placement.face_max)).multiplyScalar(0.5);
+  const c = new THREE.Vector3().fromArray(placement.mouth_min).add(new THREE.Vector3().fromArray(placement.mouth_max)).multiplyScalar(0.5);
   c.applyAxisAngle(new THREE.Vector3(0, 1, 0), yaw);
   return { yaw, center: c, lowest: placement.min[1], hasBody: c.y - placement.min[1] > BODY_BELOW_FACE };
 }
 
-// The avatar root's height: its face at our face's height, or its feet on the floor when
+// The avatar root's height: its mouth at our mouth's height, or its feet on the floor when
 // they are nearly there already.
 export function rootHeight(f, eyeHeight) {
-  const y = eyeHeight - FACE_BELOW_EYES - f.center.y;
+  const y = eyeHeight - MOUTH_BELOW_EYES - f.center.y;
   return Math.abs(y + f.lowest) < FEET_SNAP ? -f.lowest : y;
 }
 
@@ -65,7 +65,7 @@ export function weightsSampler(doc) {
   };
 }
 
-// Places the avatar with its face where ours would be (x, z of `at`; `rootHeight`) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest}.
+// Places the avatar with its mouth where ours would be (x, z of `at`; `rootHeight`) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest}.
 export function placeAvatar(scene, gltf, info, at, eyeHeight) {
   const root = gltf.scene;
   const f = faceFrame(info.placement);
@@ -80,7 +80,7 @@ export function placeAvatar(scene, gltf, info, at, eyeHeight) {
   rest();
   return {
     root, meshes, byMesh, hasBody: f.hasBody,
-    faceCenter: new THREE.Vector3(at.x, y + f.center.y, at.z),
+    faceCenter: new THREE.Vector3(at.x, y + f.center.y + MOUTH_BELOW_EYES, at.z), // at eye level, as ours
     pose(frame) {
       for (const tr of frame) {
         for (const m of byMesh.get(tr.mesh) || []) {

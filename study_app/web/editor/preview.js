@@ -4,7 +4,7 @@
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 
-import { faceFrame, placeAvatar } from '../client/avatar.js';
+import { faceFrame, MOUTH_BELOW_EYES, placeAvatar } from '../client/avatar.js';
 
 export async function makePreview(canvas, url, info = { kind: 'head' }) {
   const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
@@ -22,12 +22,12 @@ export async function makePreview(canvas, url, info = { kind: 'head' }) {
   scene.add(key, rim);
   const gltf = await new GLTFLoader().loadAsync(url);
   if (info.kind === 'avatar') {
-    // The face where our head's is (its eyes 28 mm over the origin), so the camera above
-    // frames it; a face larger or smaller than ours moves the camera back or in.
+    // The mouth where our head's is (its eyes 28 mm over the origin), so the camera above
+    // frames it; a mouth larger or smaller than ours (80 mm tall) moves the camera back or in.
     const face = placeAvatar(scene, gltf, info, new THREE.Vector3(0, 0, 0), 0.028);
-    face.root.position.y = 0.028 - 0.048 - faceFrame(info.placement).center.y;
-    const height = info.placement.face_max[1] - info.placement.face_min[1];
-    camera.position.multiplyScalar(Math.max(0.5, height / 0.145));
+    face.root.position.y = 0.028 - MOUTH_BELOW_EYES - faceFrame(info.placement).center.y;
+    const height = info.placement.mouth_max[1] - info.placement.mouth_min[1];
+    camera.position.multiplyScalar(Math.max(0.5, height / 0.08));
     camera.lookAt(0, -0.03, 0.03);
     return {
       pose: (frame) => face.pose(frame),
