@@ -68,7 +68,8 @@ class AvatarFace:
         names = (set(r.visemes) if r.kind == "visemes"
                  else {t for k, row in (r.table or {}).items() if k in ours for t in row})
         ones = {n: np.ones(1) for n in names}
-        return {k: np.flatnonzero(w[0] > 0) for k, w in morph_weights(self.meshes, ones, self.binds, 1).items()}
+        per_mesh = morph_weights(self.meshes, ones, self.binds, 1)
+        return {k: np.flatnonzero(w[0] > 0) for k, w in per_mesh.items()}
 
     def morphs(self, clip: Clip, times: np.ndarray) -> tuple[dict[int, np.ndarray], np.ndarray]:
         """mesh index -> (len(times) x its morph targets) weights of ``clip`` at ``times`` (s),
