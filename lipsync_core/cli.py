@@ -199,6 +199,8 @@ def cmd_align(args) -> int:
             raise InputError(f"cannot read transcript ({e.strerror})", args.text_file) from None
     else:
         text = args.text
+    if args.lang and not args.lang.lower().startswith("en"):
+        return _align_other_language(args, text)
     dictionary = None
     if args.dict:
         try:
@@ -213,6 +215,29 @@ def cmd_align(args) -> int:
               " (add a --dict entry to override)", file=sys.stderr)
     for problem in result.flagged:
         print(f"lipsync align: warning (kept by --force): {problem}", file=sys.stderr)
+    write_tags(args.output, result.tags)
+    return 0
+
+
+def _align_other_language(args, text: str) -> int:
+    """`align --lang` for a language other than English: DTW against espeak-ng's rendering."""
+    from lipsync_core.speech.audio import read_audio, to_mono
+    from lipsync_core.speech.dtw import MAX_RATIO, align_dtw
+    from lipsync_core.speech.espeak import EspeakError, voices
+    from lipsync_core.tags import write_tags
+
+    if args.dict:
+        raise InputError("pronunciations apply to English (pocketsphinx) only", "--dict")
+    samples, sr = read_audio(args.audio)
+    samples = to_mono(samples, sr)
+    max_ratio = MAX_RATIO if args.max_ratio is None else args.max_ratio
+    try:
+        result = align_dtw(samples, 16000, text, args.lang, load_visemes(args.visemes), max_ratio, args.force)
+    except EspeakError as e:
+        raise InputError(f"{e} (espeak-ng's voices: {', '.join(voices())})", "--lang") from None
+    if result.ratio > max_ratio:
+        print(f"lipsync align: warning (kept by --force): the recording fits the transcript's rendering "
+              f"hardly better than backwards (ratio {result.ratio:.2f})", file=sys.stderr)
     write_tags(args.output, result.tags)
     return 0
 
@@ -281,6 +306,12 @@ def register(commands) -> None:
                         "(default %(default)s)")
     p.add_argument("--force", action="store_true",
                    help="keep an alignment the checks doubt, with a warning per finding")
+    p.add_argument("--lang", help="the recording's language, an espeak-ng voice (default English, "
+                                  "pocketsphinx): fr, de, es, ... align by DTW against espeak-ng's "
+                                  "rendering of the transcript")
+    p.add_argument("--max-ratio", type=float,
+                   help="--lang other than English: refuse a match fitting the rendering in order "
+                        "no better than this share of backwards (default 0.95)")
     p.add_argument("--visemes")
     p.add_argument("-o", "--output", required=True)
 

@@ -353,6 +353,17 @@ def _no_default_offsets(gltf) -> None:
             acc.byteOffset = None
 
 
+def _save_requiring(gltf, blob: bytearray, extension: str, path: Path) -> Path:
+    """Write ``gltf`` with ``blob`` as its buffer, ``extension`` used and required."""
+    gltf.extensionsUsed = [*(gltf.extensionsUsed or []), extension]
+    gltf.extensionsRequired = [*(gltf.extensionsRequired or []), extension]
+    gltf.buffers[0].byteLength = len(blob)
+    gltf.set_binary_blob(bytes(blob))
+    _no_default_offsets(gltf)
+    gltf.save_binary(str(path))
+    return path
+
+
 def _quantize(gltf, blob: bytearray, index: int, dtype) -> int:
     """A copy of float accessor ``index`` as normalized ``dtype`` (KHR_mesh_quantization)."""
     from pygltflib import Accessor
@@ -392,13 +403,7 @@ def test_quantized_geometry_and_webp_textures_are_decoded(skinned, avatars, tmp_
             prim.attributes.NORMAL = _quantize(gltf, blob, prim.attributes.NORMAL, np.int8)
             for target in prim.targets or []:
                 target["POSITION"] = _quantize(gltf, blob, target["POSITION"], np.int16)
-    gltf.extensionsUsed = [*(gltf.extensionsUsed or []), "KHR_mesh_quantization"]
-    gltf.extensionsRequired = [*(gltf.extensionsRequired or []), "KHR_mesh_quantization"]
-    gltf.buffers[0].byteLength = len(blob)
-    gltf.set_binary_blob(bytes(blob))
-    quantized = tmp_path / "quantized.glb"
-    _no_default_offsets(gltf)
-    gltf.save_binary(str(quantized))
+    quantized = _save_requiring(gltf, blob, "KHR_mesh_quantization", tmp_path / "quantized.glb")
 
     textured = read_avatar(skinned)
     blob = bytearray(textured.binary_blob())
@@ -409,13 +414,7 @@ def test_quantized_geometry_and_webp_textures_are_decoded(skinned, avatars, tmp_
     for tex in textured.textures:
         tex.extensions = {"EXT_texture_webp": {"source": len(textured.images) - 1}}
         tex.source = None
-    textured.extensionsUsed = [*(textured.extensionsUsed or []), "EXT_texture_webp"]
-    textured.extensionsRequired = [*(textured.extensionsRequired or []), "EXT_texture_webp"]
-    textured.buffers[0].byteLength = len(blob)
-    textured.set_binary_blob(bytes(blob))
-    webp = tmp_path / "webp.glb"
-    _no_default_offsets(textured)
-    textured.save_binary(str(webp))
+    webp = _save_requiring(textured, blob, "EXT_texture_webp", tmp_path / "webp.glb")
 
     clip = animate(read_tags(EXAMPLE), "constraint")
     from stimuli.video import frame_weights
