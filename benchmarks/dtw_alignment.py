@@ -67,7 +67,7 @@ def languages() -> list[tuple]:
             other = table[lang][1 - s]
             for variant, rate in VARIANTS:
                 rec = say(text, voice=lang + variant, rate=rate)
-                audio = add_noise(rec.audio.astype(np.float64), 30.0)
+                audio = add_noise(rec.audio / 32768.0, 30.0)
                 a = align_dtw(audio, rec.sample_rate, text, lang, force=True)
                 speech += len(audio) / rec.sample_rate
                 errs.append(onset_errors(rec.tags, a.tags))
@@ -91,7 +91,7 @@ def english() -> list[tuple]:
         d, p, right, wrong = [], [], 0, 0
         for i, text in enumerate(sentences):
             rec = say(text, voice=voice, engine="festival")
-            audio = add_noise(rec.audio.astype(np.float64), 30.0)
+            audio = add_noise(rec.audio / 32768.0, 30.0)
             a = align_dtw(audio, rec.sample_rate, text, "en-us", force=True)
             d.append(onset_errors(rec.tags, a.tags))
             p.append(onset_errors(rec.tags, align(audio, rec.sample_rate, text, force=True).tags))
