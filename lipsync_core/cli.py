@@ -201,6 +201,9 @@ def cmd_align(args) -> int:
         text = args.text
     if args.lang and not args.lang.lower().startswith("en"):
         return _align_other_language(args, text)
+    if args.max_ratio is not None:
+        raise InputError("applies to --lang other than English (DTW); English is aligned by "
+                         "pocketsphinx (--min-confidence)", "--max-ratio")
     dictionary = None
     if args.dict:
         try:
