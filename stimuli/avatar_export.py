@@ -157,3 +157,23 @@ def export_to_avatar(clips: list[tuple[str, Clip]], avatar: str | Path, out: str
         Path(tmp).unlink(missing_ok=True)
         raise
     return summary
+
+
+def is_own_head(path: str | Path) -> bool:
+    """True for a glb `lipsync character` wrote (our rig's names, exact cubic keys)."""
+    extras = read_avatar(path).extras or {}
+    return isinstance(extras, dict) and extras.get("generator") == "lipsync character"
+
+
+def export_to_character(clips: list[tuple[str, Clip]], character: str | Path, out: str | Path,
+                        retarget: Retarget | None = None, fps: float = 60.0,
+                        audio: str | None = None) -> dict | None:
+    """Clips into a character file: our head gets the exact cubic keys (`stimuli.export`,
+    ``audio`` named in the animations), any other avatar (or any table) the retargeted weights
+    (`export_to_avatar`, whose summary is returned)."""
+    if retarget is None and is_own_head(character):
+        from stimuli.export import export_clips
+
+        export_clips([c for _, c in clips], character, out, audio=audio)
+        return None
+    return export_to_avatar(clips, character, out, retarget=retarget, fps=fps)

@@ -53,7 +53,6 @@ def cmd_visemes_sheet(args) -> int:
 
 def cmd_export(args) -> int:
     from stimuli.arkit import livelink_csv
-    from stimuli.export import export_clips
 
     clips = [read_clip(p) for p in args.clips]
     if args.output.lower().endswith(".csv"):
@@ -64,20 +63,14 @@ def cmd_export(args) -> int:
     if not args.character:
         raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`, "
                          "or give your avatar)", "--character")
-    from stimuli.avatar import read_avatar
-
-    extras = read_avatar(args.character).extras or {}
-    if isinstance(extras, dict) and extras.get("generator") == "lipsync character" and not args.retarget:
-        export_clips(clips, args.character, args.output, audio=args.audio)  # exact cubic keys
-        return 0
-    from stimuli.avatar_export import export_to_avatar
+    from stimuli.avatar_export import export_to_character
     from stimuli.retarget import load_table
 
     retarget = load_table(args.retarget) if args.retarget else None
     names = [Path(p).name.split(".")[0] for p in args.clips]
-    summary = export_to_avatar(list(zip(names, clips, strict=True)), args.character, args.output,
-                               retarget=retarget, fps=args.fps)
-    for c in summary["clips"]:
+    summary = export_to_character(list(zip(names, clips, strict=True)), args.character, args.output,
+                                  retarget=retarget, fps=args.fps, audio=args.audio)
+    for c in (summary or {}).get("clips", []):
         print(f"{c['name']}: {c['frames']} frames into nodes {summary['nodes']} ({summary['convention']}, "
               f"{summary['retarget']}); residual median {c['residual_median']:.3f}, "
               f"max {c['residual_max']:.3f}", file=sys.stderr)

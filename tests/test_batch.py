@@ -233,11 +233,15 @@ def test_the_same_batch_on_a_local_dask_cluster(tmp_path, voices):
 
 def test_mp4_and_a_users_character(tmp_path, voices):
     """The two exports that need more than the clip: an mp4 with the line's audio, and a glb
-    on a character the manifest names."""
+    on a character the manifest names: our head (exact keys), or a user's ARKit avatar (its
+    file with the retargeted weights; the mp4 shows the avatar)."""
     char = tmp_path / "hero.glb"
     assert subprocess.run([LIPSYNC, "character", "-o", char], capture_output=True).returncode == 0
+    assert subprocess.run([LIPSYNC, "character", "sample", "arkit", "-o", tmp_path / "face.glb"],
+                          capture_output=True).returncode == 0
     m = tmp_path / "lines.csv"
-    m.write_text(f'id,text,audio,character,exports\nkeep,"{SENTENCES[0]}",{voices / "s0.wav"},hero.glb,mp4;glb\n')
+    m.write_text(f'id,text,audio,character,exports\nkeep,"{SENTENCES[0]}",{voices / "s0.wav"},hero.glb,mp4;glb\n'
+                 f'own,"{SENTENCES[0]}",{voices / "s0.wav"},face.glb,mp4;glb\n')
     (tmp_path / "lines.toml").write_text('[batch]\nsize = "160x90"\n')
     r = batch(m, "-o", tmp_path / "out", "--jobs", "1")
     assert r.returncode == 0, r.stderr
@@ -251,6 +255,11 @@ def test_mp4_and_a_users_character(tmp_path, voices):
     doc, _ = read_glb(out / "keep.glb")
     assert doc["animations"][0]["name"] == "constraint"
     assert doc["animations"][0]["extras"]["audio"] == "s0.wav"  # the recording it plays with
+    own, _ = read_glb(tmp_path / "out" / "own" / "own.glb")
+    anim = own["animations"][0]
+    assert anim["name"] == "constraint" and anim["samplers"][0]["interpolation"] == "LINEAR"
+    assert len(own["meshes"][0]["extras"]["targetNames"]) == 52  # the avatar's own face set
+    assert imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "out" / "own" / "own.mp4"))[0] == frames
     m.write_text(m.read_text().replace("hero.glb", "villain.glb"))
     r = batch(m, "-o", tmp_path / "out")
     assert r.returncode == 1 and "line 2 column character: file not found: villain.glb" in r.stderr

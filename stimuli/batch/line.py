@@ -139,17 +139,19 @@ def _work(job: Job, tmp: Path) -> Result:
         from stimuli.arkit import livelink_csv
 
         (out / f"{job.id}.livelink.csv").write_text(livelink_csv(clip, job.fps), encoding="utf-8")
-    if "glb" in job.exports:
-        from stimuli.export import export_clips
+    from stimuli.avatar_export import export_to_character, is_own_head
 
+    # a user's avatar gets the retargeted weights, our head the exact keys (as `lipsync export`)
+    avatar = job.character if job.character and not is_own_head(job.character) else None
+    if "glb" in job.exports:
         # the animation names the recording it plays with (a synthesized line's is beside it)
-        export_clips([clip], _character(job, tmp), out / f"{job.id}.glb",
-                     audio=job.audio_name or f"{job.id}.wav")
+        export_to_character([(clip.method, clip)], _character(job, tmp), out / f"{job.id}.glb",
+                            audio=job.audio_name or f"{job.id}.wav")
     if "mp4" in job.exports:
         from lipsync_core.cliargs import parse_size
         from stimuli.video import render_video
 
-        render_video(clip, wav, out / f"{job.id}.mp4", parse_size(job.size), 30.0)
+        render_video(clip, wav, out / f"{job.id}.mp4", parse_size(job.size), 30.0, avatar=avatar)
     summary, flags = _qa(metrics, clip)
     if job.plots == "all" or (job.plots == "flagged" and flags):
         # the plot costs more than the rest of the line (0.35 s against 0.15): [batch] plots
