@@ -14,7 +14,7 @@ import numpy as np
 
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
-from stimuli.avatar import avatar_meshes, conventions, detect_conventions, read_avatar
+from stimuli.avatar import conventions, detect_conventions, read_avatar
 from stimuli.retarget import Retarget, arkit_retarget, own_retarget, viseme_retarget
 
 _FLOAT = 5126
@@ -107,16 +107,14 @@ def export_to_avatar(clips: list[tuple[str, Clip]], avatar: str | Path, out: str
         raise InputError("export writes into a binary avatar (.glb or .vrm); convert a .gltf with "
                          "external buffers first (e.g. `npx @gltf-transform/cli copy in.gltf out.glb`)",
                          str(avatar))
-    meshes = avatar_meshes(gltf)
-    # a table given by the user drives morph targets by name
-    retarget, kind = choose_retarget(gltf, meshes) if retarget is None else (retarget, "names")
+    face = AvatarFace.of(gltf, retarget)
+    meshes, retarget, kind = face.meshes, face.retarget, face.kind
     blob = bytearray(gltf.binary_blob() or b"")
     if not gltf.buffers:
         from pygltflib import Buffer
 
         gltf.buffers.append(Buffer(byteLength=0))
     summary = {"convention": kind, "retarget": retarget.source, "clips": []}
-    face = AvatarFace(gltf, meshes, retarget, kind, expression_binds(gltf, kind))
     animated: set[int] = set()
     for name, clip in clips:
         times = sample_times(clip.duration, fps)

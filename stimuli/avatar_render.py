@@ -21,7 +21,6 @@ from stimuli.avatar import (
     CONVERT_HINT,
     UNDECODABLE,
     accessor_data,
-    avatar_meshes,
     binary_of,
     read_avatar,
 )
@@ -264,7 +263,7 @@ class AvatarRenderer(OffscreenRenderer):
                  colors: dict[str, tuple[float, float, float]] | None = None):
         from OpenGL import GL
 
-        from stimuli.avatar_export import choose_retarget
+        from stimuli.avatar_weights import AvatarFace
 
         self.gl = GL
         self.width, self.height, self.msaa = int(width), int(height), 0
@@ -273,18 +272,10 @@ class AvatarRenderer(OffscreenRenderer):
             if ext in UNDECODABLE:
                 raise InputError(f"needs {ext} ({UNDECODABLE[ext]}), which lipsync cannot decode: "
                                  f"{CONVERT_HINT}", str(avatar))
-        self.meshes = avatar_meshes(self.gltf)
-        if retarget is None:
-            self.retarget, self.kind = choose_retarget(self.gltf, self.meshes)
-        else:
-            self.retarget, self.kind = retarget, "names"
-        from stimuli.avatar_export import expression_binds
-
-        self._binds = expression_binds(self.gltf, self.kind)  # resolved once, used every frame
+        face = AvatarFace.of(self.gltf, retarget)  # binds resolved once, used every frame
+        self.meshes, self.retarget, self.kind, self._binds = face.meshes, face.retarget, face.kind, face.binds
+        self._driven = face.driven()
         self.items = face_items(self.gltf, self.meshes)
-        from stimuli.avatar_weights import AvatarFace
-
-        self._driven = AvatarFace(self.gltf, self.meshes, self.retarget, self.kind, self._binds).driven()
         if not self.items:
             raise InputError("no triangle meshes to draw", str(avatar))
         for it in self.items:

@@ -46,10 +46,16 @@ class AvatarFace:
     @classmethod
     def open(cls, path: str | Path, retarget=None) -> AvatarFace:
         """``retarget`` (a `stimuli.retarget.Retarget`) or the detected convention's."""
-        from stimuli.avatar import avatar_meshes, read_avatar
+        from stimuli.avatar import read_avatar
+
+        return cls.of(read_avatar(path), retarget)
+
+    @classmethod
+    def of(cls, gltf, retarget=None) -> AvatarFace:
+        """`open` for a document already read."""
+        from stimuli.avatar import avatar_meshes
         from stimuli.avatar_export import choose_retarget, expression_binds
 
-        gltf = read_avatar(path)
         meshes = avatar_meshes(gltf)
         if retarget is None:
             retarget, kind = choose_retarget(gltf, meshes)
@@ -95,7 +101,8 @@ def sample_times(duration: float, fps: float) -> np.ndarray:
 
 def weights_document(clip: Clip, face: AvatarFace, fps: float = FPS) -> dict:
     """The ``lipsync.avatar-weights`` document of ``clip`` on ``face``."""
-    per_mesh, _ = face.morphs(clip, sample_times(clip.duration, fps))
+    times = sample_times(clip.duration, fps)
+    per_mesh, _ = face.morphs(clip, times)
     meshes = []
     for index in sorted(per_mesh):
         w = per_mesh[index]
@@ -105,7 +112,7 @@ def weights_document(clip: Clip, face: AvatarFace, fps: float = FPS) -> dict:
         meshes.append({"mesh": int(index), "targets": used.tolist(),
                        "weights": np.round(w[:, used], DECIMALS).tolist()})
     return {"format": FORMAT, "version": 1, "fps": float(fps), "duration": float(clip.duration),
-            "frames": int(len(sample_times(clip.duration, fps))), "meshes": meshes}
+            "frames": len(times), "meshes": meshes}
 
 
 def check_document(doc: dict, source: str = "weights") -> dict:

@@ -25,11 +25,11 @@ export function faceFrame(placement) {
   return { yaw, center: c, lowest: placement.min[1], hasBody: c.y - placement.min[1] > BODY_BELOW_FACE };
 }
 
-// The avatar root's height: its mouth at our mouth's height, or its feet on the floor when
-// they are nearly there already.
-export function rootHeight(f, eyeHeight) {
+// The avatar root's height: its mouth at our mouth's height, or (with `floor`) its feet on the
+// floor when they are nearly there already.
+export function rootHeight(f, eyeHeight, floor = true) {
   const y = eyeHeight - MOUTH_BELOW_EYES - f.center.y;
-  return Math.abs(y + f.lowest) < FEET_SNAP ? -f.lowest : y;
+  return floor && Math.abs(y + f.lowest) < FEET_SNAP ? -f.lowest : y;
 }
 
 // mesh index (glTF) -> three meshes drawing it (one per primitive, per node using the mesh).
@@ -65,12 +65,13 @@ export function weightsSampler(doc) {
   };
 }
 
-// Places the avatar with its mouth where ours would be (x, z of `at`; `rootHeight`) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest}.
-export function placeAvatar(scene, gltf, info, at, eyeHeight) {
+// Places the avatar with its mouth where ours would be (x, z of `at`; `rootHeight`, `floor`
+// false where there is none) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest}.
+export function placeAvatar(scene, gltf, info, at, eyeHeight, { floor = true } = {}) {
   const root = gltf.scene;
   const f = faceFrame(info.placement);
   root.rotation.y = f.yaw;
-  const y = rootHeight(f, eyeHeight);
+  const y = rootHeight(f, eyeHeight, floor);
   root.position.set(at.x - f.center.x, y, at.z - f.center.z);
   scene.add(root);
   const byMesh = meshesByIndex(gltf);

@@ -4,7 +4,7 @@
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 
-import { faceFrame, MOUTH_BELOW_EYES, placeAvatar } from '../client/avatar.js';
+import { placeAvatar } from '../client/avatar.js';
 
 export async function makePreview(canvas, url, info = { kind: 'head' }) {
   const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
@@ -24,8 +24,7 @@ export async function makePreview(canvas, url, info = { kind: 'head' }) {
   if (info.kind === 'avatar') {
     // The mouth where our head's is (its eyes 28 mm over the origin), so the camera above
     // frames it; a mouth larger or smaller than ours (80 mm tall) moves the camera back or in.
-    const face = placeAvatar(scene, gltf, info, new THREE.Vector3(0, 0, 0), 0.028);
-    face.root.position.y = 0.028 - MOUTH_BELOW_EYES - faceFrame(info.placement).center.y;
+    const face = placeAvatar(scene, gltf, info, new THREE.Vector3(0, 0, 0), 0.028, { floor: false });
     const height = info.placement.mouth_max[1] - info.placement.mouth_min[1];
     camera.position.multiplyScalar(Math.max(0.5, height / 0.08));
     camera.lookAt(0, -0.03, 0.03);
