@@ -56,23 +56,37 @@ def _timecode(seconds: float, fps: float) -> str:
     return f"{hh:02d}:{mm:02d}:{ss:02d}:{ff:02d}.{sub:03d}"
 
 
+def livelink_rotations(clip: Clip, times: np.ndarray) -> dict[str, np.ndarray]:
+    """Live Link Face rotation columns (radians) an expressive clip fills: each rotation
+    channel's ``livelink`` columns in `rig.toml` (the head's three, both eyes' yaw and pitch),
+    with the rig's signs (+ yaw to the character's left, + pitch down, + roll top to its left).
+    Empty for a clip without them."""
+    out: dict[str, np.ndarray] = {}
+    for name, values in clip.expression(times).items():
+        for column in rig.channel(name).livelink:
+            out[column] = np.radians(values)
+    return out
+
+
 def livelink_csv(clip: Clip, fps: float = 60.0) -> str:
     """Unreal Live Link Face CSV: ``Timecode,BlendShapeCount`` then the 52 ARKit shapes in the
     app's order (capitalised as it writes them) and its 9 head/eye rotations. An expressive
-    clip's brows, cheeks, blinks and gaze fill their ARKit shapes; the rotation columns stay 0
-    (the unit the app writes them in could not be confirmed here, so the head's and eyes'
-    rotations go out through the glTF export instead)."""
+    clip's brows, cheeks, blinks and gaze fill their ARKit shapes, and its head and eye turns
+    the rotation columns, in radians (`livelink_rotations`; the eyes' roll stays 0)."""
     t = table()
     times = sample_times(clip.duration, fps)
     ours = rig.blendshape_weights(clip.evaluate(times))
     ark = arkit_weights(ours)
     for shape, values in expression_arkit(clip, times).items():
         ark[shape] = np.clip(ark[shape] + values, 0.0, 1.0)
+    turns = livelink_rotations(clip, times)
+    zero = np.zeros(len(times))
     names = [n[0].upper() + n[1:] for n in t["arkit"]] + list(t["rotations"])
     buf = io.StringIO()
     buf.write(",".join(["Timecode", "BlendShapeCount", *names]) + "\n")
     for i, s in enumerate(times):
         row = [_timecode(float(s), fps), str(len(names))]
-        row += [f"{ark[n][i]:.6f}" for n in t["arkit"]] + ["0"] * len(t["rotations"])
+        row += [f"{ark[n][i]:.6f}" for n in t["arkit"]]
+        row += [f"{turns.get(n, zero)[i]:.6f}" for n in t["rotations"]]
         buf.write(",".join(row) + "\n")
     return buf.getvalue()

@@ -95,17 +95,18 @@ class AvatarFace:
 
 def expression_weights(clip: Clip, times: np.ndarray, kind: str) -> dict[str, np.ndarray]:
     """An expressive clip's face around the lips as an avatar's targets: ARKit's shapes (brows,
-    cheeks, blinks, eye look) by name for avatars driven by name, the blink and brows for our
-    own head (its targets of those names) and VRM's ``blink`` expression. Empty for other clips. Head
-    rotations are not applied to avatars yet."""
+    cheeks, blinks, eye look) by name for avatars driven by name, our own head's face targets
+    (`stimuli.character.FACE_CHANNELS`) and VRM's ``blink`` expression. Empty for other clips.
+    Head and eye rotations are not applied to avatars (they would need the avatar's bones)."""
     if not clip.expression_channels:
         return {}
     t = np.asarray(times, dtype=float)
-    if kind in ("lipsync", "vrm1", "vrm0"):
-        from stimuli.character import EXPRESSION_TARGETS
+    if kind == "lipsync":
+        from stimuli.character import expression_target_weights
 
-        names = EXPRESSION_TARGETS if kind == "lipsync" else ("blink",)
-        return {n: np.clip(clip.curves[n](t), 0.0, 1.0) for n in names if n in clip.curves}
+        return expression_target_weights(clip, t)
+    if kind in ("vrm1", "vrm0"):
+        return {"blink": np.clip(clip.curves["blink"](t), 0.0, 1.0)} if "blink" in clip.curves else {}
     from stimuli.arkit import expression_arkit
 
     return expression_arkit(clip, t)

@@ -1,4 +1,5 @@
-"""The character as glTF 2.0 and clips as its morph-weight animations.
+"""The character as glTF 2.0 and clips as its animations: morph weights, and an expressive
+clip's head turn and gaze as rotations of the character's ``head``, ``eye_l`` and ``eye_r`` nodes.
 
 A clip's Hermite curves become CUBICSPLINE keys exactly: glTF's cubic spline is the same cubic
 Hermite with tangents in units per second. A signed parameter drives two weights (its positive
@@ -13,13 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from lipsync_core import rig
+from lipsync_core import rig, rotations
 from lipsync_core.clip import Clip
-from lipsync_core.curves import Curve, evaluate
+from lipsync_core.curves import Curve, evaluate, sample_times
 from lipsync_core.errors import InputError
 from stimuli.character import (
-    EXPRESSION_TARGETS,
+    FACE_CHANNELS,
     MATERIALS,
+    PIVOTS,
     TARGETS,
     Character,
     Part,
@@ -41,20 +43,34 @@ def _normal_delta(part: Part, rest_normals: np.ndarray, name: str) -> np.ndarray
 
 
 def character_builder(character: Character | None = None) -> GlbBuilder:
-    """A GLB builder holding the character: one mesh ``head``, one primitive per material (one
-    draw call each: parts that share a material are merged), every primitive with the
-    `TARGETS` (position and normal deltas, sparse)."""
+    """A GLB builder holding the character as a node tree: ``head`` (turning about the top of
+    the neck: `PIVOTS`) holding ``face`` (mesh ``head``: one primitive per material, one draw
+    call each, every primitive with the `TARGETS`, sparse) and the eyes ``eye_l`` and ``eye_r``
+    (turning about their centres); ``neck`` beside it, still. Every mesh hangs under a node
+    that moves it back from its pivot, so the vertices keep the character's own coordinates."""
     character = character or build_character()
-    prims = []
-    for mesh in by_material(character):
+    meshes: dict[str, list[Primitive]] = {}
+    for mesh in by_material(character, nodes=True):
         rest = [mesh.normals[a:b] for a, b in zip(mesh.offsets[:-1], mesh.offsets[1:], strict=True)]
         pairs = list(zip(mesh.parts, rest, strict=True))
-        normal_deltas = [np.concatenate([_normal_delta(p, n, name) for p, n in pairs]) for name in TARGETS]
-        prims.append(Primitive(mesh.vertices, mesh.normals, mesh.faces, mesh.material,
-                               [mesh.deltas[name] for name in TARGETS], normal_deltas))
+        targets = [mesh.deltas[name] for name in TARGETS] if mesh.node == "head" else []
+        normal_deltas = ([np.concatenate([_normal_delta(p, n, name) for p, n in pairs]) for name in TARGETS]
+                         if targets else [])
+        meshes.setdefault(mesh.node, []).append(
+            Primitive(mesh.vertices, mesh.normals, mesh.faces, mesh.material, targets, normal_deltas))
     b = GlbBuilder()
-    b.mesh("head", prims, MATERIALS, list(TARGETS))
-    b.doc["extras"] = {"rig": list(rig.PARAMETERS), "units": "metres", "generator": "lipsync character"}
+    face = b.add_mesh("head", meshes["head"], MATERIALS, list(TARGETS))  # mesh 0: the morph targets
+    head = b.node("head", translation=PIVOTS["head"])
+    b.node("face", face, -PIVOTS["head"], parent=head)
+    for eye in ("eye_l", "eye_r"):
+        turn = b.node(eye, translation=PIVOTS[eye] - PIVOTS["head"], parent=head)
+        b.node(f"{eye}_mesh", b.add_mesh(eye, meshes[eye], MATERIALS, []), -PIVOTS[eye], parent=turn)
+    neck = b.node("neck", translation=PIVOTS["neck"])
+    b.node("neck_mesh", b.add_mesh("neck", meshes["neck"], MATERIALS, []), -PIVOTS["neck"], parent=neck)
+    b.doc["extras"] = {"rig": list(rig.PARAMETERS), "units": "metres", "generator": "lipsync character",
+                       "rotations": {"head": list(rotations.PARTS["head"]),
+                                     "eye_l": list(rotations.PARTS["eyes"][:2]),
+                                     "eye_r": list(rotations.PARTS["eyes"][:2])}}
     return b
 
 
@@ -93,16 +109,31 @@ def _one_sided(curve: Curve, times: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return v, left, right
 
 
+def _split_keys(curve: Curve, times: np.ndarray, positive: int, negative: int | None,
+                out: np.ndarray) -> None:
+    """Fill ``out``'s columns of the targets a signed curve drives: on the positive side the
+    weight follows the curve; at a zero it follows whichever side turns positive; elsewhere 0."""
+    v, left, right = _one_sided(curve, times)
+    v = np.where(np.abs(v) < 1e-12, 0.0, v)
+    for sign, j in ((1.0, positive), (-1.0, negative)):
+        if j is None:
+            continue
+        sv, sl, sr = sign * v, sign * left, sign * right
+        win = np.where(sv > 0, sl, np.where((sv == 0) & (sl < 0), sl, 0.0))
+        wout = np.where(sv > 0, sr, np.where((sv == 0) & (sr > 0), sr, 0.0))
+        out[:, 0, j], out[:, 1, j], out[:, 2, j] = win, np.maximum(sv, 0.0), wout
+
+
 def weight_keys(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
     """(times, values) of the clip's morph weights as glTF CUBICSPLINE keys: values is
     (keys x 3 x targets) with in-tangent, value and out-tangent, targets in `TARGETS` order."""
-    # the articulators, and an expressive clip's blink and brows (the character's targets of
-    # the same names)
-    face = [name for name in EXPRESSION_TARGETS if name in clip.curves]
-    driven = [clip.curves[p] for p in rig.PARAMETERS] + [clip.curves[name] for name in face]
+    index = {name: i for i, name in enumerate(TARGETS)}
+    # the articulators, and an expressive clip's blink, brows and cheeks
+    driven = [(clip.curves[p], rig.parameter(p).positive, rig.parameter(p).negative) for p in rig.PARAMETERS]
+    driven += [(clip.curves[c], pos, neg) for c, (pos, neg) in FACE_CHANNELS.items() if c in clip.curves]
     times = sorted(
-        {float(t) for c in driven for t in c.t}
-        | {t for c in driven for t in _zero_crossings(c)}
+        {float(t) for c, _, _ in driven for t in c.t}
+        | {t for c, _, _ in driven for t in _zero_crossings(c)}
     )
     kept: list[float] = []
     for t in times:  # float32 keys must strictly increase: merge times closer than 0.1 ms
@@ -110,27 +141,28 @@ def weight_keys(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
             kept.append(t)
     times = np.array(kept if kept else [0.0])
     out = np.zeros((len(times), 3, len(TARGETS)))
-    index = {name: i for i, name in enumerate(TARGETS)}
-    for p in rig.PARAMETERS:
-        info = rig.parameter(p)
-        v, left, right = _one_sided(clip.curves[p], times)
-        v = np.where(np.abs(v) < 1e-12, 0.0, v)
-        for sign, name in ((1.0, info.positive), (-1.0, info.negative)):
-            if name is None:
-                continue
-            sv, sl, sr = sign * v, sign * left, sign * right
-            w = np.maximum(sv, 0.0)
-            # On the positive side the weight follows the curve; at a zero it follows whichever
-            # side is positive; elsewhere it is 0.
-            win = np.where(sv > 0, sl, np.where((sv == 0) & (sl < 0), sl, 0.0))
-            wout = np.where(sv > 0, sr, np.where((sv == 0) & (sr > 0), sr, 0.0))
-            j = index[name]
-            out[:, 0, j], out[:, 1, j], out[:, 2, j] = win, w, wout
-    for name in face:  # channels in [0, 1] already: the curve itself
-        v, left, right = _one_sided(clip.curves[name], times)
-        j = index[name]
-        out[:, 0, j], out[:, 1, j], out[:, 2, j] = left, np.clip(v, 0.0, 1.0), right
+    for curve, pos, neg in driven:
+        _split_keys(curve, times, index[pos], None if neg is None else index[neg], out)
     return times, out
+
+
+#: Rotation keys per second: glTF interpolates rotations linearly (slerp) between keys, and at
+#: this rate a head or eye turn is within 0.01 degrees of the clip's curves.
+ROTATION_FPS = 60.0
+
+
+def rotation_keys(clip: Clip) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Node name -> (times, (keys x 4) quaternions) of the head's turn and each eye's gaze, for
+    a clip that carries them (`lipsync_core.rotations`); LINEAR keys at `ROTATION_FPS`."""
+    times = sample_times(clip.duration, ROTATION_FPS)
+    if clip.duration - times[-1] > 1e-4:
+        times = np.append(times, clip.duration)
+    out = {}
+    for part in rotations.rotating_parts(clip):
+        q = rotations.quaternions(*rotations.clip_angles(clip, times, part))
+        for node in (("head",) if part == "head" else ("eye_l", "eye_r")):
+            out[node] = (times, q)
+    return out
 
 
 def export_clips(
@@ -150,13 +182,21 @@ def export_clips(
         raise InputError(f"its morph targets {names} are not this rig's {list(TARGETS)}", str(character_path))
     b = GlbBuilder.from_glb(doc, binary)
     node = next(i for i, n in enumerate(b.doc["nodes"]) if n.get("mesh") == 0)
+    by_name = {n.get("name"): i for i, n in enumerate(b.doc["nodes"])}
     used: dict[str, int] = {}
     for clip in clips:
         times, values = weight_keys(clip)
+        channels = [(node, "weights", times, values, "CUBICSPLINE")]
+        for name, (rt, q) in rotation_keys(clip).items():
+            if name not in by_name:
+                raise InputError(f"the clip turns the {name!r} node, which this character file "
+                                 "lacks (made before rig version 2? run `lipsync character` again)",
+                                 str(character_path))
+            channels.append((by_name[name], "rotation", rt, q, "LINEAR"))
         name = clip.method if clip.method not in used else f"{clip.method}_{used[clip.method] + 1}"
         used[clip.method] = used.get(clip.method, 0) + 1
         extras = {"method": clip.method, "duration": clip.duration}
         if audio:
             extras["audio"] = audio
-        b.weights_animation(name, node, times, values, "CUBICSPLINE", extras)
+        b.animation(name, channels, extras)
     b.write(out_path)

@@ -1,6 +1,7 @@
 """A small glTF 2.0 binary (GLB) writer and reader for our character: meshes with several
-primitives, morph targets, materials, and morph-weight animations. Written here, no exporter
-library: the output is checked by the Khronos glTF-Validator in the tests."""
+primitives, morph targets, materials, a node tree, and morph-weight and rotation animations.
+Written here, no exporter library: the output is checked by the Khronos glTF-Validator in the
+tests."""
 
 from __future__ import annotations
 
@@ -115,9 +116,9 @@ class GlbBuilder:
             self._materials[m.name] = len(self.doc["materials"]) - 1
         return self._materials[m.name]
 
-    def mesh(self, name: str, primitives: list[Primitive], materials: dict[str, Material],
-             target_names: list[str]) -> int:
-        """Add a mesh node with its morph targets (names in ``mesh.extras.targetNames``)."""
+    def add_mesh(self, name: str, primitives: list[Primitive], materials: dict[str, Material],
+                 target_names: list[str]) -> int:
+        """Add a mesh with its morph targets (names in ``mesh.extras.targetNames``); its index."""
         prims = []
         for p in primitives:
             prim = {"attributes": {
@@ -136,23 +137,54 @@ class GlbBuilder:
             mesh["weights"] = [0.0] * len(target_names)
             mesh["extras"] = {"targetNames": list(target_names)}
         self.doc["meshes"].append(mesh)
-        self.doc["nodes"].append({"name": name, "mesh": len(self.doc["meshes"]) - 1})
-        node = len(self.doc["nodes"]) - 1
-        self.doc["scenes"][0]["nodes"].append(node)
-        return node
+        return len(self.doc["meshes"]) - 1
+
+    def node(self, name: str, mesh: int | None = None, translation=None,
+             parent: int | None = None) -> int:
+        """Add a node (a child of ``parent``, else a root of the scene); its index."""
+        node: dict = {"name": name}
+        if mesh is not None:
+            node["mesh"] = mesh
+        if translation is not None and np.any(translation):
+            node["translation"] = [float(x) for x in translation]
+        self.doc["nodes"].append(node)
+        index = len(self.doc["nodes"]) - 1
+        if parent is None:
+            self.doc["scenes"][0]["nodes"].append(index)
+        else:
+            self.doc["nodes"][parent].setdefault("children", []).append(index)
+        return index
+
+    def mesh(self, name: str, primitives: list[Primitive], materials: dict[str, Material],
+             target_names: list[str]) -> int:
+        """Add a mesh and a root node of the same name drawing it; the node's index."""
+        return self.node(name, self.add_mesh(name, primitives, materials, target_names))
+
+    def animation(self, name: str, channels: list[tuple[int, str, np.ndarray, np.ndarray, str]],
+                  extras: dict | None = None) -> None:
+        """An animation of (node, path, times, values, interpolation) channels: path "weights"
+        (values keys x targets, or keys x 3 x targets for CUBICSPLINE), "rotation" (keys x 4
+        quaternions x, y, z, w) or "translation" (keys x 3)."""
+        anim: dict = {"name": name, "samplers": [], "channels": []}
+        for node, path, times, values, interpolation in channels:
+            anim["samplers"].append({
+                "input": self.accessor(np.asarray(times, dtype=np.float32), "SCALAR", bounds=True),
+                "output": (self.accessor(np.asarray(values, dtype=np.float32).reshape(-1), "SCALAR")
+                           if path == "weights" else
+                           self.accessor(np.asarray(values, dtype=np.float32),
+                                         "VEC4" if path == "rotation" else "VEC3")),
+                "interpolation": interpolation})
+            anim["channels"].append({"sampler": len(anim["samplers"]) - 1,
+                                     "target": {"node": node, "path": path}})
+        if extras:
+            anim["extras"] = extras
+        self.doc.setdefault("animations", []).append(anim)
 
     def weights_animation(self, name: str, node: int, times: np.ndarray, values: np.ndarray,
                           interpolation: str = "CUBICSPLINE", extras: dict | None = None) -> None:
         """A morph-weights animation: ``values`` is (keys x targets) for LINEAR, or
         (keys x 3 x targets) holding in-tangent, value, out-tangent for CUBICSPLINE."""
-        anim = {"name": name, "samplers": [{
-            "input": self.accessor(np.asarray(times, dtype=np.float32), "SCALAR", bounds=True),
-            "output": self.accessor(np.asarray(values, dtype=np.float32).reshape(-1), "SCALAR"),
-            "interpolation": interpolation}],
-            "channels": [{"sampler": 0, "target": {"node": node, "path": "weights"}}]}
-        if extras:
-            anim["extras"] = extras
-        self.doc.setdefault("animations", []).append(anim)
+        self.animation(name, [(node, "weights", times, values, interpolation)], extras)
 
     def glb(self) -> bytes:
         """The GLB bytes: header, JSON chunk (space padded), BIN chunk (zero padded)."""

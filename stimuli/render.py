@@ -23,7 +23,15 @@ import numpy as np  # noqa: E402
 
 np.infty = np.inf  # pyrender 0.1.45 still uses the alias numpy 2 removed
 
-from stimuli.character import MATERIALS, TARGETS, Character, by_material, normal_sums  # noqa: E402
+from lipsync_core import rotations  # noqa: E402
+from stimuli.character import (  # noqa: E402
+    MATERIALS,
+    PIVOTS,
+    TARGETS,
+    Character,
+    by_material,
+    normal_sums,
+)
 
 BACKGROUND = (0.17, 0.18, 0.21)
 AMBIENT = (0.18, 0.17, 0.17)
@@ -141,6 +149,7 @@ class _Group:
     moved_local: np.ndarray  # where the moved vertices are in ``ring_vertices``
     ring: np.ndarray  # vertices whose normal a move can change (moved ones and their neighbours)
     ring_local: np.ndarray  # where the ``ring`` vertices are in ``ring_vertices``
+    node: str = "head"  # which node's turn moves it (`stimuli.character.PIVOTS`)
     vao: int = 0
     vbo: int = 0
     ebo: int = 0
@@ -153,7 +162,7 @@ class _Group:
 def _groups(character: Character) -> list[_Group]:
     order = {m: k for k, m in enumerate(_DRAW_ORDER)}
     out = []
-    for mesh in sorted(by_material(character), key=lambda m: order.get(m.material, len(order))):
+    for mesh in sorted(by_material(character, nodes=True), key=lambda m: order.get(m.material, len(order))):
         v, f = mesh.vertices, mesh.faces
         names = [name for name in TARGETS if np.any(mesh.deltas[name])]
         moved = np.flatnonzero(np.any([np.any(mesh.deltas[k] != 0, axis=1) for k in names], axis=0)) \
@@ -168,14 +177,33 @@ def _groups(character: Character) -> list[_Group]:
         rest = np.ascontiguousarray(np.hstack([v, mesh.normals]), dtype=np.float32)
         out.append(_Group(mesh.material, v, mesh.normals, f, rest, names, deltas, ring_vertices,
                           local.reshape(-1, 3), np.searchsorted(ring_vertices, moved), ring,
-                          np.searchsorted(ring_vertices, ring)))
+                          np.searchsorted(ring_vertices, ring), mesh.node))
     return out
+
+
+def _about(pivot: np.ndarray, turn: np.ndarray) -> np.ndarray:
+    """The 4 x 4 transform turning by ``turn`` (3 x 3) about ``pivot`` (m)."""
+    m = np.eye(4)
+    m[:3, :3] = turn
+    m[:3, 3] = pivot - turn @ pivot
+    return m
+
+
+def node_transforms(pose: dict[str, float]) -> dict[str, np.ndarray]:
+    """Node name -> its 4 x 4 transform for a pose's rotation channels (rig names, degrees;
+    absent ones 0): the head turns about the top of the neck, each eye about its centre inside
+    the turned head, the neck stays."""
+    head = _about(PIVOTS["head"], rotations.matrices(
+        *(pose.get(n, 0.0) for n in rotations.PARTS["head"]))[0])
+    gaze = rotations.matrices(pose.get("eye_yaw", 0.0), pose.get("eye_pitch", 0.0))[0]
+    return {"head": head, "neck": np.eye(4),
+            "eye_l": head @ _about(PIVOTS["eye_l"], gaze), "eye_r": head @ _about(PIVOTS["eye_r"], gaze)}
 
 
 class OffscreenRenderer:
     """What the renderers share: offscreen framebuffers of ``width`` x ``height`` (``msaa``
     samples, resolved into a plain one to read), reading a frame back, and pipelined frames.
-    A subclass gives ``_pose(weights) -> uploads`` (pure numpy) and ``_draw(uploads)``."""
+    A subclass gives ``_pose(weights) -> posed`` (pure numpy) and ``_draw(posed)``."""
 
     width: int
     height: int
@@ -234,7 +262,8 @@ class OffscreenRenderer:
         return frame
 
     def render(self, weights: dict[str, float]) -> np.ndarray:
-        """One frame with the morph target ``weights`` (name -> 0..1); unknown names are ignored."""
+        """One frame with the morph target ``weights`` (name -> 0..1; our head also takes the
+        rig's rotation channels, degrees, by name); unknown names are ignored."""
         self._draw(self._pose(weights))
         return self._read()
 
@@ -315,12 +344,15 @@ class FaceRenderer(OffscreenRenderer):
 
     # --- per frame ------------------------------------------------------------------------
 
-    def _pose(self, weights: dict[str, float]) -> list[tuple[int, int, np.ndarray]]:
-        """The vertex data the weights change since the last frame: (buffer, byte offset, data)
-        per group that moves. Pure numpy, so it can run while the rasterizer draws."""
+    def _pose(self, weights: dict[str, float]) -> tuple[list[tuple[int, int, np.ndarray]], dict]:
+        """The vertex data the weights change since the last frame, (buffer, byte offset, data)
+        per group that moves, and the nodes' transforms (`node_transforms`: ``weights`` may
+        carry the rotation channels, degrees). Pure numpy, so it can run while the rasterizer
+        draws."""
+        models = node_transforms(weights)
         key = tuple(float(weights.get(k, 0.0)) for k in TARGETS)
         if key == self._weights:
-            return []
+            return [], models
         self._weights = key
         out = []
         for g in self.groups:
@@ -340,7 +372,7 @@ class FaceRenderer(OffscreenRenderer):
             data[g.ring_vertices - lo, :3] = v
             data[g.ring - lo, 3:] = n
             out.append((g.vbo, lo * 24, data))
-        return out
+        return out, models
 
     def _loc(self, program: int, name: str) -> int:
         key = (program, name)
@@ -376,14 +408,19 @@ class FaceRenderer(OffscreenRenderer):
         program = self.programs["matte" if rough >= GLOSSY_BELOW else "glossy"]
         return program, (color, shininess, 0.04 * (shininess + 8.0) / (8.0 * np.pi), shade)
 
-    def _draw(self, uploads: list[tuple[int, int, np.ndarray]]) -> None:
+    def _draw(self, posed: tuple[list[tuple[int, int, np.ndarray]], dict]) -> None:
         """Upload the posed vertices, issue the frame's draw calls and flush: the rasterizer
         (llvmpipe's threads) draws while the caller goes on."""
         GL = self.gl
+        uploads, models = posed
         self._begin_frame(uploads)
         for g, (program, uniforms) in zip(self.groups, self._materials, strict=True):
             color, shininess, specular, shade = uniforms
             GL.glUseProgram(program)
+            model = models[g.node]
+            GL.glUniformMatrix4fv(self._loc(program, "model"), 1, True, model.astype(np.float32))
+            GL.glUniformMatrix3fv(self._loc(program, "normal_model"), 1, True,
+                                  np.ascontiguousarray(model[:3, :3], np.float32))
             GL.glUniform3fv(self._loc(program, "base_color"), 1, color)
             GL.glUniform1f(self._loc(program, "shininess"), shininess)
             GL.glUniform1f(self._loc(program, "specular"), specular)

@@ -23,15 +23,20 @@ from stimuli.character import Character, build_character
 
 
 def frame_weights(clip: Clip, t: float) -> dict[str, float]:
-    """Blendshape weights of ``clip`` at time ``t`` (s): frame k shows the curves at k / fps.
-    An expressive clip's blink and brow channels drive the character's targets of those names."""
-    from stimuli.character import EXPRESSION_TARGETS
+    """Our head's pose for ``clip`` at time ``t`` (s): frame k shows the curves at k / fps.
+    Blendshape weights by target name, an expressive clip's face channels as the head's targets
+    (`stimuli.character.FACE_CHANNELS`), and its rotation channels (degrees) by rig name."""
+    from lipsync_core import rotations
+    from stimuli.character import expression_target_weights
 
-    values = clip.evaluate(np.array([t]))
-    out = {k: float(v[0]) for k, v in rig.blendshape_weights(values).items()}
-    for name in EXPRESSION_TARGETS:
-        if name in clip.curves:
-            out[name] = float(np.clip(clip.curves[name](np.array([t]))[0], 0.0, 1.0))
+    at = np.array([t])
+    out = {k: float(v[0]) for k, v in rig.blendshape_weights(clip.evaluate(at)).items()}
+    out.update({k: float(v[0]) for k, v in expression_target_weights(clip, at).items()})
+    for part in rotations.rotating_parts(clip):
+        names = rotations.PARTS[part]
+        for name, value in zip(names, rotations.clip_angles(clip, at, part), strict=True):
+            if name is not None:
+                out[name] = float(value[0])
     return out
 
 

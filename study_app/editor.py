@@ -19,18 +19,27 @@ from fastapi import FastAPI, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
-from lipsync_core import rig
 from lipsync_core.checks import check_constraints
 from lipsync_core.clip import write_clip
 from lipsync_core.curves import segment_peak_speed
 from lipsync_core.errors import InputError
+from lipsync_core.expressive import style_names
 from lipsync_core.methods import METHODS, SolverOptions, animate
 from lipsync_core.tags import parse_tags_json, read_tags, write_tags
 from lipsync_core.visemes import VisemeSet, load_visemes
 from study_app.bundle import serve_bundle
 
 
-class Solve(BaseModel):
+class Layer(BaseModel):
+    """The expressive layer over the method (`lipsync animate --expressive`), driven by the
+    editor's recording: its style and the seed of its random parts."""
+
+    expressive: bool = False
+    style: str | None = None
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+
+class Solve(Layer):
     tags: dict
     methods: list[str] = Field(default_factory=lambda: ["constraint"], min_length=1, max_length=3)
     max_velocity: float | None = Field(default=None, gt=0)
@@ -45,7 +54,7 @@ class AutoTag(BaseModel):
     text: str = Field(min_length=1, max_length=5000)
 
 
-class Export(BaseModel):
+class Export(Layer):
     tags: dict
     method: str = "constraint"
     kind: str = Field(pattern="^(clip|glb|mp4)$")
@@ -66,17 +75,33 @@ def velocity_limited(clip, limit: float) -> list[dict]:
     return out
 
 
+def layered_clip(track, method: str, visemes: VisemeSet, opts: SolverOptions, layer: Layer,
+                 voice: tuple[np.ndarray, int] | None):
+    """``method``'s clip, with the expressive layer when ``layer`` asks for it (``voice``: the
+    recording, mono, and its rate, driving effort and prosody)."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r} (one of {', '.join(METHODS)})", "methods")
+    if not layer.expressive:
+        return animate(track, method, visemes, opts)
+    from lipsync_core.expressive import animate_expressive, style_names
+
+    if layer.style is not None and layer.style not in style_names():
+        raise InputError(f"unknown style {layer.style!r} (one of {', '.join(style_names())})", "style")
+    audio, rate = voice if voice is not None else (None, None)
+    return animate_expressive(track, method, visemes, opts, audio, rate, layer.style, layer.seed)
+
+
 def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: float | None,
-                  velocity_mode: str, face=None) -> dict:
+                  velocity_mode: str, face=None, layer: Layer | None = None,
+                  voice: tuple[np.ndarray, int] | None = None) -> dict:
     """Every requested method's clip (Hermite keys: the page evaluates them per pixel), its
     constraint violations and its velocity-limited spans; with ``face`` (a user's avatar,
-    `stimuli.avatar_weights.AvatarFace`) also the avatar's weights, as a stimulus set has them."""
+    `stimuli.avatar_weights.AvatarFace`) also the avatar's weights, as a stimulus set has them;
+    with ``layer`` the expressive layer (`layered_clip`)."""
     opts = SolverOptions(max_velocity=max_velocity or math.inf, velocity_mode=velocity_mode)
     out = {}
     for m in methods:
-        if m not in METHODS:
-            raise InputError(f"unknown method {m!r} (one of {', '.join(METHODS)})", "methods")
-        clip = animate(track, m, visemes, opts)
+        clip = layered_clip(track, m, visemes, opts, layer or Layer(), voice)
         check = check_constraints(clip.curves, track, visemes)
         out[m] = {
             "clip": clip.to_json() | {"meta": {}},
@@ -119,6 +144,9 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
 
     samples, sr = read_audio(audio)
     duration = len(samples) / sr
+    from lipsync_core.speech.audio import to_mono
+
+    voice = (to_mono(samples, sr, 16000), 16000)  # the expressive layer's loudness and pitch
     cache = Path(cache) if cache else tags_path.parent / ".lipsync-edit"
     face, face_info = _avatar(character, retarget)
     app = FastAPI(title="lipsync edit", version="1")
@@ -129,7 +157,8 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
 
     def load_state() -> dict:
         state = {"audio": audio.name, "duration": duration, "tags_path": str(tags_path), "text": text or "",
-                 "visemes": list(visemes.visemes), "methods": list(METHODS), "tags": None, "error": None}
+                 "visemes": list(visemes.visemes), "methods": list(METHODS), "tags": None, "error": None,
+                 "styles": list(style_names())}
         if tags_path.exists():
             try:
                 state["tags"] = read_tags(tags_path, visemes).to_json()
@@ -149,7 +178,11 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
 
     @app.get("/api/rig")
     def rig_table() -> dict:
-        return {"parameters": rig.blendshape_table()}
+        """How a clip drives our head: the blendshapes each signed rig parameter drives (the
+        client splits curves), the face channels' targets, the channels that turn nodes."""
+        from stimuli.character import client_rig
+
+        return client_rig()
 
     def character_glb() -> Path:
         """--character, or `lipsync character`'s head, made once into the cache folder."""
@@ -174,7 +207,8 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     @app.post("/api/edit/solve")
     async def solve(s: Solve) -> Response:  # on the loop: a thread hop costs more than the solve
         t0 = time.perf_counter()
-        out = solve_payload(parse(s.tags), visemes, s.methods, s.max_velocity, s.velocity_mode, face)
+        out = solve_payload(parse(s.tags), visemes, s.methods, s.max_velocity, s.velocity_mode, face,
+                            s, voice)
         out["solve_ms"] = (time.perf_counter() - t0) * 1000
         # Serialized here: FastAPI's encoder walks every float of the curves (~10 ms a line).
         return Response(json.dumps(out, separators=(",", ":")), media_type="application/json")
@@ -199,8 +233,8 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     @app.post("/api/edit/export")
     def export(e: Export) -> dict:
         track = parse(e.tags)
-        clip = animate(track, e.method, visemes,
-                       SolverOptions(max_velocity=e.max_velocity or math.inf, velocity_mode=e.velocity_mode))
+        opts = SolverOptions(max_velocity=e.max_velocity or math.inf, velocity_mode=e.velocity_mode)
+        clip = layered_clip(track, e.method, visemes, opts, e, voice)
         stem = tags_path.name.removesuffix(".json").removesuffix(".tags")
         suffix = {"clip": "clip.json", "glb": "glb", "mp4": "mp4"}[e.kind]
         out = tags_path.with_name(f"{stem}.{e.method}.{suffix}")

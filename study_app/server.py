@@ -244,10 +244,11 @@ def create_app(
 
     @app.get("/api/rig")
     def rig_table() -> dict:
-        """Which two blendshapes each signed rig parameter drives (the client splits curves)."""
-        from lipsync_core import rig
+        """How a clip drives our head: the blendshapes each signed rig parameter drives (the
+        client splits curves), the face channels' targets, the channels that turn nodes."""
+        from stimuli.character import client_rig
 
-        return {"parameters": rig.blendshape_table()}
+        return client_rig()
 
     @app.post("/api/participants", dependencies=[Depends(experimenter)], responses=problems(403, 409, 422))
     async def enrol(e: Enrolment) -> dict:  # on the loop like the session calls: no thread-pool queue

@@ -142,3 +142,52 @@ def test_autotag_solve_and_export_over_the_api(line, tmp_path):
         assert validate_gltf(glb)["issues"]["numErrors"] == 0
     finally:
         ed.stop()
+
+
+def _same_rotation(a, b, tol=1e-6) -> bool:
+    """Quaternions ``a`` and ``b`` (x, y, z, w) are the same rotation (q and -q are)."""
+    return abs(abs(float(np.dot(a, b))) - 1.0) < tol
+
+
+def test_expressive_layer_in_the_preview_and_exports(line, tmp_path):
+    """The page's Expressive box: the server re-solves with the layer (driven by the editor's
+    recording), the preview turns the head and eyes exactly as lipsync_core.rotations says
+    for the sampled angles; the glb export carries the turns and validates; a bad style is a
+    422 naming it."""
+    import shutil
+
+    from lipsync_core.rotations import quaternions
+
+    for f in ("line.wav", "line.tags.json"):
+        shutil.copy(line / f, tmp_path / f)
+    ed = Editor(tmp_path / "line.wav", tmp_path / "line.tags.json")
+    try:
+        out = ed.drive("--expressive")
+        assert not out["errors"], out["errors"]
+        assert "head_yaw" not in out["neutral"]
+        assert {"head_yaw", "head_pitch", "eye_yaw", "blink", "brow_inner_up", "cheek"} <= set(out["layered"])
+        turned = 0
+        for f in out["frames"]:
+            s = f["sample"]
+            head = quaternions(s["head_yaw"], s["head_pitch"], s["head_roll"])[0]
+            eye = quaternions(s["eye_yaw"], s["eye_pitch"])[0]
+            assert _same_rotation(f["turns"]["head"], head), f
+            assert _same_rotation(f["turns"]["eye_l"], eye) and _same_rotation(f["turns"]["eye_r"], eye), f
+            turned += abs(s["head_pitch"]) > 0.2 or abs(s["head_yaw"]) > 0.2
+        assert turned >= 4, "the head moves over most of a 10 s line"
+        tags = json.loads((tmp_path / "line.tags.json").read_text())
+        code, bad = post(ed.port, "/api/edit/solve", {"tags": tags, "expressive": True, "style": "shouty"})
+        assert code == 422 and "shouty" in bad["detail"]
+        code, res = post(ed.port, "/api/edit/export", {"tags": tags, "method": "constraint", "kind": "glb",
+                                                        "expressive": True, "seed": 4})
+        assert code == 200, res
+        glb = Path(res["written"])
+        from stimuli.gltf import read_glb
+
+        doc, _ = read_glb(glb)
+        paths = sorted((doc["nodes"][c["target"]["node"]]["name"], c["target"]["path"])
+                       for c in doc["animations"][0]["channels"])
+        assert paths == [("eye_l", "rotation"), ("eye_r", "rotation"), ("face", "weights"), ("head", "rotation")]
+        assert validate_gltf(glb)["issues"]["numErrors"] == 0
+    finally:
+        ed.stop()

@@ -44,9 +44,10 @@ def test_character_glb_validates(head):
 def test_target_names_match_the_rig(head):
     doc, binary = read_glb(head)
     names = doc["meshes"][0]["extras"]["targetNames"]
-    assert names == [*rig.BLENDSHAPES, "blink", "brow_inner_up", "brow_outer_up", "brow_down"]
+    assert names == [*rig.BLENDSHAPES, "blink", "brow_inner_up", "brow_outer_up", "brow_down",
+                     "cheek_squint", "cheek_puff"]
     for prim in doc["meshes"][0]["primitives"]:
-        assert len(prim["targets"]) == 21
+        assert len(prim["targets"]) == len(TARGETS)
     mats = {m["name"] for m in doc["materials"]}
     assert {"skin", "lips", "teeth", "tongue", "cavity", "sclera", "iris", "brows"} <= mats
 

@@ -7,6 +7,8 @@ layout(location = 0) in vec3 position;   // metres, head space
 layout(location = 1) in vec3 normal;
 
 uniform mat4 view_projection;
+uniform mat4 model;              // the part's node: the head's turn, an eye's gaze
+uniform mat3 normal_model;       // its rotation
 uniform vec3 eye;                // camera position, metres
 uniform vec3 base_color;         // linear RGB
 uniform vec3 ambient;
@@ -25,21 +27,24 @@ out float v_shade;
 void main() {
     // Inside the mouth less light arrives the further back a surface is: a cheap stand-in for
     // occlusion, so the tongue and teeth read against the dark cavity.
+    // (in head space: the mouth's depth does not change when the head turns)
     float shade = mix(depth_shade.z, 1.0, smoothstep(depth_shade.x, depth_shade.y, position.z));
+    vec3 world = (model * vec4(position, 1.0)).xyz;
+    vec3 n = normal_model * normal;
     vec3 c = ambient * base_color;
     for (int i = 0; i < 3; i++) {
-        c += light_color[i] * base_color * max(dot(normal, light_dir[i]), 0.0) * 0.318310;
+        c += light_color[i] * base_color * max(dot(n, light_dir[i]), 0.0) * 0.318310;
     }
     c *= shade;
-    vec3 h = normalize(light_dir[0] + normalize(eye - position));
+    vec3 h = normalize(light_dir[0] + normalize(eye - world));
     if (matte) {
-        float ndl = max(dot(normal, light_dir[0]), 0.0);
-        c += light_color[0] * specular * pow(max(dot(normal, h), 0.0), shininess) * ndl * shade;
+        float ndl = max(dot(n, light_dir[0]), 0.0);
+        c += light_color[0] * specular * pow(max(dot(n, h), 0.0), shininess) * ndl * shade;
         c = pow(clamp(c, 0.0, 1.0), vec3(0.454545));
     }
     v_color = c;
     v_shade = shade;
-    v_normal = normal;
+    v_normal = n;
     v_half = h;
-    gl_Position = view_projection * vec4(position, 1.0);
+    gl_Position = view_projection * vec4(world, 1.0);
 }

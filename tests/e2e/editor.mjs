@@ -1,9 +1,10 @@
 // Drives `lipsync edit` in headless Chromium: drag a tag in the lane, see the curve change at
 // its new time, undo and redo, nudge it with the keyboard (timing each re-solve + redraw), save.
-// With --expect-error: the page must show the tags file's error instead of a blank editor.
+// With --expect-error: the page must show the tags file's error instead of a blank editor; with
+// --expressive: the expressive layer switched on, the preview's head turn and gaze read back.
 // Prints one JSON object for the Python test.
 //
-//   node tests/e2e/editor.mjs BASE_URL ARTIFACT_DIR [--expect-error]
+//   node tests/e2e/editor.mjs BASE_URL ARTIFACT_DIR [--expect-error | --expressive]
 import { mkdirSync } from 'node:fs';
 import { join } from 'node:path';
 import { chromium } from 'playwright-core';
@@ -32,6 +33,33 @@ if (flag === '--expect-error') {
 }
 
 await page.waitForFunction(() => window.__editor && window.__editor.solved && !window.__editor.inflight, null, { timeout: 60000 });
+
+if (flag === '--expressive') {
+  // The expressive layer from the page: tick the box, the server re-solves with it, and the
+  // preview turns the head and eyes and moves the brows and lids as the clip says.
+  await page.waitForFunction(() => window.__editor.preview, null, { timeout: 60000 });
+  const neutral = await page.evaluate(() => Object.keys(window.__editor.solved.methods.constraint.clip.parameters));
+  const n0 = await page.evaluate(() => window.__editor.latencies.length);
+  await page.check('#expressive');
+  await page.waitForFunction((k) => window.__editor.latencies.length > k && !window.__editor.inflight, n0, { timeout: 60000 });
+  const frames = await page.evaluate(() => {
+    const e = window.__editor;
+    const out = [];
+    for (let k = 1; k <= 8; k++) {
+      const t = (k / 9) * e.duration;
+      const sample = e.samplers.constraint(t);
+      e.preview.pose(sample);
+      e.preview.render();
+      out.push({ t, sample, turns: e.preview.turns() });
+    }
+    return out;
+  });
+  const layered = await page.evaluate(() => Object.keys(window.__editor.solved.methods.constraint.clip.parameters));
+  await page.screenshot({ path: join(artifacts, 'editor-expressive.png') });
+  await browser.close();
+  process.stdout.write(`${JSON.stringify({ neutral, layered, frames, errors })}\n`);
+  process.exit(0);
+}
 async function settled(n) {
   await page.waitForFunction((k) => (window.__editor.latencies.length >= k || window.__editor.error)
     && !window.__editor.inflight && !window.__editor.queued, n, { timeout: 30000 });

@@ -24,20 +24,28 @@ export function curveValue(keys, t) {
 }
 
 // A function t (s) -> {blendshape name: weight >= 0}: a signed parameter drives its positive
-// shape with v > 0 and its negative shape with -v, as lipsync_core.rig.split_weights does.
+// shape with v > 0 and its negative shape with -v, as lipsync_core.rig.split_weights does. An
+// expressive clip's face channels drive our head's targets the same way (rig.face), and its
+// rotation channels (rig.rotations: head and eyes, degrees) come out under their own names
+// for `nodeTurner`.
 export function clipSampler(clip, rig) {
-  const params = Object.entries(clip.parameters);
-  for (const [name] of params) {
-    if (!rig.parameters[name]) throw new Error(`clip parameter ${name} is not in the rig`);
+  const turns = new Set(Object.values(rig.rotations || {}).flat().filter(Boolean));
+  const split = [];
+  const angles = [];
+  for (const [name, keys] of Object.entries(clip.parameters)) {
+    const pair = rig.parameters[name] || (rig.face || {})[name];
+    if (pair) split.push([keys, pair.positive, pair.negative]);
+    else if (turns.has(name)) angles.push([name, keys]);
+    else throw new Error(`clip parameter ${name} is not in the rig`);
   }
   return (t) => {
     const out = {};
-    for (const [name, keys] of params) {
-      const { positive, negative } = rig.parameters[name];
+    for (const [keys, positive, negative] of split) {
       const v = curveValue(keys, t);
       out[positive] = (out[positive] || 0) + Math.max(v, 0);
       if (negative) out[negative] = (out[negative] || 0) + Math.max(-v, 0);
     }
+    for (const [name, keys] of angles) out[name] = curveValue(keys, t);
     return out;
   };
 }

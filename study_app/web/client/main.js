@@ -51,7 +51,7 @@ class Client {
     ]);
     this.rig = rig;
     this.characterInfo = info;
-    this.character = placeSetCharacter(this.stage, gltf, info);
+    this.character = placeSetCharacter(this.stage, gltf, info, rig);
     window.addEventListener('keydown', (e) => this.key(e));
     this.setupVR();
     this.stage.renderer.setAnimationLoop((t, xrFrame) => this.tick(t, xrFrame));

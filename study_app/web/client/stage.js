@@ -4,6 +4,7 @@ import * as THREE from 'three';
 import { mergeGeometries } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
 
 import { placeAvatar } from './avatar.js';
+import { nodeTurner } from './turns.js';
 
 export const EYE_HEIGHT = 1.6; // m, the character's eye line
 export const ROOM = { width: 6, depth: 6, height: 3 }; // m
@@ -163,27 +164,30 @@ export function placePanel(scene, panel) {
 }
 
 // Our head (`lipsync character`): at eye height over the body, facing the participant.
-// pose({name: weight}) sets its morph targets by the names the rig uses (a clip's sample).
-export function placeCharacter(scene, gltf) {
+// pose({name: weight}) sets its morph targets by the names the rig uses (a clip's sample), and
+// an expressive clip's head turn and gaze (`turns.js`).
+export function placeCharacter(scene, gltf, rig) {
   const root = gltf.scene;
   root.position.copy(CHARACTER_AT).setY(EYE_HEIGHT - 0.028); // the glb's eyes sit 28 mm over its origin
   scene.add(root);
   const meshes = [];
   root.traverse((o) => { if (o.isMesh && o.morphTargetDictionary) meshes.push(o); });
+  const turn = nodeTurner(root, rig);
   const pose = (weights) => {
     for (const m of meshes) {
       const dict = m.morphTargetDictionary;
       const inf = m.morphTargetInfluences;
       for (const name in dict) inf[dict[name]] = weights[name] || 0;
     }
+    turn(weights);
   };
   return { root, meshes, faceCenter: CHARACTER_AT.clone().setY(EYE_HEIGHT), pose, rest: () => pose({}) };
 }
 
 // The set's character: our head, or the user's avatar (`avatar.js`; its own body replaces
 // the stand-in torso).
-export function placeSetCharacter(stage, gltf, info) {
-  if (info.kind !== 'avatar') return placeCharacter(stage.scene, gltf);
+export function placeSetCharacter(stage, gltf, info, rig) {
+  if (info.kind !== 'avatar') return placeCharacter(stage.scene, gltf, rig);
   const c = placeAvatar(stage.scene, gltf, info, CHARACTER_AT, EYE_HEIGHT);
   stage.body.visible = !c.hasBody;
   return c;

@@ -140,7 +140,11 @@ class Editor {
   // --- solving -----------------------------------------------------------------------------
   options() {
     const v = parseFloat($('vmax').value);
-    return { max_velocity: Number.isFinite(v) && v > 0 ? v : null, velocity_mode: $('vmode').value };
+    const seed = parseInt($('seed').value, 10);
+    return { max_velocity: Number.isFinite(v) && v > 0 ? v : null, velocity_mode: $('vmode').value,
+      // the expressive layer over the method, driven by this recording (`animate --expressive`)
+      expressive: $('expressive').checked, style: $('style').value || null,
+      seed: Number.isInteger(seed) && seed >= 0 ? seed : 0 };
   }
 
   // One request in flight; edits meanwhile coalesce into the next one.
@@ -234,6 +238,7 @@ async function main() {
   fillSelect($('viseme'), state.visemes);
   fillSelect($('method-a'), state.methods);
   fillSelect($('method-b'), state.methods);
+  fillSelect($('style'), state.styles);
   const empty = { tags: [{ time: 0, viseme: 'sil' }] };
   if (state.error) {
     $('error').hidden = false;
@@ -247,7 +252,7 @@ async function main() {
   ed.ws.on('zoom', () => ed.updateView());
   ed.ws.on('ready', () => ed.updateView());
   ed.lane = new Lane($('lane'), ed);
-  try { ed.preview = await makePreview($('preview'), '/api/edit/character', face); } catch (e) { ed.status(`no 3D preview: ${e.message}`, true); }
+  try { ed.preview = await makePreview($('preview'), '/api/edit/character', face, rig); } catch (e) { ed.status(`no 3D preview: ${e.message}`, true); }
   window.addEventListener('resize', () => ed.updateView());
 
   $('start-empty').onclick = () => { $('error').hidden = true; };
@@ -275,6 +280,7 @@ async function main() {
   $('ab').onclick = () => { ed.previewB = !ed.previewB && Boolean(ed.methodB); $('ab').textContent = `Preview ${ed.previewB ? 'B' : 'A'}`; };
   $('vmax').onchange = () => ed.changed();
   $('vmode').onchange = () => ed.changed();
+  for (const id of ['expressive', 'style', 'seed']) $(id).onchange = () => ed.changed();
   $('autotag').onclick = async () => {
     ed.status('aligning…');
     try {

@@ -1,12 +1,14 @@
 // The 3D preview: the character's face framed close, posed every frame at the audio's current
-// time: our head from the clip's blendshapes, a user's avatar from the weights the server
-// retargeted (the study client's `avatar.js`, so it stands as it would in the study).
+// time: our head from the clip's blendshapes (and an expressive clip's head turn and gaze), a
+// user's avatar from the weights the server retargeted (the study client's `avatar.js`, so it
+// stands as it would in the study).
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 
 import { placeAvatar } from '../client/avatar.js';
+import { nodeTurner } from '../client/turns.js';
 
-export async function makePreview(canvas, url, info = { kind: 'head' }) {
+export async function makePreview(canvas, url, info = { kind: 'head' }, rig = {}) {
   const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
   renderer.outputColorSpace = THREE.SRGBColorSpace;
   const scene = new THREE.Scene();
@@ -37,11 +39,17 @@ export async function makePreview(canvas, url, info = { kind: 'head' }) {
   scene.add(gltf.scene);
   const meshes = [];
   gltf.scene.traverse((o) => { if (o.isMesh && o.morphTargetDictionary) meshes.push(o); });
+  const turn = nodeTurner(gltf.scene, rig); // an expressive clip's head turn and gaze
   return {
     pose(weights) {
       for (const m of meshes) for (const name in m.morphTargetDictionary) m.morphTargetInfluences[m.morphTargetDictionary[name]] = weights[name] || 0;
+      turn(weights);
     },
     render() { renderer.render(scene, camera); },
     influences() { return meshes[0].morphTargetInfluences.slice(); },
+    // the turning nodes' rotations (x, y, z, w), for the tests
+    turns() {
+      return Object.fromEntries(['head', 'eye_l', 'eye_r'].map((n) => [n, gltf.scene.getObjectByName(n)?.quaternion.toArray() ?? null]));
+    },
   };
 }

@@ -1,0 +1,24 @@
+// Our head's turn and gaze: the glb's `head`, `eye_l` and `eye_r` nodes (stimuli/export.py)
+// rotated by a clip sample's rotation channels (degrees, the rig's signs: + yaw to the
+// character's left, + pitch down, + roll top to its left). The same rotation as
+// lipsync_core/rotations.py: yaw about +y, then pitch about x, then roll about z, which three.js
+// calls the Euler order 'YXZ'.
+import * as THREE from 'three';
+
+const DEG = Math.PI / 180;
+
+// A function sample -> void posing `root`'s nodes; a node the file lacks (a glb made before
+// rig version 2) is skipped, so an old character still plays its mouth.
+export function nodeTurner(root, rig) {
+  const parts = rig.rotations || {};
+  const nodes = { head: [root.getObjectByName('head')], eyes: [root.getObjectByName('eye_l'), root.getObjectByName('eye_r')] };
+  const driven = Object.entries(parts).map(([part, [yaw, pitch, roll]]) => [
+    (nodes[part] || []).filter(Boolean), yaw, pitch, roll]).filter(([objs]) => objs.length);
+  const e = new THREE.Euler(0, 0, 0, 'YXZ');
+  return (sample) => {
+    for (const [objs, yaw, pitch, roll] of driven) {
+      e.set((sample[pitch] || 0) * DEG, (sample[yaw] || 0) * DEG, -(roll ? sample[roll] || 0 : 0) * DEG, 'YXZ');
+      for (const o of objs) o.quaternion.setFromEuler(e);
+    }
+  };
+}
