@@ -11,8 +11,9 @@ the layer on, and what the layer does on real speech.
 2. The solver with the layer on against off (constraint, velocity off and contact 5/s) on the
    synthetic phone timing of benchmarks/solver.py, 10 s and 1 h of speech; the layer's time
    excludes the audio analysis (timed in 1).
-3. The layer on espeak-ng and Festival speech: blinks per minute and their duration, head range,
-   nods against accents, jaw against loudness.
+3. The layer on espeak-ng and Festival speech and on natural recordings (LibriVox): blinks per
+   minute and their duration, head range, nods against accents, jaw against loudness (within
+   each vowel, and the opening the layer added against the solve without it).
 """
 
 from __future__ import annotations
@@ -145,34 +146,52 @@ def layer_table(lengths) -> None:
         sys.stderr.write(f"  layer timing {label}: done\n")
 
 
+def _speech_row(label: str, n: int, audio: np.ndarray, tags) -> str:
+    dur = len(audio) / SR
+    t0 = time.perf_counter()
+    pr = analyse(audio, SR)
+    rtf = (time.perf_counter() - t0) / dur
+    nuc = nuclei(tags, pr)
+    clip = animate_expressive(tags, audio=audio, sample_rate=SR, seed=1)
+    m = expression_metrics(clip, nuc, tags, base=animate(tags, "constraint"))
+    b = m["blinks"]
+
+    def r(key):
+        return "-" if m.get(key) is None else f"{m[key]:.2f}"
+
+    return (f"| {label} | {n} | {dur:.1f} | {rtf:.4f} | {b['per_minute']:.1f} | "
+            f"{b['mean_duration'] or 0:.3f} | {m['head_range']['head_pitch']:.1f} | "
+            f"{r('nod_accent_r')} | {r('jaw_loudness_r')} | {r('jaw_change_loudness_r')} |")
+
+
 def speech_table(limit: int) -> None:
+    """The layer (natural style) on synthetic voices, tags from each synthesizer's own times,
+    and on the natural recordings `make natural-speech` fetches (LibriVox, read English; tags
+    from our forced alignment), one row each."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from quality import sentences, speak
 
-    from lipsync_core.speech.align import tags_from_phones
+    from lipsync_core.speech.align import align_file, tags_from_phones
+    from lipsync_core.speech.audio import read_audio, to_mono
 
     print("\n| voice | sentences | speech (s) | analysis RTF | blinks/min | blink s | head pitch "
-          "range (deg) | nod vs accent r | jaw vs loudness r |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "range (deg) | nod vs accent r | jaw vs loudness r | layer's jaw vs loudness r |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for voice in ("espeak", "slt", "kal"):
         text = " ".join(sentences()[:limit])
         try:
             audio, truth = speak(text, voice)
         except Exception as e:  # noqa: BLE001 - a voice missing here is reported, not fatal
-            print(f"| {voice} | - | - | - | - | - | - | - | - |  ({e})")
+            print(f"| {voice} | - | - | - | - | - | - | - | - | - |  ({e})")
             continue
-        dur = len(audio) / SR
-        tags = tags_from_phones(truth, max(dur, truth[-1].end))
-        t0 = time.perf_counter()
-        pr = analyse(audio, SR)
-        rtf = (time.perf_counter() - t0) / dur
-        nuc = nuclei(tags, pr)
-        clip = animate_expressive(tags, audio=audio, sample_rate=SR, seed=1)
-        m = expression_metrics(clip, nuc, tags)
-        b = m["blinks"]
-        print(f"| {voice} | {limit} | {dur:.1f} | {rtf:.4f} | {b['per_minute']:.1f} | "
-              f"{b['mean_duration']:.3f} | {m['head_range']['head_pitch']:.1f} | "
-              f"{m['nod_accent_r']:.2f} | {m['jaw_loudness_r']:.2f} |")
+        tags = tags_from_phones(truth, max(len(audio) / SR, truth[-1].end))
+        print(_speech_row(voice, limit, audio, tags))
+    natural = Path(__file__).resolve().parents[1] / ".cache" / "natural-speech"
+    for wav in sorted(natural.glob("librivox*.wav")):
+        text = wav.with_suffix(".txt").read_text().strip()
+        data, rate = read_audio(wav)
+        tags = align_file(wav, text, None, None, force=True).tags
+        print(_speech_row(f"natural {wav.stem[-4:]}", 1, to_mono(data, rate, SR), tags))
 
 
 def main() -> int:

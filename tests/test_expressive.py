@@ -116,6 +116,23 @@ def test_effort_follows_the_voice_louder_syllables_open_wider(spoken):
     assert np.corrcoef(rank(loud), rank(jaw))[0, 1] > 0.3
 
 
+def test_the_jaw_follows_loudness_alone_and_the_lips_pitch_too(spoken):
+    """JALI's split: two syllables equally loud but far apart in pitch get the same jaw effort
+    and different lip efforts; the louder of two at one pitch the wider jaw."""
+    from dataclasses import replace
+
+    audio, sr, tags = spoken
+    nuc = nuclei(tags, analyse(audio, sr))
+    assert len(nuc) >= 6
+    level = float(np.median([n.loudness for n in nuc]))
+    flat = [replace(n, loudness=level, pitch=(6.0 if k == 2 else 0.0)) for k, n in enumerate(nuc)]
+    flat[4] = replace(flat[4], loudness=level + 6.0)
+    driven = with_effort(tags, get_style("natural"), flat)
+    art = [driven.tags[n.tag].articulation for n in flat]
+    assert art[2][0] == art[1][0] and art[2][1] > art[1][1]
+    assert art[4][0] > art[1][0]
+
+
 def test_a_smile_keeps_its_seal_on_b():
     """Happy raises the mouth corners on every tag whose viseme leaves them free, including
     the rest tags; the /b/ of 'baby' stays sealed (aperture at most the seal threshold)."""

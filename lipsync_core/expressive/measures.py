@@ -23,13 +23,23 @@ def _pearson(x: np.ndarray, y: np.ndarray) -> float | None:
     return float(np.corrcoef(x[ok], y[ok])[0, 1])
 
 
-def expression_metrics(clip, nuclei=None, tags=None) -> dict:
+def _jaw_over(clip, nuclei) -> np.ndarray:
+    """The jaw's widest opening (fraction of full travel) over each nucleus."""
+    return np.array([float(np.max(evaluate(clip.curves["jaw_down"],
+                                           np.linspace(n.start, max(n.end, n.start + 1e-3), 8))))
+                     for n in nuclei])
+
+
+def expression_metrics(clip, nuclei=None, tags=None, base=None) -> dict:
     """What a clip's expression channels do: blinks (count, per minute, mean duration), head
     range per axis, and, given the voice's ``nuclei`` (`prosody.nuclei`), the correlation of an
     accent with the head's nod at its nucleus (point-biserial r: accent 1/0 against the head's
     pitch at the nucleus minus 0.15 s before) and of each nucleus's loudness with the jaw's
     opening over it (Pearson r; with ``tags``, within each vowel viseme, since vowels differ in
-    opening whatever the voice does). Empty for a clip without expression channels."""
+    opening whatever the voice does). With ``base``, the same method's clip without the layer:
+    also the correlation of loudness with the jaw opening the layer added (what the voice did
+    to the mouth, apart from what the visemes do). Empty for a clip without expression
+    channels."""
     if not clip.expression_channels:
         return {}
     t = sample_times(clip.duration, FPS)
@@ -52,10 +62,10 @@ def expression_metrics(clip, nuclei=None, tags=None) -> dict:
             hp = clip.curves["head_pitch"]
             nod = evaluate(hp, at) - evaluate(hp, at - 0.15)
             out["nod_accent_r"] = _pearson(accent, nod)
-        jaw = np.array([float(np.max(evaluate(clip.curves["jaw_down"],
-                                              np.linspace(n.start, max(n.end, n.start + 1e-3), 8))))
-                        for n in nuclei])
+        jaw = _jaw_over(clip, nuclei)
         loud = np.array([n.loudness for n in nuclei])
+        if base is not None:
+            out["jaw_change_loudness_r"] = _pearson(loud, jaw - _jaw_over(base, nuclei))
         # within each vowel: an /a/ opens wider than an /i/ whatever the voice does
         if visemes is not None:
             for v in set(visemes):

@@ -11,10 +11,12 @@ from importlib import resources
 import numpy as np
 
 #: How much a syllable's loudness and pitch (robust z-scores against the line's own) move the
-#: jaw's and the lips' effort at dynamics 1; the jaw follows loudness most (JALI: jaw for
-#: volume), the lips less.
+#: jaw's and the lips' effort at dynamics 1. As in JALI the jaw follows loudness alone (volume
+#: opens the jaw: with pitch mixed in, the jaw's added opening followed loudness at r 0.16-0.46
+#: on our three synthetic voices, without it 0.35-0.50, `benchmarks/prosody.py`); the lips
+#: follow both, pitch less.
 JAW_PER_Z, LIP_PER_Z = 0.35, 0.2
-LOUDNESS_SHARE = 0.7  # of the z-score, the rest is pitch
+LIP_LOUDNESS_SHARE = 0.7  # of the lips' z-score, the rest is pitch
 
 
 @dataclass(frozen=True)
@@ -58,9 +60,9 @@ def _robust_z(x: np.ndarray) -> np.ndarray:
 
 def with_effort(tags, style: Style, nuclei=None):
     """``tags`` (a `TagTrack`) with each tag's ``articulation`` (jaw, lip) from ``style`` and,
-    when ``nuclei`` (from `prosody.nuclei`) are given, from its syllable's loudness and pitch:
-    a consonant takes the effort of the nearest nucleus. A style whose every
-    effort comes out 0 leaves the tags as they are (neutral: today's clip)."""
+    when ``nuclei`` (from `prosody.nuclei`) are given, from its syllable's loudness (the jaw)
+    and loudness and pitch (the lips): a consonant takes the effort of the nearest nucleus. A
+    style whose every effort comes out 0 leaves the tags as they are (neutral: today's clip)."""
     from lipsync_core.tags import TagTrack
 
     n = len(tags.tags)
@@ -69,7 +71,8 @@ def with_effort(tags, style: Style, nuclei=None):
     if nuclei and style.dynamics:
         loud = np.array([x.loudness for x in nuclei])
         pitch = np.array([x.pitch for x in nuclei])
-        z = LOUDNESS_SHARE * _robust_z(loud) + (1 - LOUDNESS_SHARE) * _robust_z(pitch)
+        z_jaw = _robust_z(loud)
+        z_lip = LIP_LOUDNESS_SHARE * z_jaw + (1 - LIP_LOUDNESS_SHARE) * _robust_z(pitch)
         at = np.array([x.start for x in nuclei])
         times = np.array(tags.times)
         # each tag's nucleus: the nearest in time (a pause is longer than a syllable, so it is
@@ -77,8 +80,8 @@ def with_effort(tags, style: Style, nuclei=None):
         k = np.clip(np.searchsorted(at, times), 0, len(at) - 1)
         prev = np.clip(k - 1, 0, len(at) - 1)
         k = np.where(np.abs(at[prev] - times) < np.abs(at[k] - times), prev, k)
-        jaw = jaw + style.dynamics * JAW_PER_Z * z[k]
-        lip = lip + style.dynamics * LIP_PER_Z * z[k]
+        jaw = jaw + style.dynamics * JAW_PER_Z * z_jaw[k]
+        lip = lip + style.dynamics * LIP_PER_Z * z_lip[k]
     jaw, lip = np.clip(jaw, -1.0, 1.0), np.clip(lip, -1.0, 1.0)
     if not (jaw.any() or lip.any()):
         return tags
