@@ -600,14 +600,18 @@ def expression_target_weights(clip, times) -> dict[str, np.ndarray]:
 
 def client_rig() -> dict:
     """What a browser needs to play a clip on this head (JSON-ready): each articulator's two
-    blendshapes, each face channel's targets (`FACE_CHANNELS`), and which channels turn which
-    node (``head``; ``eyes``: ``eye_l`` and ``eye_r``), with the axis conventions of
-    `lipsync_core.rotations`."""
+    blendshapes, each face channel's targets (`FACE_CHANNELS`), which channels turn which
+    node (``head``; ``eyes``: ``eye_l`` and ``eye_r``, the axis conventions of
+    `lipsync_core.rotations`) and their ranges (degrees), and where the eyes are."""
     from lipsync_core import rotations
 
     return {"parameters": rig.blendshape_table(),
             "face": {c: {"positive": p, "negative": n} for c, (p, n) in FACE_CHANNELS.items()},
-            "rotations": {part: list(names) for part, names in rotations.PARTS.items()}}
+            "rotations": {part: list(names) for part, names in rotations.PARTS.items()},
+            "ranges": {n: list(rig.value_range(n)) for names in rotations.PARTS.values()
+                       for n in names if n is not None},
+            # between the eyes, in the glb's coordinates (m): where the gaze is aimed from
+            "eyes": [float(x) for x in (EYES[0] + EYES[1]) / 2]}
 
 
 def pose_vertices(part: Part, weights: dict[str, float]) -> np.ndarray:

@@ -218,7 +218,10 @@ def create_app(
             raise HTTPException(404, "no such stimulus")
         if kind == "clip":  # blinded: the method's name and the solver's notes stay on the server
             clip = json.loads((stimuli / entry["clip"]).read_text())
-            clip["method"], clip["meta"] = key, {}
+            # ... all but where an expressive clip's gaze was aimed: the client re-aims it at
+            # the participant (its channels already show the layer; this adds nothing)
+            listener = (clip.get("meta") or {}).get("expressive", {}).get("listener")
+            clip["method"], clip["meta"] = key, ({"listener": listener} if listener else {})
             return JSONResponse(clip)
         if kind == "weights":  # the avatar's weights: no method or solver in them (avatar_weights)
             return FileResponse(stimuli / entry[kind], media_type="application/json")

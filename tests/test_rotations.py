@@ -206,3 +206,33 @@ def test_livelink_rotation_columns_are_radians_of_the_channels(expressive_clip):
     assert np.all(col["LeftEyeRoll"] == 0) and np.ptp(col["LeftEyeYaw"]) > 0.01
     neutral = livelink_csv(animate(read_tags(EXAMPLE), "constraint"), fps=30).splitlines()[1:]
     assert all(float(x) == 0 for line in neutral for x in line.split(",")[-9:])
+
+
+def test_the_client_aims_the_gaze_at_the_participant():
+    """The study client re-aims an expressive clip's gaze (made toward its listener) at where
+    the participant's head is: seenFrom agrees with look_at_angles, the eyes turn by the
+    difference, glances keep their offset, and the rig's ranges hold."""
+    from lipsync_core.expressive import look_at_angles
+
+    rig = client_rig()
+    eyes, viewer = [-0.42, 1.628, -1.084], [-0.28, 1.55, -0.26]  # the desktop view's camera
+    script = (
+        "import { aimGaze, seenFrom } from './study_app/web/client/turns.js';"
+        f"const rig = {json.dumps(rig)};"
+        f"const e = {json.dumps(eyes)}, v = {json.dumps(viewer)};"
+        "const seen = seenFrom({x: e[0], y: e[1], z: e[2]}, {x: v[0], y: v[1], z: v[2]});"
+        "const out = [seen];"
+        "for (const s of [{eye_yaw: 0, eye_pitch: 0}, {eye_yaw: 12, eye_pitch: -3}, {eye_yaw: 34, eye_pitch: 29}])"
+        "  out.push(aimGaze({...s}, {yaw: 2, pitch: 1}, seen, rig.ranges));"
+        "process.stdout.write(JSON.stringify(out));")
+    r = subprocess.run(["node", "--input-type=module", "-e", script], capture_output=True, text=True,
+                       cwd=ROOT, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    seen, fixed, glance, edge = json.loads(r.stdout)
+    want = look_at_angles(tuple(np.subtract(viewer, eyes)))
+    assert np.allclose([seen["yaw"], seen["pitch"]], want, atol=1e-9)
+    dy, dp = want[0] - 2, want[1] - 1
+    assert np.allclose([fixed["eye_yaw"], fixed["eye_pitch"]], [dy, dp], atol=1e-9)
+    assert np.allclose([glance["eye_yaw"], glance["eye_pitch"]], [12 + dy, -3 + dp], atol=1e-9)
+    assert edge["eye_yaw"] == rig["ranges"]["eye_yaw"][1] and edge["eye_pitch"] <= rig["ranges"]["eye_pitch"][1]
+    assert rig["eyes"] == [0.0, 0.028, 0.066]

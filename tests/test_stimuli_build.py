@@ -227,6 +227,33 @@ def test_a_method_with_the_expressive_layer(tmp_path):
     assert layer["meta"]["expressive"]["audio"] and layer["meta"]["expressive"]["seed"] == 4
     doc, _ = read_glb(tmp_path / "out" / fine["constraint_expressive"]["glb"])
     assert doc["meshes"][0]["extras"]["targetNames"] == list(TARGETS)
+    # The study serves it blinded, all but where its gaze was aimed (the client re-aims it at
+    # the participant): a plain clip's meta stays empty.
+    from study_driver import answer_for
+    from study_server import TOKEN, Server
+
+    server = Server(tmp_path / "out", tmp_path / "data").start()
+    try:
+        token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
+        metas = []
+        while len(metas) < 6:
+            nxt = server.call("GET", "/api/session/next", token)[1]
+            if nxt["kind"] == "done":
+                break
+            if nxt["kind"] == "trial":
+                stim = nxt["payload"]["stimulus"]
+                clip = server.call("GET", f"/api/stimulus/{stim}/clip", token)[1]
+                metas.append((("head_pitch" in clip["parameters"]), clip["meta"]))
+                server.call("POST", "/api/session/events", token, {"batch_id": f"e-{nxt['unit']}",
+                            "unit": nxt["unit"], "items": [{"kind": "play", "t": 1.0}]})
+            unit = type("U", (), {"kind": nxt["kind"], "payload": nxt["payload"], "name": nxt["unit"]})
+            body = {"submission_id": f"x-{nxt['unit']}", "unit": nxt["unit"], "answer": answer_for(unit)}
+            assert server.call("POST", "/api/session/submit", token, body)[0] == 200
+    finally:
+        server.kill()
+    assert {m == {"listener": {"yaw": 0.0, "pitch": 0.0}} for layered, m in metas if layered} == {True}
+    assert {m == {} for layered, m in metas if not layered} == {True}
+    assert len({layered for layered, _ in metas}) == 2, metas
 
 
 @pytest.mark.parametrize("extra, needle", [

@@ -6,6 +6,7 @@ import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 
 import { Api, ApiError, newId } from './api.js';
 import { clipSampler } from './clip.js';
+import { aimGaze, seenFrom } from './turns.js';
 import { clearDraft, loadDraft, saveDraft } from './draft.js';
 import { Input } from './input.js';
 import { Panel } from './panel.js';
@@ -33,6 +34,8 @@ class Client {
     this.playback.onEnded = () => this.telemetry.log('playback_end', {});
     this.stats = new FrameStats(this.stage.renderer);
     this.sampler = null;
+    this.gazeListener = null;
+    this.viewer = new Vector3(); // the participant's head (world), where the gaze is aimed
     this.frame = 0;
     this.unitShownAt = performance.now();
     this.position = null;
@@ -108,6 +111,8 @@ class Client {
     const [face, audio] = await Promise.all([
       avatar ? this.api.weights(stimulus) : this.api.clip(stimulus), this.api.audio(stimulus)]);
     this.sampler = avatar ? weightsSampler(face) : clipSampler(face, this.rig);
+    // where an expressive clip's gaze was aimed when it was made (re-aimed at the participant)
+    this.gazeListener = avatar ? null : face.meta?.listener || null;
     await this.playback.load(audio);
   }
 
@@ -239,7 +244,12 @@ class Client {
     const playing = Boolean(this.sampler && this.playback.playing);
     if (playing) {
       this.posedAt = this.playback.time();
-      this.character.pose(this.sampler(this.posedAt));
+      const sample = this.sampler(this.posedAt);
+      if (this.gazeListener) {
+        aimGaze(sample, this.gazeListener, seenFrom(this.character.eyes, this.stage.camera.getWorldPosition(this.viewer)),
+          this.rig.ranges);
+      }
+      this.character.pose(sample);
     } else if (this.wasPlaying) this.character.rest();
     this.wasPlaying = playing;
     this.stage.showPlaying(playing);
@@ -293,24 +303,30 @@ function expose(client) {
     // A widget's (or 'play') world position on the current panel, or null.
     target: (id) => (id === 'play' ? client.stage.play.getWorldPosition(new Vector3()).toArray()
       : client.panel.targets().find((w) => w.id === id)?.position ?? null),
-    // The screen box [x0, y0, x1, y1] (px) of 'face' (the head mesh's vertices, rest pose) or
-    // 'panel' (its four corners).
+    // The screen box [x0, y0, x1, y1] (px) of 'face' (the skin's vertices, rest pose: our head's
+    // skin meshes, head and neck; an avatar's first mesh) or 'panel' (its four corners).
     box: (what) => {
       const pts = [];
       if (what === 'panel') {
         const { width, height } = client.panel.mesh.geometry.parameters;
-        for (const x of [-width / 2, width / 2]) for (const y of [-height / 2, height / 2]) pts.push(new Vector3(x, y, 0));
+        client.panel.mesh.updateWorldMatrix(true, false);
+        for (const x of [-width / 2, width / 2]) {
+          for (const y of [-height / 2, height / 2]) pts.push(new Vector3(x, y, 0).applyMatrix4(client.panel.mesh.matrixWorld));
+        }
       } else {
-        const pos = client.character.meshes[0].geometry.attributes.position;
-        for (let i = 0; i < pos.count; i++) pts.push(new Vector3().fromBufferAttribute(pos, i));
+        const skin = [];
+        client.character.root.traverse((o) => { if (o.isMesh && o.material?.name === 'skin') skin.push(o); });
+        for (const obj of (client.characterInfo.kind === 'avatar' || !skin.length) ? [client.character.meshes[0]] : skin) {
+          obj.updateWorldMatrix(true, false);
+          const pos = obj.geometry.attributes.position;
+          for (let i = 0; i < pos.count; i++) pts.push(new Vector3().fromBufferAttribute(pos, i).applyMatrix4(obj.matrixWorld));
+        }
       }
-      const obj = what === 'panel' ? client.panel.mesh : client.character.meshes[0];
-      obj.updateWorldMatrix(true, false);
       const r = client.stage.renderer.domElement.getBoundingClientRect();
       const xs = [];
       const ys = [];
       for (const p of pts) {
-        const v = p.applyMatrix4(obj.matrixWorld).project(client.stage.camera);
+        const v = p.project(client.stage.camera);
         xs.push(r.left + ((v.x + 1) / 2) * r.width);
         ys.push(r.top + ((1 - v.y) / 2) * r.height);
       }

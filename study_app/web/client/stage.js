@@ -181,7 +181,8 @@ export function placeCharacter(scene, gltf, rig) {
     }
     turn(weights);
   };
-  return { root, meshes, faceCenter: CHARACTER_AT.clone().setY(EYE_HEIGHT), pose, rest: () => pose({}) };
+  const eyes = root.position.clone().add(new THREE.Vector3().fromArray(rig.eyes || [0, 0.028, 0.066]));
+  return { root, meshes, faceCenter: CHARACTER_AT.clone().setY(EYE_HEIGHT), eyes, pose, rest: () => pose({}) };
 }
 
 // The set's character: our head, or the user's avatar (`avatar.js`; its own body replaces

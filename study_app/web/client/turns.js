@@ -22,3 +22,27 @@ export function nodeTurner(root, rig) {
     }
   };
 }
+
+// Where `viewer` (world, m) is seen from `eyes` (world, m) by a character facing +z unturned:
+// {yaw, pitch} in degrees, + to the character's left, + down (lipsync_core.expressive.
+// look_at_angles).
+export function seenFrom(eyes, viewer) {
+  const dx = viewer.x - eyes.x;
+  const dy = viewer.y - eyes.y;
+  const dz = viewer.z - eyes.z;
+  return { yaw: Math.atan2(dx, dz) / DEG, pitch: Math.atan2(-dy, Math.hypot(dx, dz)) / DEG };
+}
+
+// An expressive clip's gaze was made toward `listener` (yaw, pitch degrees: the clip's
+// meta.listener); the participant stands where they stand (in VR, anywhere), so the eyes turn by
+// the difference to where the participant is (`seen`, from `seenFrom`): fixations land on
+// them, glances away keep their offset. Kept within `ranges` ({eye_yaw: [lo, hi], ...}).
+// Changes `sample` in place.
+export function aimGaze(sample, listener, seen, ranges) {
+  for (const [name, delta] of [['eye_yaw', seen.yaw - listener.yaw], ['eye_pitch', seen.pitch - listener.pitch]]) {
+    if (!(name in sample)) continue;
+    const [lo, hi] = ranges[name] || [-Infinity, Infinity];
+    sample[name] = Math.min(hi, Math.max(lo, sample[name] + delta));
+  }
+  return sample;
+}
