@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -191,12 +192,16 @@ def command_time(runs: int = 5) -> None:
     wav = tmp / "line.wav"
     write_wav(wav, sp.audio / 32768.0, sp.sample_rate)
     exe = Path(sys.executable).with_name("lipsync")
+    # As an installed kit runs: with its modules' bytecode cached (an environment that forbids
+    # writing it, as this machine's does, would compile every module on every run, ~0.15 s);
+    # the first run writes the cache and is not counted.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    cmd = [str(exe), "align", str(wav), "--text", text, "-o", str(tmp / "t.json"), "--force"]
+    subprocess.run(cmd, check=True, capture_output=True, env=env)
     whole, inproc = [], []
     for _ in range(runs):
         t0 = time.perf_counter()
-        subprocess.run([str(exe), "align", str(wav), "--text", text, "-o", str(tmp / "t.json"),
-                        "--force"],
-                       check=True, capture_output=True)
+        subprocess.run(cmd, check=True, capture_output=True, env=env)
         whole.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         align(sp.audio / 32768.0, sp.sample_rate, text, force=True)

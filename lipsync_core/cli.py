@@ -7,7 +7,7 @@ this module through the ``lipsync.commands`` entry point, as it finds every othe
 from __future__ import annotations
 
 import sys
-from importlib import metadata, resources
+from importlib import resources
 from pathlib import Path
 
 from lipsync_core.cliargs import add_solver_options, solver_options
@@ -20,11 +20,16 @@ from lipsync_core.visemes import load_visemes
 
 TITLE = "core (lipsync_core): tags, clips, speech, metrics"
 ORDER = 10
+#: The commands `register` adds (`lipsync_core.command` runs these without looking for the
+#: other parts: finding them costs a one-line `lipsync align` a tenth of a second).
+COMMANDS = ("animate", "metrics", "plot", "visemes", "say", "align", "import", "demo")
 EXAMPLE_TAGS = "data/examples/nice_job.tags.json"
 
 
 def versions() -> dict[str, str | None]:
     """The speech engines the core runs."""
+    from importlib import metadata
+
     from lipsync_core.speech.espeak import version as espeak_version
     from lipsync_core.speech.festival import version as festival_version
 

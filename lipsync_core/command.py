@@ -13,11 +13,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import metadata
 from types import ModuleType
 
 from lipsync_core import __version__
@@ -79,6 +77,8 @@ class Commands:
 def discover() -> list[ModuleType]:
     """The parts' command modules, from the installed entry points (the core's own if the kit
     is run from a source tree that was never installed)."""
+    from importlib import metadata  # ~60 ms to import: only when another part is asked for
+
     eps = sorted(metadata.entry_points(group=GROUP), key=lambda e: e.name)
     if not eps:
         from lipsync_core import cli
@@ -108,6 +108,8 @@ def _sub_listing(parser: argparse.ArgumentParser) -> list[tuple[str, str]]:
 
 def versions(modules: list[ModuleType]) -> str:
     """The kit's version and those of the engines each part runs (None: not found here)."""
+    import platform
+
     lines = [f"lipsync {__version__} (python {platform.python_version()})"]
     for m in modules:
         if hasattr(m, "versions"):
@@ -161,9 +163,17 @@ def _expand(argv: list[str], aliases: dict[tuple[str, ...], str]) -> list[str]:
     return argv
 
 
+def modules_for(argv: list[str]) -> list[ModuleType] | None:
+    """The core's command module alone when ``argv`` runs one of its commands (no entry-point
+    search: a one-line `lipsync align` waits for it), else None: every part's."""
+    from lipsync_core import cli
+
+    return [cli] if argv and argv[0] in cli.COMMANDS else None
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser, aliases = build_parser()
+    parser, aliases = build_parser(modules_for(argv))
     args = parser.parse_args(_expand(argv, aliases))
     try:
         return args.func(args)

@@ -95,6 +95,25 @@ def _commands_of(module) -> set[str]:
 def test_the_core_knows_only_its_own_commands():
     assert _commands_of(core_cli) == {"animate", "metrics", "plot", "visemes", "say", "align",
                                       "import", "demo"}
+    # the dispatcher's shortcut: a core command runs without the other parts being looked up
+    assert set(core_cli.COMMANDS) == _commands_of(core_cli)
+
+
+def test_a_core_command_starts_without_the_other_parts():
+    """`lipsync align ...` builds only the core's parser (no entry-point search: importing
+    importlib.metadata and scanning every installed package cost ~0.1 s of a one-line
+    command); any other command, or none, gets every part's."""
+    from lipsync_core.command import modules_for
+
+    assert modules_for(["align", "x.wav"]) == [core_cli]
+    assert modules_for(["stimuli", "build"]) is None and modules_for([]) is None
+    assert modules_for(["--help"]) is None
+    code = ("import sys; from lipsync_core.command import main\n"
+            "try:\n    main(['visemes', '--help'])\nexcept SystemExit:\n    pass\n"
+            "print('importlib.metadata' in sys.modules, 'stimuli' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-2:] == ["False", "False"], r.stdout
 
 
 def test_help_lists_every_command_under_its_part():

@@ -198,3 +198,25 @@ def test_speech_parked_in_a_pause_is_aligned_again(tmp_path, monkeypatch, text, 
     pauses = [(p.start, p.end) for p in result.phones[1:-1] if p.phoneme == "SIL"]
     if pause:
         assert any(s < pause[1] and e > pause[0] for s, e in pauses)
+
+
+def test_the_cmu_lookup_finds_what_a_scan_finds():
+    """The aligner finds a transcript's words in pocketsphinx's CMU dictionary by bisection,
+    which holds only while the file is sorted by word: both are checked, and the lookup gives
+    every variant line a full scan gives, for words at the ends, in the middle, with variants,
+    with apostrophes, and for words the dictionary lacks."""
+    from lipsync_core.speech.align import _cmu_text, cmu_lines
+
+    text = _cmu_text()
+    lines = [line for line in text.split("\n") if line]
+    heads = [line.split(" ", 1)[0].split("(", 1)[0] for line in lines]
+    assert heads == sorted(heads), "the CMU dictionary is no longer sorted by word"
+    rng = np.random.default_rng(3)
+    words = {heads[0], heads[-1], "read", "the", "a", "don't", "zzzzzz", "aaaaaa-not", "mother-in-law",
+             *(heads[i] for i in rng.integers(0, len(heads), 300))}
+    scan: dict[str, list[str]] = {}
+    for head, line in zip(heads, lines, strict=True):
+        scan.setdefault(head, []).append(line)
+    for w in words:
+        assert cmu_lines(text, w) == scan.get(w, []), w
+    assert len(cmu_lines(text, "read")) >= 2 and cmu_lines(text, "zzzzzz") == []

@@ -139,17 +139,50 @@ def _cmu_text() -> str:
     return Path(path).read_text(encoding="utf-8")
 
 
+def _head(text: str, at: int) -> tuple[str, int, int]:
+    """The word (without its ``(2)`` variant mark) of the line holding offset ``at``, and that
+    line's start and end offsets."""
+    start = text.rfind("\n", 0, at) + 1
+    end = text.find("\n", start)
+    end = len(text) if end < 0 else end
+    line = text[start:end]
+    return line.split(" ", 1)[0].split("(", 1)[0], start, end
+
+
+def cmu_lines(text: str, word: str) -> list[str]:
+    """Every line of the CMU dictionary ``text`` for ``word`` (its variants too), found by
+    bisection: the dictionary is sorted by word (a test holds pocketsphinx's copy to that), so
+    a word costs ~20 line reads where a scan of all 130k lines cost ~50 ms a transcript."""
+    lo, hi = 0, len(text)
+    while lo < hi:  # the first line whose word is >= word
+        mid = (lo + hi) // 2
+        head, start, end = _head(text, mid)
+        if head < word:
+            lo = end + 1
+        else:
+            hi = start
+    out = []
+    while lo < len(text):
+        head, start, end = _head(text, lo)
+        if head != word:
+            break
+        out.append(text[start:end])
+        lo = end + 1
+    return out
+
+
 def _dictionary(words: list[str], user: dict[str, str]) -> tuple[str, dict[str, str]]:
     """A pronunciation dictionary for just ``words`` (CMU format) and the words that took
     espeak-ng's pronunciation. The CMU dictionary's lines for them (every variant) are found by
-    one regular expression (~30 ms, where pocketsphinx takes ~150 ms to load all 130k words); a
-    user entry for a word the CMU dictionary has becomes one more variant the aligner may pick."""
+    bisection (`cmu_lines`, where pocketsphinx takes ~150 ms to load all 130k words); a user
+    entry for a word the CMU dictionary has becomes one more variant the aligner may pick."""
     wanted = sorted(set(words))
-    pattern = re.compile(r"^(" + "|".join(map(re.escape, wanted)) + r")(?:\(\d+\))? ([^\n]*)$", re.M)
     lines, have = [], {}
-    for m in pattern.finditer(_cmu_text()):
-        have.setdefault(m.group(1), []).append(m.group(2).split())
-        lines.append(m.group(0))
+    text = _cmu_text()
+    for w in wanted:
+        for line in cmu_lines(text, w):
+            have.setdefault(w, []).append(line.split(" ", 1)[1].split())
+            lines.append(line)
     oov: dict[str, str] = {}
     for w in wanted:
         if w in user:

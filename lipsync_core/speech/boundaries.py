@@ -55,6 +55,16 @@ def frame_energy(x: np.ndarray, sample_rate: int) -> np.ndarray:
     return np.sqrt(spec[:, band].mean(axis=1))
 
 
+def percentile(x: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` (linear between the order statistics), without importing
+    numpy.ma as np.percentile does (~35 ms of a one-line `lipsync align`)."""
+    s = np.sort(np.asarray(x, dtype=float))
+    pos = q / 100.0 * (len(s) - 1)
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, len(s) - 1)
+    return float(s[lo] + (s[hi] - s[lo]) * (pos - lo))
+
+
 def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) index runs where the boolean ``mask`` is true."""
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
@@ -68,7 +78,7 @@ def refine_stops(phones: list, x: np.ndarray, sample_rate: int = 16000) -> list:
     energy = frame_energy(np.asarray(x, dtype=np.float64), sample_rate)
     if not energy.size:
         return list(phones)
-    floor = QUIET_RATIO * float(np.percentile(energy, 90))
+    floor = QUIET_RATIO * percentile(energy, 90.0)
     quiet = energy < floor
     min_frames = int(round(MIN_CLOSURE / FRAME))
     runs = [r for r in true_runs(quiet) if r[1] - r[0] >= min_frames]
