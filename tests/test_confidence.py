@@ -155,3 +155,32 @@ def test_recognition_does_not_depend_on_what_came_before(recordings):
     first = recognize(*recordings[0][1:3]).tags.to_json()
     recognize(*recordings[1][1:3])
     assert recognize(*recordings[0][1:3]).tags.to_json() == first
+
+
+def _line(*phones):
+    """AlignedPhones laid end to end: (phoneme, seconds, gop, word index) each; words 'w0'..."""
+    from lipsync_core.speech.align import AlignedPhone
+
+    out, t = [], 0.0
+    for ph, dur, gop, w in phones:
+        out.append(AlignedPhone(ph, t, t + dur, None if w is None else f"w{w}", None if w is None else 0.9,
+                                gop, w))
+        t += dur
+    return out
+
+
+def test_a_phone_held_longer_than_its_manner_allows_is_refused_anywhere():
+    """Duration plausibility: a stop held 0.5 s, fitting only loosely, mid-line, has absorbed
+    words (the truncations the old last-word rule missed); the same stop fitting well, a vowel
+    of 0.7 s (phrase-final lengthening) and a drawn-out vowel that fits pass."""
+    from lipsync_core.speech.align import HELD_PHONE, implausible
+
+    ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
+    tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
+    assert implausible(_line(*ok, ("M", 0.1, -10, 1), ("AH", 0.12, -9, 1), *tail), 0.0) == []
+    held = implausible(_line(*ok, ("T", 0.5, -40, 1), ("AH", 0.12, -9, 1), *tail), 0.0)
+    assert len(held) == 1 and "T of 'w1' held 0.50 s" in held[0]
+    assert implausible(_line(*ok, ("T", 0.5, -12, 1), ("AH", 0.12, -9, 1), *tail), 0.0) == []
+    assert implausible(_line(*ok, ("AH", 0.7, -40, 1), ("M", 0.1, -9, 1), *tail), 0.0) == []
+    assert implausible(_line(*ok, ("OW", 1.5, -8, 1), *tail), 0.0) == []
+    assert implausible(_line(*ok, ("N", HELD_PHONE["sonorant"] + 0.05, -35, 1), *tail), 0.0)

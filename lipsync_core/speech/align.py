@@ -66,6 +66,18 @@ WORD_DROP = (60.0, 10.0)
 #: missing (a long phone that fits, a drawn-out final fricative or a held vowel, is speech; and
 #: inside a long recording a stray one is more likely an alignment slip than a missing word).
 LONG_PHONE = (0.3, -55.0)
+#: The longest a phone of each manner lasts in speech the transcript matches (s; a stop counts
+#: its closure): held longer, and fitting less than well (GOP under HELD_GOP), it has absorbed
+#: words the transcript lacks, anywhere in the line. On the ROC's right transcripts the longest
+#: were a stop 0.31 s, a nasal or approximant 0.30, a fricative 0.58, a vowel 0.68 (phrase-final
+#: lengthening); the limits leave 0.1 s above those. A drawn-out vowel that fits ("nooo") passes.
+HELD_PHONE = {"stop": 0.4, "sonorant": 0.45, "fricative": 0.7, "vowel": 0.8}
+HELD_GOP = -30.0
+_MANNER = {**dict.fromkeys(("P", "B", "T", "D", "K", "G", "CH", "JH"), "stop"),
+           **dict.fromkeys(("M", "N", "NG", "L", "R", "W", "Y"), "sonorant"),
+           **dict.fromkeys(("F", "V", "S", "Z", "SH", "ZH", "TH", "DH", "HH"), "fricative"),
+           **dict.fromkeys(("AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW",
+                            "OY", "UH", "UW"), "vowel")}
 #: A pause of at least PAUSE[0] s that fits silence worse than PAUSE[1], or worse than the
 #: recording's median word by PAUSE[2], holds speech the transcript does not have.
 PAUSE = (0.15, -40.0, 30.0)
@@ -344,8 +356,9 @@ def _phones(aligned: list, owner: list[Token]):
 def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDENCE) -> list[str]:
     """What in an alignment the audio does not support, one line each (times in s): a transcript
     whose words' mean confidence is under ``min_confidence``, words far under the recording's own
-    level (`WORD_DROP`), long phones that do not fit (`LONG_PHONE`: words were absorbed), and
-    pauses whose frames are speech (`PAUSE`)."""
+    level (`WORD_DROP`), long phones that do not fit (`LONG_PHONE`, and any phone held longer
+    than its manner allows, `HELD_PHONE`: words were absorbed), and pauses whose frames are
+    speech (`PAUSE`)."""
     out = []
     words: dict[int, list[AlignedPhone]] = {}
     for p in phones:
@@ -373,9 +386,13 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
     before_pause = {phones[k].word_index for k in range(len(phones) - 1)
                     if phones[k + 1].phoneme == "SIL" and phones[k].word_index is not None}
     for p in phones:
-        if (p.phoneme != "SIL" and p.end - p.start >= LONG_PHONE[0] and p.gop is not None
-                and p.gop < LONG_PHONE[1] and (p.word_index == last or p.word_index in before_pause)):
-            out.append(f"{p.phoneme} of {p.word!r} held {p.end - p.start:.2f} s at {p.start:.2f} s "
+        held = p.end - p.start
+        manner = _MANNER.get(p.phoneme)
+        if p.phoneme != "SIL" and p.gop is not None and (
+                (held >= LONG_PHONE[0] and p.gop < LONG_PHONE[1]
+                 and (p.word_index == last or p.word_index in before_pause))
+                or (manner is not None and held > HELD_PHONE[manner] and p.gop < HELD_GOP)):
+            out.append(f"{p.phoneme} of {p.word!r} held {held:.2f} s at {p.start:.2f} s "
                        "(words missing from the transcript?)")
         elif (p.phoneme == "SIL" and p.end - p.start >= PAUSE[0] and p.gop is not None
               and (p.gop < PAUSE[1] or p.gop < median - PAUSE[2])):
