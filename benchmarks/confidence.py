@@ -8,7 +8,8 @@ Cases: sentences of benchmarks/sentences.txt spoken by espeak-ng (160 wpm; 120 a
 reverberation (an exponentially decaying noise tail, RT60 0.5 s) and through a lossy codec (Ogg
 Vorbis at its lowest quality). Each against four transcripts: the right one, a wrong one (the next
 sentence's), a truncated one (the last two words dropped) and one with two extra words. A case is
-refused when the alignment fails or `implausible` finds anything at the given minimum confidence.
+refused when the alignment fails or `implausible` (at the given minimum confidence) or
+`speech_in_pauses` finds anything.
 """
 
 from __future__ import annotations
@@ -87,7 +88,8 @@ def measure(texts: list[str]) -> list[dict]:
     """One row per case: voice, condition, kind, and what the aligner found (``failed``; the
     lowest word confidence; the threshold-free findings)."""
     from lipsync_core.errors import InputError
-    from lipsync_core.speech.align import align, implausible
+    from lipsync_core.speech.align import _loud_silence, align, implausible, speech_in_pauses
+    from lipsync_core.speech.audio import to_mono
 
     rows = []
     by_voice: dict[str, list] = {}
@@ -102,12 +104,16 @@ def measure(texts: list[str]) -> list[dict]:
                     row = {"voice": label, "condition": condition, "kind": kind, "failed": False,
                            "min_confidence": 1.0, "other": [], "confidence": []}
                     try:
-                        a = align(y, sr, tr, force=True)
+                        # the phones as the checks see them (before the stop refinement,
+                        # which decides nothing); the longest speech-loud run in a pause
+                        a = align(y, sr, tr, force=True, stops=False)
+                        y16 = to_mono(y, sr, 16000)
+                        row["loud_pause"] = _loud_silence(a.phones, y16)[1]
                         row["confidence"] = a.confidence
                         row["phones"] = [(q.phoneme, round(q.end - q.start, 3), q.gop,
                                           q.word_index) for q in a.phones]
                         row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
-                        row["other"] = implausible(a.phones, 0.0)
+                        row["other"] = implausible(a.phones, 0.0) + speech_in_pauses(a.phones, y16)
                     except InputError:
                         row["failed"] = True
                     rows.append(row)

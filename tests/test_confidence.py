@@ -184,3 +184,30 @@ def test_a_phone_held_longer_than_its_manner_allows_is_refused_anywhere():
     assert implausible(_line(*ok, ("AH", 0.7, -40, 1), ("M", 0.1, -9, 1), *tail), 0.0) == []
     assert implausible(_line(*ok, ("OW", 1.5, -8, 1), *tail), 0.0) == []
     assert implausible(_line(*ok, ("N", HELD_PHONE["sonorant"] + 0.05, -35, 1), *tail), 0.0)
+
+
+def test_a_pause_as_loud_as_the_words_is_speech_the_transcript_lacks():
+    """Under noise the silence model takes missing words at a good fit; their loudness still
+    shows: a pause holding 0.4 s as loud as the words is refused, 0.2 s (a breath, a click)
+    is not, nor is a quiet pause."""
+    from lipsync_core.speech.align import SPEECH_IN_PAUSE, speech_in_pauses
+
+    rng = np.random.default_rng(0)
+    phones = _line(("SIL", 0.3, -5, None), ("K", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("T", 0.1, -12, 0),
+                   ("SIL", 1.0, -8, None), ("S", 0.1, -10, 1), ("IY", 0.2, -9, 1), ("SIL", 0.3, -5, None))
+    x = 0.001 * rng.standard_normal(int(2.3 * 16000))
+    for p in phones:
+        if p.phoneme != "SIL":
+            a, b = round(p.start * 16000), round(p.end * 16000)
+            x[a:b] = 0.2 * rng.standard_normal(b - a)
+
+    def with_burst(seconds):
+        y = x.copy()
+        a = int(0.9 * 16000)
+        y[a:a + int(seconds * 16000)] = 0.2 * rng.standard_normal(int(seconds * 16000))
+        return y
+
+    assert speech_in_pauses(phones, x) == []
+    assert speech_in_pauses(phones, with_burst(0.2)) == []
+    found = speech_in_pauses(phones, with_burst(SPEECH_IN_PAUSE + 0.1))
+    assert len(found) == 1 and "speech at 0.70-1.70 s" in found[0]

@@ -66,11 +66,12 @@ WORD_DROP = (60.0, 10.0)
 #: missing (a long phone that fits, a drawn-out final fricative or a held vowel, is speech; and
 #: inside a long recording a stray one is more likely an alignment slip than a missing word).
 LONG_PHONE = (0.3, -55.0)
-#: The longest a phone of each manner lasts in speech the transcript matches (s; a stop counts
-#: its closure): held longer, and fitting less than well (GOP under HELD_GOP), it has absorbed
+#: The longest a phone of each manner lasts in speech the transcript matches (s, as the aligner
+#: segments it): held longer, and fitting less than well (GOP under HELD_GOP), it has absorbed
 #: words the transcript lacks, anywhere in the line. On the ROC's right transcripts the longest
-#: were a stop 0.31 s, a nasal or approximant 0.30, a fricative 0.58, a vowel 0.68 (phrase-final
-#: lengthening); the limits leave 0.1 s above those. A drawn-out vowel that fits ("nooo") passes.
+#: were a stop 0.31 s (its closure included, which the check does not even count), a nasal or
+#: approximant 0.30, a fricative 0.58, a vowel 0.68 (phrase-final lengthening); the limits leave
+#: 0.1 s above those. A drawn-out vowel that fits ("nooo") passes.
 HELD_PHONE = {"stop": 0.4, "sonorant": 0.45, "fricative": 0.7, "vowel": 0.8}
 HELD_GOP = -30.0
 _MANNER = {**dict.fromkeys(("P", "B", "T", "D", "K", "G", "CH", "JH"), "stop"),
@@ -78,6 +79,11 @@ _MANNER = {**dict.fromkeys(("P", "B", "T", "D", "K", "G", "CH", "JH"), "stop"),
            **dict.fromkeys(("F", "V", "S", "Z", "SH", "ZH", "TH", "DH", "HH"), "fricative"),
            **dict.fromkeys(("AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW",
                             "OY", "UH", "UW"), "vowel")}
+#: A pause that still holds this long a run (s) of frames as loud as the words, after the
+#: retries (`PAUSE_PROBS`) could not free it, holds speech the transcript lacks: the silence
+#: model takes missing words at a good fit under noise, so the fit alone misses them. On the
+#: ROC's right transcripts the longest such run was 0.21 s (a natural recording at 10 dB SNR).
+SPEECH_IN_PAUSE = 0.3
 #: A pause of at least PAUSE[0] s that fits silence worse than PAUSE[1], or worse than the
 #: recording's median word by PAUSE[2], holds speech the transcript does not have.
 PAUSE = (0.15, -40.0, 30.0)
@@ -264,9 +270,9 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     `GOP_SCALE`), carried by its tags.
 
     Raises `InputError` (naming ``source``) when the transcript has no words, the alignment fails,
-    the aligned words differ from the transcript, or `implausible` finds something (the words'
-    mean confidence under ``min_confidence``, a word far under the others, a long phone that does
-    not fit, a pause that holds speech): never returns partial
+    the aligned words differ from the transcript, or `implausible` or `speech_in_pauses` finds
+    something (the words' mean confidence under ``min_confidence``, a word far under the others,
+    a long phone that does not fit, a pause that holds speech): never returns partial
     tags. With ``force`` the last three are listed in ``flagged`` instead.
     """
     visemes = visemes or default_visemes()
@@ -294,7 +300,7 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
             continue
         if _loud_silence(again[0], x)[1] < RETRY_LOUD_RUN and _keeps_pauses(phones, again[0], x):
             phones, word_times = again
-    problems = implausible(phones, min_confidence)
+    problems = implausible(phones, min_confidence) + speech_in_pauses(phones, x)
     if problems and not force:
         raise InputError("; ".join(problems) + " (is the transcript right? --force keeps the "
                          "alignment, flagged)", source)
@@ -399,6 +405,16 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
             out.append(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript (it "
                        "aligned as a pause)")
     return out
+
+
+def speech_in_pauses(phones: list[AlignedPhone], x: np.ndarray) -> list[str]:
+    """The aligned pause holding a run of at least `SPEECH_IN_PAUSE` s of frames as loud as the
+    words (``x``: the audio, 16 kHz mono), one line, or nothing."""
+    pause, run = _loud_silence(phones, x)
+    if pause is None or run < SPEECH_IN_PAUSE:
+        return []
+    return [f"speech at {pause.start:.2f}-{pause.end:.2f} s is not in the transcript ({run:.2f} s "
+            "of it as loud as the words aligned as a pause)"]
 
 
 def _rms(x: np.ndarray, a: float, b: float) -> float:
