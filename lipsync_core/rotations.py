@@ -58,14 +58,13 @@ def matrices(yaw, pitch, roll=0.0) -> np.ndarray:
 def clip_angles(clip: Clip, times, part: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(yaw, pitch, roll) in degrees of ``part`` ("head" or "eyes") at ``times`` (s), or None
     when the clip carries none of that part's channels (a neutral or version-1 clip)."""
-    names = PARTS[part]
-    if not any(n is not None and n in clip.curves for n in names):
+    if part not in rotating_parts(clip):
         return None
     t = np.atleast_1d(np.asarray(times, float))
-    return tuple(clip.curves[n](t) if n is not None and n in clip.curves else np.zeros(len(t))
-                 for n in names)  # type: ignore[return-value]
+    return tuple(clip.curves[n](t) if n in clip.curves else np.zeros(len(t))
+                 for n in PARTS[part])  # type: ignore[return-value]
 
 
 def rotating_parts(clip: Clip) -> tuple[str, ...]:
-    """The parts (`PARTS`) the clip turns."""
-    return tuple(p for p, names in PARTS.items() if any(n is not None and n in clip.curves for n in names))
+    """The parts (`PARTS`) the clip turns: those with any of their channels in the clip."""
+    return tuple(p for p, names in PARTS.items() if any(n in clip.curves for n in names))

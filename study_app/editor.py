@@ -8,6 +8,7 @@ and keeps the previous version as ``NAME.bak.json``. Exports go through the same
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import shutil
@@ -146,7 +147,11 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     duration = len(samples) / sr
     from lipsync_core.speech.audio import to_mono
 
-    voice = (to_mono(samples, sr, 16000), 16000)  # the expressive layer's loudness and pitch
+    @functools.cache
+    def voice() -> tuple[np.ndarray, int]:
+        """The recording as the expressive layer reads it (loudness and pitch), made on its first
+        use: resampling other rates imports scipy.signal (~1 s), which no plain edit needs."""
+        return to_mono(samples, sr, 16000), 16000
     cache = Path(cache) if cache else tags_path.parent / ".lipsync-edit"
     face, face_info = _avatar(character, retarget)
     app = FastAPI(title="lipsync edit", version="1")
@@ -208,7 +213,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     async def solve(s: Solve) -> Response:  # on the loop: a thread hop costs more than the solve
         t0 = time.perf_counter()
         out = solve_payload(parse(s.tags), visemes, s.methods, s.max_velocity, s.velocity_mode, face,
-                            s, voice)
+                            s, voice() if s.expressive else None)
         out["solve_ms"] = (time.perf_counter() - t0) * 1000
         # Serialized here: FastAPI's encoder walks every float of the curves (~10 ms a line).
         return Response(json.dumps(out, separators=(",", ":")), media_type="application/json")
@@ -234,7 +239,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     def export(e: Export) -> dict:
         track = parse(e.tags)
         opts = SolverOptions(max_velocity=e.max_velocity or math.inf, velocity_mode=e.velocity_mode)
-        clip = layered_clip(track, e.method, visemes, opts, e, voice)
+        clip = layered_clip(track, e.method, visemes, opts, e, voice() if e.expressive else None)
         stem = tags_path.name.removesuffix(".json").removesuffix(".tags")
         suffix = {"clip": "clip.json", "glb": "glb", "mp4": "mp4"}[e.kind]
         out = tags_path.with_name(f"{stem}.{e.method}.{suffix}")
