@@ -8,8 +8,7 @@ Cases: sentences of benchmarks/sentences.txt spoken by espeak-ng (160 wpm; 120 a
 reverberation (an exponentially decaying noise tail, RT60 0.5 s) and through a lossy codec (Ogg
 Vorbis at its lowest quality). Each against four transcripts: the right one, a wrong one (the next
 sentence's), a truncated one (the last two words dropped) and one with two extra words. A case is
-refused when the alignment fails or `implausible` (at the given minimum confidence) or
-`speech_in_pauses` finds anything.
+refused when the alignment fails or `findings` (at the given minimum confidence) lists anything.
 """
 
 from __future__ import annotations
@@ -88,7 +87,7 @@ def measure(texts: list[str]) -> list[dict]:
     """One row per case: voice, condition, kind, and what the aligner found (``failed``; the
     lowest word confidence; the threshold-free findings)."""
     from lipsync_core.errors import InputError
-    from lipsync_core.speech.align import _loud_silence, align, implausible, speech_in_pauses
+    from lipsync_core.speech.align import _loud_silence, align, findings
     from lipsync_core.speech.audio import to_mono
 
     rows = []
@@ -113,7 +112,7 @@ def measure(texts: list[str]) -> list[dict]:
                         row["phones"] = [(q.phoneme, round(q.end - q.start, 3), q.gop,
                                           q.word_index) for q in a.phones]
                         row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
-                        row["other"] = implausible(a.phones, 0.0) + speech_in_pauses(a.phones, y16)
+                        row["other"] = findings(a.phones, y16, 0.0)
                     except InputError:
                         row["failed"] = True
                     rows.append(row)
@@ -123,7 +122,7 @@ def measure(texts: list[str]) -> list[dict]:
 
 def refused(row: dict, threshold: float) -> bool:
     """The aligner's verdict at ``min_confidence`` = ``threshold``: ``other`` holds what
-    `implausible` finds at 0 (everything but the mean-confidence rule)."""
+    `findings` lists at 0 (everything but the mean-confidence rule)."""
     if row["failed"] or row["other"]:
         return True
     conf = row["confidence"]

@@ -211,3 +211,86 @@ def test_a_pause_as_loud_as_the_words_is_speech_the_transcript_lacks():
     assert speech_in_pauses(phones, with_burst(0.2)) == []
     found = speech_in_pauses(phones, with_burst(SPEECH_IN_PAUSE + 0.1))
     assert len(found) == 1 and "speech at 0.70-1.70 s" in found[0]
+
+
+def _loop(*segs):
+    """LoopPhones laid end to end: (name, frames, score per frame) each."""
+    from lipsync_core.speech.phoneloop import LoopPhone
+
+    out, f = [], 0
+    for name, frames, score in segs:
+        out.append(LoopPhone(name, f, frames, score))
+        f += frames
+    return out
+
+
+def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
+    """A phone the free decode hears as six phones that each fit it far better has taken the
+    words a truncated transcript lacks; heard as six that fit about as well (a long vowel the
+    decode splits), or as pauses, it has not; a line whose phones all fit far worse than the
+    decode does not fit the audio."""
+    from dataclasses import replace
+
+    from lipsync_core.speech.align import ABSORBED, LOOP_FIT, against_loop
+
+    absorbed = _line(("SIL", 0.2, -5, None), ("K", 0.1, -20, 0), ("AE", 0.2, -15, 0), ("OW", 0.6, -60, 1))
+    head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
+    tail = [(ph, 10, -8) for ph in ("OW", "L", "AH", "V", "S", "UW")]
+    found = against_loop(absorbed, _loop(*head, *tail))
+    assert ABSORBED[0] <= 6
+    assert len(found) == 1 and "OW of 'w1' at 0.50-1.10 s holds 6 phones" in found[0]
+    fits = [replace(p, gop=-15.0) for p in absorbed]
+    assert against_loop(fits, _loop(*head, *tail)) == []
+    pauses = [("SIL", 10, -8), ("+NSN+", 10, -8)] * 3
+    assert against_loop(absorbed, _loop(*head, *pauses)) == []
+    bad = [replace(p, gop=LOOP_FIT - 15) for p in absorbed[:3]]
+    found = against_loop(bad, _loop(*head))
+    assert len(found) == 1 and "does not fit the audio" in found[0]
+    assert against_loop(absorbed, []) == []
+
+
+def test_a_long_aspiration_is_refused_even_when_it_fits():
+    """HH's model fits any breathy frame: a wrong transcript's first HH took 0.6 s of other words
+    at a GOP of -1, which the fit-gated duration rule let through."""
+    from lipsync_core.speech.align import HELD_PHONE, implausible
+
+    tail = [("EH", 0.12, -9, 0), ("L", 0.08, -10, 0), ("OW", 0.2, -9, 0), ("SIL", 0.3, -5, None)]
+    assert implausible(_line(("HH", 0.15, -1, 0), *tail), 0.0) == []
+    held = implausible(_line(("HH", HELD_PHONE["aspiration"] + 0.2, -1, 0), *tail), 0.0)
+    assert len(held) == 1 and "HH of 'w0' held 0.60 s" in held[0]
+
+
+def test_a_truncated_espeak_line_is_refused_by_the_free_decode():
+    """espeak-ng's 'Please bring my brother a bowl of soup.' against the transcript without its
+    last two words: the aligner puts 'of soup' into the OW of 'bowl' (0.8 s), which the old
+    checks passed; the free decode hears OW L AH V S UW there."""
+    from lipsync_core.speech.audio import to_mono
+    from lipsync_core.speech.phoneloop import phone_loop
+    from lipsync_core.speech.tts import say
+
+    text = "Please bring my brother a bowl of soup."
+    sp = say(text)
+    x = sp.audio / 32768.0
+    assert align(x, sp.sample_rate, text).flagged == []
+    with pytest.raises(InputError, match="of 'bowl' at .* holds [5-9] phones of a free decode"):
+        align(x, sp.sample_rate, "Please bring my brother a bowl")
+    y = to_mono(x, sp.sample_rate, 16000)
+    loop = phone_loop(y)  # covers the audio, each frame once
+    assert loop[0].start == 0
+    assert all(a.start + a.frames == b.start for a, b in zip(loop, loop[1:], strict=False))
+    assert abs(loop[-1].start + loop[-1].frames - len(y) / 160) <= 2
+
+
+@natural
+def test_a_phone_loop_that_lost_its_path_is_decoded_again_with_a_wider_beam(recordings):
+    """At a beam of 1e-10 pocketsphinx's phone loop hears the 7 s LibriVox sentence as one 5.8 s
+    W; the decode notices (a speech phone over COLLAPSED) and searches again wider."""
+    from lipsync_core.speech.audio import to_mono
+    from lipsync_core.speech.phoneloop import COLLAPSED, _decode, phone_loop
+
+    name, x, sr, _ = max(recordings, key=lambda r: len(r[1]) / r[2])
+    y = to_mono(np.asarray(x, float), sr, 16000)
+    narrow = {"lw": 2.0, "beam": 1e-10, "pbeam": 1e-10}
+    assert max(p.frames for p in _decode(y, narrow) if p.speech) * 0.01 > COLLAPSED, name
+    again = phone_loop(y, narrow)
+    assert len(again) > 40 and max(p.frames for p in again if p.speech) * 0.01 <= COLLAPSED

@@ -22,7 +22,17 @@ from lipsync_core.speech.audio import read_audio, to_int16, to_mono
 from lipsync_core.speech.boundaries import refine_stops
 from lipsync_core.speech.espeak import text_to_phonemes
 from lipsync_core.speech.normalize import Token, bare_word, normalize
+from lipsync_core.speech.phoneloop import (
+    LoopPhone,
+    PendingLoop,
+    frame_scores,
+    llr,
+    phone_loop,
+    speech_spanned,
+    start_phone_loop,
+)
 from lipsync_core.speech.phonemes import espeak_to_arpabet
+from lipsync_core.speech.sphinx import new_decoder
 from lipsync_core.tags import MIN_GAP, TagTrack, build_track
 from lipsync_core.visemes import CMU_PHONEMES, VisemeSet, default_visemes
 
@@ -72,11 +82,14 @@ LONG_PHONE = (0.3, -55.0)
 #: were a stop 0.31 s (its closure included, which the check does not even count), a nasal or
 #: approximant 0.30, a fricative 0.58, a vowel 0.68 (phrase-final lengthening); the limits leave
 #: 0.1 s above those. A drawn-out vowel that fits ("nooo") passes.
-HELD_PHONE = {"stop": 0.4, "sonorant": 0.45, "fricative": 0.7, "vowel": 0.8}
+#: HH (aspiration, at most 0.22 s there) is held to 0.4 s whatever its fit: its model fits any
+#: breathy frame, and a wrong transcript's HH took 0.5-1.1 s of other words at a GOP of -1.
+HELD_PHONE = {"stop": 0.4, "sonorant": 0.45, "fricative": 0.7, "vowel": 0.8, "aspiration": 0.4}
 HELD_GOP = -30.0
 _MANNER = {**dict.fromkeys(("P", "B", "T", "D", "K", "G", "CH", "JH"), "stop"),
            **dict.fromkeys(("M", "N", "NG", "L", "R", "W", "Y"), "sonorant"),
-           **dict.fromkeys(("F", "V", "S", "Z", "SH", "ZH", "TH", "DH", "HH"), "fricative"),
+           **dict.fromkeys(("F", "V", "S", "Z", "SH", "ZH", "TH", "DH"), "fricative"),
+           "HH": "aspiration",
            **dict.fromkeys(("AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW",
                             "OY", "UH", "UW"), "vowel")}
 #: A pause that still holds this long a run (s) of frames as loud as the words, after the
@@ -87,6 +100,15 @@ SPEECH_IN_PAUSE = 0.3
 #: A pause of at least PAUSE[0] s that fits silence worse than PAUSE[1], or worse than the
 #: recording's median word by PAUSE[2], holds speech the transcript does not have.
 PAUSE = (0.15, -40.0, 30.0)
+#: Against the free phone decode of the same audio (`lipsync_core.speech.phoneloop`): a
+#: transcript whose phones fit, on average, worse than LOOP_FIT per frame than the decode's does
+#: not fit the audio (the right transcripts' lowest over the ROC's cases and held-out sentences:
+#: -31; the wrong ones that the confidence rules let through reach -74), and a phone spanning at
+#: least ABSORBED[0] of the decode's speech phones while fitting worse than ABSORBED[1] has
+#: absorbed words the transcript lacks (right transcripts' most: 4, where a long vowel or a
+#: fricative is heard as a few; a truncated line's last phone spans 5-8).
+LOOP_FIT = -35.0
+ABSORBED = (5, -25.0)
 #: The values above come from `benchmarks/alignment.py --roc` (docs/speech.md): right, wrong,
 #: truncated and extra-word transcripts over 7 voices (natural recordings among them) and 6
 #: conditions.
@@ -218,23 +240,6 @@ def _dictionary(words: list[str], user: dict[str, str]) -> tuple[str, dict[str, 
     return "\n".join(lines) + "\n", oov
 
 
-def new_decoder(dictionary_text: str, **config):
-    """A fresh pocketsphinx decoder (``config``: its options) over ``dictionary_text`` (CMU
-    format). Fresh every time: a decoder carries feature state from one utterance to the next
-    (the same audio aligned after another gave another path, measured), and with a small
-    dictionary it loads in ~30 ms."""
-    import tempfile
-
-    import pocketsphinx
-
-    with tempfile.NamedTemporaryFile("w", suffix=".dict", delete=False, encoding="utf-8") as f:
-        f.write(dictionary_text)
-    try:
-        return pocketsphinx.Decoder(loglevel="FATAL", dict=f.name, **config)
-    finally:
-        Path(f.name).unlink(missing_ok=True)
-
-
 def _decoder(dictionary_text: str, beam: int, probs: tuple[float, float]):
     """The aligner's decoder for one beam setting and pause probabilities."""
     return new_decoder(dictionary_text, lm=None, bestpath=False, silprob=probs[0], fillprob=probs[1],
@@ -270,10 +275,10 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     `GOP_SCALE`), carried by its tags.
 
     Raises `InputError` (naming ``source``) when the transcript has no words, the alignment fails,
-    the aligned words differ from the transcript, or `implausible` or `speech_in_pauses` finds
-    something (the words' mean confidence under ``min_confidence``, a word far under the others,
-    a long phone that does not fit, a pause that holds speech): never returns partial
-    tags. With ``force`` the last three are listed in ``flagged`` instead.
+    the aligned words differ from the transcript, or `findings` lists something (the words' mean
+    confidence under ``min_confidence``, a word far under the others, a long phone that does not
+    fit, a pause that holds speech, phones a free phone decode explains far better): never
+    returns partial tags. With ``force`` the findings are listed in ``flagged`` instead.
     """
     visemes = visemes or default_visemes()
     tokens = normalize(text)
@@ -286,6 +291,28 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     words = [w for t in tokens for w in t.words]
     dictionary = dictionary or {}
 
+    pending = start_phone_loop(x)
+    try:
+        phones, word_times, oov, problems = _aligned(pcm, x, words, owner, dictionary, source,
+                                                     duration, min_confidence, pending)
+    finally:
+        pending.cancel()
+    if problems and not force:
+        raise InputError("; ".join(problems) + " (is the transcript right? --force keeps the "
+                         "alignment, flagged)", source)
+    if stops:
+        phones = refine_stops(phones, x, 16000)
+    by_word = {p.word_index: p.confidence for p in phones if p.word_index is not None}
+    confidence = [by_word[i] for i in range(len(word_times))]
+    return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov,
+                     confidence, problems)
+
+
+def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
+             dictionary: dict[str, str], source: str, duration: float, min_confidence: float,
+             pending: PendingLoop):
+    """`align`'s search: the phones, word times, words that took espeak-ng's pronunciation, and
+    the checks' findings."""
     aligned, oov = _align_words(pcm, words, dictionary, PAUSE_PROBS[0], source, duration)
     phones, word_times = _phones(aligned, owner)
     for probs in PAUSE_PROBS[1:]:
@@ -300,16 +327,7 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
             continue
         if _loud_silence(again[0], x)[1] < RETRY_LOUD_RUN and _keeps_pauses(phones, again[0], x):
             phones, word_times = again
-    problems = implausible(phones, min_confidence) + speech_in_pauses(phones, x)
-    if problems and not force:
-        raise InputError("; ".join(problems) + " (is the transcript right? --force keeps the "
-                         "alignment, flagged)", source)
-    if stops:
-        phones = refine_stops(phones, x, 16000)
-    by_word = {p.word_index: p.confidence for p in phones if p.word_index is not None}
-    confidence = [by_word[i] for i in range(len(word_times))]
-    return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov,
-                     confidence, problems)
+    return phones, word_times, oov, findings(phones, x, min_confidence, pending())
 
 
 def _align_words(pcm: bytes, words: list[str], dictionary: dict[str, str],
@@ -397,7 +415,8 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
         if p.phoneme != "SIL" and p.gop is not None and (
                 (held >= LONG_PHONE[0] and p.gop < LONG_PHONE[1]
                  and (p.word_index == last or p.word_index in before_pause))
-                or (manner is not None and held > HELD_PHONE[manner] and p.gop < HELD_GOP)):
+                or (manner is not None and held > HELD_PHONE[manner]
+                    and (p.gop < HELD_GOP or manner == "aspiration"))):
             out.append(f"{p.phoneme} of {p.word!r} held {held:.2f} s at {p.start:.2f} s "
                        "(words missing from the transcript?)")
         elif (p.phoneme == "SIL" and p.end - p.start >= PAUSE[0] and p.gop is not None
@@ -415,6 +434,38 @@ def speech_in_pauses(phones: list[AlignedPhone], x: np.ndarray) -> list[str]:
         return []
     return [f"speech at {pause.start:.2f}-{pause.end:.2f} s is not in the transcript ({run:.2f} s "
             "of it as loud as the words aligned as a pause)"]
+
+
+def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]:
+    """What the free phone decode of the same audio (``loop``, `phoneloop.phone_loop`) says the
+    alignment's ``phones`` miss, one line each (times in s): phones that fit far worse on average
+    than the decode (`LOOP_FIT`), and single phones that hold several of its phones (`ABSORBED`)."""
+    if not loop:
+        return []
+    scores = frame_scores(loop, max(p.start + p.frames for p in loop))
+    rated = [(p, d) for p in phones if p.phoneme != "SIL" and p.gop is not None
+             and (d := llr(p.gop, p.start, p.end, scores)) is not None]
+    if not rated:
+        return []
+    out = []
+    mean = float(np.mean([d for _, d in rated]))
+    if mean < LOOP_FIT:
+        out.append(f"the transcript does not fit the audio: its phones fit {-mean:.0f} per frame "
+                   f"worse than a free phone decode of it (limit {-LOOP_FIT:g})")
+    for p, d in rated:
+        if d < ABSORBED[1] and (n := speech_spanned(loop, p.start, p.end)) >= ABSORBED[0]:
+            out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
+                       "of a free decode that fit it better (words missing from the transcript?)")
+    return out
+
+
+def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
+             loop: list[LoopPhone] | None = None) -> list[str]:
+    """Everything the checks find in an alignment (``x``: the audio, 16 kHz mono): `implausible`,
+    `speech_in_pauses` and `against_loop` (``loop``: the free phone decode of ``x``, decoded here
+    when not given, ~0.07 s per second of audio)."""
+    return (implausible(phones, min_confidence) + speech_in_pauses(phones, x)
+            + against_loop(phones, phone_loop(x) if loop is None else loop))
 
 
 def _rms(x: np.ndarray, a: float, b: float) -> float:

@@ -9,7 +9,6 @@ as in the aligner (`lipsync_core.speech.boundaries`).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -20,32 +19,16 @@ from lipsync_core.speech.align import (
     MIN_SILENCE,
     AlignedPhone,
     Alignment,
-    new_decoder,
     tags_from_phones,
 )
-from lipsync_core.speech.audio import read_audio, to_int16, to_mono
+from lipsync_core.speech.audio import read_audio, to_mono
 from lipsync_core.speech.boundaries import refine_stops
+from lipsync_core.speech.phoneloop import phone_loop
 from lipsync_core.speech.tts import STOPS
 from lipsync_core.visemes import CMU_PHONEMES, VisemeSet, default_visemes
 
 #: A pause or noise this short (s) right before a recognized stop is the stop's closure.
 MAX_CLOSURE_GAP = 0.15
-#: pocketsphinx reports a segment's acoustic score as a probability; its log base.
-LOG_BASE = 1.0001
-#: Phone-loop settings: the language-model weight keeps the recognizer from chattering (many
-#: one-frame phones); measured on the alignment benchmark's sentences.
-LOOP = {"lw": 2.0, "beam": 1e-20, "pbeam": 1e-20}
-
-
-def _decoder():
-    """A fresh phone-loop decoder (`new_decoder`). The phone search needs no word dictionary; a
-    one-word one keeps pocketsphinx from loading all 130k words (~0.15 s)."""
-    import os
-
-    import pocketsphinx
-
-    model = os.path.join(os.path.dirname(pocketsphinx.__file__), "model", "en-us", "en-us-phone.lm.bin")
-    return new_decoder("a AH\n", allphone=model, lm=None, backtrace=True, **LOOP)
 
 
 def recognize(samples: np.ndarray, sample_rate: int, visemes: VisemeSet | None = None,
@@ -55,16 +38,11 @@ def recognize(samples: np.ndarray, sample_rate: int, visemes: VisemeSet | None =
     visemes = visemes or default_visemes()
     x = to_mono(samples, sample_rate, 16000)
     duration = len(x) / 16000
-    dec = _decoder()
-    dec.start_utt()
-    dec.process_raw(to_int16(x).tobytes(), full_utt=True)
-    dec.end_utt()
-    segs = [(s.word, s.start_frame, s.end_frame - s.start_frame + 1, s.ascore) for s in dec.seg()]
+    segs = [(p.name, p.start, p.frames, p.score) for p in phone_loop(x)]
     known = set(CMU_PHONEMES)
     phones: list[AlignedPhone] = []
     closure_from = None
-    for k, (name, start, frames, prob) in enumerate(segs):
-        gop = math.log(max(prob, 1e-300)) / math.log(LOG_BASE) / max(frames, 1)
+    for k, (name, start, frames, gop) in enumerate(segs):
         a, b = start * FRAME, (start + frames) * FRAME
         if name not in known:  # SIL and the noise fillers: a pause
             nxt = segs[k + 1][0] if k + 1 < len(segs) else None
