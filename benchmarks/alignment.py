@@ -121,6 +121,9 @@ def run_rhubarb(wav: Path, text: str, tmp: Path) -> tuple[list[tuple[float, floa
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--limit", type=int, help="only the first N sentences")
+    ap.add_argument("--skip", type=int, default=0,
+                    help="with --roc: start at this sentence (a held-out set; natural recordings "
+                         "only when 0)")
     ap.add_argument("--no-peer", action="store_true", help="skip Rhubarb")
     ap.add_argument("--voices", default="espeak,festival:slt,festival:kal",
                     help="ENGINE[:VOICE],... (default %(default)s; Festival's left out where it "
@@ -143,7 +146,7 @@ def main() -> int:
 
         from lipsync_core.speech.align import MIN_CONFIDENCE
 
-        rows = measure(sentences()[: args.limit or 12])
+        rows = measure(sentences()[args.skip: args.skip + (args.limit or 12)], natural=not args.skip)
         print_roc(rows, MIN_CONFIDENCE)
         if args.json:
             Path(args.json).write_text(json.dumps(rows), encoding="utf-8")

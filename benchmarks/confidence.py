@@ -60,8 +60,9 @@ def transcripts(text: str, other: str) -> dict[str, str]:
     return out
 
 
-def voices(texts: list[str]) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
-    """(voice, index, float audio, rate, transcript) for every synthetic and natural recording."""
+def voices(texts: list[str], natural: bool = True) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
+    """(voice, index, float audio, rate, transcript) for every synthetic recording and, with
+    ``natural``, every natural one."""
     from lipsync_core.speech.tts import say
 
     for label, kw in ESPEAK_VARIANTS.items():
@@ -75,6 +76,8 @@ def voices(texts: list[str]) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
             for i, text in enumerate(texts):
                 audio, sr, _ = synthesize(text, name)
                 yield f"festival {name}", i, audio, sr, text
+    if not natural:
+        return
     try:
         from natural_speech import clips
         for i, (_, x, sr, text) in enumerate(clips()):
@@ -83,7 +86,7 @@ def voices(texts: list[str]) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
         print(f"natural recordings left out ({e})", file=sys.stderr)
 
 
-def measure(texts: list[str]) -> list[dict]:
+def measure(texts: list[str], natural: bool = True) -> list[dict]:
     """One row per case: voice, condition, kind, and what the aligner found (``failed``; the
     lowest word confidence; the threshold-free findings)."""
     from lipsync_core.errors import InputError
@@ -92,7 +95,7 @@ def measure(texts: list[str]) -> list[dict]:
 
     rows = []
     by_voice: dict[str, list] = {}
-    for v in voices(texts):
+    for v in voices(texts, natural):
         by_voice.setdefault(v[0], []).append(v)
     for label, items in by_voice.items():
         for n, (_, i, x, sr, text) in enumerate(items):

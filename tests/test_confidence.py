@@ -294,3 +294,35 @@ def test_a_phone_loop_that_lost_its_path_is_decoded_again_with_a_wider_beam(reco
     assert max(p.frames for p in _decode(y, narrow) if p.speech) * 0.01 > COLLAPSED, name
     again = phone_loop(y, narrow)
     assert len(again) > 40 and max(p.frames for p in again if p.speech) * 0.01 <= COLLAPSED
+
+
+def test_the_phone_loop_decoded_beside_the_alignment_equals_the_one_decoded_in_line():
+    """The forked decode (`start_phone_loop`) returns what `phone_loop` does; a cancelled one
+    leaves no child behind; with a second thread running it does not fork."""
+    import os
+    import threading
+
+    from lipsync_core.speech.audio import to_mono
+    from lipsync_core.speech.phoneloop import phone_loop, start_phone_loop
+    from lipsync_core.speech.tts import say
+
+    sp = say("Can you keep a secret?")
+    y = to_mono(sp.audio / 32768.0, sp.sample_rate, 16000)
+    pending = start_phone_loop(y)
+    forked = pending._pid is not None
+    assert forked == (len(os.sched_getaffinity(0)) > 1)
+    assert pending() == phone_loop(y)
+    cancelled = start_phone_loop(y)
+    pid = cancelled._pid
+    cancelled.cancel()
+    if pid is not None:
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert start_phone_loop(y)._pid is None
+    finally:
+        stop.set()
+        other.join()

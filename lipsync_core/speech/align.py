@@ -58,10 +58,11 @@ KEEP_PAUSE = 0.25
 
 
 #: Goodness of pronunciation (GOP) of a stretch of the alignment: its acoustic score per 10 ms
-#: frame. pocketsphinx scores every frame against that frame's best senone, so the alignment's
-#: score already is the log-likelihood ratio between the aligned states and an unconstrained
-#: state loop over the same frames (0 = the best the acoustic model can say; units: its scaled
-#: log, base 1.0001 shifted 10 bits). A word's confidence is exp(GOP / GOP_SCALE), in (0, 1].
+#: frame (units: pocketsphinx's scaled log, base 1.0001 shifted 10 bits). pocketsphinx scores a
+#: frame against the best senone it computed for it, and an alignment computes only its own
+#: states' senones, so this is relative to the transcript's neighbourhood (0 = the aligned state
+#: is the best of those), not to what the audio best matches: that reference is the free phone
+#: decode the `against_loop` checks use. A word's confidence is exp(GOP / GOP_SCALE), in (0, 1].
 GOP_SCALE = 50.0
 #: A transcript whose words' mean confidence (geometric: exp(mean GOP / GOP_SCALE)) is under
 #: this does not fit the audio (``--min-confidence``).

@@ -5,8 +5,10 @@ model), so its path is the best account of the audio that obeys no transcript. T
 ratio between a forced alignment and that decode over the same frames is the "goodness of
 pronunciation" the aligner tests a transcript with: near 0 where the transcript's phones explain
 the audio as well as any phones do, far under it where they do not. Both decoders score a frame
-against that frame's best senone, so the two scores share one scale (pocketsphinx's log base
-1.0001, per 10 ms frame) and a noisy room, which lowers both, cancels out.
+against the best senone they computed for it, on one scale (pocketsphinx's log base 1.0001, per
+10 ms frame: a right transcript's phones score within a few units of the decode's), and a noisy
+room, which lowers both, cancels out. The aligner computes only its own states' senones, which
+is why its score alone (`align.GOP_SCALE`) tells a wrong transcript from a poor recording less well.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ class LoopPhone:
     name: str
     start: int
     frames: int
-    score: float  # per frame, log base LOG_BASE, relative to each frame's best senone
+    score: float  # per frame, log base LOG_BASE, relative to the frame's best computed senone
 
     @property
     def speech(self) -> bool:
