@@ -92,6 +92,7 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
     from lipsync_core.errors import InputError
     from lipsync_core.speech.align import _loud_silence, align, findings
     from lipsync_core.speech.audio import to_mono
+    from lipsync_core.speech.phoneloop import phone_loop
 
     rows = []
     by_voice: dict[str, list] = {}
@@ -102,6 +103,8 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
             other = items[(n + 1) % len(items)][4]
             for condition in CONDITIONS:
                 y = degrade(x, sr, condition, seed=i)
+                y16 = to_mono(y, sr, 16000)
+                loop = phone_loop(y16)  # the checks' free decode, one per recording
                 for kind, tr in transcripts(text, other).items():
                     row = {"voice": label, "condition": condition, "kind": kind, "failed": False,
                            "min_confidence": 1.0, "other": [], "confidence": []}
@@ -109,13 +112,12 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
                         # the phones as the checks see them (before the stop refinement,
                         # which decides nothing); the longest speech-loud run in a pause
                         a = align(y, sr, tr, force=True, stops=False)
-                        y16 = to_mono(y, sr, 16000)
                         row["loud_pause"] = _loud_silence(a.phones, y16)[1]
                         row["confidence"] = a.confidence
                         row["phones"] = [(q.phoneme, round(q.end - q.start, 3), q.gop,
                                           q.word_index) for q in a.phones]
                         row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
-                        row["other"] = findings(a.phones, y16, 0.0)
+                        row["other"] = findings(a.phones, y16, 0.0, loop)
                     except InputError:
                         row["failed"] = True
                     rows.append(row)

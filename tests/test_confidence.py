@@ -55,7 +55,7 @@ def test_natural_recordings_wrong_and_truncated_transcripts_are_refused(recordin
              for k, (name, x, sr, _) in enumerate(long)]
     short = [refused(x, sr, " ".join(text.split()[:-2]), name) for name, x, sr, text in long]
     assert sum(wrong) == len(long)
-    assert sum(short) >= len(long) - 1
+    assert sum(short) == len(long)  # one slipped through before the free phone decode's checks
 
 
 @natural
