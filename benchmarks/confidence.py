@@ -90,8 +90,9 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
     """One row per case: voice, condition, kind, and what the aligner found (``failed``; the
     lowest word confidence; the threshold-free findings)."""
     from lipsync_core.errors import InputError
-    from lipsync_core.speech.align import _loud_silence, align, findings
+    from lipsync_core.speech.align import align
     from lipsync_core.speech.audio import to_mono
+    from lipsync_core.speech.checks import findings, loud_silence
     from lipsync_core.speech.phoneloop import phone_loop
 
     rows = []
@@ -112,7 +113,7 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
                         # the phones as the checks see them (before the stop refinement,
                         # which decides nothing); the longest speech-loud run in a pause
                         a = align(y, sr, tr, force=True, stops=False)
-                        row["loud_pause"] = _loud_silence(a.phones, y16)[1]
+                        row["loud_pause"] = loud_silence(a.phones, y16)[1]
                         row["confidence"] = a.confidence
                         row["phones"] = [(q.phoneme, round(q.end - q.start, 3), q.gop,
                                           q.word_index) for q in a.phones]

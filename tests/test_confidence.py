@@ -173,7 +173,7 @@ def test_a_phone_held_longer_than_its_manner_allows_is_refused_anywhere():
     """Duration plausibility: a stop held 0.5 s, fitting only loosely, mid-line, has absorbed
     words (the truncations the old last-word rule missed); the same stop fitting well, a vowel
     of 0.7 s (phrase-final lengthening) and a drawn-out vowel that fits pass."""
-    from lipsync_core.speech.align import HELD_PHONE, implausible
+    from lipsync_core.speech.checks import HELD_PHONE, implausible
 
     ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
     tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
@@ -190,7 +190,7 @@ def test_a_pause_as_loud_as_the_words_is_speech_the_transcript_lacks():
     """Under noise the silence model takes missing words at a good fit; their loudness still
     shows: a pause holding 0.4 s as loud as the words is refused, 0.2 s (a breath, a click)
     is not, nor is a quiet pause."""
-    from lipsync_core.speech.align import SPEECH_IN_PAUSE, speech_in_pauses
+    from lipsync_core.speech.checks import SPEECH_IN_PAUSE, speech_in_pauses
 
     rng = np.random.default_rng(0)
     phones = _line(("SIL", 0.3, -5, None), ("K", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("T", 0.1, -12, 0),
@@ -231,7 +231,7 @@ def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
     decode does not fit the audio."""
     from dataclasses import replace
 
-    from lipsync_core.speech.align import ABSORBED, LOOP_FIT, against_loop
+    from lipsync_core.speech.checks import ABSORBED, LOOP_FIT, against_loop
 
     absorbed = _line(("SIL", 0.2, -5, None), ("K", 0.1, -20, 0), ("AE", 0.2, -15, 0), ("OW", 0.6, -60, 1))
     head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
@@ -252,7 +252,7 @@ def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
 def test_a_long_aspiration_is_refused_even_when_it_fits():
     """HH's model fits any breathy frame: a wrong transcript's first HH took 0.6 s of other words
     at a GOP of -1, which the fit-gated duration rule let through."""
-    from lipsync_core.speech.align import HELD_PHONE, implausible
+    from lipsync_core.speech.checks import HELD_PHONE, implausible
 
     tail = [("EH", 0.12, -9, 0), ("L", 0.08, -10, 0), ("OW", 0.2, -9, 0), ("SIL", 0.3, -5, None)]
     assert implausible(_line(("HH", 0.15, -1, 0), *tail), 0.0) == []
@@ -310,7 +310,7 @@ def test_the_phone_loop_decoded_beside_the_alignment_equals_the_one_decoded_in_l
     y = to_mono(sp.audio / 32768.0, sp.sample_rate, 16000)
     pending = start_phone_loop(y)
     forked = pending._pid is not None
-    assert forked == (len(os.sched_getaffinity(0)) > 1)
+    assert forked == (sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) > 1)
     assert pending() == phone_loop(y)
     cancelled = start_phone_loop(y)
     pid = cancelled._pid

@@ -8,7 +8,7 @@ the audio as well as any phones do, far under it where they do not. Both decoder
 against the best senone they computed for it, on one scale (pocketsphinx's log base 1.0001, per
 10 ms frame: a right transcript's phones score within a few units of the decode's), and a noisy
 room, which lowers both, cancels out. The aligner computes only its own states' senones, which
-is why its score alone (`align.GOP_SCALE`) tells a wrong transcript from a poor recording less well.
+is why its score alone (`checks.GOP_SCALE`) tells a wrong transcript from a poor recording less well.
 """
 
 from __future__ import annotations
@@ -16,13 +16,14 @@ from __future__ import annotations
 import math
 import os
 import pickle
+import sys
 import threading
 from dataclasses import dataclass
 
 import numpy as np
 
 from lipsync_core.speech.audio import to_int16
-from lipsync_core.speech.sphinx import new_decoder
+from lipsync_core.speech.sphinx import FRAME, new_decoder
 from lipsync_core.visemes import CMU_PHONEMES
 
 #: pocketsphinx reports a segment's acoustic score as a probability; its log base.
@@ -67,7 +68,7 @@ def phone_loop(x: np.ndarray, settings: dict | None = None) -> list[LoopPhone]:
     options, `LOOP` by default)."""
     settings = settings or LOOP
     out = _decode(x, settings)
-    if any(p.speech and p.frames * 0.01 > COLLAPSED for p in out):
+    if any(p.speech and p.frames * FRAME > COLLAPSED for p in out):
         out = _decode(x, {**settings, "beam": WIDE_BEAM, "pbeam": WIDE_BEAM})
     return out
 
@@ -79,7 +80,7 @@ class PendingLoop:
     def __init__(self, x: np.ndarray):
         self._x = x
         self._pid: int | None = None
-        if hasattr(os, "fork") and threading.active_count() == 1 and len(os.sched_getaffinity(0)) > 1:
+        if _can_fork():
             self._read, write = os.pipe()
             self._pid = os.fork()
             if self._pid == 0:  # the child: decode, send, leave without the parent's exit handlers
@@ -110,9 +111,17 @@ class PendingLoop:
             self._pid = None
 
 
+def _can_fork() -> bool:
+    """Linux only (macOS's system libraries are not safe to use in a child forked without exec),
+    this process single-threaded (a fork copies no other thread, whatever locks it held), and a
+    second CPU this process may run on."""
+    return (sys.platform.startswith("linux") and threading.active_count() == 1
+            and len(os.sched_getaffinity(0)) > 1)
+
+
 def start_phone_loop(x: np.ndarray) -> PendingLoop:
-    """`phone_loop` of ``x`` begun now, in a forked child process where that is safe (POSIX, this
-    process single-threaded, a second CPU to run on), so that it runs beside the alignment.
+    """`phone_loop` of ``x`` begun now, in a forked child process where that is safe (`_can_fork`),
+    so that it runs beside the alignment.
     pocketsphinx holds the GIL while it decodes, so a thread would not overlap, and the decode
     costs ~0.07 s per second of audio, as much as the alignment. Anywhere else, or if the child
     fails, the decode runs when its result is asked for."""
@@ -144,7 +153,7 @@ def llr(gop: float, start: float, end: float, scores: np.ndarray) -> float | Non
     """A stretch's log-likelihood ratio per frame against the free decode: its forced score per
     frame (``gop``) less the decode's mean over the same frames (``start``/``end`` in s), or
     None where the decode has no frames there."""
-    a, b = int(round(start / 0.01)), int(round(end / 0.01))
+    a, b = int(round(start / FRAME)), int(round(end / FRAME))
     ref = scores[a:b]
     ref = ref[~np.isnan(ref)]
     return float(gop - ref.mean()) if ref.size else None
@@ -152,5 +161,5 @@ def llr(gop: float, start: float, end: float, scores: np.ndarray) -> float | Non
 
 def speech_spanned(loop: list[LoopPhone], start: float, end: float) -> int:
     """How many of the free decode's speech phones overlap ``start``-``end`` (s)."""
-    a, b = int(round(start / 0.01)), int(round(end / 0.01))
+    a, b = int(round(start / FRAME)), int(round(end / FRAME))
     return sum(1 for p in loop if p.speech and p.start < b and p.start + p.frames > a)

@@ -3,7 +3,7 @@ phone language model), the way Rhubarb Lip Sync's phonetic recognizer works.
 
 Without a transcript nothing says which phones were meant, so each recognized phone carries its
 own confidence (the same goodness-of-pronunciation scale as the aligner's words,
-`lipsync_core.speech.align.GOP_SCALE`) and the tags have no words. Stops start at their closure
+`lipsync_core.speech.checks.GOP_SCALE`) and the tags have no words. Stops start at their closure
 as in the aligner (`lipsync_core.speech.boundaries`).
 """
 

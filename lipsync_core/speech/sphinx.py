@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+FRAME = 0.01  # s, pocketsphinx's frame shift
+
 
 def new_decoder(dictionary_text: str, **config):
     """A fresh pocketsphinx decoder (``config``: its options) over ``dictionary_text`` (CMU

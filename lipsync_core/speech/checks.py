@@ -1,0 +1,203 @@
+"""What in an alignment its audio does not support: the transcript checks of `lipsync align`.
+
+Each finding is one line naming its words or times (s); `findings` runs them all. The limits come
+from `benchmarks/alignment.py --roc` (docs/speech.md): right, wrong, truncated and extra-word
+transcripts over 7 voices (natural recordings among them) and 6 conditions, and a held-out set of
+sentences (`--skip`).
+"""
+
+from __future__ import annotations
+
+import statistics
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from lipsync_core.speech.phoneloop import LoopPhone, frame_scores, llr, phone_loop, speech_spanned
+from lipsync_core.speech.sphinx import FRAME
+
+if TYPE_CHECKING:
+    from lipsync_core.speech.align import AlignedPhone
+
+#: Goodness of pronunciation (GOP) of a stretch of the alignment: its acoustic score per 10 ms
+#: frame (units: pocketsphinx's scaled log, base 1.0001 shifted 10 bits). pocketsphinx scores a
+#: frame against the best senone it computed for it, and an alignment computes only its own
+#: states' senones, so this is relative to the transcript's neighbourhood (0 = the aligned state
+#: is the best of those), not to what the audio best matches: that reference is the free phone
+#: decode the `against_loop` checks use. A word's confidence is exp(GOP / GOP_SCALE), in (0, 1].
+GOP_SCALE = 50.0
+#: A transcript whose words' mean confidence (geometric: exp(mean GOP / GOP_SCALE)) is under
+#: this does not fit the audio (``--min-confidence``).
+MIN_CONFIDENCE = 0.4
+#: A word whose GOP is this far under the recording's median word is not in the audio: the
+#: reference is the recording itself, so a noisy room or a synthetic voice that the acoustic model
+#: fits less well lowers every word alike and trips nothing. The margin grows by WORD_DROP[1] per
+#: tenfold of words past ten, since a long recording's worst word is worse by chance alone.
+WORD_DROP = (60.0, 10.0)
+#: A phone of at least LONG_PHONE[0] s that fits worse than LONG_PHONE[1], in the last word or a
+#: word before a pause (where missing words are absorbed), has absorbed words the transcript is
+#: missing (a long phone that fits, a drawn-out final fricative or a held vowel, is speech; and
+#: inside a long recording a stray one is more likely an alignment slip than a missing word).
+LONG_PHONE = (0.3, -55.0)
+#: The longest a phone of each manner lasts in speech the transcript matches (s, as the aligner
+#: segments it): held longer, and fitting less than well (GOP under HELD_GOP), it has absorbed
+#: words the transcript lacks, anywhere in the line. On the ROC's right transcripts the longest
+#: were a stop 0.31 s (its closure included, which the check does not even count), a nasal or
+#: approximant 0.30, a fricative 0.58, a vowel 0.68 (phrase-final lengthening); the limits leave
+#: 0.1 s above those. A drawn-out vowel that fits ("nooo") passes.
+#: HH (aspiration, at most 0.22 s there) is held to 0.4 s whatever its fit: its model fits any
+#: breathy frame, and a wrong transcript's HH took 0.5-1.1 s of other words at a GOP of -1.
+HELD_PHONE = {"stop": 0.4, "sonorant": 0.45, "fricative": 0.7, "vowel": 0.8, "aspiration": 0.4}
+HELD_GOP = -30.0
+_MANNER = {**dict.fromkeys(("P", "B", "T", "D", "K", "G", "CH", "JH"), "stop"),
+           **dict.fromkeys(("M", "N", "NG", "L", "R", "W", "Y"), "sonorant"),
+           **dict.fromkeys(("F", "V", "S", "Z", "SH", "ZH", "TH", "DH"), "fricative"),
+           "HH": "aspiration",
+           **dict.fromkeys(("AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW",
+                            "OY", "UH", "UW"), "vowel")}
+#: A pause that still holds this long a run (s) of frames as loud as the words, after the
+#: retries (`PAUSE_PROBS`) could not free it, holds speech the transcript lacks: the silence
+#: model takes missing words at a good fit under noise, so the fit alone misses them. On the
+#: ROC's right transcripts the longest such run was 0.21 s (a natural recording at 10 dB SNR).
+SPEECH_IN_PAUSE = 0.3
+#: A pause of at least PAUSE[0] s that fits silence worse than PAUSE[1], or worse than the
+#: recording's median word by PAUSE[2], holds speech the transcript does not have.
+PAUSE = (0.15, -40.0, 30.0)
+#: Against the free phone decode of the same audio (`lipsync_core.speech.phoneloop`): a
+#: transcript whose phones fit, on average, worse than LOOP_FIT per frame than the decode's does
+#: not fit the audio (the right transcripts' lowest over the ROC's cases and held-out sentences:
+#: -31; the wrong ones that the confidence rules let through reach -74), and a phone spanning at
+#: least ABSORBED[0] of the decode's speech phones while fitting worse than ABSORBED[1] has
+#: absorbed words the transcript lacks (right transcripts' most: 4, where a long vowel or a
+#: fricative is heard as a few; a truncated line's last phone spans 5-8).
+LOOP_FIT = -35.0
+ABSORBED = (5, -25.0)
+#: A 10 ms frame is speech-loud above this fraction of the median speech phone's RMS (here and in
+#: the aligner's retry, its test for speech parked in a pause).
+LOUD_RATIO = 0.35
+
+
+def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDENCE) -> list[str]:
+    """What in an alignment the audio does not support, one line each (times in s): a transcript
+    whose words' mean confidence is under ``min_confidence``, words far under the recording's own
+    level (`WORD_DROP`), long phones that do not fit (`LONG_PHONE`, and any phone held longer
+    than its manner allows, `HELD_PHONE`: words were absorbed), and pauses whose frames are
+    speech (`PAUSE`)."""
+    out = []
+    words: dict[int, list[AlignedPhone]] = {}
+    for p in phones:
+        if p.word_index is not None:
+            words.setdefault(p.word_index, []).append(p)
+    if not words:
+        return out
+    gop = {i: GOP_SCALE * float(np.log(max(ps[0].confidence or 1e-9, 1e-9))) for i, ps in words.items()}
+    median = statistics.median(gop.values())
+    mean_conf = float(np.exp(np.mean(list(gop.values())) / GOP_SCALE))
+
+    def named(ids):
+        return ", ".join(f"{words[i][0].word!r} {words[i][0].start:.2f}-{words[i][-1].end:.2f} s "
+                         f"({words[i][0].confidence:.2f})" for i in ids)
+    if mean_conf < min_confidence:
+        worst = sorted(gop, key=gop.get)[:5]
+        out.append(f"the transcript does not fit the audio: its words' mean confidence is "
+                   f"{mean_conf:.2f} (< {min_confidence:g}); least supported: {named(sorted(worst))}")
+    margin = WORD_DROP[0] + WORD_DROP[1] * float(np.log10(max(len(gop), 10) / 10))
+    dropped = [i for i, g in gop.items() if g < median - margin]
+    if dropped:
+        out.append(f"words the audio does not have (far under the recording's other words): "
+                   f"{named(dropped)}")
+    last = max(words)
+    before_pause = {phones[k].word_index for k in range(len(phones) - 1)
+                    if phones[k + 1].phoneme == "SIL" and phones[k].word_index is not None}
+    for p in phones:
+        held = p.end - p.start
+        manner = _MANNER.get(p.phoneme)
+        if p.phoneme != "SIL" and p.gop is not None and (
+                (held >= LONG_PHONE[0] and p.gop < LONG_PHONE[1]
+                 and (p.word_index == last or p.word_index in before_pause))
+                or (manner is not None and held > HELD_PHONE[manner]
+                    and (p.gop < HELD_GOP or manner == "aspiration"))):
+            out.append(f"{p.phoneme} of {p.word!r} held {held:.2f} s at {p.start:.2f} s "
+                       "(words missing from the transcript?)")
+        elif (p.phoneme == "SIL" and p.end - p.start >= PAUSE[0] and p.gop is not None
+              and (p.gop < PAUSE[1] or p.gop < median - PAUSE[2])):
+            out.append(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript (it "
+                       "aligned as a pause)")
+    return out
+
+
+def speech_in_pauses(phones: list[AlignedPhone], x: np.ndarray) -> list[str]:
+    """The aligned pause holding a run of at least `SPEECH_IN_PAUSE` s of frames as loud as the
+    words (``x``: the audio, 16 kHz mono), one line, or nothing."""
+    pause, run = loud_silence(phones, x)
+    if pause is None or run < SPEECH_IN_PAUSE:
+        return []
+    return [f"speech at {pause.start:.2f}-{pause.end:.2f} s is not in the transcript ({run:.2f} s "
+            "of it as loud as the words aligned as a pause)"]
+
+
+def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]:
+    """What the free phone decode of the same audio (``loop``, `phoneloop.phone_loop`) says the
+    alignment's ``phones`` miss, one line each (times in s): phones that fit far worse on average
+    than the decode (`LOOP_FIT`), and single phones that hold several of its phones (`ABSORBED`)."""
+    if not loop:
+        return []
+    scores = frame_scores(loop, max(p.start + p.frames for p in loop))
+    rated = [(p, d) for p in phones if p.phoneme != "SIL" and p.gop is not None
+             and (d := llr(p.gop, p.start, p.end, scores)) is not None]
+    if not rated:
+        return []
+    out = []
+    mean = float(np.mean([d for _, d in rated]))
+    if mean < LOOP_FIT:
+        out.append(f"the transcript does not fit the audio: its phones fit {-mean:.0f} per frame "
+                   f"worse than a free phone decode of it (limit {-LOOP_FIT:g})")
+    for p, d in rated:
+        if d < ABSORBED[1] and (n := speech_spanned(loop, p.start, p.end)) >= ABSORBED[0]:
+            out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
+                       "of a free decode that fit it better (words missing from the transcript?)")
+    return out
+
+
+def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
+             loop: list[LoopPhone] | None = None) -> list[str]:
+    """Everything the checks find in an alignment (``x``: the audio, 16 kHz mono): `implausible`,
+    `speech_in_pauses` and `against_loop` (``loop``: the free phone decode of ``x``, decoded here
+    when not given, ~0.07 s per second of audio)."""
+    return (implausible(phones, min_confidence) + speech_in_pauses(phones, x)
+            + against_loop(phones, phone_loop(x) if loop is None else loop))
+
+
+def _rms(x: np.ndarray, a: float, b: float) -> float:
+    seg = x[int(a * 16000):int(b * 16000)]
+    return float(np.sqrt(np.mean(seg * seg))) if seg.size else 0.0
+
+
+def speech_level(phones: list[AlignedPhone], x: np.ndarray) -> float:
+    """The median RMS of the speech phones."""
+    speech = [p for p in phones if p.phoneme != "SIL"]
+    # statistics, not numpy: np.median imports numpy.ma (~20 ms of a one-line command)
+    return statistics.median(_rms(x, p.start, p.end) for p in speech) if speech else 0.0
+
+
+def loud_run(p: AlignedPhone, x: np.ndarray, level: float) -> float:
+    """The longest run (s) of 10 ms frames in ``p`` louder than `LOUD_RATIO` of ``level``."""
+    seg = x[int(p.start * 16000):int(p.end * 16000)]
+    frames = seg[: len(seg) // 160 * 160].reshape(-1, 160)
+    loud = np.sqrt((frames * frames).mean(axis=1)) > LOUD_RATIO * level
+    run = best = 0
+    for flag in loud:
+        run = run + 1 if flag else 0
+        best = max(best, run)
+    return best * FRAME
+
+
+def loud_silence(phones: list[AlignedPhone], x: np.ndarray) -> tuple[AlignedPhone | None, float]:
+    """The aligned silence holding the longest run of speech-loud frames (`loud_run`), and that
+    run in seconds."""
+    level = speech_level(phones, x)
+    worst: tuple[AlignedPhone | None, float] = (None, 0.0)
+    for p in phones:
+        if p.phoneme == "SIL" and (run := loud_run(p, x, level)) > worst[1]:
+            worst = (p, run)
+    return worst
