@@ -15,7 +15,8 @@ from lipsync_core.errors import InputError
 from lipsync_core.speech.align import align
 from lipsync_core.tags import parse_tags_csv, parse_tags_json
 
-sys.path.insert(0, str(ROOT / "benchmarks"))
+# appended, not first: benchmarks/analysis.py would hide the analysis package from later tests
+sys.path.append(str(ROOT / "benchmarks"))
 from natural_speech import CACHE, clips  # noqa: E402
 
 natural = pytest.mark.skipif(not (CACHE / "done").exists(),
