@@ -65,8 +65,8 @@ SPEECH_IN_PAUSE = 0.3
 PAUSE = (0.15, -40.0, 30.0)
 #: Against the free phone decode of the same audio (`lipsync_core.speech.phoneloop`): a
 #: transcript whose phones fit, on average, worse than LOOP_FIT per frame than the decode's does
-#: not fit the audio (the right transcripts' lowest over the ROC's cases and held-out sentences:
-#: -31; the wrong ones that the confidence rules let through reach -74), and a phone spanning at
+#: not fit the audio (the right transcripts' lowest over the ROC's cases and sentences 6-11:
+#: -31; the wrong ones that the confidence rules let through reach -64), and a phone spanning at
 #: least ABSORBED[0] of the decode's speech phones while fitting worse than ABSORBED[1] has
 #: absorbed words the transcript lacks (right transcripts' most: 4, where a long vowel or a
 #: fricative is heard as a few; a truncated line's last phone spans 5-8).
