@@ -82,7 +82,12 @@ class PendingLoop:
         self._pid: int | None = None
         if _can_fork():
             self._read, write = os.pipe()
-            self._pid = os.fork()
+            try:
+                self._pid = os.fork()
+            except OSError:  # out of processes or memory: decode in line when asked
+                os.close(self._read)
+                os.close(write)
+                return
             if self._pid == 0:  # the child: decode, send, leave without the parent's exit handlers
                 code = 1
                 try:
