@@ -22,7 +22,7 @@ import numpy as np
 
 KINDS = ("right", "wrong", "truncated", "extra")
 CONDITIONS = ("clean", "snr30", "snr20", "snr10", "reverb", "vorbis")
-THRESHOLDS = (0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6)
+THRESHOLDS = (0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7)
 ESPEAK_VARIANTS = {"espeak": {}, "espeak 120wpm": {"rate": 120}, "espeak 220wpm": {"rate": 220},
                    "espeak pitch30": {"pitch": 30}, "espeak pitch70": {"pitch": 70}}
 
@@ -93,7 +93,7 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
     from lipsync_core.speech.align import align
     from lipsync_core.speech.audio import to_mono
     from lipsync_core.speech.checks import findings, loud_silence
-    from lipsync_core.speech.phoneloop import phone_loop
+    from lipsync_core.speech.phoneloop import frame_scores, phone_loop
 
     rows = []
     by_voice: dict[str, list] = {}
@@ -106,8 +106,10 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
                 y = degrade(x, sr, condition, seed=i)
                 y16 = to_mono(y, sr, 16000)
                 loop = phone_loop(y16)  # the checks' free decode, one per recording
+                scores = frame_scores(loop, max(q.start + q.frames for q in loop))
                 for kind, tr in transcripts(text, other).items():
                     row = {"voice": label, "condition": condition, "kind": kind, "failed": False,
+                           "index": i, "transcript": tr,
                            "min_confidence": 1.0, "other": [], "confidence": []}
                     try:
                         # the phones as the checks see them (before the stop refinement,
@@ -115,8 +117,10 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
                         a = align(y, sr, tr, force=True, stops=False)
                         row["loud_pause"] = loud_silence(a.phones, y16)[1]
                         row["confidence"] = a.confidence
-                        row["phones"] = [(q.phoneme, round(q.end - q.start, 3), q.gop,
-                                          q.word_index) for q in a.phones]
+                        row["phones"] = [(q.phoneme, round(q.start, 3), round(q.end, 3), q.gop,
+                                          q.word_index, *loop_fit(q, scores, loop))
+                                         for q in a.phones]
+                        row["loop"] = [(q.name, q.start, q.frames, round(q.score, 1)) for q in loop]
                         row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
                         row["other"] = findings(a.phones, y16, 0.0, loop)
                     except InputError:
@@ -124,6 +128,16 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
                     rows.append(row)
             print(f"  {label} {n + 1}/{len(items)}", file=sys.stderr)
     return rows
+
+
+def loop_fit(p, scores, loop) -> tuple[float | None, int]:
+    """A phone's LLR per frame against the free decode and how many of its speech phones it spans."""
+    from lipsync_core.speech.phoneloop import llr, speech_spanned
+
+    if p.phoneme == "SIL" or p.gop is None:
+        return None, 0
+    d = llr(p.gop, p.start, p.end, scores)
+    return (None if d is None else round(d, 1)), speech_spanned(loop, p.start, p.end)
 
 
 def refused(row: dict, threshold: float) -> bool:

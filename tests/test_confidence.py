@@ -250,6 +250,69 @@ def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
     assert against_loop(absorbed, []) == []
 
 
+def test_a_pause_where_the_free_decode_hears_phones_holds_missing_words():
+    """Words a transcript lacks, aligned as a pause under reverberation or noise (where their
+    loudness does not stand out), are heard by the free decode as phones that fit better than
+    the pause: three or more refuse; two (a breath, a release) or a pause that fits do not."""
+    from dataclasses import replace
+
+    from lipsync_core.speech.checks import HEARD_IN_PAUSE, against_loop
+
+    line = _line(("K", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("T", 0.1, -12, 0), ("SIL", 0.5, -30, None))
+    head = [("K", 10, -10), ("AE", 20, -8), ("T", 10, -12)]
+    heard = [("S", 10, -12), ("IY", 20, -10), ("Z", 10, -12), ("SIL", 10, -30)]
+    found = against_loop(line, _loop(*head, *heard))
+    assert HEARD_IN_PAUSE[0] <= 3
+    assert len(found) == 1 and "speech at 0.40-0.90 s" in found[0] and "hears 3 phones" in found[0]
+    two = [("S", 10, -12), ("IY", 20, -10), ("SIL", 20, -30)]
+    assert against_loop(line, _loop(*head, *two)) == []
+    fits = [replace(p, gop=-12.0) if p.phoneme == "SIL" else p for p in line]
+    assert against_loop(fits, _loop(*head, *heard)) == []
+
+
+def test_a_word_s_confidence_is_its_likelihood_ratio_against_the_free_decode():
+    """exp(LLR / GOP_SCALE) over the word's frames, capped at 1: a word the decode explains no
+    better than the transcript is 1, one it explains 40 per frame better is exp(-0.8); its
+    phones' GOP alone (the aligner's own scale) does not decide it."""
+    from lipsync_core.speech.checks import GOP_SCALE, rate_words
+
+    line = _line(("SIL", 0.2, -5, None), ("K", 0.1, -50, 0), ("AE", 0.1, -50, 0),
+                 ("S", 0.2, -20, 1), ("SIL", 0.2, -5, None))
+    loop = _loop(("SIL", 20, -5), ("K", 20, -50), ("EH", 10, 20), ("F", 10, 20), ("SIL", 20, -5))
+    rated = rate_words(line, loop)
+    assert [p.confidence for p in rated if p.word_index == 0] == [1.0, 1.0]
+    assert [p.confidence for p in rated if p.word_index == 1] == [
+        pytest.approx(np.exp(-40 / GOP_SCALE), abs=1e-4)]
+    assert [p.gop for p in rated] == [p.gop for p in line]
+    assert rate_words(line, []) == line  # no decode: the GOP confidences stay
+
+
+@natural
+def test_a_wrong_word_among_right_ones_has_the_lowest_confidence(recordings):
+    """'seven of clubs' read over 'four queen of clubs': 'seven' fits the audio worse than any
+    word of the right transcript; the shared words keep their confidence."""
+    name, x, sr, text = next(r for r in recordings if r[3] == "four queen of clubs")
+    right = align(x, sr, text, source=name).confidence
+    wrong = align(x, sr, "seven of clubs", source=name, force=True).confidence
+    assert wrong[0] < 0.6 and wrong[0] < min(right) - 0.2
+    assert min(wrong[1:]) > 0.8
+
+
+@natural
+def test_words_missing_under_reverberation_are_heard_in_the_pause(recordings):
+    """'four queen' for 'four queen of clubs' in reverberation (RT60 0.5 s, the ROC's): 'of clubs'
+    aligns as a pause whose frames are no louder than the reverberant tail; the free decode hears
+    their phones. The right transcript of the same audio passes."""
+    from confidence import degrade
+
+    k, (name, x, sr, text) = next((k, r) for k, r in enumerate(recordings)
+                                  if r[3] == "four queen of clubs")
+    y = degrade(np.asarray(x, float), sr, "reverb", seed=k)
+    assert align(y, sr, text, source=name).flagged == []
+    with pytest.raises(InputError, match=r"speech at .* a free phone decode hears [3-9] phones"):
+        align(y, sr, "four queen", source=name)
+
+
 def test_a_long_aspiration_is_refused_even_when_it_fits():
     """HH's model fits any breathy frame: a wrong transcript's first HH took 0.6 s of other words
     at a GOP of -1, which the fit-gated duration rule let through."""

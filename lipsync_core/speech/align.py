@@ -25,6 +25,7 @@ from lipsync_core.speech.checks import (
     findings,
     loud_run,
     loud_silence,
+    rate_words,
     speech_level,
 )
 from lipsync_core.speech.espeak import text_to_phonemes
@@ -265,7 +266,9 @@ def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
             continue
         if loud_silence(again[0], x)[1] < RETRY_LOUD_RUN and _keeps_pauses(phones, again[0], x):
             phones, word_times = again
-    return phones, word_times, oov, findings(phones, x, min_confidence, pending())
+    loop = pending()
+    phones = rate_words(phones, loop)
+    return phones, word_times, oov, findings(phones, x, min_confidence, loop)
 
 
 def _align_words(pcm: bytes, words: list[str], dictionary: dict[str, str],

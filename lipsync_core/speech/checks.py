@@ -24,11 +24,14 @@ if TYPE_CHECKING:
 #: frame against the best senone it computed for it, and an alignment computes only its own
 #: states' senones, so this is relative to the transcript's neighbourhood (0 = the aligned state
 #: is the best of those), not to what the audio best matches: that reference is the free phone
-#: decode the `against_loop` checks use. A word's confidence is exp(GOP / GOP_SCALE), in (0, 1].
+#: decode (`lipsync_core.speech.phoneloop`). A word's confidence is exp(LLR / GOP_SCALE), capped
+#: at 1, where LLR is its GOP less the free decode's over the same frames (`rate_words`).
 GOP_SCALE = 50.0
-#: A transcript whose words' mean confidence (geometric: exp(mean GOP / GOP_SCALE)) is under
-#: this does not fit the audio (``--min-confidence``).
-MIN_CONFIDENCE = 0.4
+#: A transcript whose words' mean confidence (geometric: exp(mean capped LLR / GOP_SCALE)) is
+#: under this does not fit the audio (``--min-confidence``): a mean LLR of -30 per frame. Right
+#: transcripts' lowest: -23 over the ROC's cases, -27 on its held-out sentences (espeak-ng, a
+#: clean 220 wpm line).
+MIN_CONFIDENCE = 0.55
 #: A word whose GOP is this far under the recording's median word is not in the audio: the
 #: reference is the recording itself, so a noisy room or a synthetic voice that the acoustic model
 #: fits less well lowers every word alike and trips nothing. The margin grows by WORD_DROP[1] per
@@ -72,9 +75,40 @@ PAUSE = (0.15, -40.0, 30.0)
 #: fricative is heard as a few; a truncated line's last phone spans 5-8).
 LOOP_FIT = -35.0
 ABSORBED = (5, -25.0)
+#: A pause that holds at least HEARD_IN_PAUSE[0] of the free decode's speech phones and fits
+#: worse than HEARD_IN_PAUSE[1] per frame holds words the transcript lacks (right transcripts'
+#: pauses hold at most 2, a breath or a stop's release the decode hears as a phone, over the
+#: ROC's cases and the held-out sentences; the missing words of a truncated line under noise or
+#: reverberation, which the loudness rule cannot tell from the noise, are heard as 3-4).
+HEARD_IN_PAUSE = (3, -10.0)
 #: A 10 ms frame is speech-loud above this fraction of the median speech phone's RMS (here and in
 #: the aligner's retry, its test for speech parked in a pause).
 LOUD_RATIO = 0.35
+
+
+def _frame_mean(parts: list[tuple[float | None, float]]) -> float:
+    """The mean of (value per frame, seconds) parts, weighted by time (None parts left out)."""
+    kept = [(v, max(t, FRAME)) for v, t in parts if v is not None]
+    return sum(v * t for v, t in kept) / sum(t for _, t in kept) if kept else 0.0
+
+
+def rate_words(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[AlignedPhone]:
+    """``phones`` with each word's confidence set from the free phone decode ``loop``:
+    exp(LLR / `GOP_SCALE`), capped at 1, LLR being the word's phones' log-likelihood ratio per
+    frame against the decode over the same frames (0 where the transcript explains the audio as
+    well as any phones do; a word with no frames in the decode keeps exp(GOP / `GOP_SCALE`))."""
+    from dataclasses import replace
+
+    scores = frame_scores(loop, max((p.start + p.frames for p in loop), default=0))
+    parts: dict[int, list[tuple[float | None, float]]] = {}
+    for p in phones:
+        if p.word_index is not None and p.phoneme != "SIL" and p.gop is not None:
+            d = llr(p.gop, p.start, p.end, scores) if scores.size else None
+            parts.setdefault(p.word_index, []).append((d, p.end - p.start))
+    conf = {i: round(float(np.exp(min(_frame_mean(ps), 0.0) / GOP_SCALE)), 4)
+            for i, ps in parts.items() if any(d is not None for d, _ in ps)}
+    return [replace(p, confidence=conf[p.word_index]) if p.word_index in conf else p
+            for p in phones]
 
 
 def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDENCE) -> list[str]:
@@ -90,15 +124,16 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
             words.setdefault(p.word_index, []).append(p)
     if not words:
         return out
-    gop = {i: GOP_SCALE * float(np.log(max(ps[0].confidence or 1e-9, 1e-9))) for i, ps in words.items()}
+    gop = {i: _frame_mean([(p.gop, p.end - p.start) for p in ps]) for i, ps in words.items()}
     median = statistics.median(gop.values())
-    mean_conf = float(np.exp(np.mean(list(gop.values())) / GOP_SCALE))
+    conf = {i: ps[0].confidence for i, ps in words.items() if ps[0].confidence is not None}
+    mean_conf = float(np.exp(np.mean(np.log(np.maximum(list(conf.values()), 1e-9))))) if conf else 1.0
 
     def named(ids):
         return ", ".join(f"{words[i][0].word!r} {words[i][0].start:.2f}-{words[i][-1].end:.2f} s "
                          f"({words[i][0].confidence:.2f})" for i in ids)
     if mean_conf < min_confidence:
-        worst = sorted(gop, key=gop.get)[:5]
+        worst = sorted(conf, key=conf.get)[:5]
         out.append(f"the transcript does not fit the audio: its words' mean confidence is "
                    f"{mean_conf:.2f} (< {min_confidence:g}); least supported: {named(sorted(worst))}")
     margin = WORD_DROP[0] + WORD_DROP[1] * float(np.log10(max(len(gop), 10) / 10))
@@ -139,7 +174,8 @@ def speech_in_pauses(phones: list[AlignedPhone], x: np.ndarray) -> list[str]:
 def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]:
     """What the free phone decode of the same audio (``loop``, `phoneloop.phone_loop`) says the
     alignment's ``phones`` miss, one line each (times in s): phones that fit far worse on average
-    than the decode (`LOOP_FIT`), and single phones that hold several of its phones (`ABSORBED`)."""
+    than the decode (`LOOP_FIT`), single phones that hold several of its phones (`ABSORBED`), and
+    pauses where it hears speech (`HEARD_IN_PAUSE`)."""
     if not loop:
         return []
     scores = frame_scores(loop, max(p.start + p.frames for p in loop))
@@ -156,6 +192,12 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
         if d < ABSORBED[1] and (n := speech_spanned(loop, p.start, p.end)) >= ABSORBED[0]:
             out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
                        "of a free decode that fit it better (words missing from the transcript?)")
+    for p in phones:
+        if (p.phoneme == "SIL" and p.gop is not None
+                and (n := speech_spanned(loop, p.start, p.end)) >= HEARD_IN_PAUSE[0]
+                and (d := llr(p.gop, p.start, p.end, scores)) is not None and d < HEARD_IN_PAUSE[1]):
+            out.append(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript (it aligned "
+                       f"as a pause; a free phone decode hears {n} phones there)")
     return out
 
 
