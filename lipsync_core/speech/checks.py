@@ -28,10 +28,11 @@ if TYPE_CHECKING:
 #: at 1, where LLR is its GOP less the free decode's over the same frames (`rate_words`).
 GOP_SCALE = 50.0
 #: A transcript whose words' mean confidence (geometric: exp(mean capped LLR / GOP_SCALE)) is
-#: under this does not fit the audio (``--min-confidence``): a mean LLR of -30 per frame. Right
-#: transcripts' lowest: -23 over the ROC's cases, -27 on its held-out sentences (espeak-ng, a
-#: clean 220 wpm line).
-MIN_CONFIDENCE = 0.55
+#: under this does not fit the audio (``--min-confidence``): a mean LLR of -35 per frame. Right
+#: transcripts' lowest: -23 over the ROC's cases, -27 on its held-out sentences, -33 over all 46
+#: benchmark sentences (espeak-ng, clean; Festival's voices -16 at worst). At 0.55 two of those
+#: 46 right lines would be refused, and the ROC gains one wrong transcript.
+MIN_CONFIDENCE = 0.5
 #: A word whose GOP is this far under the recording's median word is not in the audio: the
 #: reference is the recording itself, so a noisy room or a synthetic voice that the acoustic model
 #: fits less well lowers every word alike and trips nothing. The margin grows by WORD_DROP[1] per
