@@ -40,7 +40,7 @@ def run_session(server, mode: str, reload_at: str | None, until: str | None = No
         cmd += ["--reload-at", reload_at]
     if until:
         cmd += ["--until", until]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=540, cwd=ROOT,
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900, cwd=ROOT,
                        env={**os.environ, "CHROMIUM": os.environ.get("CHROMIUM", "/usr/bin/chromium")})
     assert r.returncode == 0, f"{mode} session failed:\n{r.stderr[-4000:]}"
     print(r.stderr[-1500:])

@@ -360,28 +360,48 @@ def test_a_phone_loop_that_lost_its_path_is_decoded_again_with_a_wider_beam(reco
     assert len(again) > 40 and max(p.frames for p in again if p.speech) * 0.01 <= COLLAPSED
 
 
+_FORKED = """
+import os
+from lipsync_core.speech.audio import to_mono
+from lipsync_core.speech.phoneloop import phone_loop, start_phone_loop
+from lipsync_core.speech.tts import say
+
+sp = say("Can you keep a secret?")
+y = to_mono(sp.audio / 32768.0, sp.sample_rate, 16000)
+pending = start_phone_loop(y)
+forked = pending._pid is not None
+same = pending() == phone_loop(y)
+cancelled = start_phone_loop(y)
+pid, gone = cancelled._pid, True
+cancelled.cancel()
+if pid is not None:
+    try:
+        os.waitpid(pid, os.WNOHANG)
+        gone = False
+    except ChildProcessError:
+        pass
+print(forked, same, gone)
+"""
+
+
 def test_the_phone_loop_decoded_beside_the_alignment_equals_the_one_decoded_in_line():
     """The forked decode (`start_phone_loop`) returns what `phone_loop` does; a cancelled one
-    leaves no child behind; with a second thread running it does not fork."""
+    leaves no child behind (checked in a fresh, single-threaded process: a test runner's own
+    threads, pytest-xdist's among them, rightly stop the fork); with a second thread running it
+    does not fork."""
     import os
     import threading
 
     from lipsync_core.speech.audio import to_mono
-    from lipsync_core.speech.phoneloop import phone_loop, start_phone_loop
+    from lipsync_core.speech.phoneloop import start_phone_loop
     from lipsync_core.speech.tts import say
 
+    r = subprocess.run([sys.executable, "-c", _FORKED], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    can = sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) > 1
+    assert r.stdout.split() == [str(can), "True", "True"]
     sp = say("Can you keep a secret?")
     y = to_mono(sp.audio / 32768.0, sp.sample_rate, 16000)
-    pending = start_phone_loop(y)
-    forked = pending._pid is not None
-    assert forked == (sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) > 1)
-    assert pending() == phone_loop(y)
-    cancelled = start_phone_loop(y)
-    pid = cancelled._pid
-    cancelled.cancel()
-    if pid is not None:
-        with pytest.raises(ChildProcessError):
-            os.waitpid(pid, os.WNOHANG)
     stop = threading.Event()
     other = threading.Thread(target=stop.wait)
     other.start()
