@@ -80,14 +80,18 @@ for (const token of tokens) {
     await click('play');
     // The mouth is watched from the first frame of playback: on a loaded machine a short
     // phrase can be over within a few frames.
+    // The button's look likewise, at any state seen while playing (not a fixed frame later).
     m.movedDuring = false;
-    const watch = (s) => { if (!neutral(s.mouth)) m.movedDuring = true; };
+    m.lookDuring = null;
+    const watch = (s) => {
+      if (!neutral(s.mouth)) m.movedDuring = true;
+      if (s.playing && m.lookDuring !== 'playing') m.lookDuring = s.playLook;
+    };
     const during = await waitFor((s) => { watch(s); return s.playing; }, 'playback to start');
     for (let i = 0; i < 5; i++) {
       watch(await state());
       await frames(1);
     }
-    m.lookDuring = (await state()).playLook;
     const end = await waitFor((s) => { watch(s); return !s.playing; }, 'playback to end');
     await frames(2);
     const after = await state();
