@@ -21,18 +21,6 @@ settings.register_profile("ci", max_examples=300, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("ci" if os.environ.get("CI") else "default")
 
-#: The longest test files (the browser sessions, minutes each), run first: with `make test`'s
-#: two workers (pytest-xdist, a file at a time) the rest fill the other worker around them
-#: instead of one of them starting last and running alone.
-LONGEST_FIRST = ("test_client_e2e.py", "test_avatar_study.py")
-
-
-def pytest_collection_modifyitems(config, items):
-    def rank(item):
-        name = item.path.name
-        return LONGEST_FIRST.index(name) if name in LONGEST_FIRST else len(LONGEST_FIRST)
-    items.sort(key=rank)  # stable: the rest keep their order
-
 
 @st.composite
 def tag_tracks(draw, min_tags: int = 1, max_tags: int = 40, min_gap: float = 0.02,
