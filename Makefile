@@ -42,13 +42,9 @@ demo: $(STAMP) $(CLIENT)
 	@if [ "$(SERVE)" = 1 ]; then $(VENV)/bin/lipsync study serve --stimuli $(OUT)/stimuli \
 	  --data $(OUT)/study --demo-participant; fi
 
-# Two pytest workers, a test file each at a time (its module fixtures and its order kept): on a
-# 2-core machine the suite takes ~23 min instead of ~29. (Starting the browser-session files
-# first, in parallel, was slower: two browsers on two cores crawl.)
-TEST_WORKERS ?= 2
 test: $(STAMP) $(CLIENT) natural-speech
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest
 
 # Natural human recordings (pocketsphinx's own test data, from its PyPI source distribution) for
 # the speech checks; fetched once into .cache/natural-speech, a warning when offline.
