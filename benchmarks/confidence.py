@@ -106,7 +106,7 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
                 y = degrade(x, sr, condition, seed=i)
                 y16 = to_mono(y, sr, 16000)
                 loop = phone_loop(y16)  # the checks' free decode, one per recording
-                scores = frame_scores(loop, max(q.start + q.frames for q in loop))
+                scores = frame_scores(loop)
                 for kind, tr in transcripts(text, other).items():
                     row = {"voice": label, "condition": condition, "kind": kind, "failed": False,
                            "index": i, "transcript": tr,

@@ -100,7 +100,7 @@ def rate_words(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[Aligne
     well as any phones do; a word with no frames in the decode keeps exp(GOP / `GOP_SCALE`))."""
     from dataclasses import replace
 
-    scores = frame_scores(loop, max((p.start + p.frames for p in loop), default=0))
+    scores = frame_scores(loop)
     parts: dict[int, list[tuple[float | None, float]]] = {}
     for p in phones:
         if p.word_index is not None and p.phoneme != "SIL" and p.gop is not None:
@@ -179,7 +179,7 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
     pauses where it hears speech (`HEARD_IN_PAUSE`)."""
     if not loop:
         return []
-    scores = frame_scores(loop, max(p.start + p.frames for p in loop))
+    scores = frame_scores(loop)
     rated = [(p, d) for p in phones if p.phoneme != "SIL" and p.gop is not None
              and (d := llr(p.gop, p.start, p.end, scores)) is not None]
     if not rated:

@@ -146,8 +146,11 @@ def _decode(x: np.ndarray, settings: dict) -> list[LoopPhone]:
     return out
 
 
-def frame_scores(loop: list[LoopPhone], frames: int) -> np.ndarray:
-    """The free decode's score of each 10 ms frame (NaN where it says nothing)."""
+def frame_scores(loop: list[LoopPhone], frames: int | None = None) -> np.ndarray:
+    """The free decode's score of each 10 ms frame (NaN where it says nothing), over ``frames``
+    frames (default: up to the decode's last)."""
+    if frames is None:
+        frames = max((p.start + p.frames for p in loop), default=0)
     out = np.full(frames, np.nan)
     for p in loop:
         out[p.start:min(p.start + p.frames, frames)] = p.score
