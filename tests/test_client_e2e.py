@@ -210,6 +210,8 @@ def test_what_a_desktop_participant_sees(server):
     fx0, _, fx1, _ = out["narrow"]["face"]
     assert fx0 >= 0 and fx1 <= 1000
     assert trial["neutralBefore"] and trial["neutralAfter"] and trial["movedDuring"]
+    # at rest the face is drawn without its morph targets; while it speaks, with them
+    assert trial["stillBefore"] and trial["stillAfter"] and not trial["stillDuring"]
     assert (trial["lookBefore"], trial["lookDuring"], trial["lookAfter"]) == ("idle", "playing", "idle")
     assert trial["rowsAfterKeys"] == [None, None, 1, 4, None, None, None]
     assert trial["standVisible"] and not vr_ux["standVisible"]

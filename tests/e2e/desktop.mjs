@@ -76,15 +76,18 @@ for (const token of tokens) {
   };
   if (st.kind === 'trial') {
     m.neutralBefore = neutral(st.mouth);
+    m.stillBefore = st.faceStill;
     m.lookBefore = st.playLook;
     await click('play');
     // The mouth is watched from the first frame of playback: on a loaded machine a short
     // phrase can be over within a few frames.
     // The button's look likewise, at any state seen while playing (not a fixed frame later).
     m.movedDuring = false;
+    m.stillDuring = false;
     m.lookDuring = null;
     const watch = (s) => {
       if (!neutral(s.mouth)) m.movedDuring = true;
+      if (s.playing && s.faceStill) m.stillDuring = true;
       if (s.playing && m.lookDuring !== 'playing') m.lookDuring = s.playLook;
     };
     const during = await waitFor((s) => { watch(s); return s.playing; }, 'playback to start');
@@ -96,6 +99,7 @@ for (const token of tokens) {
     await frames(2);
     const after = await state();
     m.neutralAfter = neutral(after.mouth);
+    m.stillAfter = after.faceStill;
     m.lookAfter = after.playLook;
     m.playingSeen = during.playing && !end.playing;
     // A mouse answer on the third statement, then a digit: the digit answers the fourth.

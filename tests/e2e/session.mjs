@@ -22,9 +22,11 @@ const profile = mkdtempSync(join(tmpdir(), 'lipsync-e2e-'));
 let seed = 12345;
 const rand = (n) => { seed = (seed * 1103515245 + 12345) % 2147483648; return seed % n; };
 
-// Small in VR: on SwiftShader an XR frame (both eyes) costs about its pixels, and a whole
-// session is some thousand frames (480x270 halves the session's time against 960x540).
-const viewport = mode === 'vr' ? { width: 480, height: 270 } : { width: 960, height: 540 };
+// Small windows: on SwiftShader a frame costs about its pixels (the face's lit, multisampled
+// pixels most), and a session is many hundred frames (480x270 halved the VR session's time
+// against 960x540; 640x360 cut the desktop one from about 0.45 to 0.2 s a frame). The page's
+// layout at a real size is tests/e2e/desktop.mjs's job.
+const viewport = mode === 'vr' ? { width: 480, height: 270 } : { width: 640, height: 360 };
 const context = await chromium.launchPersistentContext(profile, launchOptions(viewport));
 if (mode === 'vr') await context.addInitScript({ path: await buildEmulator(join(profile, 'emulator.js')) });
 const page = context.pages()[0] || await context.newPage();

@@ -5,6 +5,8 @@
 // video shows). No retarget runs here: the set's build did it once, in Python.
 import * as THREE from 'three';
 
+import { morphSwitch } from './stillness.js';
+
 // Our own head's mouth (the bounds of what its articulators' targets move) is centred this far
 // below its eye line (m): an avatar is placed so its mouth is where ours would be...
 export const MOUTH_BELOW_EYES = 0.079;
@@ -66,7 +68,8 @@ export function weightsSampler(doc) {
 }
 
 // Places the avatar with its mouth where ours would be (x, z of `at`; `rootHeight`, `floor`
-// false where there is none) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest}.
+// false where there is none) and returns {root, meshes, byMesh, hasBody, faceCenter, pose, rest,
+// faces}; at rest the avatar draws without its morph targets (`stillness.js`).
 export function placeAvatar(scene, gltf, info, at, eyeHeight, { floor = true } = {}) {
   const root = gltf.scene;
   const f = faceFrame(info.placement);
@@ -76,13 +79,18 @@ export function placeAvatar(scene, gltf, info, at, eyeHeight, { floor = true } =
   scene.add(root);
   const byMesh = meshesByIndex(gltf);
   const meshes = [...byMesh.keys()].sort((a, b) => a - b).flatMap((k) => byMesh.get(k));
+  const faces = morphSwitch(meshes);
   // Zero, not the file's default weights: the set's video draws the targets from zero too.
-  const rest = () => { for (const m of meshes) m.morphTargetInfluences.fill(0); };
+  const rest = () => {
+    for (const m of meshes) m.morphTargetInfluences.fill(0);
+    faces.still();
+  };
   rest();
   return {
-    root, meshes, byMesh, hasBody: f.hasBody,
+    root, meshes, byMesh, hasBody: f.hasBody, faces,
     faceCenter: new THREE.Vector3(at.x, y + f.center.y + MOUTH_BELOW_EYES, at.z), // at eye level, as ours
     pose(frame) {
+      faces.live();
       for (const tr of frame) {
         for (const m of byMesh.get(tr.mesh) || []) {
           const inf = m.morphTargetInfluences;

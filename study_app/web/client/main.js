@@ -55,6 +55,7 @@ class Client {
     this.rig = rig;
     this.characterInfo = info;
     this.character = placeSetCharacter(this.stage, gltf, info, rig);
+    this.facesWarm = 1;
     window.addEventListener('keydown', (e) => this.key(e));
     this.setupVR();
     this.stage.renderer.setAnimationLoop((t, xrFrame) => this.tick(t, xrFrame));
@@ -222,6 +223,7 @@ class Client {
       this.stage.rig.position.set(0, 0, 0);
       this.stage.camera.position.set(0, 0, 0);
       this.telemetry.log('enter_vr', {});
+      this.facesWarm = 1;
       this.view && this.panel.refresh();
       session.addEventListener('end', () => {
         button.textContent = 'Enter VR';
@@ -256,7 +258,12 @@ class Client {
     const { renderer, scene, camera } = this.stage;
     // The user camera carries the viewer's pose in VR too (three copies it there each frame).
     this.telemetry.sample(camera, this.input.grips, this.input.controllers.map((c) => c.userData.source));
+    // One frame with the morph targets at the start and on entering VR, the face at rest or
+    // not: their shaders are compiled then, not in the first frame of the first phrase.
+    const { faces } = this.character;
+    if (this.facesWarm) faces.live();
     renderer.render(scene, camera);
+    if (this.facesWarm && !--this.facesWarm && !playing) faces.still();
     this.stats.record(performance.now() - t0);
     this.frame += 1;
     while (this.waiters.length && this.waiters[0].frame <= this.frame) this.waiters.shift().resolve(this.frame);
@@ -283,6 +290,7 @@ function expose(client) {
       standVisible: client.stage.stand.visible,
       rows: client.view?.rows().map((r) => ({ id: r.id, n: r.n, value: r.value ?? null, kind: r.kind || 'options' })) ?? [],
       mouth: client.character ? client.character.meshes[0].morphTargetInfluences.slice() : [],
+      faceStill: client.character?.faces.isStill() ?? null, // drawn without its morph targets
       character: client.characterInfo?.kind ?? null,
       standIn: client.stage.body.visible, // our stand-in torso under the character
       head: client.stage.camera.getWorldPosition(new Vector3()).toArray(),

@@ -4,6 +4,7 @@ import * as THREE from 'three';
 import { mergeGeometries } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
 
 import { placeAvatar } from './avatar.js';
+import { morphSwitch } from './stillness.js';
 import { nodeTurner } from './turns.js';
 
 export const EYE_HEIGHT = 1.6; // m, the character's eye line
@@ -165,7 +166,8 @@ export function placePanel(scene, panel) {
 
 // Our head (`lipsync character`): at eye height over the body, facing the participant.
 // pose({name: weight}) sets its morph targets by the names the rig uses (a clip's sample), and
-// an expressive clip's head turn and gaze (`turns.js`).
+// an expressive clip's head turn and gaze (`turns.js`); rest() zeroes them and draws the face
+// without its morph targets until the next pose (`stillness.js`).
 export function placeCharacter(scene, gltf, rig) {
   const root = gltf.scene;
   root.position.copy(CHARACTER_AT).setY(EYE_HEIGHT - 0.028); // the glb's eyes sit 28 mm over its origin
@@ -173,7 +175,9 @@ export function placeCharacter(scene, gltf, rig) {
   const meshes = [];
   root.traverse((o) => { if (o.isMesh && o.morphTargetDictionary) meshes.push(o); });
   const turn = nodeTurner(root, rig);
+  const faces = morphSwitch(meshes);
   const pose = (weights) => {
+    faces.live();
     for (const m of meshes) {
       const dict = m.morphTargetDictionary;
       const inf = m.morphTargetInfluences;
@@ -182,7 +186,8 @@ export function placeCharacter(scene, gltf, rig) {
     turn(weights);
   };
   const eyes = root.position.clone().add(new THREE.Vector3().fromArray(rig.eyes || [0, 0.028, 0.066]));
-  return { root, meshes, faceCenter: CHARACTER_AT.clone().setY(EYE_HEIGHT), eyes, pose, rest: () => pose({}) };
+  const rest = () => { pose({}); faces.still(); };
+  return { root, meshes, faceCenter: CHARACTER_AT.clone().setY(EYE_HEIGHT), eyes, pose, rest, faces };
 }
 
 // The set's character: our head, or the user's avatar (`avatar.js`; its own body replaces
