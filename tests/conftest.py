@@ -17,7 +17,9 @@ EXAMPLE = ROOT / "lipsync_core" / "data" / "examples" / "nice_job.tags.json"
 
 settings.register_profile("default", max_examples=150, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile("ci", max_examples=300, deadline=None,
+# CI (CI=true) runs as many examples as a developer's run: at 300 the property tests took a
+# minute more of CI's 30, and a failure there prints the blob that reproduces it.
+settings.register_profile("ci", max_examples=150, deadline=None, print_blob=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("ci" if os.environ.get("CI") else "default")
 
