@@ -28,6 +28,24 @@ async function measure(mode, token) {
   }
   // Walk to the first trial: consent, demographics (answered by the API helper below).
   await page.evaluate(() => window.__study.frames(10));
+  // Whole frames at rest (wall time: JavaScript and the software rasterizer), the face drawn
+  // without its morph targets as the client does, then with them as it did before.
+  const restMs = async (live) => page.evaluate(async (on) => {
+    const s = window.__study;
+    s.restingFacesLive(on);
+    await s.frames(3);
+    const t = performance.now();
+    await s.frames(20);
+    const ms = (performance.now() - t) / 20;
+    s.restingFacesLive(false);
+    return ms;
+  }, live);
+  // alternated, three rounds each, the median kept: the first frames after loading are slow
+  // (shaders, uploads) and this machine is shared
+  const runs = { still: [], morphing: [] };
+  for (let k = 0; k < 6; k++) runs[k % 2 ? 'morphing' : 'still'].push(await restMs(k % 2 === 1));
+  const median = (v) => [...v].sort((a, b) => a - b)[1];
+  const rest = { still: median(runs.still), morphing: median(runs.morphing) };
   await page.evaluate(() => window.__study.resetStats());
   const until = Date.now() + Number(seconds) * 1000;
   while (Date.now() < until) {
@@ -36,7 +54,7 @@ async function measure(mode, token) {
   }
   const stats = await page.evaluate(() => window.__study.stats());
   await context.close();
-  return stats;
+  return { ...stats, rest };
 }
 
 const rows = [['vr', await measure('vr', tokenVR)], ['desktop', await measure('desktop', tokenDesktop)]];
@@ -47,4 +65,9 @@ for (const [mode, s] of rows) {
   console.log(`${mode.padEnd(8)} ${String(s.frames).padStart(7)}  ${f(s.median_ms).padStart(12)}  ${f(s.p95_ms).padStart(9)}  `
     + `${String(s.max_triangles).padStart(9)}  ${String(s.max_calls).padStart(10)}   median < 2 ms, < 100k tris, < 50 calls: `
     + `${s.median_ms < 2 && s.max_triangles < 100000 && s.max_calls < 50 ? 'met' : 'NOT MET'}`);
+}
+console.log('\nWhole frame at rest (wall ms, software GL: the rasterizer runs on the CPU here)');
+console.log('mode      face still (the client)  face morphing (before)  ratio');
+for (const [mode, s] of rows) {
+  console.log(`${mode.padEnd(8)}  ${f(s.rest.still, 1).padStart(23)}  ${f(s.rest.morphing, 1).padStart(22)}  ${f(s.rest.still / s.rest.morphing).padStart(5)}`);
 }

@@ -214,6 +214,8 @@ def test_what_a_desktop_participant_sees(server):
     assert trial["stillBefore"] and trial["stillAfter"] and not trial["stillDuring"]
     assert (trial["lookBefore"], trial["lookDuring"], trial["lookAfter"]) == ("idle", "playing", "idle")
     assert trial["rowsAfterKeys"] == [None, None, 1, 4, None, None, None]
+    assert trial["hover"]["id"].endswith("=1") and trial["hover"]["shown"] and trial["hover"]["hiddenAfter"]
+    assert trial["hover"]["uploads"] == 0, trial["hover"]  # a hover is a patch, not a new panel
     assert trial["standVisible"] and not vr_ux["standVisible"]
     fx0, fy0, fx1, fy1 = trial["closeUp"]["face"]
     assert fy1 - fy0 > 450

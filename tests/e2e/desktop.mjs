@@ -102,6 +102,17 @@ for (const token of tokens) {
     m.stillAfter = after.faceStill;
     m.lookAfter = after.playLook;
     m.playingSeen = during.playing && !end.playing;
+    // The mouse over the fifth statement's second option, then off the panel: a patch shows
+    // the hover and the panel's canvas is not uploaded again for it.
+    const before = await study(() => window.__study.hover());
+    const over = await study((w) => window.__study.project(window.__study.target(w)), `${st.rows[4].id}=1`);
+    await page.mouse.move(...over);
+    await frames(2);
+    const on = await study(() => window.__study.hover());
+    await page.mouse.move(5, 795);
+    await frames(2);
+    const off = await study(() => window.__study.hover());
+    m.hover = { id: on.id, shown: on.patch, hiddenAfter: !off.patch, uploads: off.uploads - before.uploads };
     // A mouse answer on the third statement, then a digit: the digit answers the fourth.
     await click(`${st.rows[2].id}=1`);
     await page.keyboard.press('5');

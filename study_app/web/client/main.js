@@ -349,6 +349,9 @@ function expose(client) {
       return Math.abs(b.y - a.y) / 2 * client.stage.renderer.domElement.getBoundingClientRect().height;
     },
     texts: () => client.panel.texts.map((t) => t.text),
+    // The hovered widget, whether its patch is drawn, and how often the panel's canvas has
+    // been uploaded (a hover must not upload it).
+    hover: () => ({ id: client.panel.hovered, patch: client.panel.patch.visible, uploads: client.panel.texture.version }),
     // An avatar's morph target influences by glTF mesh index (the first node's), and the
     // playback clock (s), read in the same frame: tests compare them with the weights file.
     morphs: () => ({
@@ -358,6 +361,9 @@ function expose(client) {
     }),
     faceCenter: () => client.character?.faceCenter.toArray() ?? null,
     stats: () => client.stats.summary(),
+    // Draw the resting face with its morph targets (true) or without (false, the client's own
+    // choice at rest) until the next phrase: benchmarks/client_frame.mjs times both.
+    restingFacesLive: (on) => (on ? client.character.faces.live() : client.character.faces.still()),
     resetStats: () => client.stats.reset(),
   };
 }

@@ -8,6 +8,17 @@ const COLORS = {
   selected: '#1f6feb', hover: '#d8e6fb', disabled: '#e4e1da', error: '#b00020', ok: '#1a7f37',
 };
 
+// Pixels around a hovered widget's box that its patch carries (the hover outline is drawn 5 px
+// wide on the box's edge).
+const PATCH_MARGIN = 8;
+
+function panelTexture(canvas) {
+  const t = new THREE.CanvasTexture(canvas);
+  t.colorSpace = THREE.SRGBColorSpace;
+  t.anisotropy = 4;
+  return t;
+}
+
 export class Panel {
   // width and height in metres; `px` canvas pixels per metre (1280 / m: text legible at 1.5 m).
   constructor(width = 1.0, height = 1.0, px = 1280) {
@@ -15,14 +26,24 @@ export class Panel {
     this.canvas.width = Math.round(width * px);
     this.canvas.height = Math.round(height * px);
     this.ctx = this.canvas.getContext('2d');
-    this.texture = new THREE.CanvasTexture(this.canvas);
-    this.texture.colorSpace = THREE.SRGBColorSpace;
-    this.texture.anisotropy = 4;
+    this.texture = panelTexture(this.canvas);
     this.mesh = new THREE.Mesh(
       new THREE.PlaneGeometry(width, height),
       new THREE.MeshBasicMaterial({ map: this.texture, toneMapped: false }),
     );
     this.mesh.name = 'panel';
+    // The hovered widget is a patch over the panel, not a redraw of it: a ray sweeping the
+    // answers would otherwise upload the whole canvas (5 MB and its mipmaps) at every widget it
+    // crosses. The panel is drawn again off screen with the hover, and the widget's box copied.
+    this.hoverCanvas = document.createElement('canvas');
+    this.hoverCanvas.width = this.canvas.width;
+    this.hoverCanvas.height = this.canvas.height;
+    this.patch = new THREE.Mesh(new THREE.PlaneGeometry(1, 1), new THREE.MeshBasicMaterial({ toneMapped: false }));
+    this.patch.name = 'hover';
+    this.patch.position.z = 0.0005; // m in front of the panel: far above the depth buffer's step there
+    this.patch.visible = false;
+    this.mesh.add(this.patch);
+    this.patches = new Map(); // "w x h" -> {canvas, texture}: widgets of a size share one
     this.widgets = [];
     this.hovered = null;
     this.draw = () => {};
@@ -36,11 +57,42 @@ export class Panel {
   }
 
   refresh() {
-    const ui = new Ui(this.ctx, this.canvas.width, this.canvas.height, this.hovered);
+    const ui = new Ui(this.ctx, this.canvas.width, this.canvas.height, null);
     this.draw(ui);
     this.widgets = ui.widgets;
     this.texts = ui.texts; // what was written, for the tests' eyes
     this.texture.needsUpdate = true;
+    this.updatePatch();
+  }
+
+  // The hovered widget's patch: its box (and a margin) of the panel drawn with the hover.
+  updatePatch() {
+    const w = this.hovered && this.widgets.find((x) => x.enabled && x.id === this.hovered);
+    if (!w) { this.patch.visible = false; return; }
+    const { width: cw, height: ch } = this.canvas;
+    const x0 = Math.max(0, Math.floor(w.x - PATCH_MARGIN));
+    const y0 = Math.max(0, Math.floor(w.y - PATCH_MARGIN));
+    const pw = Math.min(cw, Math.ceil(w.x + w.w + PATCH_MARGIN)) - x0;
+    const ph = Math.min(ch, Math.ceil(w.y + w.h + PATCH_MARGIN)) - y0;
+    this.draw(new Ui(this.hoverCanvas.getContext('2d'), cw, ch, this.hovered));
+    const key = `${pw}x${ph}`;
+    if (!this.patches.has(key)) {
+      const canvas = document.createElement('canvas');
+      canvas.width = pw;
+      canvas.height = ph;
+      this.patches.set(key, { canvas, texture: panelTexture(canvas) });
+    }
+    const { canvas, texture } = this.patches.get(key);
+    canvas.getContext('2d').drawImage(this.hoverCanvas, x0, y0, pw, ph, 0, 0, pw, ph);
+    texture.needsUpdate = true;
+    const material = this.patch.material;
+    if (!material.map) material.needsUpdate = true; // the first map: its shader takes one
+    material.map = texture;
+    const { width, height } = this.mesh.geometry.parameters;
+    this.patch.scale.set((pw / cw) * width, (ph / ch) * height, 1);
+    this.patch.position.x = ((x0 + pw / 2) / cw - 0.5) * width;
+    this.patch.position.y = (0.5 - (y0 + ph / 2) / ch) * height;
+    this.patch.visible = true;
   }
 
   widgetAt(uv) {
@@ -53,7 +105,7 @@ export class Panel {
   setHover(id) {
     if (id === this.hovered) return;
     this.hovered = id;
-    this.refresh();
+    this.updatePatch();
   }
 
   // World positions of the enabled widgets' centres (what a test or a gaze aid aims at).
