@@ -22,10 +22,10 @@ const profile = mkdtempSync(join(tmpdir(), 'lipsync-e2e-'));
 let seed = 12345;
 const rand = (n) => { seed = (seed * 1103515245 + 12345) % 2147483648; return seed % n; };
 
-// Small windows: on SwiftShader a frame costs about its pixels (the face's lit, multisampled
-// pixels most), and a session is many hundred frames (480x270 halved the VR session's time
-// against 960x540; 640x360 cut the desktop one from about 0.45 to 0.2 s a frame). The page's
-// layout at a real size is tests/e2e/desktop.mjs's job.
+// Small windows: a session is many hundred frames on SwiftShader, and a frame's pixels are a
+// good part of its cost (480x270 halved the VR session's time against 960x540; 640x360 took the
+// desktop one from about 0.49 to 0.38 s a frame, the rest being the head's vertices and the
+// panel's uploads). The page's layout at a real size is tests/e2e/desktop.mjs's job.
 const viewport = mode === 'vr' ? { width: 480, height: 270 } : { width: 640, height: 360 };
 const context = await chromium.launchPersistentContext(profile, launchOptions(viewport));
 if (mode === 'vr') await context.addInitScript({ path: await buildEmulator(join(profile, 'emulator.js')) });
