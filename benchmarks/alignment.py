@@ -185,32 +185,41 @@ def main() -> int:
 
 def command_time(runs: int = 5) -> None:
     """Whole-process `lipsync align` on a ~4 s line (interpreter start-up, imports, model and
-    dictionary load, alignment, writing the tags) beside the in-process alignment, medians."""
+    dictionary load, alignment, writing the tags) beside the in-process alignment, medians; the
+    line at 16 kHz (the aligner's rate) and at 44.1 kHz, as most recordings come (resampled)."""
     from lipsync_core.speech.align import align
+    from lipsync_core.speech.audio import resample
     from lipsync_core.speech.tts import say
 
     text = "Maria and Peter bought three bicycles last summer, and they ride them every day."
     sp = say(text)
     tmp = Path(tempfile.mkdtemp(prefix="lipsync-cmd-"))
-    wav = tmp / "line.wav"
-    write_wav(wav, sp.audio / 32768.0, sp.sample_rate)
+    x = sp.audio / 32768.0
+    wavs = {16000: tmp / "line16k.wav", 44100: tmp / "line44k.wav"}
+    for rate, wav in wavs.items():
+        write_wav(wav, resample(x, sp.sample_rate, rate), rate)
     exe = Path(sys.executable).with_name("lipsync")
     # As an installed kit runs: with its modules' bytecode cached (an environment that forbids
     # writing it, as this machine's does, would compile every module on every run, ~0.15 s);
     # the first run writes the cache and is not counted.
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    cmd = [str(exe), "align", str(wav), "--text", text, "-o", str(tmp / "t.json"), "--force"]
-    subprocess.run(cmd, check=True, capture_output=True, env=env)
-    whole, inproc = [], []
+
+    def cmd(wav):
+        return [str(exe), "align", str(wav), "--text", text, "-o", str(tmp / "t.json"), "--force"]
+    subprocess.run(cmd(wavs[16000]), check=True, capture_output=True, env=env)
+    whole: dict[int, list[float]] = {rate: [] for rate in wavs}
+    inproc = []
     for _ in range(runs):
+        for rate, wav in wavs.items():  # alternated, so a slow moment hits both alike
+            t0 = time.perf_counter()
+            subprocess.run(cmd(wav), check=True, capture_output=True, env=env)
+            whole[rate].append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True, env=env)
-        whole.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        align(sp.audio / 32768.0, sp.sample_rate, text, force=True)
+        align(x, sp.sample_rate, text, force=True)
         inproc.append(time.perf_counter() - t0)
     print(f"\n`lipsync align` on a {len(sp.audio) / sp.sample_rate:.1f} s line, median of {runs}: "
-          f"whole process {np.median(whole):.2f} s (target < 0.8 s), in-process alignment "
+          f"whole process {np.median(whole[16000]):.2f} s at 16 kHz, "
+          f"{np.median(whole[44100]):.2f} s at 44.1 kHz (target < 0.8 s), in-process alignment "
           f"{np.median(inproc) * 1000:.0f} ms")
 
 

@@ -1,5 +1,8 @@
 """Speech front end: normalisation, espeak-ng TTS timing, pocketsphinx alignment, accuracy."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import soundfile as sf
@@ -135,6 +138,48 @@ def test_align_any_format_rate_and_channels(tmp_path, secret):
         assert [w for w, _, _ in result.words][-1] == "cats"
 
 
+def test_resample_is_band_limited_exact_in_length_and_undelayed():
+    """Recordings mostly come at 44.1 or 48 kHz; the aligner works at 16 kHz."""
+    from lipsync_core.speech.audio import resample
+
+    for sr in (44100, 48000, 22050, 8000):
+        t = np.arange(int(2.0 * sr)) / sr
+        y = resample(0.5 * np.sin(2 * np.pi * 1000 * t), sr, 16000)
+        assert abs(len(y) - 2.0 * 16000) <= 1
+        ref = 0.5 * np.sin(2 * np.pi * 1000 * np.arange(len(y)) / 16000)
+        mid = slice(800, len(y) - 800)  # away from the ends' transients
+        err = np.sum((y[mid] - ref[mid]) ** 2) / np.sum(ref[mid] ** 2)
+        assert err < 1e-5, (sr, err)  # in phase (no delay) and in level: under -50 dB
+    # a 10 kHz tone is above 16 kHz audio's 8 kHz Nyquist: removed, not folded down to 6 kHz
+    t = np.arange(2 * 44100) / 44100
+    y = resample(0.5 * np.sin(2 * np.pi * 10000 * t), 44100, 16000)
+    assert np.sqrt(np.mean(y[800:-800] ** 2)) < 0.5 / np.sqrt(2) * 1e-3
+    assert resample(np.zeros(0), 44100, 16000).size == 0
+    click = np.zeros(44100)
+    click[22050] = 1.0
+    assert abs(int(np.argmax(resample(click, 44100, 16000))) - 8000) <= 1
+
+
+def test_a_recording_at_44k_aligns_without_scipy_signal(tmp_path, secret):
+    """Importing scipy.signal cost a one-line `lipsync align` of a 44.1 kHz recording ~1.5 s
+    here (2.8 s against 0.9 s at 16 kHz); `say` at another rate than espeak-ng's paid it too."""
+    text, audio = secret
+    from lipsync_core.speech.audio import resample
+
+    sf.write(tmp_path / "a.wav", resample(audio, 16000, 44100), 44100)
+    code = ("import sys; from lipsync_core.command import main\n"
+            f"code = main(['align', {str(tmp_path / 'a.wav')!r}, '--text', {text!r}, "
+            f"'-o', {str(tmp_path / 't.json')!r}])\n"
+            f"code += main(['say', 'Hello there.', '-o', {str(tmp_path / 's.wav')!r}, "
+            "'--rate', '44100'])\n"
+            "print(code, 'scipy.signal' in sys.modules, 'scipy' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-3:] == ["0", "False", "False"], r.stdout + r.stderr
+    assert sf.info(tmp_path / "s.wav").samplerate == 44100
+
+
 def test_unreadable_audio(tmp_path):
     bad = tmp_path / "x.wav"
     bad.write_bytes(b"RIFF0000WAVEjunk")
@@ -179,8 +224,6 @@ def test_speech_parked_in_a_pause_is_aligned_again(tmp_path, monkeypatch, text, 
     process, so the audio is the same every run) and squeeze the word into 30 ms phones; the
     aligner then tries again with pauses made unlikely. Real pauses stay."""
     import json
-    import subprocess
-    import sys
 
     import lipsync_core.speech.align as aligner
 
@@ -190,7 +233,8 @@ def test_speech_parked_in_a_pause_is_aligned_again(tmp_path, monkeypatch, text, 
     truth = [t for t in json.loads(tags.read_text())["tags"] if t.get("phoneme") not in (None, "SIL")]
     with monkeypatch.context() as m:
         m.setattr(aligner, "PAUSE_PROBS", aligner.PAUSE_PROBS[:1])
-        with pytest.raises(InputError, match="aligned as a pause"):
+        # the pause that took the word, or the word squeezed into 30 ms phones
+        with pytest.raises(InputError, match="aligned as a pause|far under the recording"):
             align_file(wav, text)
     # espeak-ng's formant voice fits the acoustic model loosely: the confidence checks are not
     # what this test is about

@@ -23,15 +23,26 @@ def read_audio(path: str | Path) -> tuple[np.ndarray, int]:
     return data, int(sr)
 
 
-def to_mono(data: np.ndarray, sr: int, target: int = 16000) -> np.ndarray:
-    """Mix channels down and resample to ``target`` Hz (polyphase, anti-aliased). float64."""
-    x = data.mean(axis=1) if data.ndim == 2 else np.asarray(data, dtype=np.float64)
-    if sr != target:
-        g = np.gcd(int(sr), int(target))
-        from scipy.signal import resample_poly  # only here: importing scipy.signal costs ~1 s
+def resample(x: np.ndarray, sr: int, target: int) -> np.ndarray:
+    """Mono ``x`` from ``sr`` to ``target`` Hz (float64): libsoxr's band-limited, linear-phase
+    conversion (its "high quality": passband to 91% of the lower Nyquist frequency, no delay).
 
-        x = resample_poly(x, target // g, sr // g)
-    return x
+    Not scipy.signal: importing it costs a one-line command ~1.5 s here, where most recordings
+    (44.1 and 48 kHz) need this; soxr imports in ~6 ms. Against scipy's polyphase filter the two
+    differ only above 7 kHz at 16 kHz out (under -46 dB below that), past the top of the
+    aligner's filterbank (6.9 kHz)."""
+    x = np.asarray(x, dtype=np.float64)
+    if int(sr) == int(target) or x.size == 0:
+        return x
+    import soxr
+
+    return soxr.resample(x, int(sr), int(target), quality="HQ")
+
+
+def to_mono(data: np.ndarray, sr: int, target: int = 16000) -> np.ndarray:
+    """Mix channels down and resample to ``target`` Hz (`resample`). float64."""
+    x = data.mean(axis=1) if data.ndim == 2 else np.asarray(data, dtype=np.float64)
+    return resample(x, sr, target)
 
 
 def to_int16(x: np.ndarray, seed: int = 0) -> np.ndarray:

@@ -66,11 +66,16 @@ def _mel_filters(sr: int, n_fft: int, n_mels: int) -> np.ndarray:
     return np.maximum(0.0, np.minimum((bins - lo) / (mid - lo), (hi - bins) / (hi - mid)))
 
 
+def _dct_rows(n: int, count: int) -> np.ndarray:
+    """Rows 1..``count`` of the orthonormal DCT-II of size ``n`` (scipy.fft's ``dct(norm="ortho")``
+    without importing scipy.fft, ~0.2 s of a one-line `lipsync align --lang`)."""
+    k = np.arange(1, count + 1)[:, None]
+    return np.sqrt(2.0 / n) * np.cos(np.pi * k * (2 * np.arange(n)[None, :] + 1) / (2 * n))
+
+
 def mfcc(audio: np.ndarray, sr: int, hop: float = HOP) -> np.ndarray:
     """(frames x N_CEPS) cepstra 1..N_CEPS of mono ``audio`` at ``sr`` Hz, one frame per ``hop``
     s, each normalized to mean 0 and variance 1 over the utterance."""
-    from scipy.fft import dct
-
     x = np.asarray(audio, dtype=np.float64)
     if x.size and np.abs(x).max() > 1.5:
         x = x / 32768.0
@@ -82,7 +87,7 @@ def mfcc(audio: np.ndarray, sr: int, hop: float = HOP) -> np.ndarray:
     idx = np.arange(win)[None, :] + step * np.arange(frames)[:, None]
     spec = np.abs(np.fft.rfft(x[idx] * np.hamming(win), n_fft)) ** 2
     logmel = np.log(spec @ _mel_filters(sr, n_fft, N_MELS).T + 1e-10)
-    c = dct(logmel, type=2, axis=1, norm="ortho")[:, 1:N_CEPS + 1]  # c0 (level) left out
+    c = logmel @ _dct_rows(N_MELS, N_CEPS).T  # c0 (level) left out
     return (c - c.mean(axis=0)) / np.maximum(c.std(axis=0), 1e-8)
 
 

@@ -120,11 +120,9 @@ def say(text: str, voice: str | None = None, rate: int = 160, pitch: int = 50,
         entries.append(e)
     tags = build_track(entries, duration, visemes, source=source)
     if sample_rate != sr:
-        g = np.gcd(sample_rate, sr)
-        from scipy.signal import resample_poly  # only here: importing scipy.signal costs ~1 s
+        from lipsync_core.speech.audio import resample
 
-        audio = resample_poly(audio.astype(np.float64), sample_rate // g, sr // g)
-        audio = np.clip(np.round(audio), -32768, 32767).astype(np.int16)
+        audio = np.clip(np.round(resample(audio, sr, sample_rate)), -32768, 32767).astype(np.int16)
     return Speech(audio, sample_rate, phones, tags, unknown)
 
 
