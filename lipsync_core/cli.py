@@ -267,8 +267,6 @@ def cmd_align(args) -> int:
         result = recognize_file(args.audio, load_visemes(args.visemes))
         write_tags(args.output, result.tags)
         return 0
-    from lipsync_core.speech.align import align_file, parse_dictionary
-
     if args.text_file:
         try:
             text = Path(args.text_file).read_text(encoding="utf-8")
@@ -283,12 +281,27 @@ def cmd_align(args) -> int:
                          "pocketsphinx (--min-confidence)", "--max-ratio")
     dictionary = None
     if args.dict:
+        from lipsync_core.speech.align import parse_dictionary
+
         try:
             dictionary = parse_dictionary(Path(args.dict).read_text(encoding="utf-8"), args.dict)
         except OSError as e:
             raise InputError(f"cannot read dictionary ({e.strerror})", args.dict) from None
-    result = align_file(args.audio, text, dictionary, load_visemes(args.visemes),
-                        min_confidence=args.min_confidence, force=args.force)
+    from lipsync_core.speech.audio import read_audio, to_mono
+    from lipsync_core.speech.phoneloop import start_phone_loop
+
+    samples, sr = read_audio(args.audio)
+    x = to_mono(samples, sr)
+    # The free phone decode is the command's longest step: begun before the aligner is even
+    # imported, it runs beside the imports and the set-up as well as the search.
+    loop = start_phone_loop(x)
+    try:
+        from lipsync_core.speech.align import align
+
+        result = align(x, 16000, text, dictionary, load_visemes(args.visemes), source=args.audio,
+                       min_confidence=args.min_confidence, force=args.force, loop=loop)
+    finally:
+        loop.cancel()
     if result.oov:
         listed = ", ".join(f"{w} ({p})" for w, p in result.oov.items())
         print(f"lipsync align: warning: not in the dictionary, pronounced by espeak-ng rules: {listed}"
@@ -393,7 +406,7 @@ def register(commands) -> None:
     src.add_argument("--text", help="the transcript (without it: phone recognition)")
     src.add_argument("--text-file")
     p.add_argument("--dict", help="extra pronunciations, CMU format: WORD PH PH ...")
-    from lipsync_core.speech.align import MIN_CONFIDENCE
+    from lipsync_core.speech.checks import MIN_CONFIDENCE
 
     p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help="refuse a transcript whose words' mean confidence is under this, 0-1 "

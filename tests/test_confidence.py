@@ -380,7 +380,18 @@ if pid is not None:
         gone = False
     except ChildProcessError:
         pass
-print(forked, same, gone)
+from lipsync_core.speech.align import align
+text = "Can you keep a secret?"
+own = align(y, 16000, text)
+given = align(y, 16000, text, loop=start_phone_loop(y))
+same_align = own.phones == given.phones and own.confidence == given.confidence
+other = start_phone_loop(y[:8000])
+try:
+    align(y, 16000, text, loop=other)
+    refused = False
+except ValueError:
+    refused = other._pid is None
+print(forked, same, gone, same_align, refused)
 """
 
 
@@ -388,7 +399,8 @@ def test_the_phone_loop_decoded_beside_the_alignment_equals_the_one_decoded_in_l
     """The forked decode (`start_phone_loop`) returns what `phone_loop` does; a cancelled one
     leaves no child behind (checked in a fresh, single-threaded process: a test runner's own
     threads, pytest-xdist's among them, rightly stop the fork); with a second thread running it
-    does not fork."""
+    does not fork. `align` given a decode its caller began (as `lipsync align` does, before the
+    aligner's imports) aligns as it does alone, and refuses one of other audio."""
     import os
     import threading
 
@@ -399,7 +411,7 @@ def test_the_phone_loop_decoded_beside_the_alignment_equals_the_one_decoded_in_l
     r = subprocess.run([sys.executable, "-c", _FORKED], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     can = sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) > 1
-    assert r.stdout.split() == [str(can), "True", "True"]
+    assert r.stdout.split() == [str(can), "True", "True", "True", "True"]
     sp = say("Can you keep a secret?")
     y = to_mono(sp.audio / 32768.0, sp.sample_rate, 16000)
     stop = threading.Event()

@@ -206,7 +206,8 @@ def _run(dec, pcm: bytes, words: list[str]):
 
 def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str, str] | None = None,
           visemes: VisemeSet | None = None, source: str = "audio", stops: bool = True,
-          min_confidence: float = MIN_CONFIDENCE, force: bool = False) -> Alignment:
+          min_confidence: float = MIN_CONFIDENCE, force: bool = False,
+          loop: PendingLoop | None = None) -> Alignment:
     """Align ``text`` to audio ``samples`` (float, frames x channels or mono, any rate).
 
     With ``stops`` (the default) each stop's onset is moved to the start of its closure where the
@@ -218,6 +219,10 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     confidence under ``min_confidence``, a word far under the others, a long phone that does not
     fit, a pause that holds speech, phones a free phone decode explains far better): never
     returns partial tags. With ``force`` the findings are listed in ``flagged`` instead.
+
+    ``loop``: the free phone decode of the same audio, begun by the caller
+    (``start_phone_loop(to_mono(samples, sample_rate))``) so that it runs beside the caller's
+    work too; `align` begins it otherwise. Either way `align` ends it.
     """
     visemes = visemes or default_visemes()
     tokens = normalize(text)
@@ -230,7 +235,10 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     words = [w for t in tokens for w in t.words]
     dictionary = dictionary or {}
 
-    pending = start_phone_loop(x)
+    if loop is not None and not loop.decodes(x):
+        loop.cancel()
+        raise ValueError("loop: a phone decode of other audio than samples")
+    pending = loop or start_phone_loop(x)
     try:
         phones, word_times, oov, problems = _aligned(pcm, x, words, owner, dictionary, source,
                                                      duration, min_confidence, pending)

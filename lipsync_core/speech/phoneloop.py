@@ -108,6 +108,10 @@ class PendingLoop:
         self._pid = None
         return pickle.loads(data) if status == 0 and data else phone_loop(self._x)
 
+    def decodes(self, x: np.ndarray) -> bool:
+        """Whether this is the decode of ``x``."""
+        return x is self._x or (x.shape == self._x.shape and bool(np.array_equal(x, self._x)))
+
     def cancel(self) -> None:
         if self._pid is not None:
             os.kill(self._pid, 9)
