@@ -153,6 +153,9 @@ def test_align_failure_writes_nothing(tmp_path):
     one_line_error(run("align", wav, "--text", "Can you keep a secret?", "--dict", bad, "-o", out),
                    "my.dict", "line 2")
     one_line_error(run("align", tmp_path / "none.wav", "--text", "x", "-o", out), "none.wav")
+    # refused after the free phone decode has begun beside it: the decode is ended, not waited on
+    one_line_error(run("align", wav, "--text", "?! ...", "-o", out), "--text", "no words")
+    assert not out.exists()
 
 
 def test_align_warns_about_oov(tmp_path):
