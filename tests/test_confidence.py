@@ -238,7 +238,7 @@ def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
     head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
     tail = [(ph, 10, -8) for ph in ("OW", "L", "AH", "V", "S", "UW")]
     found = against_loop(absorbed, _loop(*head, *tail))
-    assert ABSORBED[0] <= 6
+    assert min(spans for spans, _, _ in ABSORBED) <= 6
     assert len(found) == 1 and "OW of 'w1' at 0.50-1.10 s holds 6 phones" in found[0]
     fits = [replace(p, gop=-15.0) for p in absorbed]
     assert against_loop(fits, _loop(*head, *tail)) == []
@@ -248,6 +248,29 @@ def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
     found = against_loop(bad, _loop(*head))
     assert len(found) == 1 and "does not fit the audio" in found[0]
     assert against_loop(absorbed, []) == []
+
+
+def test_a_long_phone_heard_as_four_has_absorbed_words_a_short_one_has_not():
+    """Four of the decode's phones under one phone of 0.4 s that fits them 30 per frame worse:
+    words the transcript lacks (a natural recording's last vowel taking "to do"); the same four
+    under a 0.2 s phone are the decode chattering, and under a 0.4 s phone that fits nearly as
+    well (10 worse) a drawn-out vowel; three under the long one are not enough."""
+    from lipsync_core.speech.checks import against_loop
+
+    head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
+
+    def line(seconds: float, gop: float):
+        return _line(("SIL", 0.2, -5, None), ("K", 0.1, -12, 0), ("AE", 0.2, -10, 0),
+                     ("UW", seconds, gop, 1))
+
+    four = [("UW", 10, -8), ("T", 10, -8), ("UW", 10, -8), ("D", 10, -8)]
+    found = against_loop(line(0.4, -38), _loop(*head, *four))
+    assert len(found) == 1 and "UW of 'w1' at 0.50-0.90 s holds 4 phones" in found[0]
+    short = [(ph, 5, -8) for ph, _, _ in four]
+    assert against_loop(line(0.2, -38), _loop(*head, *short)) == []
+    assert against_loop(line(0.4, -18), _loop(*head, *four)) == []
+    three = [("UW", 10, -8), ("T", 10, -8), ("UW", 20, -8)]
+    assert against_loop(line(0.4, -38), _loop(*head, *three)) == []
 
 
 def test_a_pause_where_the_free_decode_hears_phones_holds_missing_words():

@@ -70,12 +70,18 @@ PAUSE = (0.15, -40.0, 30.0)
 #: Against the free phone decode of the same audio (`lipsync_core.speech.phoneloop`): a
 #: transcript whose phones fit, on average, worse than LOOP_FIT per frame than the decode's does
 #: not fit the audio (the right transcripts' lowest over the ROC's cases and sentences 6-11:
-#: -31; the wrong ones that the confidence rules let through reach -64), and a phone spanning at
-#: least ABSORBED[0] of the decode's speech phones while fitting worse than ABSORBED[1] has
-#: absorbed words the transcript lacks (right transcripts' most: 4, where a long vowel or a
-#: fricative is heard as a few; a truncated line's last phone spans 5-8).
+#: -31; the wrong ones that the confidence rules let through reach -64), and a phone has
+#: absorbed words the transcript lacks when it spans at least as many of the decode's speech
+#: phones as one of ABSORBED's rules asks (spans, for a phone at least this long in s) while
+#: fitting worse per frame than it allows. Five anywhere: right transcripts' most is 4, where a
+#: short phone is heard as a few, and one 0.52 s DH under 10 dB of noise; a truncated line's last
+#: phone spans 5-8. Four in a phone of 0.35 s or more: right transcripts' phones that span 4 are
+#: 0.09-0.26 s long (the decode chattering), and of 0.3 s or more they span at most 3 (over the
+#: ROC's cases and the held-out sentences); wrong and truncated transcripts the other rules let
+#: through held 4 in 0.40-0.55 s at -25 to -40 (a natural recording's last UW taking the
+#: missing "to do", a card phrase's N or V taking another word).
 LOOP_FIT = -35.0
-ABSORBED = (5, -25.0)
+ABSORBED = ((5, 0.0, -25.0), (4, 0.35, -20.0))
 #: A pause that holds at least HEARD_IN_PAUSE[0] of the free decode's speech phones and fits
 #: worse than HEARD_IN_PAUSE[1] per frame holds words the transcript lacks (right transcripts'
 #: pauses hold at most 2, a breath or a stop's release the decode hears as a phone, over the
@@ -190,7 +196,9 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
         out.append(f"the transcript does not fit the audio: its phones fit {-mean:.0f} per frame "
                    f"worse than a free phone decode of it (limit {-LOOP_FIT:g})")
     for p, d in rated:
-        if d < ABSORBED[1] and (n := speech_spanned(loop, p.start, p.end)) >= ABSORBED[0]:
+        n = speech_spanned(loop, p.start, p.end)
+        if any(n >= spans and p.end - p.start >= least and d < worst
+               for spans, least, worst in ABSORBED):
             out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
                        "of a free decode that fit it better (words missing from the transcript?)")
     for p in phones:
