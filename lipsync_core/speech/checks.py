@@ -74,14 +74,15 @@ PAUSE = (0.15, -40.0, 30.0)
 #: absorbed words the transcript lacks when it spans at least as many of the decode's speech
 #: phones as one of ABSORBED's rules asks (spans, for a phone at least this long in s) while
 #: fitting worse per frame than it allows. Five anywhere: right transcripts' most is 4, where a
-#: short phone is heard as a few, and one 0.52 s DH under 10 dB of noise; a truncated line's last
-#: phone spans 5-8. Four in a phone of 0.35 s or more: right transcripts' phones that span 4 are
-#: 0.09-0.26 s long (the decode chattering), and of 0.3 s or more they span at most 3 (over the
-#: ROC's cases and the held-out sentences); wrong and truncated transcripts the other rules let
-#: through held 4 in 0.40-0.55 s at -25 to -40 (a natural recording's last UW taking the
-#: missing "to do", a card phrase's N or V taking another word). On sentences no rule was read
-#: from (the ROC's 27-32) it refused one truncated line more and one right line, a clean 0.41 s
-#: IY that fits 50 worse than the decode (docs/speech.md).
+#: short phone is heard as a few, bar one 0.52 s DH under 10 dB of noise that spans 5 and is
+#: refused; a truncated line's last phone spans 5-8. Four in a phone of 0.35 s or more: right
+#: transcripts' phones that span 4 are 0.09-0.26 s long (the decode chattering), and of 0.3 s or
+#: more they span at most 3 (over the ROC's cases and the held-out sentences); wrong and
+#: truncated transcripts the other rules let through held 4 in 0.40-0.55 s at -25 to -40 (a
+#: natural recording's last UW taking the missing "to do", a card phrase's N or V taking another
+#: word). On sentences no rule was read from (the ROC's 27-32) it refused one truncated line
+#: more and one right line, a clean 0.41 s IY that fits 50 worse than the decode
+#: (docs/speech.md).
 LOOP_FIT = -35.0
 ABSORBED = ((5, 0.0, -25.0), (4, 0.35, -20.0))
 #: A pause that holds at least HEARD_IN_PAUSE[0] of the free decode's speech phones and fits
