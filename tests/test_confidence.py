@@ -254,7 +254,8 @@ def test_a_long_phone_heard_as_four_has_absorbed_words_a_short_one_has_not():
     """Four of the decode's phones under one phone of 0.4 s that fits them 30 per frame worse:
     words the transcript lacks (a natural recording's last vowel taking "to do"); the same four
     under a 0.2 s phone are the decode chattering, and under a 0.4 s phone that fits nearly as
-    well (10 worse) a drawn-out vowel; three under the long one are not enough."""
+    well (10 worse) a drawn-out vowel; three under the long one are not enough unless it fits
+    them far worse (60 per frame: a wrong word stretched over another's phones)."""
     from lipsync_core.speech.checks import against_loop
 
     head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
@@ -271,6 +272,62 @@ def test_a_long_phone_heard_as_four_has_absorbed_words_a_short_one_has_not():
     assert against_loop(line(0.4, -18), _loop(*head, *four)) == []
     three = [("UW", 10, -8), ("T", 10, -8), ("UW", 20, -8)]
     assert against_loop(line(0.4, -38), _loop(*head, *three)) == []
+    found = against_loop(line(0.4, -68), _loop(*head, *three))
+    assert len(found) == 1 and "UW of 'w1' at 0.50-0.90 s holds 3 phones" in found[0]
+    assert against_loop(line(0.2, -68), _loop(*head, *[(ph, 5, -8) for ph, _, _ in three])) == []
+
+
+def test_a_last_word_that_holds_the_decode_s_phones_of_missing_words_is_refused():
+    """A truncated line's last word ("open" for "open on Sunday") stretched over the missing
+    words' phones, a few under each of its own, the decode hearing four more than it has and
+    fitting them 30 per frame better: refused; three more (the decode splitting a long vowel or a
+    release), or four that fit about as well, pass, as does the same word before others."""
+    from lipsync_core.speech.checks import ENDING_ABSORBED, against_loop
+
+    def line(gop: float, after: bool = False):
+        return _line(("SIL", 0.2, -5, None), ("K", 0.1, -12, 0), ("AE", 0.2, -10, 0),
+                     ("OW", 0.2, gop, 1), ("P", 0.1, gop, 1), ("AH", 0.1, gop, 1),
+                     ("N", 0.2, gop, 1), *([("S", 0.2, -10, 2)] if after else []))
+
+    head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
+
+    def heard(n: int):
+        return [(ph, 60 // n, -8) for ph in ("OW", "N", "AA", "N", "S", "AH", "N", "D", "EY")[:n]]
+
+    assert ENDING_ABSORBED[0] <= 4
+    found = against_loop(line(-38), _loop(*head, *heard(8)))
+    assert len(found) == 1 and "last word 'w1' at 0.50-1.10 s holds 4 phones" in found[0]
+    assert against_loop(line(-38), _loop(*head, *heard(7))) == []
+    assert against_loop(line(-18), _loop(*head, *heard(8))) == []
+    assert against_loop(line(-38, after=True), _loop(*head, *heard(8), ("S", 20, -10))) == []
+
+
+def test_last_words_squeezed_into_the_shortest_phones_are_not_in_the_audio():
+    """Two extra words at the end ("... the map right away") are crammed into the last frames:
+    two of their phones at the aligner's shortest, 30 ms, fitting 120 per frame worse than the
+    decode, refuse the line; one such phone (a short release in noise), two that fit only 60
+    worse, or two further back than the last two words, do not."""
+    from dataclasses import replace
+
+    from lipsync_core.speech.checks import CRAMMED_END, against_loop
+
+    def line(gop: float, first: int = 1):
+        return _line(("SIL", 0.2, -5, None), ("M", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("P", 0.1, -10, 0),
+                     ("R", 0.03, gop, first), ("AY", 0.05, -10, first), ("T", 0.03, gop, 2),
+                     ("EY", 0.05, -10, 2))
+
+    loop = _loop(("SIL", 20, -5), ("M", 10, -10), ("AE", 20, -8), ("P", 26, -10))
+    assert CRAMMED_END[1] <= 2
+    found = against_loop(line(-128), loop)
+    assert len(found) == 1 and "last words from 0.60 s" in found[0]
+    assert "R of 'w1'" in found[0] and "T of 'w2'" in found[0]
+    assert against_loop(line(-68), loop) == []
+    one = [p if p.phoneme != "T" else replace(p, gop=-20.0) for p in line(-128)]
+    assert against_loop(one, loop) == []
+    tail = _line(("S", 0.2, -10, 3), ("IY", 0.2, -10, 4))
+    later = line(-128) + [replace(p, start=p.start + 0.76, end=p.end + 0.76) for p in tail]
+    assert against_loop(later, _loop(("SIL", 20, -5), ("M", 10, -10), ("AE", 20, -8), ("P", 26, -10),
+                                     ("S", 20, -10), ("IY", 20, -10))) == []
 
 
 def test_a_pause_where_the_free_decode_hears_phones_holds_missing_words():

@@ -82,9 +82,26 @@ PAUSE = (0.15, -40.0, 30.0)
 #: natural recording's last UW taking the missing "to do", a card phrase's N or V taking another
 #: word). On sentences no rule was read from (the ROC's 27-32) it refused one truncated line
 #: more and one right line, a clean 0.41 s IY that fits 50 worse than the decode
-#: (docs/speech.md).
+#: (docs/speech.md). Three in a phone of 0.25 s or more, fitting far worse: right transcripts'
+#: such phones fit at worst 44 under the decode (over the ROC's cases, both held-out sets and all
+#: 46 sentences' right lines); a wrong word stretched over a card phrase's other word, or a stop
+#: holding a truncated line's missing words, 70-80 under it. On sentences 33-44, unseen, it
+#: refused three truncations more and one right line (a 0.29 s AH through the codec, 61 under).
 LOOP_FIT = -35.0
-ABSORBED = ((5, 0.0, -25.0), (4, 0.35, -20.0))
+ABSORBED = ((5, 0.0, -25.0), (4, 0.35, -20.0), (3, 0.25, -50.0))
+#: The transcript's last word has absorbed the words after it when it spans at least
+#: ENDING_ABSORBED[0] more of the free decode's speech phones than it has phones of its own while
+#: fitting worse than ENDING_ABSORBED[1] per frame: right transcripts' last words span at most 3
+#: more (the decode splitting a long vowel or a release), truncated lines whose missing words
+#: went into the last word's phones, a few each, 4-6.
+ENDING_ABSORBED = (4, -25.0)
+#: Words at the end that the audio lacks are crammed into the last frames: the last
+#: CRAMMED_END[0] words hold at least CRAMMED_END[1] phones of the aligner's shortest (3 frames)
+#: that fit more than CRAMMED_END[2] per frame worse than the free decode. Right transcripts' last
+#: two words hold at most one such phone (a short release or glide in noise; 12 of 1090 lines over
+#: the ROC's cases, its held-out sentences and all 46 sentences' right lines); a line with two
+#: words too many, 2-3 of them ("right away": R and W at -110 to -190).
+CRAMMED_END = (2, 2, -100.0)
 #: A pause that holds at least HEARD_IN_PAUSE[0] of the free decode's speech phones and fits
 #: worse than HEARD_IN_PAUSE[1] per frame holds words the transcript lacks (right transcripts'
 #: pauses hold at most 2, a breath or a stop's release the decode hears as a phone, over the
@@ -185,7 +202,9 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
     """What the free phone decode of the same audio (``loop``, `phoneloop.phone_loop`) says the
     alignment's ``phones`` miss, one line each (times in s): phones that fit far worse on average
     than the decode (`LOOP_FIT`), single phones that hold several of its phones (`ABSORBED`), and
-    pauses where it hears speech (`HEARD_IN_PAUSE`)."""
+    pauses where it hears speech (`HEARD_IN_PAUSE`), and a last word that holds the missing
+    words of a truncated transcript (`ENDING_ABSORBED`) or last words the audio lacks
+    (`CRAMMED_END`)."""
     if not loop:
         return []
     scores = frame_scores(loop)
@@ -198,12 +217,16 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
     if mean < LOOP_FIT:
         out.append(f"the transcript does not fit the audio: its phones fit {-mean:.0f} per frame "
                    f"worse than a free phone decode of it (limit {-LOOP_FIT:g})")
+    absorbing = set()
     for p, d in rated:
         n = speech_spanned(loop, p.start, p.end)
         if any(n >= spans and p.end - p.start >= least and d < worst
                for spans, least, worst in ABSORBED):
+            absorbing.add(p.word_index)
             out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
                        "of a free decode that fit it better (words missing from the transcript?)")
+    out += _ending_absorbed(phones, rated, loop, absorbing)
+    out += _crammed_end(rated)
     for p in phones:
         if (p.phoneme == "SIL" and p.gop is not None
                 and (n := speech_spanned(loop, p.start, p.end)) >= HEARD_IN_PAUSE[0]
@@ -211,6 +234,42 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
             out.append(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript (it aligned "
                        f"as a pause; a free phone decode hears {n} phones there)")
     return out
+
+
+def _ending_absorbed(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone, float]],
+                     loop: list[LoopPhone], named: set) -> list[str]:
+    """`ENDING_ABSORBED`'s finding for the transcript's last word, if it has one and no phone of
+    it was ``named`` (word indices) already."""
+    last = max((p.word_index for p in phones if p.word_index is not None), default=None)
+    if last in named:
+        return []
+    own = [p for p in phones if p.word_index == last and p.phoneme != "SIL"]
+    fits = [(d, p.end - p.start) for p, d in rated if p.word_index == last]
+    if last is None or not own or not fits:
+        return []
+    a, b = own[0].start, own[-1].end
+    extra = speech_spanned(loop, a, b) - len(own)
+    if extra < ENDING_ABSORBED[0] or _frame_mean(fits) >= ENDING_ABSORBED[1]:
+        return []
+    return [f"the last word {own[0].word!r} at {a:.2f}-{b:.2f} s holds {extra} phones of a free "
+            "decode more than its own, fitting it better (words missing from the end of the "
+            "transcript?)"]
+
+
+def _crammed_end(rated: list[tuple[AlignedPhone, float]]) -> list[str]:
+    """`CRAMMED_END`'s finding, if the transcript's last words have it."""
+    words, least, worst = CRAMMED_END
+    last = max((p.word_index for p, _ in rated if p.word_index is not None), default=None)
+    if last is None:
+        return []
+    crammed = [p for p, d in rated if p.word_index is not None and p.word_index > last - words
+               and p.end - p.start <= 3 * FRAME + 1e-6 and d < worst]
+    if len(crammed) < least:
+        return []
+    a = min(p.start for p, _ in rated if p.word_index is not None and p.word_index > last - words)
+    return [f"the transcript's last words from {a:.2f} s are not in the audio: "
+            + ", ".join(f"{p.phoneme} of {p.word!r}" for p in crammed)
+            + " squeezed into 30 ms each and fitting far worse than a free decode (extra words?)"]
 
 
 def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
