@@ -306,10 +306,11 @@ def test_last_words_squeezed_into_the_shortest_phones_are_not_in_the_audio():
     """Two extra words at the end ("... the map right away") are crammed into the last frames:
     two of their phones at the aligner's shortest, 30 ms, fitting 120 per frame worse than the
     decode, refuse the line; one such phone (a short release in noise), two that fit only 60
-    worse, or two further back than the last two words, do not."""
+    worse, or two further back than the last two words, do not; two in the first two words (a
+    wrong transcript's words squeezed into a shorter one's) refuse as well."""
     from dataclasses import replace
 
-    from lipsync_core.speech.checks import CRAMMED_END, against_loop
+    from lipsync_core.speech.checks import CRAMMED_EDGE, against_loop
 
     def line(gop: float, first: int = 1):
         return _line(("SIL", 0.2, -5, None), ("M", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("P", 0.1, -10, 0),
@@ -317,9 +318,9 @@ def test_last_words_squeezed_into_the_shortest_phones_are_not_in_the_audio():
                      ("EY", 0.05, -10, 2))
 
     loop = _loop(("SIL", 20, -5), ("M", 10, -10), ("AE", 20, -8), ("P", 26, -10))
-    assert CRAMMED_END[1] <= 2
+    assert CRAMMED_EDGE[1] <= 2
     found = against_loop(line(-128), loop)
-    assert len(found) == 1 and "last words from 0.60 s" in found[0]
+    assert len(found) == 1 and "last words (0.60-0.76 s) are not in the audio" in found[0]
     assert "R of 'w1'" in found[0] and "T of 'w2'" in found[0]
     assert against_loop(line(-68), loop) == []
     one = [p if p.phoneme != "T" else replace(p, gop=-20.0) for p in line(-128)]
@@ -328,6 +329,15 @@ def test_last_words_squeezed_into_the_shortest_phones_are_not_in_the_audio():
     later = line(-128) + [replace(p, start=p.start + 0.76, end=p.end + 0.76) for p in tail]
     assert against_loop(later, _loop(("SIL", 20, -5), ("M", 10, -10), ("AE", 20, -8), ("P", 26, -10),
                                      ("S", 20, -10), ("IY", 20, -10))) == []
+    # the same at the start: "four queen of clubs" read over "ten of clubs"
+    start = _line(("F", 0.03, -10, 0), ("AO", 0.03, -110, 0), ("R", 0.03, -10, 0), ("K", 0.05, -10, 1),
+                  ("IY", 0.03, -130, 1), ("N", 0.1, -10, 1), ("AH", 0.1, -10, 2), ("V", 0.1, -10, 2),
+                  ("K", 0.1, -10, 3), ("L", 0.1, -10, 3), ("AH", 0.1, -10, 3), ("B", 0.1, -10, 3),
+                  ("Z", 0.2, -10, 3))
+    found = against_loop(start, _loop(("T", 5, -10), ("EH", 12, -10), ("N", 10, -10), ("AH", 20, -10),
+                                      ("K", 10, -10), ("L", 10, -10), ("AH", 10, -10), ("B", 10, -10),
+                                      ("Z", 20, -10)))
+    assert len(found) == 1 and "first words (0.00-0.27 s)" in found[0] and "IY of 'w1'" in found[0]
 
 
 def test_a_pause_where_the_free_decode_hears_phones_holds_missing_words():

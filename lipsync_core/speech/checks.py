@@ -95,13 +95,14 @@ ABSORBED = ((5, 0.0, -25.0), (4, 0.35, -20.0), (3, 0.25, -50.0))
 #: more (the decode splitting a long vowel or a release), truncated lines whose missing words
 #: went into the last word's phones, a few each, 4-6.
 ENDING_ABSORBED = (4, -25.0)
-#: Words at the end that the audio lacks are crammed into the last frames: the last
-#: CRAMMED_END[0] words hold at least CRAMMED_END[1] phones of the aligner's shortest (3 frames)
-#: that fit more than CRAMMED_END[2] per frame worse than the free decode. Right transcripts' last
-#: two words hold at most one such phone (a short release or glide in noise; 12 of 1090 lines over
-#: the ROC's cases, its held-out sentences and all 46 sentences' right lines); a line with two
-#: words too many, 2-3 of them ("right away": R and W at -110 to -190).
-CRAMMED_END = (2, 2, -100.0)
+#: Words at either end that the audio lacks are crammed against the edge of the speech: the first
+#: or the last CRAMMED_EDGE[0] words hold at least CRAMMED_EDGE[1] phones of the aligner's
+#: shortest (3 frames) that fit more than CRAMMED_EDGE[2] per frame worse than the free decode.
+#: Right transcripts' first and last two words hold at most one such phone (a short release or
+#: glide in noise; 46 of 1582 right lines over the ROC's cases, its four held-out sets and all 46
+#: sentences' right lines); a line with two words too many at the end holds 2-3 ("right away": R
+#: and W at -110 to -190), a card phrase read over a shorter one 2 ("four queen" in "ten").
+CRAMMED_EDGE = (2, 2, -90.0)
 #: A pause that holds at least HEARD_IN_PAUSE[0] of the free decode's speech phones and fits
 #: worse than HEARD_IN_PAUSE[1] per frame holds words the transcript lacks (right transcripts'
 #: pauses hold at most 2, a breath or a stop's release the decode hears as a phone, over the
@@ -202,9 +203,9 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
     """What the free phone decode of the same audio (``loop``, `phoneloop.phone_loop`) says the
     alignment's ``phones`` miss, one line each (times in s): phones that fit far worse on average
     than the decode (`LOOP_FIT`), single phones that hold several of its phones (`ABSORBED`), and
-    pauses where it hears speech (`HEARD_IN_PAUSE`), and a last word that holds the missing
-    words of a truncated transcript (`ENDING_ABSORBED`) or last words the audio lacks
-    (`CRAMMED_END`)."""
+    pauses where it hears speech (`HEARD_IN_PAUSE`), a last word that holds the missing words of
+    a truncated transcript (`ENDING_ABSORBED`), and words the audio lacks crammed against either
+    end of the line (`CRAMMED_EDGE`)."""
     if not loop:
         return []
     scores = frame_scores(loop)
@@ -226,7 +227,7 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
             out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
                        "of a free decode that fit it better (words missing from the transcript?)")
     out += _ending_absorbed(phones, rated, loop, absorbing)
-    out += _crammed_end(rated)
+    out += _crammed_edges(rated)
     for p in phones:
         if (p.phoneme == "SIL" and p.gop is not None
                 and (n := speech_spanned(loop, p.start, p.end)) >= HEARD_IN_PAUSE[0]
@@ -256,20 +257,27 @@ def _ending_absorbed(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone,
             "transcript?)"]
 
 
-def _crammed_end(rated: list[tuple[AlignedPhone, float]]) -> list[str]:
-    """`CRAMMED_END`'s finding, if the transcript's last words have it."""
-    words, least, worst = CRAMMED_END
-    last = max((p.word_index for p, _ in rated if p.word_index is not None), default=None)
-    if last is None:
+def _crammed_edges(rated: list[tuple[AlignedPhone, float]]) -> list[str]:
+    """`CRAMMED_EDGE`'s findings, for the transcript's first words and its last."""
+    words, least, worst = CRAMMED_EDGE
+    indices = [p.word_index for p, _ in rated if p.word_index is not None]
+    if not indices:
         return []
-    crammed = [p for p, d in rated if p.word_index is not None and p.word_index > last - words
-               and p.end - p.start <= 3 * FRAME + 1e-6 and d < worst]
-    if len(crammed) < least:
-        return []
-    a = min(p.start for p, _ in rated if p.word_index is not None and p.word_index > last - words)
-    return [f"the transcript's last words from {a:.2f} s are not in the audio: "
-            + ", ".join(f"{p.phoneme} of {p.word!r}" for p in crammed)
-            + " squeezed into 30 ms each and fitting far worse than a free decode (extra words?)"]
+    first, last = min(indices), max(indices)
+    out = []
+    for where, edge in (("first", lambda w: w < first + words), ("last", lambda w: w > last - words)):
+        crammed = [p for p, d in rated if p.word_index is not None and edge(p.word_index)
+                   and p.end - p.start <= 3 * FRAME + 1e-6 and d < worst]
+        if len(crammed) < least:
+            continue
+        span = [p for p, _ in rated if p.word_index is not None and edge(p.word_index)]
+        out.append(f"the transcript's {where} words ({span[0].start:.2f}-{span[-1].end:.2f} s) are "
+                   "not in the audio: " + ", ".join(f"{p.phoneme} of {p.word!r}" for p in crammed)
+                   + " squeezed into 30 ms each and fitting far worse than a free decode "
+                   f"({'extra' if where == 'last' else 'wrong'} words?)")
+        if last - first < words:  # a short line: both edges are the same words
+            break
+    return out
 
 
 def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
