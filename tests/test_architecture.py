@@ -136,6 +136,9 @@ def test_help_lists_every_command_under_its_part():
 
 
 def test_version_names_the_engines():
+    if not (ROOT / "study_app" / "web" / "dist" / "versions.json").exists():
+        pytest.fail("the client is not built, so its three.js version is unknown: run `make` "
+                    "(npm run build)")
     r = subprocess.run([LIPSYNC, "--version"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     lines = dict(line.split(None, 1) for line in r.stdout.splitlines()[1:])
