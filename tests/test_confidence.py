@@ -187,6 +187,29 @@ def test_a_phone_held_longer_than_its_manner_allows_is_refused_anywhere():
     assert implausible(_line(*ok, ("N", HELD_PHONE["sonorant"] + 0.05, -35, 1), *tail), 0.0)
 
 
+def test_a_held_phone_the_free_decode_hears_as_silence_or_one_phone_is_a_long_closure():
+    """With the free decode at hand, the stop held 0.5 s has absorbed words only where the decode
+    hears speech phones in it (two or more: "AH N" of missing words); a decode that hears the
+    closure as silence, or as one phone (a release in noise), says it is a stop held long."""
+    from lipsync_core.speech.checks import HELD_HEARD, implausible
+
+    ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
+    tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
+    line = _line(*ok, ("T", 0.5, -40, 1), ("AH", 0.12, -9, 1), *tail)
+    head = [("SIL", 20, -5), ("K", 8, -10), ("AE", 15, -8), ("T", 9, -12)]
+    rest = [("AH", 12, -9), ("S", 10, -10), ("IY", 15, -9), ("SIL", 30, -5)]
+
+    def heard(*inside):
+        return implausible(line, 0.0, _loop(*head, *inside, *rest))
+
+    assert HELD_HEARD == 2
+    found = heard(("T", 10, -20), ("AH", 15, -20), ("N", 25, -20))
+    assert len(found) == 1 and "T of 'w1' held 0.50 s" in found[0]
+    assert heard(("SIL", 40, -20), ("T", 10, -20)) == []
+    assert heard(("+NSN+", 50, -20)) == []
+    assert len(implausible(line, 0.0)) == 1  # no decode given: the duration alone decides
+
+
 def test_a_pause_as_loud_as_the_words_is_speech_the_transcript_lacks():
     """Under noise the silence model takes missing words at a good fit; their loudness still
     shows: a pause holding 0.4 s as loud as the words is refused, 0.2 s (a breath, a click)

@@ -53,6 +53,13 @@ LONG_PHONE = (0.3, -55.0)
 #: breathy frame, and a wrong transcript's HH took 0.5-1.1 s of other words at a GOP of -1.
 HELD_PHONE = {"stop": 0.4, "sonorant": 0.45, "fricative": 0.7, "vowel": 0.8, "aspiration": 0.4}
 HELD_GOP = -30.0
+#: Where the free phone decode of the audio is at hand, a phone held too long (HELD_PHONE,
+#: LONG_PHONE) has absorbed words only if the decode hears at least HELD_HEARD speech phones in
+#: it: a stop's long closure under noise it hears as silence or as one phone. Over the ROC's five
+#: sets and the 46 sentences' right lines, the held phones that alone refused a wrong or truncated
+#: line held 2-13 of the decode's phones; the four right lines this spares held 0 or 1 (stops of
+#: 0.40-0.48 s at 120 wpm under 10 dB, a final ER of 0.38 s).
+HELD_HEARD = 2
 _MANNER = {**dict.fromkeys(("P", "B", "T", "D", "K", "G", "CH", "JH"), "stop"),
            **dict.fromkeys(("M", "N", "NG", "L", "R", "W", "Y"), "sonorant"),
            **dict.fromkeys(("F", "V", "S", "Z", "SH", "ZH", "TH", "DH"), "fricative"),
@@ -139,12 +146,13 @@ def rate_words(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[Aligne
             for p in phones]
 
 
-def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDENCE) -> list[str]:
+def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDENCE,
+                loop: list[LoopPhone] | None = None) -> list[str]:
     """What in an alignment the audio does not support, one line each (times in s): a transcript
     whose words' mean confidence is under ``min_confidence``, words far under the recording's own
     level (`WORD_DROP`), long phones that do not fit (`LONG_PHONE`, and any phone held longer
-    than its manner allows, `HELD_PHONE`: words were absorbed), and pauses whose frames are
-    speech (`PAUSE`)."""
+    than its manner allows, `HELD_PHONE`: words were absorbed, where ``loop``, the free phone
+    decode, hears `HELD_HEARD` phones in it), and pauses whose frames are speech (`PAUSE`)."""
     out = []
     words: dict[int, list[AlignedPhone]] = {}
     for p in phones:
@@ -175,11 +183,12 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
     for p in phones:
         held = p.end - p.start
         manner = _MANNER.get(p.phoneme)
-        if p.phoneme != "SIL" and p.gop is not None and (
-                (held >= LONG_PHONE[0] and p.gop < LONG_PHONE[1]
-                 and (p.word_index == last or p.word_index in before_pause))
-                or (manner is not None and held > HELD_PHONE[manner]
-                    and (p.gop < HELD_GOP or manner == "aspiration"))):
+        too_long = p.phoneme != "SIL" and p.gop is not None and (
+            (held >= LONG_PHONE[0] and p.gop < LONG_PHONE[1]
+             and (p.word_index == last or p.word_index in before_pause))
+            or (manner is not None and held > HELD_PHONE[manner]
+                and (p.gop < HELD_GOP or manner == "aspiration")))
+        if too_long and (not loop or speech_spanned(loop, p.start, p.end) >= HELD_HEARD):
             out.append(f"{p.phoneme} of {p.word!r} held {held:.2f} s at {p.start:.2f} s "
                        "(words missing from the transcript?)")
         elif (p.phoneme == "SIL" and p.end - p.start >= PAUSE[0] and p.gop is not None
@@ -285,8 +294,9 @@ def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = 
     """Everything the checks find in an alignment (``x``: the audio, 16 kHz mono): `implausible`,
     `speech_in_pauses` and `against_loop` (``loop``: the free phone decode of ``x``, decoded here
     when not given, ~0.07 s per second of audio)."""
-    return (implausible(phones, min_confidence) + speech_in_pauses(phones, x)
-            + against_loop(phones, phone_loop(x) if loop is None else loop))
+    loop = phone_loop(x) if loop is None else loop
+    return (implausible(phones, min_confidence, loop) + speech_in_pauses(phones, x)
+            + against_loop(phones, loop))
 
 
 def _rms(x: np.ndarray, a: float, b: float) -> float:
