@@ -9,6 +9,8 @@ import sys
 import numpy as np
 import pytest
 import soundfile as sf
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import ROOT
 from lipsync_core.errors import InputError
@@ -535,3 +537,32 @@ def test_the_phone_loop_decoded_beside_the_alignment_equals_the_one_decoded_in_l
     finally:
         stop.set()
         other.join()
+
+
+_SEGMENT = st.tuples(st.sampled_from(("SIL", "AH", "IY", "M", "N", "S", "T", "P", "R", "W", "EY")),
+                     st.integers(3, 40), st.floats(-60.0, 5.0))
+
+
+@given(st.lists(_SEGMENT, min_size=1, max_size=30), st.randoms(use_true_random=False))
+@settings(max_examples=200, deadline=None)
+def test_a_transcript_that_is_the_free_decode_s_own_path_has_no_finding(segments, rnd):
+    """Phones that are the decode's own path, at its own scores (an LLR of 0 everywhere, every
+    phone spanning one of the decode's), give the decode's checks nothing to say, however the
+    words group them; and any line against any decode yields only lines of text."""
+    from lipsync_core.speech.align import AlignedPhone
+    from lipsync_core.speech.checks import against_loop
+    from lipsync_core.speech.phoneloop import LoopPhone
+
+    loop, phones, frame, word = [], [], 0, 0
+    for name, frames, score in segments:
+        loop.append(LoopPhone(name, frame, frames, score))
+        if name != "SIL" and rnd.random() < 0.4:
+            word += 1
+        w = None if name == "SIL" else word
+        phones.append(AlignedPhone(name, frame / 100, (frame + frames) / 100,
+                                   None if w is None else f"w{w}", None, score, w))
+        frame += frames
+    assert against_loop(phones, loop) == []
+    shifted = [LoopPhone(p.name, max(0, p.start - rnd.randint(0, 5)), p.frames, p.score - 70.0)
+               for p in reversed(loop)]
+    assert all(isinstance(m, str) and m for m in against_loop(phones, shifted))
