@@ -227,7 +227,7 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
     if mean < LOOP_FIT:
         out.append(f"the transcript does not fit the audio: its phones fit {-mean:.0f} per frame "
                    f"worse than a free phone decode of it (limit {-LOOP_FIT:g})")
-    absorbing = set()
+    absorbing: set[int | None] = set()
     for p, d in rated:
         n = speech_spanned(loop, p.start, p.end)
         if any(n >= spans and p.end - p.start >= least and d < worst
@@ -247,7 +247,7 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
 
 
 def _ending_absorbed(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone, float]],
-                     loop: list[LoopPhone], named: set) -> list[str]:
+                     loop: list[LoopPhone], named: set[int | None]) -> list[str]:
     """`ENDING_ABSORBED`'s finding for the transcript's last word, if it has one and no phone of
     it was ``named`` (word indices) already."""
     last = max((p.word_index for p in phones if p.word_index is not None), default=None)
