@@ -110,6 +110,8 @@ ENDING_ABSORBED = (4, -25.0)
 #: sentences' right lines); a line with two words too many at the end holds 2-3 ("right away": R
 #: and W at -110 to -190), a card phrase read over a shorter one 2 ("four queen" in "ten").
 CRAMMED_EDGE = (2, 2, -90.0)
+#: The aligner's shortest phone (s): three HMM states of one 10 ms frame each.
+SHORTEST_PHONE = 3 * FRAME
 #: A pause that holds at least HEARD_IN_PAUSE[0] of the free decode's speech phones and fits
 #: worse than HEARD_IN_PAUSE[1] per frame holds words the transcript lacks (right transcripts'
 #: pauses hold at most 2, a breath or a stop's release the decode hears as a phone, over the
@@ -229,9 +231,9 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
                    f"worse than a free phone decode of it (limit {-LOOP_FIT:g})")
     absorbing: set[int | None] = set()
     for p, d in rated:
-        n = speech_spanned(loop, p.start, p.end)
-        if any(n >= spans and p.end - p.start >= least and d < worst
-               for spans, least, worst in ABSORBED):
+        # the span count walks the whole decode: only for phones a tier could refuse
+        spans = [n for n, least, worst in ABSORBED if p.end - p.start >= least and d < worst]
+        if spans and (n := speech_spanned(loop, p.start, p.end)) >= min(spans):
             absorbing.add(p.word_index)
             out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
                        "of a free decode that fit it better (words missing from the transcript?)")
@@ -251,11 +253,11 @@ def _ending_absorbed(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone,
     """`ENDING_ABSORBED`'s finding for the transcript's last word, if it has one and no phone of
     it was ``named`` (word indices) already."""
     last = max((p.word_index for p in phones if p.word_index is not None), default=None)
-    if last in named:
+    if last is None or last in named:
         return []
     own = [p for p in phones if p.word_index == last and p.phoneme != "SIL"]
     fits = [(d, p.end - p.start) for p, d in rated if p.word_index == last]
-    if last is None or not own or not fits:
+    if not own or not fits:
         return []
     a, b = own[0].start, own[-1].end
     extra = speech_spanned(loop, a, b) - len(own)
@@ -275,12 +277,12 @@ def _crammed_edges(rated: list[tuple[AlignedPhone, float]]) -> list[str]:
     first, last = min(indices), max(indices)
     out = []
     for where, edge in (("first", lambda w: w < first + words), ("last", lambda w: w > last - words)):
-        crammed = [p for p, d in rated if p.word_index is not None and edge(p.word_index)
-                   and p.end - p.start <= 3 * FRAME + 1e-6 and d < worst]
+        span = [(p, d) for p, d in rated if p.word_index is not None and edge(p.word_index)]
+        crammed = [p for p, d in span if p.end - p.start <= SHORTEST_PHONE + 1e-6 and d < worst]
         if len(crammed) < least:
             continue
-        span = [p for p, _ in rated if p.word_index is not None and edge(p.word_index)]
-        out.append(f"the transcript's {where} words ({span[0].start:.2f}-{span[-1].end:.2f} s) are "
+        a, b = span[0][0].start, span[-1][0].end
+        out.append(f"the transcript's {where} words ({a:.2f}-{b:.2f} s) are "
                    "not in the audio: " + ", ".join(f"{p.phoneme} of {p.word!r}" for p in crammed)
                    + " squeezed into 30 ms each and fitting far worse than a free decode "
                    f"({'extra' if where == 'last' else 'wrong'} words?)")
