@@ -21,11 +21,11 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from scratch import scratch_dir
 
 from lipsync_core.speech.accuracy import (
     bilabial_hits,
@@ -73,7 +73,7 @@ def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: 
     from lipsync_core.speech.recognize import recognize
     from lipsync_core.speech.tts import say
 
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-phonetic-"))
+    tmp = scratch_dir("lipsync-phonetic-")
     print("\nNo transcript (30 dB SNR): P/B/M in a closed cue / F/V in a lip-teeth cue / other "
           "phones in a closed cue (false closures, lower is better); ours: PP and FF tags, "
           "Rhubarb: shapes A and G")
@@ -193,7 +193,7 @@ def command_time(runs: int = 5) -> None:
 
     text = "Maria and Peter bought three bicycles last summer, and they ride them every day."
     sp = say(text)
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-cmd-"))
+    tmp = scratch_dir("lipsync-cmd-")
     x = sp.audio / 32768.0
     wavs = {16000: tmp / "line16k.wav", 44100: tmp / "line44k.wav"}
     for rate, wav in wavs.items():
@@ -237,7 +237,7 @@ def voice_list(spec: str) -> list[tuple[str, str, str | None]]:
 
 def run_voice(label: str, engine: str, voice: str | None, texts: list[str], peer: bool):
     """One voice over the sentences: per-sentence table and summary printed; (summary, rows)."""
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-align-"))
+    tmp = scratch_dir("lipsync-align-")
     rows, results = [], []
     for i, text in enumerate(texts):
         r = evaluate_sentence(text, snr_db=30.0, seed=i, engine=engine, voice=voice)

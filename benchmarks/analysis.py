@@ -11,9 +11,10 @@ statistic (the models included), and writing stats.json, the tables and report.h
 from __future__ import annotations
 
 import sys
-import tempfile
 import time
 from pathlib import Path
+
+from scratch import scratch_dir
 
 # Run as a script, this file's folder comes first on sys.path and its name would shadow the
 # `analysis` package.
@@ -62,7 +63,7 @@ def models_and_power(tmp: Path, power: bool) -> None:
 
 
 def main(power: bool = True) -> int:
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-analysis-"))
+    tmp = scratch_dir("lipsync-analysis-")
     print(f"{'participants':>12} {'ratings used':>12} {'load s':>8} {'stats s':>8} {'write s':>8} "
           f"{'total s':>8}")
     for n in (30, 1000, 10000):

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import io
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from scratch import scratch_dir
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -51,7 +51,7 @@ def big_avatar(path: Path) -> int:
 
 
 def main() -> int:
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-avatar-"))
+    tmp = scratch_dir("lipsync-avatar-")
     avatar = tmp / "avatar.glb"
     size = big_avatar(avatar)
     clip = animate(to_tags(synthetic_phones(10.0)), "constraint")

@@ -15,9 +15,10 @@ import argparse
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
+
+from scratch import scratch_dir
 
 HERE = Path(__file__).resolve().parent
 sys.path = [p for p in sys.path if Path(p or ".").resolve() != HERE]  # this folder holds analysis.py
@@ -83,7 +84,7 @@ def main() -> int:
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--local", default="1,2", help="local job counts to run (default 1,2)")
     args = ap.parse_args()
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-bench-batch-"))
+    tmp = scratch_dir("lipsync-bench-batch-")
     manifest, audio = make_lines(tmp, args.lines)
     print(f"{args.lines} lines, {audio / 60:.1f} min of speech")
     print(f"{'run':16} {'seconds':>8} {'lines/s':>8} {'RTF':>7} {'peak MB/worker':>15} {'failed':>6}")

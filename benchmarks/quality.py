@@ -28,7 +28,6 @@ import argparse
 import json
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -36,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scratch import scratch_dir
 
 from lipsync_core import rig
 from lipsync_core.errors import InputError
@@ -265,7 +265,7 @@ def main() -> int:
               file=sys.stderr)
     texts = sentences()[: args.limit]
     voices = [v.strip() for v in args.voices.split(",") if v.strip()]
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-quality-"))
+    tmp = scratch_dir("lipsync-quality-")
     per_voice, total = {}, new_rows(peer)
     with ThreadPoolExecutor(max_workers=1) as pool:
         for voice in voices:

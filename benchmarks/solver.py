@@ -26,9 +26,10 @@ import math  # noqa: E402
 import random  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
-import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+from scratch import scratch_dir  # noqa: E402
 
 from lipsync_core.methods import SolverOptions, animate  # noqa: E402
 from lipsync_core.tags import TagTrack, build_track  # noqa: E402
@@ -135,7 +136,7 @@ def _worker() -> int:
 def _extract(rev: str) -> Path:
     """The package `lipsync_core` as commit ``rev`` has it, in a temporary folder."""
     repo = Path(__file__).resolve().parent.parent
-    dest = Path(tempfile.mkdtemp(prefix="lipsync-against-"))
+    dest = scratch_dir("lipsync-against-")
     archive = subprocess.run(["git", "-C", str(repo), "archive", rev, "lipsync_core"],
                              capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
@@ -183,7 +184,7 @@ def main() -> int:
     }
     lengths = LENGTHS[:4] if args.quick else LENGTHS
     rows = []
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-bench-"))
+    tmp = scratch_dir("lipsync-bench-")
     for label, seconds in lengths:
         phones = synthetic_phones(seconds)
         tags = to_tags(phones)

@@ -16,7 +16,6 @@ import json
 import sqlite3
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 import urllib.request
@@ -24,6 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from scratch import scratch_dir
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from study_driver import answer_for  # noqa: E402
@@ -49,7 +49,7 @@ def call(port, method, path, token=None, body=None):
 def main() -> int:
     from stimuli.build import build_set
 
-    tmp = Path(tempfile.mkdtemp(prefix="lipsync-load-"))
+    tmp = scratch_dir("lipsync-load-")
     build_set(None, tmp / "stimuli", render=False)
     exe = Path(sys.executable).with_name("lipsync")
     print(f"{'mode':>8} {'participants':>12} {'answers':>8} {'answers/s':>10} {'p50 ms':>8} {'p99 ms':>8} "

@@ -67,8 +67,10 @@ def thirty(tmp_path_factory, voices):
         f'badrow,"Hello there.",{voices / "s1.wav"},clip;teleport',
     ], exports="clip;csv;livelink;glb")
     (folder / "lines.toml").write_text('[batch]\nvelocity = 5.0\nfps = 30\n')
+    scratch = folder / "tmp"  # the run's temp folder, to see what it leaves there
+    scratch.mkdir()
     t0 = time.perf_counter()
-    r = batch(m, "-o", folder / "out", "--jobs", "2")
+    r = batch(m, "-o", folder / "out", "--jobs", "2", env={**os.environ, "TMPDIR": str(scratch)})
     return folder, m, r, time.perf_counter() - t0
 
 
@@ -101,6 +103,8 @@ def test_thirty_lines_with_three_bad_ones(thirty):
     assert float(first[2].split(",")[0]) == pytest.approx(1 / 30, abs=1e-6)
     html = (out / "report.html").read_text()
     assert "3 failed" in html and "line00/line00.curves.png" in html
+    # the workers wrote the built-in character for the GLBs and removed it when they exited
+    assert sorted(p.name for p in (folder / "tmp").iterdir()) == []
 
 
 def test_a_rerun_redoes_only_what_failed_or_changed(thirty, voices):

@@ -477,6 +477,9 @@ def test_a_phone_loop_that_lost_its_path_is_decoded_again_with_a_wider_beam(reco
 
 _FORKED = """
 import os
+import tempfile
+import time
+tempfile.tempdir = tempfile.mkdtemp()  # to see what the decodes leave in the temp folder
 from lipsync_core.speech.audio import to_mono
 from lipsync_core.speech.phoneloop import phone_loop, start_phone_loop
 from lipsync_core.speech.tts import say
@@ -506,14 +509,20 @@ try:
     refused = False
 except ValueError:
     refused = other._pid is None
-print(forked, same, gone, same_align, refused)
+for k in range(40):  # cancelled as soon as begun, or while its decoder loads
+    p = start_phone_loop(y)
+    time.sleep(0.005 * (k % 10))
+    p.cancel()
+clean = os.listdir(tempfile.tempdir) == []
+print(forked, same, gone, same_align, refused, clean)
 """
 
 
 def test_the_phone_loop_decoded_beside_the_alignment_equals_the_one_decoded_in_line():
     """The forked decode (`start_phone_loop`) returns what `phone_loop` does; a cancelled one
     leaves no child behind (checked in a fresh, single-threaded process: a test runner's own
-    threads, pytest-xdist's among them, rightly stop the fork); with a second thread running it
+    threads, pytest-xdist's among them, rightly stop the fork) and no file in the temp folder,
+    however soon it is cancelled; with a second thread running it
     does not fork. `align` given a decode its caller began (as `lipsync align` does, before the
     aligner's imports) aligns as it does alone, and refuses one of other audio."""
     import os
@@ -526,7 +535,7 @@ def test_the_phone_loop_decoded_beside_the_alignment_equals_the_one_decoded_in_l
     r = subprocess.run([sys.executable, "-c", _FORKED], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     can = sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) > 1
-    assert r.stdout.split() == [str(can), "True", "True", "True", "True"]
+    assert r.stdout.split() == [str(can), "True", "True", "True", "True", "True"]
     sp = say("Can you keep a secret?")
     y = to_mono(sp.audio / 32768.0, sp.sample_rate, 16000)
     stop = threading.Event()

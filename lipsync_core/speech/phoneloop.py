@@ -16,7 +16,9 @@ from __future__ import annotations
 import math
 import os
 import pickle
+import shutil
 import sys
+import tempfile
 import threading
 from dataclasses import dataclass
 
@@ -80,17 +82,24 @@ class PendingLoop:
     def __init__(self, x: np.ndarray):
         self._x = x
         self._pid: int | None = None
+        self._scratch: str | None = None
         if _can_fork():
+            # the child's temporary files (the decoder's dictionary) go in a folder of the
+            # parent's, removed when the child is done: a child killed by `cancel` mid-write
+            # left them in the temp folder (12 of 50 cancels at once, measured)
+            self._scratch = tempfile.mkdtemp(prefix="lipsync-loop-")
             self._read, write = os.pipe()
             try:
                 self._pid = os.fork()
             except OSError:  # out of processes or memory: decode in line when asked
                 os.close(self._read)
                 os.close(write)
+                self._cleanup()
                 return
             if self._pid == 0:  # the child: decode, send, leave without the parent's exit handlers
                 code = 1
                 try:
+                    tempfile.tempdir = self._scratch
                     os.close(self._read)
                     with os.fdopen(write, "wb") as out:
                         pickle.dump(phone_loop(x), out)
@@ -106,6 +115,7 @@ class PendingLoop:
             data = got.read()
         _, status = os.waitpid(self._pid, 0)
         self._pid = None
+        self._cleanup()
         return pickle.loads(data) if status == 0 and data else phone_loop(self._x)
 
     def decodes(self, x: np.ndarray) -> bool:
@@ -118,6 +128,12 @@ class PendingLoop:
             os.close(self._read)
             os.waitpid(self._pid, 0)
             self._pid = None
+            self._cleanup()
+
+    def _cleanup(self) -> None:
+        if self._scratch is not None:
+            shutil.rmtree(self._scratch, ignore_errors=True)
+            self._scratch = None
 
 
 def _can_fork() -> bool:

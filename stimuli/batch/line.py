@@ -10,8 +10,10 @@ same job gives the same bytes (espeak-ng speaks in a fresh process for that reas
 
 from __future__ import annotations
 
+import atexit
 import json
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -83,7 +85,11 @@ def _character(job: Job, tmp: Path) -> Path:
     if "path" not in _CHARACTER:
         from stimuli.export import write_character
 
-        path = Path(tempfile.mkdtemp(prefix="lipsync-batch-character-")) / "character.glb"
+        folder = tempfile.mkdtemp(prefix="lipsync-batch-character-")
+        # 4 MB per worker and batch run, left in the temp folder until the machine is wiped
+        # unless the worker removes it when it exits
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        path = Path(folder) / "character.glb"
         write_character(path)
         _CHARACTER["path"] = path
     return _CHARACTER["path"]
