@@ -67,42 +67,51 @@ def cue_rates(truth: list, closed: list, labiodental: list) -> tuple[list, list,
     return bil, lab, false
 
 
-def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: bool) -> None:
-    """No transcript: our phone recognizer against Rhubarb's phonetic one on the same audio."""
-    from lipsync_core.speech.accuracy import add_noise
+def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: bool,
+             conditions: list[str], variants: bool = False) -> None:
+    """No transcript: our phone recognizer against Rhubarb's phonetic one on the same audio,
+    each voice (and, with ``variants``, espeak-ng's other speeds and pitches) under each of
+    ``conditions`` (`confidence.CONDITIONS`)."""
+    from confidence import ESPEAK_VARIANTS, degrade
+
     from lipsync_core.speech.recognize import recognize
     from lipsync_core.speech.tts import say
 
+    speakers = [(label, {"voice": name, "engine": engine}) for label, engine, name in voices]
+    if variants:
+        speakers += [(label, kw) for label, kw in ESPEAK_VARIANTS.items() if kw]
     tmp = scratch_dir("lipsync-phonetic-")
-    print("\nNo transcript (30 dB SNR): P/B/M in a closed cue / F/V in a lip-teeth cue / other "
-          "phones in a closed cue (false closures, lower is better); ours: PP and FF tags, "
-          "Rhubarb: shapes A and G")
-    print(f"{'voice':14} {'ours':>22} {'Rhubarb 1.13 phonetic':>24} {'our RTF':>8}")
-    for label, engine, name in voices:
-        ours, theirs, secs, audio_s = ([], [], []), ([], [], []), 0.0, 0.0
-        for i, text in enumerate(texts):
-            sp = say(text, voice=name, engine=engine)
-            x = add_noise(sp.audio / 32768.0, 30.0, i)
-            truth = list(sp.phones)
-            t0 = time.perf_counter()
-            rec = recognize(x, sp.sample_rate)
-            secs += time.perf_counter() - t0
-            audio_s += len(x) / sp.sample_rate
-            for acc, got in zip(ours, cue_rates(truth, viseme_intervals(rec.tags, "PP"),
-                                                viseme_intervals(rec.tags, "FF")), strict=True):
-                acc += got
-            if peer:
-                wav = tmp / f"{i}.wav"
-                write_wav(wav, x, sp.sample_rate)
-                cues = rhubarb_phonetic(wav, tmp)
-                for acc, got in zip(theirs, cue_rates(truth, cues.get("A", []), cues.get("G", [])),
-                                    strict=True):
+    print("\nNo transcript: P/B/M in a closed cue / F/V in a lip-teeth cue / other phones in a "
+          "closed cue (false closures, lower is better); ours: PP and FF tags, Rhubarb: shapes A "
+          "and G; snr30: white noise at 30 dB SNR")
+    print(f"{'voice':16} {'condition':9} {'ours':>22} {'Rhubarb 1.13 phonetic':>24} {'our RTF':>8}")
+    for label, kw in speakers:
+        spoken = [say(text, **kw) for text in texts]
+        for condition in conditions:
+            ours, theirs, secs, audio_s = ([], [], []), ([], [], []), 0.0, 0.0
+            for i, sp in enumerate(spoken):
+                x = degrade(sp.audio / 32768.0, sp.sample_rate, condition, i)
+                truth = list(sp.phones)
+                t0 = time.perf_counter()
+                rec = recognize(x, sp.sample_rate)
+                secs += time.perf_counter() - t0
+                audio_s += len(x) / sp.sample_rate
+                for acc, got in zip(ours, cue_rates(truth, viseme_intervals(rec.tags, "PP"),
+                                                    viseme_intervals(rec.tags, "FF")), strict=True):
                     acc += got
-            print(f"  phonetic {label} {i + 1}/{len(texts)}", file=sys.stderr)
+                if peer:
+                    wav = tmp / f"{i}.wav"
+                    write_wav(wav, x, sp.sample_rate)
+                    cues = rhubarb_phonetic(wav, tmp)
+                    for acc, got in zip(theirs, cue_rates(truth, cues.get("A", []), cues.get("G", [])),
+                                        strict=True):
+                        acc += got
+                print(f"  phonetic {label} {condition} {i + 1}/{len(texts)}", file=sys.stderr)
 
-        def fmt(t):
-            return " / ".join(f"{np.mean(v):.3f}" if v else "-" for v in t)
-        print(f"{label:14} {fmt(ours):>22} {fmt(theirs) if peer else '-':>24} {secs / audio_s:8.3f}")
+            def fmt(t):
+                return " / ".join(f"{np.mean(v):.3f}" if v else "-" for v in t)
+            print(f"{label:16} {condition:9} {fmt(ours):>22} {fmt(theirs) if peer else '-':>24} "
+                  f"{secs / audio_s:8.3f}", flush=True)
 
 
 def run_rhubarb(wav: Path, text: str, tmp: Path) -> tuple[list[tuple[float, float]], float]:
@@ -134,6 +143,11 @@ def main() -> int:
     ap.add_argument("--phonetic", action="store_true",
                     help="instead: phone recognition without a transcript, against Rhubarb's "
                          "phonetic recognizer")
+    ap.add_argument("--conditions", default="snr30",
+                    help="with --phonetic: the recordings' conditions, of clean, snr30, snr20, "
+                         "snr10, reverb, vorbis (default %(default)s)")
+    ap.add_argument("--variants", action="store_true",
+                    help="with --phonetic: espeak-ng at 120 and 220 wpm and pitch 30 and 70 too")
     ap.add_argument("--roc", action="store_true",
                     help="instead: the transcript checks' refusals over right, wrong, truncated and "
                          "extra-word transcripts (benchmarks/confidence.py; --limit defaults to 12)")
@@ -154,7 +168,13 @@ def main() -> int:
     texts = sentences()[: args.limit]
     peer = not args.no_peer and RHUBARB.exists()
     if args.phonetic:
-        phonetic(texts, voice_list(args.voices), peer)
+        from confidence import CONDITIONS
+
+        conditions = args.conditions.split(",")
+        if unknown := [c for c in conditions if c not in CONDITIONS]:
+            ap.error(f"--conditions: unknown {', '.join(unknown)} (expected some of "
+                     f"{', '.join(CONDITIONS)})")
+        phonetic(texts, voice_list(args.voices), peer, conditions, args.variants)
         return 0
     if not args.no_peer and not RHUBARB.exists():
         print(f"Rhubarb not found at {RHUBARB} (run `make bench-align` to install it): peer columns "
