@@ -279,8 +279,9 @@ def test_a_long_phone_heard_as_four_has_absorbed_words_a_short_one_has_not():
     """Four of the decode's phones under one phone of 0.4 s that fits them 30 per frame worse:
     words the transcript lacks (a natural recording's last vowel taking "to do"); the same four
     under a 0.2 s phone are the decode chattering, and under a 0.4 s phone that fits nearly as
-    well (10 worse) a drawn-out vowel; three under the long one are not enough unless it fits
-    them far worse (60 per frame: a wrong word stretched over another's phones)."""
+    well (10 worse) a drawn-out vowel, though not under one of 0.72 s 18 worse; three under the
+    long one are not enough unless it fits them far worse (60 per frame: a wrong word stretched
+    over another's phones)."""
     from lipsync_core.speech.checks import against_loop
 
     head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
@@ -300,6 +301,63 @@ def test_a_long_phone_heard_as_four_has_absorbed_words_a_short_one_has_not():
     found = against_loop(line(0.4, -68), _loop(*head, *three))
     assert len(found) == 1 and "UW of 'w1' at 0.50-0.90 s holds 3 phones" in found[0]
     assert against_loop(line(0.2, -68), _loop(*head, *[(ph, 5, -8) for ph, _, _ in three])) == []
+    # from 0.45 s, four that fit it better at all: a truncated line's final "so" of 0.74 s in
+    # reverberation, 15-20 under the decode hearing "so hurry up" there
+    slow = [(ph, 18, -8) for ph, _, _ in four]
+    found = against_loop(line(0.72, -26), _loop(*head, *slow))
+    assert len(found) == 1 and "UW of 'w1' at 0.50-1.22 s holds 4 phones" in found[0]
+    assert against_loop(line(0.72, -14), _loop(*head, *slow)) == []
+
+
+def test_a_phone_heard_as_eight_or_more_has_absorbed_words_however_near_it_fits():
+    """A truncated line's D of 'buried', 0.38 s at 220 wpm, held the missing words as 8 of the
+    decode's phones, 18 per frame under them: too short for the tiers of long phones, refused by
+    the span alone; seven phones under it, or eight that fit it about as well, pass."""
+    from lipsync_core.speech.checks import ABSORBED, against_loop
+
+    def line(gop: float):
+        return _line(("SIL", 0.2, -5, None), ("D", 0.4, gop, 0), ("Y", 0.2, -10, 1))
+
+    def heard(n: int):  # n phones over the D's 40 frames
+        return _loop(("SIL", 20, -5), *[(("AH", "TH", "IY", "NG", "Z")[k % 5],
+                                         40 // n + (k < 40 % n), -10) for k in range(n)],
+                     ("Y", 20, -10))
+
+    assert max(spans for spans, _, _ in ABSORBED) <= 8
+    found = against_loop(line(-28), heard(8))
+    assert len(found) == 1 and "D of 'w0' at 0.20-0.60 s holds 8 phones" in found[0]
+    assert against_loop(line(-28), heard(7)) == []
+    assert against_loop(line(-12), heard(8)) == []
+
+
+def test_a_transcript_stretched_evenly_over_a_longer_line_is_refused():
+    """"Can you keep" over "Can you keep a secret?": its phones drawn out over two of the
+    decode's each, fitting 30 per frame worse, but for the K of 'keep', which fits; no phone
+    holds enough for the per-phone rules, the line does. Two of them drawn out, all of them
+    fitting about as well (a slow speaker), or all of them in one stretch (one span the decode
+    chatters over, for the per-phone and last-word rules to judge), pass."""
+    from lipsync_core.speech.checks import STRETCHED, against_loop
+
+    phones = ("K", "AE", "N", "Y", "UW", "K", "IY", "P")
+    words = (0, 0, 0, 1, 1, 2, 2, 2)
+
+    def line(gop: float, drawn=range(8), fits=(5,)):
+        return _line(("SIL", 0.2, -5, None), *[
+            (ph, 0.12 if k in drawn else 0.06, -8 if k in fits else gop, w)
+            for k, (ph, w) in enumerate(zip(phones, words, strict=True))])
+
+    def heard(drawn=range(8)):
+        return _loop(("SIL", 20, -5), *[seg for k, ph in enumerate(phones) for seg in (
+            [(ph, 6, -8), ("AH", 6, -8)] if k in drawn else [(ph, 6, -8)])])
+
+    drawn = [k for k in range(8) if k != 5]
+    assert STRETCHED[0] > -32 and STRETCHED[1] <= 7 / 8
+    found = against_loop(line(-40, drawn), heard(drawn))
+    assert len(found) == 1 and "stretched over the audio: 2 stretches" in found[0]
+    assert "hold 7 phones of a free decode beyond their own 8" in found[0]
+    assert against_loop(line(-40, (1, 6)), heard((1, 6))) == []
+    assert against_loop(line(-20, drawn), heard(drawn)) == []
+    assert against_loop(line(-40, fits=()), heard()) == []
 
 
 def test_a_last_word_that_holds_the_decode_s_phones_of_missing_words_is_refused():

@@ -95,7 +95,22 @@ PAUSE = (0.15, -40.0, 30.0)
 #: holding a truncated line's missing words, 70-80 under it. On sentences 33-44, unseen, it
 #: refused three truncations more and one right line (a 0.29 s AH through the codec, 61 under).
 LOOP_FIT = -35.0
-ABSORBED = ((5, 0.0, -25.0), (4, 0.35, -20.0), (3, 0.25, -50.0))
+#: Eight anywhere, or four in a phone of 0.45 s or more, fitting at all worse (10 per frame):
+#: right transcripts' phones span at most 5, and their phones of 0.45 s or more that span 4
+#: fit 27 worse (refused by the first rule; over the ROC's cases and its six held-out sets); a
+#: two-word line over a whole sentence held 14 in one 1.6 s vowel, 18 under the decode, a
+#: truncated line's final "so" of 0.74 s in reverberation 4 at 15-20 under it, a D of 0.38 s
+#: at 220 wpm 8: near the other rules' limits and under them.
+ABSORBED = ((5, 0.0, -25.0), (4, 0.35, -20.0), (3, 0.25, -50.0), (8, 0.0, -10.0), (4, 0.45, -10.0))
+#: A short transcript spread evenly over a longer line absorbs the missing words a phone or two
+#: at a time, under every per-phone rule: its runs of phones that fit more than STRETCHED[0] per
+#: frame worse than the free decode hold, beyond their own count, at least STRETCHED[1] of the
+#: decode's speech phones per speech phone of the transcript, in at least STRETCHED[2] separate
+#: runs (one phone or word the decode chatters over is not a line stretched; the rules above
+#: judge those). Right transcripts reach 0.36 (over the ROC's cases and its six held-out sets;
+#: 120 wpm speech through the codec); "Can you keep" over "Can you keep a secret?" in
+#: reverberation, 0.50-0.75.
+STRETCHED = (-20.0, 0.45, 2)
 #: The transcript's last word has absorbed the words after it when it spans at least
 #: ENDING_ABSORBED[0] more of the free decode's speech phones than it has phones of its own while
 #: fitting worse than ENDING_ABSORBED[1] per frame: right transcripts' last words span at most 3
@@ -237,7 +252,9 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
             absorbing.add(p.word_index)
             out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
                        "of a free decode that fit it better (words missing from the transcript?)")
-    out += _ending_absorbed(phones, rated, loop, absorbing)
+    ending = _ending_absorbed(phones, rated, loop, absorbing)
+    # the line as a whole, only where no phone or last word was found holding the missing words
+    out += ending or ([] if absorbing else _stretched(phones, rated, loop))
     out += _crammed_edges(rated)
     for p in phones:
         if (p.phoneme == "SIL" and p.gop is not None
@@ -246,6 +263,37 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
             out.append(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript (it aligned "
                        f"as a pause; a free phone decode hears {n} phones there)")
     return out
+
+
+def _stretched(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone, float]],
+               loop: list[LoopPhone]) -> list[str]:
+    """`STRETCHED`'s finding for the whole transcript, if it has one."""
+    worst, most, least = STRETCHED
+    poor = {id(p) for p, d in rated if d < worst}
+    runs: list[list[AlignedPhone]] = [[]]
+    for p in phones:  # runs of poorly fitting phones, so that no decoded phone counts twice
+        if id(p) in poor:
+            runs[-1].append(p)
+        elif runs[-1]:
+            runs.append([])
+    runs = [r for r in runs if r]
+    if len(runs) < least:
+        return []
+    # the decode's speech phones are in order and do not overlap: a run spans those that start
+    # before it ends less those that end before it starts
+    speech = [q for q in loop if q.speech]
+    starts = np.array([q.start for q in speech])
+    ends = np.array([q.start + q.frames for q in speech])
+    a = np.round(np.array([r[0].start for r in runs]) / FRAME)
+    b = np.round(np.array([r[-1].end for r in runs]) / FRAME)
+    spans = np.searchsorted(starts, b, side="left") - np.searchsorted(ends, a, side="right")
+    extra = spans - np.array([len(r) for r in runs])
+    held = int(extra[extra > 0].sum())
+    if int((extra > 0).sum()) < least or held < most * len(rated):
+        return []
+    return [f"the transcript is stretched over the audio: {int((extra > 0).sum())} stretches of "
+            f"its phones hold {held} phones of a free decode beyond their own {len(rated)}, which "
+            "fit them better (words missing from the transcript?)"]
 
 
 def _ending_absorbed(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone, float]],
