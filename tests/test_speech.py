@@ -269,3 +269,43 @@ def test_the_cmu_lookup_finds_what_a_scan_finds():
     for w in words:
         assert cmu_lines(text, w) == scan.get(w, []), w
     assert len(cmu_lines(text, "read")) >= 2 and cmu_lines(text, "zzzzzz") == []
+
+
+_SAME_CALL = """
+import hashlib
+from lipsync_core.forked import can_fork
+from lipsync_core.speech.espeak import EspeakError, synthesize, text_to_phonemes
+
+def key(s):
+    return hashlib.sha256(s.audio.tobytes()).hexdigest(), [(p.mnemonic, p.sample) for p in s.phonemes]
+
+text = "Can you keep a secret?"
+first = key(synthesize(text))
+synthesize(text, pitch=70)
+synthesize("Guten Morgen", voice="de", ipa=True)
+text_to_phonemes("hello world")
+again = key(synthesize(text))
+try:
+    synthesize(text, voice="xx-no-such-voice")
+    refused = False
+except EspeakError as e:
+    refused = "xx-no-such-voice" in str(e)
+print(can_fork(), first == again, refused, first[0])
+"""
+
+
+def test_the_same_espeak_call_gives_the_same_samples_whatever_came_before():
+    """espeak-ng's voice source carries its state from one utterance to the next (the same line
+    said twice in one process came out a few samples longer or shorter, a phone's end up to 1 ms
+    apart): each synthesis starts from a process that has synthesized nothing, so a line comes
+    out the same after other lines, another pitch or another language as first in a fresh
+    process, and an unknown voice is still refused (checked in a fresh, single-threaded
+    process: a test runner's threads rightly stop the fork)."""
+    runs = [subprocess.run([sys.executable, "-c", _SAME_CALL], capture_output=True, text=True,
+                           timeout=120) for _ in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stderr[-2000:]
+    out = [r.stdout.split() for r in runs]
+    can = sys.platform.startswith("linux")
+    assert out[0][:3] == [str(can), str(can), "True"]
+    assert out[0][3] == out[1][3]  # the first call of two processes

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lipsync_core.forked import call_forked, can_fork
+
 _EVENT_WORD, _EVENT_SENTENCE, _EVENT_END, _EVENT_PHONEME = 1, 2, 5, 7
 _AUDIO_OUTPUT_SYNCHRONOUS = 2
 _INIT_PHONEME_EVENTS, _INIT_PHONEME_IPA, _INIT_DONT_EXIT = 0x0001, 0x0002, 0x8000
@@ -81,6 +83,7 @@ class _Espeak:
         self._cb = _CALLBACK(self._on_audio)  # kept alive as long as the library may call it
         self.lock = threading.Lock()
         self.ipa: bool | None = None
+        self.used = False  # whether this process has synthesized (its voice source's state moved)
         self._start(ipa=False)
 
     def _start(self, ipa: bool) -> None:
@@ -132,8 +135,22 @@ def synthesize(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50
     ``rate`` in words per minute (80-450), ``pitch`` 0-100. Phoneme events name espeak's
     mnemonics, or with ``ipa`` the phonemes in IPA (pauses as ""). Word events' text positions are
     0-based character offsets into ``text``.
+
+    The same call gives the same samples and events: espeak-ng carries its voice source's state
+    from one utterance to the next (no call of its API resets it; restarting the library does
+    not), which moved a phone's end by up to 1 ms and the length by a few samples from one call to
+    the next, so each synthesis runs in a forked child of a process that has synthesized nothing
+    (~5 ms more). Where this process cannot fork (`lipsync_core.forked.can_fork`: another thread
+    running, not Linux) it synthesizes here, and from then on depends on what came before.
     """
-    e = engine()
+    e = engine()  # loaded and initialised here, once, so that each child starts from this state
+    if can_fork() and not e.used:
+        return call_forked(_synthesize, e, text, voice, rate, pitch, ipa)
+    e.used = True
+    return _synthesize(e, text, voice, rate, pitch, ipa)
+
+
+def _synthesize(e: _Espeak, text: str, voice: str, rate: int, pitch: int, ipa: bool) -> Synthesis:
     with e.lock:
         if e.ipa != ipa:
             e._start(ipa)

@@ -17,13 +17,12 @@ import math
 import os
 import pickle
 import shutil
-import sys
 import tempfile
-import threading
 from dataclasses import dataclass
 
 import numpy as np
 
+from lipsync_core.forked import can_fork
 from lipsync_core.speech.audio import to_int16
 from lipsync_core.speech.sphinx import FRAME, new_decoder
 from lipsync_core.visemes import CMU_PHONEMES
@@ -137,11 +136,9 @@ class PendingLoop:
 
 
 def _can_fork() -> bool:
-    """Linux only (macOS's system libraries are not safe to use in a child forked without exec),
-    this process single-threaded (a fork copies no other thread, whatever locks it held), and a
-    second CPU this process may run on."""
-    return (sys.platform.startswith("linux") and threading.active_count() == 1
-            and len(os.sched_getaffinity(0)) > 1)
+    """Where a fork is safe (`lipsync_core.forked.can_fork`), with a second CPU this process may
+    run on."""
+    return can_fork() and len(os.sched_getaffinity(0)) > 1
 
 
 def start_phone_loop(x: np.ndarray) -> PendingLoop:
