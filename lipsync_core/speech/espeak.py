@@ -140,7 +140,7 @@ def synthesize(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50
     from one utterance to the next (no call of its API resets it; restarting the library does
     not), which moved a phone's end by up to 1 ms and the length by a few samples from one call to
     the next, so each synthesis runs in a forked child of a process that has synthesized nothing
-    (~5 ms more). Where this process cannot fork (`lipsync_core.forked.can_fork`: another thread
+    (~15 ms more here). Where this process cannot fork (`lipsync_core.forked.can_fork`: another thread
     running, not Linux) it synthesizes here, and from then on depends on what came before.
     """
     e = engine()  # loaded and initialised here, once, so that each child starts from this state
