@@ -118,8 +118,9 @@ def resolve(voice: dict, src: str = "spec") -> dict:
 
 def say_fresh_process(text: str, voice: dict, wav: Path, tags: Path) -> None:
     """`lipsync say` with a `resolve`d voice, in a new process: espeak-ng carries state from one
-    utterance to the next, so only the first utterance of a process is reproducible to the
-    sample (Festival runs as its own process anyway)."""
+    utterance to the next, and `lipsync_core.speech.espeak.synthesize` undoes that only where
+    its process may fork (the build's video encoder runs a thread), so a new process keeps every
+    phrase reproducible to the sample (Festival runs as its own process anyway)."""
     cmd = [sys.executable, "-m", "lipsync_core.cli", "say", text, "-o", str(wav), "--tags", str(tags),
            "--engine", voice["engine"], "--voice", voice["name"], "--rate", str(voice["rate"])]
     if voice["engine"] == "espeak":
