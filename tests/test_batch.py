@@ -267,3 +267,19 @@ def test_mp4_and_a_users_character(tmp_path, voices):
     m.write_text(m.read_text().replace("hero.glb", "villain.glb"))
     r = batch(m, "-o", tmp_path / "out")
     assert r.returncode == 1 and "line 2 column character: file not found: villain.glb" in r.stderr
+
+
+def test_a_synthesized_line_is_the_same_whichever_lines_its_worker_said_before(tmp_path):
+    """espeak-ng carries state from one utterance to the next; a batch's synthesized lines come out
+    the same to the sample whatever order they run in (one job, so one worker says them all; it
+    speaks each in a new `lipsync say` process)."""
+    lines = ['a,"Can you keep a secret?",clip', 'b,"Maybe the baby kept a map.",clip',
+             'c,"Five very fine violins.",clip']
+    for name, order in (("first", lines), ("second", lines[::-1])):
+        (tmp_path / f"{name}.csv").write_text("id,text,exports\n" + "\n".join(order) + "\n")
+        r = batch(tmp_path / f"{name}.csv", "-o", tmp_path / name, "--jobs", "1")
+        assert r.returncode == 0, r.stderr
+    for lid in "abc":
+        for ext in ("wav", "tags.json", "clip.json"):
+            assert ((tmp_path / "first" / lid / f"{lid}.{ext}").read_bytes()
+                    == (tmp_path / "second" / lid / f"{lid}.{ext}").read_bytes()), (lid, ext)
