@@ -13,7 +13,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lipsync_core.speech.phoneloop import LoopPhone, frame_scores, llr, phone_loop, speech_spanned
+from lipsync_core.speech.phoneloop import (
+    LoopPhone,
+    frame_scores,
+    llr,
+    phone_loop,
+    speech_spanned,
+    speech_spanned_each,
+)
 from lipsync_core.speech.sphinx import FRAME
 
 if TYPE_CHECKING:
@@ -279,14 +286,7 @@ def _stretched(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone, float
     runs = [r for r in runs if r]
     if len(runs) < least:
         return []
-    # the decode's speech phones are in order and do not overlap: a run spans those that start
-    # before it ends less those that end before it starts
-    speech = [q for q in loop if q.speech]
-    starts = np.array([q.start for q in speech])
-    ends = np.array([q.start + q.frames for q in speech])
-    a = np.round(np.array([r[0].start for r in runs]) / FRAME)
-    b = np.round(np.array([r[-1].end for r in runs]) / FRAME)
-    spans = np.searchsorted(starts, b, side="left") - np.searchsorted(ends, a, side="right")
+    spans = speech_spanned_each(loop, [r[0].start for r in runs], [r[-1].end for r in runs])
     extra = spans - np.array([len(r) for r in runs])
     held = int(extra[extra > 0].sum())
     if int((extra > 0).sum()) < least or held < most * len(rated):

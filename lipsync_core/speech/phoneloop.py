@@ -186,5 +186,16 @@ def llr(gop: float, start: float, end: float, scores: np.ndarray) -> float | Non
 
 def speech_spanned(loop: list[LoopPhone], start: float, end: float) -> int:
     """How many of the free decode's speech phones overlap ``start``-``end`` (s)."""
-    a, b = int(round(start / FRAME)), int(round(end / FRAME))
-    return sum(1 for p in loop if p.speech and p.start < b and p.start + p.frames > a)
+    return int(speech_spanned_each(loop, [start], [end])[0])
+
+
+def speech_spanned_each(loop: list[LoopPhone], starts, ends) -> np.ndarray:
+    """`speech_spanned` for each stretch ``starts[i]``-``ends[i]`` (s) at once."""
+    # the decode's phones are in order and do not overlap: a stretch overlaps those that start
+    # before it ends less those that end before it starts
+    speech = [p for p in loop if p.speech]
+    first = np.array([p.start for p in speech])
+    after = np.array([p.start + p.frames for p in speech])
+    a = np.round(np.asarray(starts, float) / FRAME)
+    b = np.round(np.asarray(ends, float) / FRAME)
+    return np.searchsorted(first, b, side="left") - np.searchsorted(after, a, side="right")
