@@ -15,14 +15,11 @@ from __future__ import annotations
 
 import math
 import os
-import pickle
-import shutil
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
-from lipsync_core.forked import can_fork
+from lipsync_core.forked import Forked, can_fork
 from lipsync_core.speech.audio import to_int16
 from lipsync_core.speech.sphinx import FRAME, new_decoder
 from lipsync_core.visemes import CMU_PHONEMES
@@ -80,59 +77,23 @@ class PendingLoop:
 
     def __init__(self, x: np.ndarray):
         self._x = x
-        self._pid: int | None = None
-        self._scratch: str | None = None
-        if _can_fork():
-            # the child's temporary files (the decoder's dictionary) go in a folder of the
-            # parent's, removed when the child is done: a child killed by `cancel` mid-write
-            # left them in the temp folder (12 of 50 cancels at once, measured)
-            self._scratch = tempfile.mkdtemp(prefix="lipsync-loop-")
-            self._read, write = os.pipe()
-            try:
-                self._pid = os.fork()
-            except OSError:  # out of processes or memory: decode in line when asked
-                os.close(self._read)
-                os.close(write)
-                self._cleanup()
-                return
-            if self._pid == 0:  # the child: decode, send, leave without the parent's exit handlers
-                code = 1
-                try:
-                    tempfile.tempdir = self._scratch
-                    os.close(self._read)
-                    with os.fdopen(write, "wb") as out:
-                        pickle.dump(phone_loop(x), out)
-                    code = 0
-                finally:
-                    os._exit(code)
-            os.close(write)
+        self._job = Forked(phone_loop, x) if _can_fork() else None
+
+    @property
+    def _pid(self) -> int | None:
+        """The child's process id while it runs (None where none was forked, or it is done)."""
+        return self._job._pid if self._job is not None else None
 
     def __call__(self) -> list[LoopPhone]:
-        if self._pid is None:
-            return phone_loop(self._x)
-        with os.fdopen(self._read, "rb") as got:
-            data = got.read()
-        _, status = os.waitpid(self._pid, 0)
-        self._pid = None
-        self._cleanup()
-        return pickle.loads(data) if status == 0 and data else phone_loop(self._x)
+        return self._job.result() if self._job is not None else phone_loop(self._x)
 
     def decodes(self, x: np.ndarray) -> bool:
         """Whether this is the decode of ``x``."""
         return x is self._x or (x.shape == self._x.shape and bool(np.array_equal(x, self._x)))
 
     def cancel(self) -> None:
-        if self._pid is not None:
-            os.kill(self._pid, 9)
-            os.close(self._read)
-            os.waitpid(self._pid, 0)
-            self._pid = None
-            self._cleanup()
-
-    def _cleanup(self) -> None:
-        if self._scratch is not None:
-            shutil.rmtree(self._scratch, ignore_errors=True)
-            self._scratch = None
+        if self._job is not None:
+            self._job.cancel()
 
 
 def _can_fork() -> bool:
