@@ -72,9 +72,8 @@ def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: 
     """No transcript: our phone recognizer against Rhubarb's phonetic one on the same audio,
     each voice (and, with ``variants``, espeak-ng's other speeds and pitches) under each of
     ``conditions`` (`confidence.CONDITIONS`)."""
-    from confidence import ESPEAK_VARIANTS, degrade
+    from confidence import ESPEAK_VARIANTS
 
-    from lipsync_core.speech.recognize import recognize
     from lipsync_core.speech.tts import say
 
     speakers = [(label, {"voice": name, "engine": engine}) for label, engine, name in voices]
@@ -88,30 +87,41 @@ def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: 
     for label, kw in speakers:
         spoken = [say(text, **kw) for text in texts]
         for condition in conditions:
-            ours, theirs, secs, audio_s = ([], [], []), ([], [], []), 0.0, 0.0
-            for i, sp in enumerate(spoken):
-                x = degrade(sp.audio / 32768.0, sp.sample_rate, condition, i)
-                truth = list(sp.phones)
-                t0 = time.perf_counter()
-                rec = recognize(x, sp.sample_rate)
-                secs += time.perf_counter() - t0
-                audio_s += len(x) / sp.sample_rate
-                for acc, got in zip(ours, cue_rates(truth, viseme_intervals(rec.tags, "PP"),
-                                                    viseme_intervals(rec.tags, "FF")), strict=True):
-                    acc += got
-                if peer:
-                    wav = tmp / f"{i}.wav"
-                    write_wav(wav, x, sp.sample_rate)
-                    cues = rhubarb_phonetic(wav, tmp)
-                    for acc, got in zip(theirs, cue_rates(truth, cues.get("A", []), cues.get("G", [])),
-                                        strict=True):
-                        acc += got
-                print(f"  phonetic {label} {condition} {i + 1}/{len(texts)}", file=sys.stderr)
+            ours, theirs, rtf = _phonetic_rates(spoken, condition, peer, tmp, label)
 
             def fmt(t):
                 return " / ".join(f"{np.mean(v):.3f}" if v else "-" for v in t)
             print(f"{label:16} {condition:9} {fmt(ours):>22} {fmt(theirs) if peer else '-':>24} "
-                  f"{secs / audio_s:8.3f}", flush=True)
+                  f"{rtf:8.3f}", flush=True)
+
+
+def _phonetic_rates(spoken: list, condition: str, peer: bool, tmp: Path, label: str):
+    """`cue_rates` of ours and (with ``peer``) Rhubarb's over the ``spoken`` lines under
+    ``condition``, and our real-time factor."""
+    from confidence import degrade
+
+    from lipsync_core.speech.recognize import recognize
+
+    ours, theirs, secs, audio_s = ([], [], []), ([], [], []), 0.0, 0.0
+    for i, sp in enumerate(spoken):
+        x = degrade(sp.audio / 32768.0, sp.sample_rate, condition, i)
+        truth = list(sp.phones)
+        t0 = time.perf_counter()
+        rec = recognize(x, sp.sample_rate)
+        secs += time.perf_counter() - t0
+        audio_s += len(x) / sp.sample_rate
+        for acc, got in zip(ours, cue_rates(truth, viseme_intervals(rec.tags, "PP"),
+                                            viseme_intervals(rec.tags, "FF")), strict=True):
+            acc += got
+        if peer:
+            wav = tmp / f"{i}.wav"
+            write_wav(wav, x, sp.sample_rate)
+            cues = rhubarb_phonetic(wav, tmp)
+            for acc, got in zip(theirs, cue_rates(truth, cues.get("A", []), cues.get("G", [])),
+                                strict=True):
+                acc += got
+        print(f"  phonetic {label} {condition} {i + 1}/{len(spoken)}", file=sys.stderr)
+    return ours, theirs, secs / audio_s
 
 
 def run_rhubarb(wav: Path, text: str, tmp: Path) -> tuple[list[tuple[float, float]], float]:
