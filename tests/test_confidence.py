@@ -182,7 +182,7 @@ def test_a_phone_held_longer_than_its_manner_allows_is_refused_anywhere():
     tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
     assert implausible(_line(*ok, ("M", 0.1, -10, 1), ("AH", 0.12, -9, 1), *tail), 0.0) == []
     held = implausible(_line(*ok, ("T", 0.5, -40, 1), ("AH", 0.12, -9, 1), *tail), 0.0)
-    assert len(held) == 1 and "T of 'w1' held 0.50 s" in held[0]
+    assert len(held) == 1 and "T of 'w1' at 0.52-1.02 s" in held[0] and "held 0.50 s" in held[0]
     assert implausible(_line(*ok, ("T", 0.5, -12, 1), ("AH", 0.12, -9, 1), *tail), 0.0) == []
     assert implausible(_line(*ok, ("AH", 0.7, -40, 1), ("M", 0.1, -9, 1), *tail), 0.0) == []
     assert implausible(_line(*ok, ("OW", 1.5, -8, 1), *tail), 0.0) == []
@@ -206,7 +206,7 @@ def test_a_held_phone_the_free_decode_hears_as_silence_or_one_phone_is_a_long_cl
 
     assert HELD_HEARD == 2
     found = heard(("T", 10, -20), ("AH", 15, -20), ("N", 25, -20))
-    assert len(found) == 1 and "T of 'w1' held 0.50 s" in found[0]
+    assert len(found) == 1 and "T of 'w1' at 0.52-1.02 s" in found[0] and "held 0.50 s" in found[0]
     assert heard(("SIL", 40, -20), ("T", 10, -20)) == []
     assert heard(("+NSN+", 50, -20)) == []
     assert len(implausible(line, 0.0)) == 1  # no decode given: the duration alone decides
@@ -250,6 +250,29 @@ def _loop(*segs):
     return out
 
 
+def test_one_phone_found_by_several_checks_is_one_line_with_all_their_evidence():
+    """A stop held 0.5 s over three of the free decode's phones, fitting 60 under them, is held
+    too long for its manner and holds the decode's phones: two rules, one phone, one line
+    saying both (each check alone still gives its own line)."""
+    from lipsync_core.speech.checks import against_loop, findings, implausible, merged
+
+    ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
+    tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
+    line = _line(*ok, ("T", 0.5, -80, 1), ("AH", 0.12, -9, 1), *tail)
+    loop = _loop(("SIL", 20, -5), ("K", 8, -10), ("AE", 15, -8), ("T", 9, -12), ("T", 10, -20),
+                 ("AH", 15, -20), ("N", 25, -20), ("AH", 12, -9), ("S", 10, -10), ("IY", 15, -9),
+                 ("SIL", 30, -5))
+    held, holds = implausible(line, 0.0, loop), against_loop(line, loop)
+    assert len(held) == 1 and len(holds) == 1
+    found = findings(line, np.zeros(int(1.5 * 16000)), 0.0, loop)
+    assert found == ["T of 'w1' at 0.52-1.02 s seems to hold words missing from the transcript "
+                     "(held 0.50 s; it holds 3 phones of a free decode that fit it better)"]
+    # lines of other subjects, or with no evidence in parentheses, pass as they are
+    other = ["the transcript does not fit the audio: its words' mean confidence is 0.30 (< 0.5)",
+             "words the audio does not have (far under the recording's other words): 'a' 0.1-0.2 s (0.05)"]
+    assert merged(other + held + other[1:]) == other + held
+
+
 def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
     """A phone the free decode hears as six phones that each fit it far better has taken the
     words a truncated transcript lacks; heard as six that fit about as well (a long vowel the
@@ -264,7 +287,7 @@ def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
     tail = [(ph, 10, -8) for ph in ("OW", "L", "AH", "V", "S", "UW")]
     found = against_loop(absorbed, _loop(*head, *tail))
     assert min(spans for spans, _, _ in ABSORBED) <= 6
-    assert len(found) == 1 and "OW of 'w1' at 0.50-1.10 s holds 6 phones" in found[0]
+    assert len(found) == 1 and "OW of 'w1' at 0.50-1.10 s" in found[0] and "holds 6 phones" in found[0]
     fits = [replace(p, gop=-15.0) for p in absorbed]
     assert against_loop(fits, _loop(*head, *tail)) == []
     pauses = [("SIL", 10, -8), ("+NSN+", 10, -8)] * 3
@@ -292,20 +315,20 @@ def test_a_long_phone_heard_as_four_has_absorbed_words_a_short_one_has_not():
 
     four = [("UW", 10, -8), ("T", 10, -8), ("UW", 10, -8), ("D", 10, -8)]
     found = against_loop(line(0.4, -38), _loop(*head, *four))
-    assert len(found) == 1 and "UW of 'w1' at 0.50-0.90 s holds 4 phones" in found[0]
+    assert len(found) == 1 and "UW of 'w1' at 0.50-0.90 s" in found[0] and "holds 4 phones" in found[0]
     short = [(ph, 5, -8) for ph, _, _ in four]
     assert against_loop(line(0.2, -38), _loop(*head, *short)) == []
     assert against_loop(line(0.4, -18), _loop(*head, *four)) == []
     three = [("UW", 10, -8), ("T", 10, -8), ("UW", 20, -8)]
     assert against_loop(line(0.4, -38), _loop(*head, *three)) == []
     found = against_loop(line(0.4, -68), _loop(*head, *three))
-    assert len(found) == 1 and "UW of 'w1' at 0.50-0.90 s holds 3 phones" in found[0]
+    assert len(found) == 1 and "UW of 'w1' at 0.50-0.90 s" in found[0] and "holds 3 phones" in found[0]
     assert against_loop(line(0.2, -68), _loop(*head, *[(ph, 5, -8) for ph, _, _ in three])) == []
     # from 0.45 s, four that fit it better at all: a truncated line's final "so" of 0.74 s in
     # reverberation, 15-20 under the decode hearing "so hurry up" there
     slow = [(ph, 18, -8) for ph, _, _ in four]
     found = against_loop(line(0.72, -26), _loop(*head, *slow))
-    assert len(found) == 1 and "UW of 'w1' at 0.50-1.22 s holds 4 phones" in found[0]
+    assert len(found) == 1 and "UW of 'w1' at 0.50-1.22 s" in found[0] and "holds 4 phones" in found[0]
     assert against_loop(line(0.72, -14), _loop(*head, *slow)) == []
 
 
@@ -325,7 +348,7 @@ def test_a_phone_heard_as_eight_or_more_has_absorbed_words_however_near_it_fits(
 
     assert max(spans for spans, _, _ in ABSORBED) <= 8
     found = against_loop(line(-28), heard(8))
-    assert len(found) == 1 and "D of 'w0' at 0.20-0.60 s holds 8 phones" in found[0]
+    assert len(found) == 1 and "D of 'w0' at 0.20-0.60 s" in found[0] and "holds 8 phones" in found[0]
     assert against_loop(line(-28), heard(7)) == []
     assert against_loop(line(-12), heard(8)) == []
 
@@ -482,7 +505,7 @@ def test_words_missing_under_reverberation_are_heard_in_the_pause(recordings):
                                   if r[3] == "four queen of clubs")
     y = degrade(np.asarray(x, float), sr, "reverb", seed=k)
     assert align(y, sr, text, source=name).flagged == []
-    with pytest.raises(InputError, match=r"speech at .* a free phone decode hears [3-9] phones"):
+    with pytest.raises(InputError, match=r"speech at .*a free phone decode hears [3-9] phones"):
         align(y, sr, "four queen", source=name)
 
 
@@ -494,7 +517,7 @@ def test_a_long_aspiration_is_refused_even_when_it_fits():
     tail = [("EH", 0.12, -9, 0), ("L", 0.08, -10, 0), ("OW", 0.2, -9, 0), ("SIL", 0.3, -5, None)]
     assert implausible(_line(("HH", 0.15, -1, 0), *tail), 0.0) == []
     held = implausible(_line(("HH", HELD_PHONE["aspiration"] + 0.2, -1, 0), *tail), 0.0)
-    assert len(held) == 1 and "HH of 'w0' held 0.60 s" in held[0]
+    assert len(held) == 1 and "HH of 'w0' at 0.00-0.60 s" in held[0] and "held 0.60 s" in held[0]
 
 
 def test_a_truncated_espeak_line_is_refused_by_the_free_decode():

@@ -170,6 +170,33 @@ def rate_words(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[Aligne
             for p in phones]
 
 
+def _holds_missing(p: AlignedPhone) -> str:
+    """The subject of every finding that a phone has absorbed words (`merged` joins them)."""
+    return (f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s seems to hold words missing "
+            "from the transcript")
+
+
+def _unsaid(pause: AlignedPhone) -> str:
+    """The subject of every finding that an aligned pause holds speech (`merged` joins them)."""
+    return (f"speech at {pause.start:.2f}-{pause.end:.2f} s, aligned as a pause, is not in the "
+            "transcript")
+
+
+def merged(lines: list[str]) -> list[str]:
+    """``lines`` with those that share a subject (the text before " (", each ending in its
+    evidence in parentheses) joined into one, their evidence in order: the checks judge one pause
+    or phone several ways, and one line each said the same thing up to three times."""
+    out: dict[str, list[str]] = {}
+    for line in lines:
+        subject, sep, evidence = line.partition(" (")
+        if sep and line.endswith(")"):
+            out.setdefault(subject, []).append(evidence[:-1])
+        else:
+            out.setdefault(line, [])
+    return [f"{subject} ({'; '.join(dict.fromkeys(ev))})" if ev else subject
+            for subject, ev in out.items()]
+
+
 def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDENCE,
                 loop: list[LoopPhone] | None = None) -> list[str]:
     """What in an alignment the audio does not support, one line each (times in s): a transcript
@@ -213,12 +240,10 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
             or (manner is not None and held > HELD_PHONE[manner]
                 and (p.gop < HELD_GOP or manner == "aspiration")))
         if too_long and (not loop or speech_spanned(loop, p.start, p.end) >= HELD_HEARD):
-            out.append(f"{p.phoneme} of {p.word!r} held {held:.2f} s at {p.start:.2f} s "
-                       "(words missing from the transcript?)")
+            out.append(f"{_holds_missing(p)} (held {held:.2f} s)")
         elif (p.phoneme == "SIL" and p.end - p.start >= PAUSE[0] and p.gop is not None
               and (p.gop < PAUSE[1] or p.gop < median - PAUSE[2])):
-            out.append(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript (it "
-                       "aligned as a pause)")
+            out.append(f"{_unsaid(p)} (it fits silence poorly)")
     return out
 
 
@@ -228,8 +253,7 @@ def speech_in_pauses(phones: list[AlignedPhone], x: np.ndarray) -> list[str]:
     pause, run = loud_silence(phones, x)
     if pause is None or run < SPEECH_IN_PAUSE:
         return []
-    return [f"speech at {pause.start:.2f}-{pause.end:.2f} s is not in the transcript ({run:.2f} s "
-            "of it as loud as the words aligned as a pause)"]
+    return [f"{_unsaid(pause)} ({run:.2f} s of it as loud as the words)"]
 
 
 def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]:
@@ -257,8 +281,8 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
         spans = [n for n, least, worst in ABSORBED if p.end - p.start >= least and d < worst]
         if spans and (n := speech_spanned(loop, p.start, p.end)) >= min(spans):
             absorbing.add(p.word_index)
-            out.append(f"{p.phoneme} of {p.word!r} at {p.start:.2f}-{p.end:.2f} s holds {n} phones "
-                       "of a free decode that fit it better (words missing from the transcript?)")
+            out.append(f"{_holds_missing(p)} (it holds {n} phones of a free decode that fit it "
+                       "better)")
     ending = _ending_absorbed(phones, rated, loop, absorbing)
     # the line as a whole, only where no phone or last word was found holding the missing words
     out += ending or ([] if absorbing else _stretched(phones, rated, loop))
@@ -267,8 +291,7 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
         if (p.phoneme == "SIL" and p.gop is not None
                 and (n := speech_spanned(loop, p.start, p.end)) >= HEARD_IN_PAUSE[0]
                 and (d := llr(p.gop, p.start, p.end, scores)) is not None and d < HEARD_IN_PAUSE[1]):
-            out.append(f"speech at {p.start:.2f}-{p.end:.2f} s is not in the transcript (it aligned "
-                       f"as a pause; a free phone decode hears {n} phones there)")
+            out.append(f"{_unsaid(p)} (a free phone decode hears {n} phones there)")
     return out
 
 
@@ -343,10 +366,10 @@ def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = 
              loop: list[LoopPhone] | None = None) -> list[str]:
     """Everything the checks find in an alignment (``x``: the audio, 16 kHz mono): `implausible`,
     `speech_in_pauses` and `against_loop` (``loop``: the free phone decode of ``x``, decoded here
-    when not given, ~0.07 s per second of audio)."""
+    when not given, ~0.07 s per second of audio), one line per phone, pause or rule (`merged`)."""
     loop = phone_loop(x) if loop is None else loop
-    return (implausible(phones, min_confidence, loop) + speech_in_pauses(phones, x)
-            + against_loop(phones, loop))
+    return merged(implausible(phones, min_confidence, loop) + speech_in_pauses(phones, x)
+                  + against_loop(phones, loop))
 
 
 def _rms(x: np.ndarray, a: float, b: float) -> float:
