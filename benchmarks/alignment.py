@@ -71,7 +71,7 @@ def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: 
              conditions: list[str], variants: bool = False) -> None:
     """No transcript: our phone recognizer against Rhubarb's phonetic one on the same audio,
     each voice (and, with ``variants``, espeak-ng's other speeds and pitches) under each of
-    ``conditions`` (`confidence.CONDITIONS`)."""
+    ``conditions`` (`confidence.CONDITIONS`, `confidence.MORE_CONDITIONS`)."""
     from confidence import ESPEAK_VARIANTS
 
     from lipsync_core.speech.tts import say
@@ -153,9 +153,10 @@ def main() -> int:
     ap.add_argument("--phonetic", action="store_true",
                     help="instead: phone recognition without a transcript, against Rhubarb's "
                          "phonetic recognizer")
-    ap.add_argument("--conditions", default="snr30",
-                    help="with --phonetic: the recordings' conditions, of clean, snr30, snr20, "
-                         "snr10, reverb, vorbis (default %(default)s)")
+    ap.add_argument("--conditions",
+                    help="the recordings' conditions, of clean, snr30, snr20, snr10, reverb, "
+                         "vorbis, tel (with --phonetic, default snr30; with --roc, default all but "
+                         "tel)")
     ap.add_argument("--variants", action="store_true",
                     help="with --phonetic: espeak-ng at 120 and 220 wpm and pitch 30 and 70 too")
     ap.add_argument("--roc", action="store_true",
@@ -166,11 +167,13 @@ def main() -> int:
         command_time()
         return 0
     if args.roc:
-        from confidence import measure, print_roc
+        from confidence import CONDITIONS, measure, print_roc
 
         from lipsync_core.speech.align import MIN_CONFIDENCE
 
-        rows = measure(sentences()[args.skip: args.skip + (args.limit or 12)], natural=not args.skip)
+        conditions = _conditions(ap, args.conditions or ",".join(CONDITIONS))
+        rows = measure(sentences()[args.skip: args.skip + (args.limit or 12)], natural=not args.skip,
+                       conditions=conditions)
         print_roc(rows, MIN_CONFIDENCE)
         if args.json:
             Path(args.json).write_text(json.dumps(rows), encoding="utf-8")
@@ -178,13 +181,8 @@ def main() -> int:
     texts = sentences()[: args.limit]
     peer = not args.no_peer and RHUBARB.exists()
     if args.phonetic:
-        from confidence import CONDITIONS
-
-        conditions = args.conditions.split(",")
-        if unknown := [c for c in conditions if c not in CONDITIONS]:
-            ap.error(f"--conditions: unknown {', '.join(unknown)} (expected some of "
-                     f"{', '.join(CONDITIONS)})")
-        phonetic(texts, voice_list(args.voices), peer, conditions, args.variants)
+        phonetic(texts, voice_list(args.voices), peer, _conditions(ap, args.conditions or "snr30"),
+                 args.variants)
         return 0
     if not args.no_peer and not RHUBARB.exists():
         print(f"Rhubarb not found at {RHUBARB} (run `make bench-align` to install it): peer columns "
@@ -211,6 +209,17 @@ def main() -> int:
                      f"{sum(r['rh_hit'] for r in rows) / max(bil, 1):10.1%}")
         print(line)
     return 0
+
+
+def _conditions(ap: argparse.ArgumentParser, spec: str) -> tuple[str, ...]:
+    """``--conditions``' list, each one `confidence.degrade` knows (else a usage error)."""
+    from confidence import CONDITIONS, MORE_CONDITIONS
+
+    conditions = tuple(spec.split(","))
+    if unknown := [c for c in conditions if c not in CONDITIONS + MORE_CONDITIONS]:
+        ap.error(f"--conditions: unknown {', '.join(unknown)} (expected some of "
+                 f"{', '.join(CONDITIONS + MORE_CONDITIONS)})")
+    return conditions
 
 
 def command_time(runs: int = 5) -> None:

@@ -22,6 +22,10 @@ import numpy as np
 
 KINDS = ("right", "wrong", "truncated", "extra")
 CONDITIONS = ("clean", "snr30", "snr20", "snr10", "reverb", "vorbis")
+#: Conditions the benchmarks offer beyond the ROC's default six (``--conditions``): ``tel``, a
+#: telephone line (300-3400 Hz at 8 kHz, 8-bit mu-law), the narrow band of voice chat and
+#: phone recordings, where the model (trained on 16 kHz speech) hears no fricative above 3.4 kHz.
+MORE_CONDITIONS = ("tel",)
 THRESHOLDS = (0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7)
 ESPEAK_VARIANTS = {"espeak": {}, "espeak 120wpm": {"rate": 120}, "espeak 220wpm": {"rate": 220},
                    "espeak pitch30": {"pitch": 30}, "espeak pitch70": {"pitch": 70}}
@@ -42,6 +46,8 @@ def degrade(x: np.ndarray, sr: int, condition: str, seed: int) -> np.ndarray:
 
         y = fftconvolve(x, ir / np.sqrt(np.sum(ir * ir)))[: len(x)]
         return y / max(1e-9, np.abs(y).max()) * 0.9
+    if condition == "tel":
+        return telephone(x, sr)
     if condition == "vorbis":
         import soundfile as sf
 
@@ -50,6 +56,21 @@ def degrade(x: np.ndarray, sr: int, condition: str, seed: int) -> np.ndarray:
         buf.seek(0)
         return sf.read(buf)[0]
     return x
+
+
+def telephone(x: np.ndarray, sr: int) -> np.ndarray:
+    """``x`` through a telephone line: band-passed to 300-3400 Hz at 8 kHz, stored as 8-bit
+    mu-law (G.711's companding) and brought back to ``sr``."""
+    import soundfile as sf
+    from scipy.signal import butter, resample_poly, sosfiltfilt
+
+    from lipsync_core.speech.audio import to_mono
+
+    y = sosfiltfilt(butter(4, [300, 3400], btype="band", fs=8000, output="sos"), to_mono(x, sr, 8000))
+    buf = io.BytesIO()
+    sf.write(buf, y / max(1e-9, np.abs(y).max()) * 0.9, 8000, format="WAV", subtype="ULAW")
+    buf.seek(0)
+    return resample_poly(sf.read(buf)[0], sr, 8000)
 
 
 def transcripts(text: str, other: str) -> dict[str, str]:
@@ -86,12 +107,13 @@ def voices(texts: list[str], natural: bool = True) -> Iterator[tuple[str, int, n
         print(f"natural recordings left out ({e})", file=sys.stderr)
 
 
-def measure(texts: list[str], natural: bool = True) -> list[dict]:
-    """One row per case: voice, condition, kind, and what the aligner found (``failed``; the
-    lowest word confidence; the threshold-free findings)."""
+def measure(texts: list[str], natural: bool = True,
+            conditions: tuple[str, ...] = CONDITIONS) -> list[dict]:
+    """One row per case: voice, condition (of ``conditions``), kind, and what the aligner found
+    (``failed``; the lowest word confidence; the threshold-free findings)."""
     from lipsync_core.errors import InputError
     from lipsync_core.speech.align import align
-    from lipsync_core.speech.audio import to_mono
+    from lipsync_core.speech.audio import speech_input
     from lipsync_core.speech.checks import findings, loud_silence
     from lipsync_core.speech.phoneloop import frame_scores, phone_loop
 
@@ -102,9 +124,9 @@ def measure(texts: list[str], natural: bool = True) -> list[dict]:
     for label, items in by_voice.items():
         for n, (_, i, x, sr, text) in enumerate(items):
             other = items[(n + 1) % len(items)][4]
-            for condition in CONDITIONS:
+            for condition in conditions:
                 y = degrade(x, sr, condition, seed=i)
-                y16 = to_mono(y, sr, 16000)
+                y16 = speech_input(y, sr)
                 loop = phone_loop(y16)  # the checks' free decode, one per recording
                 scores = frame_scores(loop)
                 for kind, tr in transcripts(text, other).items():

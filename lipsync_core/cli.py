@@ -287,11 +287,11 @@ def cmd_align(args) -> int:
             dictionary = parse_dictionary(Path(args.dict).read_text(encoding="utf-8"), args.dict)
         except OSError as e:
             raise InputError(f"cannot read dictionary ({e.strerror})", args.dict) from None
-    from lipsync_core.speech.audio import read_audio, to_mono
+    from lipsync_core.speech.audio import read_audio, speech_input
     from lipsync_core.speech.phoneloop import start_phone_loop
 
     samples, sr = read_audio(args.audio)
-    x = to_mono(samples, sr)
+    x = speech_input(samples, sr)
     # The free phone decode is the command's longest step: begun before the aligner is even
     # imported, it runs beside the imports and the set-up as well as the search.
     loop = start_phone_loop(x)

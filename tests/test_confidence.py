@@ -509,6 +509,58 @@ def test_words_missing_under_reverberation_are_heard_in_the_pause(recordings):
         align(y, sr, "four queen", source=name)
 
 
+def test_the_telephone_condition_is_band_limited_and_keeps_the_length():
+    """The benchmarks' telephone line (`confidence.telephone`): nothing above 3.4 kHz is left
+    (under -40 dB of the band's energy), and the recording keeps its rate and length."""
+    from confidence import degrade
+
+    sr = 22050
+    t = np.arange(sr) / sr
+    x = 0.3 * np.sin(2 * np.pi * 1000 * t) + 0.3 * np.sin(2 * np.pi * 6000 * t)
+    y = degrade(x, sr, "tel", seed=0)
+    assert abs(len(y) - len(x)) <= 3
+    spec = np.abs(np.fft.rfft(y[: sr // 2 * 2])) ** 2
+    freq = np.fft.rfftfreq(sr // 2 * 2, 1 / sr)
+    assert spec[freq > 3600].sum() < 1e-4 * spec[(freq > 300) & (freq < 3400)].sum()
+
+
+@natural
+def test_telephone_audio_right_passes_wrong_and_truncated_are_refused(recordings):
+    """A natural recording through a telephone line (8 kHz, 300-3400 Hz, mu-law): the model,
+    trained on 16 kHz speech, hears no fricative above 3.4 kHz, and the right transcript still
+    passes while another sentence's and the line without its last two words are refused."""
+    from confidence import degrade, transcripts
+
+    name, x, sr, text = recordings[0]
+    y = degrade(np.asarray(x, float), sr, "tel", seed=0)
+    kinds = transcripts(text, recordings[1][3])
+    assert align(y, sr, kinds["right"], source=name).flagged == []
+    for kind in ("wrong", "truncated"):
+        with pytest.raises(InputError):
+            align(y, sr, kinds[kind], source=name)
+
+
+def test_fast_telephone_speech_passes_with_its_empty_band_filled(monkeypatch):
+    """espeak-ng at 220 wpm through a telephone line: with nothing above 3.6 kHz its phones fit
+    41 per frame worse than the free decode (the limit is 35) and the right transcript was
+    refused; with the empty band filled (`audio.fill_empty_band`) it passes, and a wrong
+    transcript is still refused."""
+    from confidence import degrade
+
+    import lipsync_core.speech.align as aligner
+    from lipsync_core.speech.audio import to_mono
+    from lipsync_core.speech.tts import say
+
+    text = "The train leaves in 15 minutes, so hurry up."
+    sp = say(text, rate=220)
+    y = degrade(sp.audio / 32768.0, sp.sample_rate, "tel", seed=9)
+    assert align(y, sp.sample_rate, text).flagged == []
+    with pytest.raises(InputError):
+        align(y, sp.sample_rate, "My phone number is easy to remember.")
+    monkeypatch.setattr(aligner, "speech_input", lambda x, sr: to_mono(x, sr, 16000))
+    assert any("fit 41 per frame worse" in f for f in align(y, sp.sample_rate, text, force=True).flagged)
+
+
 def test_a_long_aspiration_is_refused_even_when_it_fits():
     """HH's model fits any breathy frame: a wrong transcript's first HH took 0.6 s of other words
     at a GOP of -1, which the fit-gated duration rule let through."""

@@ -160,6 +160,31 @@ def test_resample_is_band_limited_exact_in_length_and_undelayed():
     assert abs(int(np.argmax(resample(click, 44100, 16000))) - 8000) <= 1
 
 
+def test_an_empty_upper_band_is_filled_with_quiet_noise_and_only_there():
+    """A telephone or 8 kHz recording resampled to 16 kHz has nothing above ~3.6 kHz, which the
+    16 kHz acoustic model never saw: that band gets noise 40 dB under the recording, the band
+    below is left as it was, and a recording that is full-band (or ends only at 6 kHz, as a
+    low-bitrate codec can) is not touched."""
+    from lipsync_core.speech.audio import empty_above, fill_empty_band, resample, speech_input
+
+    rng = np.random.default_rng(3)
+    wide = rng.standard_normal(3 * 16000) * 0.1
+    assert empty_above(wide) is None and fill_empty_band(wide) is wide
+    assert empty_above(resample(resample(wide, 16000, 12000), 12000, 16000)) is None  # ends at 5.5-6
+    narrow = resample(resample(wide, 16000, 8000), 8000, 16000)
+    edge = empty_above(narrow)
+    assert edge is not None and 3500 <= edge <= 4000
+    filled = fill_empty_band(narrow)
+    spec = np.abs(np.fft.rfft(filled - narrow)) ** 2
+    freqs = np.fft.rfftfreq(len(narrow), 1 / 16000)
+    assert spec[freqs < edge - 50].sum() < 1e-9 * spec.sum()  # the band below: as it was
+    added = np.mean((filled - narrow) ** 2) / np.mean(narrow ** 2)
+    assert 10 ** -4.2 < added < 10 ** -3.8  # -40 dB
+    assert np.array_equal(fill_empty_band(narrow), filled)  # the same noise every time
+    assert speech_input(filled, 16000) is filled  # filled once: nothing left empty
+    assert empty_above(np.zeros(16000)) is None and empty_above(np.ones(100)) is None
+
+
 def test_a_recording_at_44k_aligns_without_scipy_signal(tmp_path, secret):
     """Importing scipy.signal cost a one-line `lipsync align` of a 44.1 kHz recording ~1.5 s
     here (2.8 s against 0.9 s at 16 kHz); `say` at another rate than espeak-ng's paid it too."""

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from lipsync_core.errors import InputError
-from lipsync_core.speech.audio import read_audio, to_int16, to_mono
+from lipsync_core.speech.audio import read_audio, speech_input, to_int16
 from lipsync_core.speech.boundaries import refine_stops
 from lipsync_core.speech.checks import (
     GOP_SCALE,
@@ -221,14 +221,14 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     returns partial tags. With ``force`` the findings are listed in ``flagged`` instead.
 
     ``loop``: the free phone decode of the same audio, begun by the caller
-    (``start_phone_loop(to_mono(samples, sample_rate))``) so that it runs beside the caller's
+    (``start_phone_loop(speech_input(samples, sample_rate))``) so that it runs beside the caller's
     work too; `align` begins it otherwise. Either way `align` ends it.
     """
     visemes = visemes or default_visemes()
     tokens = normalize(text)
     if not tokens:
         raise InputError("the transcript has no words to align", "--text")
-    x = to_mono(samples, sample_rate, 16000)
+    x = speech_input(samples, sample_rate)
     duration = len(x) / 16000
     pcm = to_int16(x).tobytes()
     owner: list[Token] = [t for t in tokens for _ in t.words]

@@ -45,6 +45,61 @@ def to_mono(data: np.ndarray, sr: int, target: int = 16000) -> np.ndarray:
     return resample(x, sr, target)
 
 
+#: A recording resampled to 16 kHz from a narrower band (a telephone line, 8 or 11 kHz audio) has
+#: nothing above its old band edge, where the acoustic model (trained on 16 kHz speech) always
+#: saw at least a room's noise: the band from the lowest frequency (Hz, at most EMPTY_BAND[1])
+#: above which it holds under EMPTY_BAND[0] of the recording's energy (-50 dB; a 16 kHz
+#: recording's top 2 kHz hold -23 to -36 dB, a telephone line's above 4 kHz -57) is filled with
+#: noise FILL_LEVEL under the recording's level (-40 dB). Through a telephone line
+#: (`benchmarks/alignment.py --roc --conditions tel`, docs/speech.md) right lines at 220 wpm or
+#: pitch 30/70 fit 36-41 per frame worse than the free decode unfilled and were refused: 7 of
+#: 137 before, 3 after (a final S squeezed to 30 ms), with every wrong, truncated and extra-word
+#: line refused (2 let through before); the recognizer finds labiodentals again (slt's F/V
+#: 0.25 -> 0.86).
+#: A band that empties only above 5.5 kHz is left as it is: every resampling empties the top of
+#: the band, and a low-bitrate codec can end at 6 kHz (one of the natural recordings does), where
+#: the 16 kHz model is on home ground; of the ROC's 333 recordings under its six conditions, none
+#: is filled, and all 333 through a telephone line are (from 3.6-3.8 kHz).
+EMPTY_BAND = (1e-5, 5500.0)
+FILL_LEVEL = 0.01
+
+
+def empty_above(x: np.ndarray, sr: int = 16000) -> float | None:
+    """The lowest frequency (Hz, up to `EMPTY_BAND`'s) above which mono ``x`` holds under
+    `EMPTY_BAND`'s share of its energy, or None when it has no such empty band."""
+    n = 512
+    frames = np.asarray(x, dtype=np.float64)[: len(x) // n * n].reshape(-1, n)
+    if not len(frames):
+        return None
+    power = (np.abs(np.fft.rfft(frames * np.hanning(n), axis=1)) ** 2).sum(axis=0)
+    total = power.sum()
+    if total <= 0:
+        return None
+    above = np.cumsum(power[::-1])[::-1] / total  # the share at and above each bin
+    freqs = np.fft.rfftfreq(n, 1 / sr)
+    empty = np.nonzero((above < EMPTY_BAND[0]) & (freqs <= EMPTY_BAND[1]) & (freqs > 0))[0]
+    return float(freqs[empty[0]]) if empty.size else None
+
+
+def fill_empty_band(x: np.ndarray, sr: int = 16000, seed: int = 0) -> np.ndarray:
+    """Mono ``x`` with `empty_above`'s band filled with noise `FILL_LEVEL` under its RMS
+    (seeded: the same recording gets the same noise); ``x`` itself when it has no empty band."""
+    edge = empty_above(x, sr)
+    if edge is None:
+        return x
+    noise = np.fft.rfft(np.random.default_rng(seed).standard_normal(len(x)))
+    noise[np.fft.rfftfreq(len(x), 1 / sr) < edge] = 0
+    noise = np.fft.irfft(noise, len(x))
+    rms = float(np.sqrt(np.mean(x * x)))
+    return x + noise / max(float(np.sqrt(np.mean(noise * noise))), 1e-12) * rms * FILL_LEVEL
+
+
+def speech_input(data: np.ndarray, sr: int) -> np.ndarray:
+    """What the aligner and the recognizer hear of a recording: 16 kHz mono (`to_mono`), an
+    empty upper band filled (`fill_empty_band`). Applied again it changes nothing."""
+    return fill_empty_band(to_mono(data, sr, 16000))
+
+
 def to_int16(x: np.ndarray, seed: int = 0) -> np.ndarray:
     """Float samples in [-1, 1] to int16 with +-1 LSB triangular dither, so digital silence is
     never exactly zero (pocketsphinx's feature extraction misbehaves on all-zero frames)."""

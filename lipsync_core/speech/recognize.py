@@ -22,7 +22,7 @@ from lipsync_core.speech.align import (
     Alignment,
     tags_from_phones,
 )
-from lipsync_core.speech.audio import read_audio, to_mono
+from lipsync_core.speech.audio import read_audio, speech_input
 from lipsync_core.speech.boundaries import refine_stops
 from lipsync_core.speech.phoneloop import phone_loop
 from lipsync_core.speech.tts import STOPS
@@ -37,7 +37,7 @@ def recognize(samples: np.ndarray, sample_rate: int, visemes: VisemeSet | None =
     """Phones recognized in ``samples`` (float, frames x channels or mono, any rate), each with
     its confidence (0-1), and the tags built from them (no words). Times in seconds."""
     visemes = visemes or default_visemes()
-    x = to_mono(samples, sample_rate, 16000)
+    x = speech_input(samples, sample_rate)
     duration = len(x) / 16000
     segs = [(p.name, p.start, p.frames, p.score) for p in phone_loop(x)]
     known = set(CMU_PHONEMES)
