@@ -113,7 +113,7 @@ def measure(texts: list[str], natural: bool = True,
     (``failed``; the lowest word confidence; the threshold-free findings)."""
     from lipsync_core.errors import InputError
     from lipsync_core.speech.align import align
-    from lipsync_core.speech.audio import speech_input
+    from lipsync_core.speech.audio import empty_above, speech_input, to_mono
     from lipsync_core.speech.checks import findings, loud_silence
     from lipsync_core.speech.phoneloop import frame_scores, phone_loop
 
@@ -144,7 +144,8 @@ def measure(texts: list[str], natural: bool = True,
                                          for q in a.phones]
                         row["loop"] = [(q.name, q.start, q.frames, round(q.score, 1)) for q in loop]
                         row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
-                        row["other"] = findings(a.phones, y16, 0.0, loop)
+                        row["other"] = findings(a.phones, y16, 0.0, loop,
+                                                empty_above(to_mono(y, sr, 16000)))
                     except InputError:
                         row["failed"] = True
                     rows.append(row)

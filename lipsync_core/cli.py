@@ -298,7 +298,8 @@ def cmd_align(args) -> int:
     try:
         from lipsync_core.speech.align import align
 
-        result = align(x, 16000, text, dictionary, load_visemes(args.visemes), source=args.audio,
+        # the recording itself, not x: the checks ask where its band ended before the fill
+        result = align(samples, sr, text, dictionary, load_visemes(args.visemes), source=args.audio,
                        min_confidence=args.min_confidence, force=args.force, loop=loop)
     finally:
         loop.cancel()

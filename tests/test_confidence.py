@@ -446,6 +446,25 @@ def test_last_words_squeezed_into_the_shortest_phones_are_not_in_the_audio():
     assert len(found) == 1 and "first words (0.00-0.27 s)" in found[0] and "IY of 'w1'" in found[0]
 
 
+def test_a_sibilant_squeezed_in_a_telephone_band_is_not_counted_as_crammed():
+    """Through a telephone line (a band ending at 3.4-3.8 kHz) the aligner cannot find an S, whose
+    frication lies above 4 kHz, and squeezes it: a final S beside one other squeezed phone does
+    not refuse the line there; in a full band it does, and two other phones refuse in either."""
+    from lipsync_core.speech.checks import OUT_OF_BAND, against_loop
+
+    def line(first: str):
+        return _line(("SIL", 0.2, -5, None), ("M", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("P", 0.1, -10, 0),
+                     (first, 0.03, -128, 1), ("AY", 0.05, -10, 1), ("T", 0.03, -128, 2),
+                     ("EY", 0.05, -10, 2))
+
+    loop = _loop(("SIL", 20, -5), ("M", 10, -10), ("AE", 20, -8), ("P", 26, -10))
+    assert OUT_OF_BAND[0] > 3800 and "S" in OUT_OF_BAND[1]
+    assert against_loop(line("S"), loop, band=3700.0) == []
+    assert len(against_loop(line("S"), loop)) == 1
+    assert len(against_loop(line("S"), loop, band=5000.0)) == 1
+    assert len(against_loop(line("R"), loop, band=3700.0)) == 1
+
+
 def test_a_pause_where_the_free_decode_hears_phones_holds_missing_words():
     """Words a transcript lacks, aligned as a pause under reverberation or noise (where their
     loudness does not stand out), are heard by the free decode as phones that fit better than
@@ -548,7 +567,6 @@ def test_fast_telephone_speech_passes_with_its_empty_band_filled(monkeypatch):
     from confidence import degrade
 
     import lipsync_core.speech.align as aligner
-    from lipsync_core.speech.audio import to_mono
     from lipsync_core.speech.tts import say
 
     text = "The train leaves in 15 minutes, so hurry up."
@@ -557,8 +575,31 @@ def test_fast_telephone_speech_passes_with_its_empty_band_filled(monkeypatch):
     assert align(y, sp.sample_rate, text).flagged == []
     with pytest.raises(InputError):
         align(y, sp.sample_rate, "My phone number is easy to remember.")
-    monkeypatch.setattr(aligner, "speech_input", lambda x, sr: to_mono(x, sr, 16000))
+    monkeypatch.setattr(aligner, "fill_empty_band", lambda x: x)
     assert any("fit 41 per frame worse" in f for f in align(y, sp.sample_rate, text, force=True).flagged)
+
+
+def test_lipsync_align_judges_a_telephone_recording_by_its_band(tmp_path):
+    """The command reads the band of the recording itself (before the fill): a 120 wpm line
+    through a telephone line, whose final S of '7' the aligner squeezes, passes; another
+    sentence's transcript of it is refused (exit 2)."""
+    from confidence import degrade
+
+    from lipsync_core.speech.audio import write_wav
+    from lipsync_core.speech.tts import say
+
+    text = "We'll meet at the bridge at 7 tonight."
+    sp = say(text, rate=120)
+    wav = tmp_path / "phone.wav"
+    write_wav(wav, degrade(sp.audio / 32768.0, sp.sample_rate, "tel", seed=8), sp.sample_rate)
+
+    def run(transcript):
+        return subprocess.run([sys.executable, "-m", "lipsync_core.cli", "align", str(wav), "--text",
+                               transcript, "-o", str(tmp_path / "t.json")], capture_output=True, text=True)
+
+    ok = run(text)
+    assert ok.returncode == 0, ok.stderr
+    assert run("Please bring my brother a bowl of soup.").returncode == 2
 
 
 def test_a_long_aspiration_is_refused_even_when_it_fits():

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from lipsync_core.errors import InputError
-from lipsync_core.speech.audio import read_audio, speech_input, to_int16
+from lipsync_core.speech.audio import empty_above, fill_empty_band, read_audio, to_int16, to_mono
 from lipsync_core.speech.boundaries import refine_stops
 from lipsync_core.speech.checks import (
     GOP_SCALE,
@@ -228,7 +228,9 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     tokens = normalize(text)
     if not tokens:
         raise InputError("the transcript has no words to align", "--text")
-    x = speech_input(samples, sample_rate)
+    mono = to_mono(samples, sample_rate, 16000)
+    band = empty_above(mono)  # where a narrow band ends (Hz), for the checks
+    x = fill_empty_band(mono)  # = speech_input(samples, sample_rate)
     duration = len(x) / 16000
     pcm = to_int16(x).tobytes()
     owner: list[Token] = [t for t in tokens for _ in t.words]
@@ -241,7 +243,7 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     pending = loop or start_phone_loop(x)
     try:
         phones, word_times, oov, problems = _aligned(pcm, x, words, owner, dictionary, source,
-                                                     duration, min_confidence, pending)
+                                                     duration, min_confidence, pending, band)
     finally:
         pending.cancel()
     if problems and not force:
@@ -257,9 +259,9 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
 
 def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
              dictionary: dict[str, str], source: str, duration: float, min_confidence: float,
-             pending: PendingLoop):
+             pending: PendingLoop, band: float | None):
     """`align`'s search: the phones, word times, words that took espeak-ng's pronunciation, and
-    the checks' findings."""
+    the checks' findings (``band``: where the recording's band ends, Hz, or None)."""
     aligned, oov = _align_words(pcm, words, dictionary, PAUSE_PROBS[0], source, duration)
     phones, word_times = _phones(aligned, owner)
     for probs in PAUSE_PROBS[1:]:
@@ -276,7 +278,7 @@ def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
             phones, word_times = again
     loop = pending()
     phones = rate_words(phones, loop)
-    return phones, word_times, oov, findings(phones, x, min_confidence, loop)
+    return phones, word_times, oov, findings(phones, x, min_confidence, loop, band)
 
 
 def _align_words(pcm: bytes, words: list[str], dictionary: dict[str, str],

@@ -132,6 +132,12 @@ ENDING_ABSORBED = (4, -25.0)
 #: sentences' right lines); a line with two words too many at the end holds 2-3 ("right away": R
 #: and W at -110 to -190), a card phrase read over a shorter one 2 ("four queen" in "ten").
 CRAMMED_EDGE = (2, 2, -90.0)
+#: A sibilant's cue is frication above 4 kHz: in a recording whose band ends below
+#: OUT_OF_BAND[0] Hz (a telephone line ends at 3.4, `audio.empty_above`) the aligner cannot find
+#: OUT_OF_BAND[1]'s phones and squeezes them, so `CRAMMED_EDGE` does not count them there: a
+#: final S of 'soup' or '7' squeezed beside one other phone refused three right lines through a
+#: telephone line, the only cases of 137 where it decided (docs/speech.md).
+OUT_OF_BAND = (4500.0, frozenset({"S", "Z"}))
 #: The aligner's shortest phone (s): three HMM states of one 10 ms frame each.
 SHORTEST_PHONE = 3 * FRAME
 #: A pause that holds at least HEARD_IN_PAUSE[0] of the free decode's speech phones and fits
@@ -256,13 +262,15 @@ def speech_in_pauses(phones: list[AlignedPhone], x: np.ndarray) -> list[str]:
     return [f"{_unsaid(pause)} ({run:.2f} s of it as loud as the words)"]
 
 
-def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]:
+def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone],
+                 band: float | None = None) -> list[str]:
     """What the free phone decode of the same audio (``loop``, `phoneloop.phone_loop`) says the
     alignment's ``phones`` miss, one line each (times in s): phones that fit far worse on average
     than the decode (`LOOP_FIT`), single phones that hold several of its phones (`ABSORBED`), and
     pauses where it hears speech (`HEARD_IN_PAUSE`), a last word that holds the missing words of
     a truncated transcript (`ENDING_ABSORBED`), and words the audio lacks crammed against either
-    end of the line (`CRAMMED_EDGE`)."""
+    end of the line (`CRAMMED_EDGE`; ``band``: where the recording's band ends, Hz, None for a
+    full band, `OUT_OF_BAND`)."""
     if not loop:
         return []
     scores = frame_scores(loop)
@@ -286,7 +294,7 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]
     ending = _ending_absorbed(phones, rated, loop, absorbing)
     # the line as a whole, only where no phone or last word was found holding the missing words
     out += ending or ([] if absorbing else _stretched(phones, rated, loop))
-    out += _crammed_edges(rated)
+    out += _crammed_edges(rated, band)
     for p in phones:
         if (p.phoneme == "SIL" and p.gop is not None
                 and (n := speech_spanned(loop, p.start, p.end)) >= HEARD_IN_PAUSE[0]
@@ -339,8 +347,10 @@ def _ending_absorbed(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone,
             "transcript?)"]
 
 
-def _crammed_edges(rated: list[tuple[AlignedPhone, float]]) -> list[str]:
-    """`CRAMMED_EDGE`'s findings, for the transcript's first words and its last."""
+def _crammed_edges(rated: list[tuple[AlignedPhone, float]], band: float | None = None) -> list[str]:
+    """`CRAMMED_EDGE`'s findings, for the transcript's first words and its last (``band``:
+    `against_loop`'s)."""
+    unseen = OUT_OF_BAND[1] if band is not None and band < OUT_OF_BAND[0] else frozenset()
     words, least, worst = CRAMMED_EDGE
     indices = [p.word_index for p, _ in rated if p.word_index is not None]
     if not indices:
@@ -349,7 +359,8 @@ def _crammed_edges(rated: list[tuple[AlignedPhone, float]]) -> list[str]:
     out = []
     for where, edge in (("first", lambda w: w < first + words), ("last", lambda w: w > last - words)):
         span = [(p, d) for p, d in rated if p.word_index is not None and edge(p.word_index)]
-        crammed = [p for p, d in span if p.end - p.start <= SHORTEST_PHONE + 1e-6 and d < worst]
+        crammed = [p for p, d in span if p.end - p.start <= SHORTEST_PHONE + 1e-6 and d < worst
+                   and p.phoneme not in unseen]
         if len(crammed) < least:
             continue
         a, b = span[0][0].start, span[-1][0].end
@@ -363,13 +374,14 @@ def _crammed_edges(rated: list[tuple[AlignedPhone, float]]) -> list[str]:
 
 
 def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
-             loop: list[LoopPhone] | None = None) -> list[str]:
+             loop: list[LoopPhone] | None = None, band: float | None = None) -> list[str]:
     """Everything the checks find in an alignment (``x``: the audio, 16 kHz mono): `implausible`,
     `speech_in_pauses` and `against_loop` (``loop``: the free phone decode of ``x``, decoded here
-    when not given, ~0.07 s per second of audio), one line per phone, pause or rule (`merged`)."""
+    when not given, ~0.07 s per second of audio; ``band``: where the recording's band ends, Hz,
+    None for a full band), one line per phone, pause or rule (`merged`)."""
     loop = phone_loop(x) if loop is None else loop
     return merged(implausible(phones, min_confidence, loop) + speech_in_pauses(phones, x)
-                  + against_loop(phones, loop))
+                  + against_loop(phones, loop, band))
 
 
 def _rms(x: np.ndarray, a: float, b: float) -> float:
