@@ -602,6 +602,26 @@ def test_lipsync_align_judges_a_telephone_recording_by_its_band(tmp_path):
     assert run("Please bring my brother a bowl of soup.").returncode == 2
 
 
+def test_a_one_phone_word_squeezed_far_under_the_rest_is_not_refused():
+    """The word-drop rule leaves words of one phone alone ('a' squeezed to 30 ms at 220 wpm
+    cannot be told from one said in passing); a word of two phones as far under is refused."""
+    from lipsync_core.speech.checks import WORD_DROP, implausible
+
+    words = [(("K", 0.08, -10), ("AE", 0.15, -8)), (("S", 0.1, -10), ("IY", 0.15, -9)),
+             (("M", 0.1, -10), ("AY", 0.2, -9)), (("T", 0.1, -12), ("UW", 0.15, -9))]
+    far = -10 - WORD_DROP[0] - 30
+
+    def line(odd):
+        parts = [(ph, d, g, w) for w, ps in enumerate(words[:2]) for ph, d, g in ps]
+        parts += [(ph, 0.03, far, 2) for ph in odd]
+        parts += [(ph, d, g, w + 3) for w, ps in enumerate(words[2:]) for ph, d, g in ps]
+        return _line(("SIL", 0.2, -5, None), *parts, ("SIL", 0.3, -5, None))
+
+    assert implausible(line(["AH"]), 0.0) == []
+    found = implausible(line(["AH", "N"]), 0.0)
+    assert len(found) == 1 and "far under the recording's other words" in found[0] and "'w2'" in found[0]
+
+
 def test_a_long_aspiration_is_refused_even_when_it_fits():
     """HH's model fits any breathy frame: a wrong transcript's first HH took 0.6 s of other words
     at a GOP of -1, which the fit-gated duration rule let through."""

@@ -44,6 +44,12 @@ MIN_CONFIDENCE = 0.5
 #: reference is the recording itself, so a noisy room or a synthetic voice that the acoustic model
 #: fits less well lowers every word alike and trips nothing. The margin grows by WORD_DROP[1] per
 #: tenfold of words past ten, since a long recording's worst word is worse by chance alone.
+#: A word of one phone ('a', 'I', 'oh') is not judged so: squeezed to the aligner's 30 ms it
+#: cannot be told from one said in passing, and either way it moves the mouth for 30 ms. Such
+#: words alone refused right lines 4 times over 12 stored ROC runs (the 'I' opening a line in
+#: reverberation, an 'a' at 220 wpm and through the codec), and no wrong, truncated or
+#: extra-word line depended on one (the ROC's extra words, "right away", have 3 phones each,
+#: so that side is barely tested).
 WORD_DROP = (60.0, 10.0)
 #: A phone of at least LONG_PHONE[0] s that fits worse than LONG_PHONE[1], in the last word or a
 #: word before a pause (where missing words are absorbed), has absorbed words the transcript is
@@ -230,7 +236,8 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
         out.append(f"the transcript does not fit the audio: its words' mean confidence is "
                    f"{mean_conf:.2f} (< {min_confidence:g}); least supported: {named(sorted(worst))}")
     margin = WORD_DROP[0] + WORD_DROP[1] * float(np.log10(max(len(gop), 10) / 10))
-    dropped = [i for i, g in gop.items() if g < median - margin]
+    dropped = [i for i, g in gop.items() if g < median - margin
+               and sum(p.phoneme != "SIL" for p in words[i]) > 1]
     if dropped:
         out.append(f"words the audio does not have (far under the recording's other words): "
                    f"{named(dropped)}")
