@@ -1,7 +1,7 @@
 """Alignment of recordings in other languages by DTW against espeak-ng (`lipsync align --lang`),
 measured where both sides' phone times are known, and where they are not.
 
-    .venv/bin/python benchmarks/dtw_alignment.py [--no-english]
+    .venv/bin/python benchmarks/dtw_alignment.py [--no-english] [--telephone]
 
 1. Ten languages (benchmarks/languages.toml, two sentences each): the "recording" is espeak-ng
    in another voice variant and speed (+m3 at 130 words/min, +f2 at 190) with noise at 30 dB
@@ -15,7 +15,8 @@ measured where both sides' phone times are known, and where they are not.
    natural-speech`), no phone truth: DTW's onsets against pocketsphinx's, and the refusals.
 
 Same-engine pairs flatter DTW (the two sides share a synthesizer); 2 and 3 say what a voice
-unlike espeak's costs.
+unlike espeak's costs. With ``--telephone`` the ten languages' recordings also go through a
+telephone line (`confidence.telephone`: 300-3400 Hz at 8 kHz, mu-law) after the noise.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def refused(audio, sr, text, lang) -> bool:
         return True
 
 
-def languages() -> list[tuple]:
+def languages(telephone: bool = False) -> list[tuple]:
     rows = []
     table = tomllib.loads((HERE / "languages.toml").read_text(encoding="utf-8"))
     names = sorted(table)
@@ -68,6 +69,10 @@ def languages() -> list[tuple]:
             for variant, rate in VARIANTS:
                 rec = say(text, voice=lang + variant, rate=rate)
                 audio = add_noise(rec.audio / 32768.0, 30.0)
+                if telephone:
+                    from confidence import telephone as line
+
+                    audio = line(audio, rec.sample_rate)
                 a = align_dtw(audio, rec.sample_rate, text, lang, force=True)
                 speech += len(audio) / rec.sample_rate
                 errs.append(onset_errors(rec.tags, a.tags))
@@ -127,11 +132,13 @@ def natural() -> tuple | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-english", action="store_true", help="only the ten languages")
+    ap.add_argument("--telephone", action="store_true",
+                    help="the ten languages' recordings through a telephone line too")
     args = ap.parse_args()
     print("| language | phones | onset error mean ms | p95 ms | worst right ratio | right refused | "
           "other sentence refused | wrong --lang refused | RTF per alignment |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for lang, n, mean, p95, worst, c, rtf in languages():
+    for lang, n, mean, p95, worst, c, rtf in languages(args.telephone):
         print(f"| {lang} | {n} | {mean:.1f} | {p95:.1f} | {worst:.2f} | {c['right']}/{c['n']} | "
               f"{c['wrong']}/{c['n']} | {c['lang']}/{c['n']} | {rtf:.3f} |")
     if args.no_english:

@@ -69,6 +69,39 @@ def test_cepstra_are_normalized_per_utterance():
     assert np.allclose(f.mean(axis=0), 0, atol=1e-9) and np.allclose(f.std(axis=0), 1, atol=1e-6)
 
 
+def test_cepstra_can_end_below_a_band_edge():
+    """With ``top`` the filterbank ends there: what lies above it changes nothing."""
+    sr = 16000
+    t = np.arange(sr) / sr
+    spec = np.fft.rfft(np.random.default_rng(1).standard_normal(sr))
+    spec[np.fft.rfftfreq(sr, 1 / sr) > 3400] = 0
+    low = np.fft.irfft(spec, sr) * (1 + 0.5 * np.sin(2 * np.pi * 3 * t))  # speech-like: under 3.4 kHz
+    high = 0.05 * np.sin(2 * np.pi * 6500 * t) * (1 + np.sin(2 * np.pi * 5 * t))
+    assert np.abs(mfcc(low, sr, top=3600.0) - mfcc(low + high, sr, top=3600.0)).max() < 0.05
+    assert np.abs(mfcc(low, sr) - mfcc(low + high, sr)).max() > 0.5
+
+
+def test_a_telephone_recording_in_another_language_than_lang_is_refused(monkeypatch):
+    """Spanish through a telephone line aligned with --lang fi: compared with the renderings
+    over the full band (where the recording has nothing above 3.6 kHz), Spanish's reading won
+    too narrowly and the alignment passed; within the recording's band both sides are alike
+    and it is refused, naming Spanish. The right --lang still passes."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from confidence import telephone
+
+    import lipsync_core.speech.audio as audio_module
+    from lipsync_core.speech.dtw import align_dtw
+
+    text = "Pablo fuma en Madrid y bebe vino con su madre."
+    rec = say(text, voice="es+m3", rate=130)
+    audio = telephone(add_noise(rec.audio / 32768.0, 30.0), rec.sample_rate)
+    assert align_dtw(audio, rec.sample_rate, text, "es").ratio < 0.95
+    with pytest.raises(InputError, match="--lang.*read as es"):
+        align_dtw(audio, rec.sample_rate, text, "fi")
+    monkeypatch.setattr(audio_module, "empty_above", lambda *a, **k: None)  # the full band
+    align_dtw(audio, rec.sample_rate, text, "fi")  # passed
+
+
 @pytest.fixture(scope="module")
 def french():
     rec = say(FR, voice="fr+m3", rate=130)  # not the rendering's voice or pace

@@ -31,6 +31,12 @@ HOP = 0.01  # s between cepstral frames
 WINDOW = 0.025  # s
 N_MELS = 26
 N_CEPS = 8
+#: The filterbank's top (Hz). A recording with an empty upper band (a telephone line, 8 kHz
+#: audio: `audio.empty_above`) is compared with the rendering below that band's edge only, on
+#: both sides: through a telephone line the full band let a wrong --lang pass 15 of 40 times
+#: against 7 of 40 at 30 dB, and cut at the edge 7 of 40 again (benchmarks/dtw_alignment.py
+#: --telephone).
+TOP_HZ = 7600.0
 #: ``ratio`` above which a transcript is refused (benchmarks/dtw_alignment.py: right and wrong
 #: transcripts on voices unlike espeak's).
 MAX_RATIO = 0.95
@@ -53,14 +59,14 @@ class DtwAlignment:
     rivals: dict[str, float]  # other languages' readings: their ratios
 
 
-def _mel_filters(sr: int, n_fft: int, n_mels: int) -> np.ndarray:
+def _mel_filters(sr: int, n_fft: int, n_mels: int, top: float = TOP_HZ) -> np.ndarray:
     def mel(f):
         return 2595.0 * np.log10(1.0 + f / 700.0)
 
     def hz(m):
         return 700.0 * (10 ** (m / 2595.0) - 1.0)
 
-    edges = hz(np.linspace(mel(60.0), mel(min(7600.0, sr / 2)), n_mels + 2))
+    edges = hz(np.linspace(mel(60.0), mel(min(top, sr / 2)), n_mels + 2))
     bins = np.fft.rfftfreq(n_fft, 1.0 / sr)
     lo, mid, hi = edges[:-2, None], edges[1:-1, None], edges[2:, None]
     return np.maximum(0.0, np.minimum((bins - lo) / (mid - lo), (hi - bins) / (hi - mid)))
@@ -73,9 +79,10 @@ def _dct_rows(n: int, count: int) -> np.ndarray:
     return np.sqrt(2.0 / n) * np.cos(np.pi * k * (2 * np.arange(n)[None, :] + 1) / (2 * n))
 
 
-def mfcc(audio: np.ndarray, sr: int, hop: float = HOP) -> np.ndarray:
+def mfcc(audio: np.ndarray, sr: int, hop: float = HOP, top: float = TOP_HZ) -> np.ndarray:
     """(frames x N_CEPS) cepstra 1..N_CEPS of mono ``audio`` at ``sr`` Hz, one frame per ``hop``
-    s, each normalized to mean 0 and variance 1 over the utterance."""
+    s, each normalized to mean 0 and variance 1 over the utterance, from a mel filterbank up to
+    ``top`` Hz."""
     x = np.asarray(audio, dtype=np.float64)
     if x.size and np.abs(x).max() > 1.5:
         x = x / 32768.0
@@ -86,7 +93,7 @@ def mfcc(audio: np.ndarray, sr: int, hop: float = HOP) -> np.ndarray:
     x = np.pad(x, (0, max(0, (frames - 1) * step + win - len(x))))
     idx = np.arange(win)[None, :] + step * np.arange(frames)[:, None]
     spec = np.abs(np.fft.rfft(x[idx] * np.hamming(win), n_fft)) ** 2
-    logmel = np.log(spec @ _mel_filters(sr, n_fft, N_MELS).T + 1e-10)
+    logmel = np.log(spec @ _mel_filters(sr, n_fft, N_MELS, top).T + 1e-10)
     c = logmel @ _dct_rows(N_MELS, N_CEPS).T  # c0 (level) left out
     return (c - c.mean(axis=0)) / np.maximum(c.std(axis=0), 1e-8)
 
@@ -139,12 +146,14 @@ def align_dtw(samples: np.ndarray, sample_rate: int, text: str, voice: str,
     that fits better, raises InputError (the transcript, or its language, does not fit the
     recording) unless ``force``."""
     from lipsync_core.errors import InputError
+    from lipsync_core.speech.audio import empty_above
     from lipsync_core.speech.tts import say
     from lipsync_core.tags import MIN_GAP, build_track
 
     speech = say(text, voice=voice, sample_rate=sample_rate, visemes=visemes)
-    rec = mfcc(samples, sample_rate)
-    path, cost, ratio = _ratio(rec, mfcc(speech.audio, sample_rate))
+    top = min(TOP_HZ, empty_above(samples, sample_rate) or TOP_HZ)
+    rec = mfcc(samples, sample_rate, top=top)
+    path, cost, ratio = _ratio(rec, mfcc(speech.audio, sample_rate, top=top))
     if ratio > max_ratio and not force:
         raise InputError(f"the recording does not match the transcript as espeak-ng {voice} speaks it: "
                          f"it fits the rendering in order hardly better than backwards (ratio "
@@ -152,7 +161,7 @@ def align_dtw(samples: np.ndarray, sample_rate: int, text: str, voice: str,
                          "than --lang?); --force keeps it", "--text")
     own = voice.lower().split("+")[0]
     others = {r: _ratio(rec, mfcc(say(text, voice=r, sample_rate=sample_rate, visemes=visemes).audio,
-                                  sample_rate))[2]
+                                  sample_rate, top=top))[2]
               for r in rivals if not (own == r or own.startswith(r + "-") or r.startswith(own + "-"))}
     best = min(others, key=others.get) if others else None
     if best is not None and others[best] < ratio - RIVAL_MARGIN and not force:
