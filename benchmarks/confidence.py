@@ -113,7 +113,7 @@ def measure(texts: list[str], natural: bool = True,
     (``failed``; the lowest word confidence; the threshold-free findings)."""
     from lipsync_core.errors import InputError
     from lipsync_core.speech.align import align
-    from lipsync_core.speech.audio import empty_above, speech_input, to_mono
+    from lipsync_core.speech.audio import speech_band
     from lipsync_core.speech.checks import findings, loud_silence
     from lipsync_core.speech.phoneloop import frame_scores, phone_loop
 
@@ -126,7 +126,7 @@ def measure(texts: list[str], natural: bool = True,
             other = items[(n + 1) % len(items)][4]
             for condition in conditions:
                 y = degrade(x, sr, condition, seed=i)
-                y16 = speech_input(y, sr)
+                y16, band = speech_band(y, sr)  # once per recording
                 loop = phone_loop(y16)  # the checks' free decode, one per recording
                 scores = frame_scores(loop)
                 for kind, tr in transcripts(text, other).items():
@@ -144,8 +144,7 @@ def measure(texts: list[str], natural: bool = True,
                                          for q in a.phones]
                         row["loop"] = [(q.name, q.start, q.frames, round(q.score, 1)) for q in loop]
                         row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
-                        row["other"] = findings(a.phones, y16, 0.0, loop,
-                                                empty_above(to_mono(y, sr, 16000)))
+                        row["other"] = findings(a.phones, y16, 0.0, loop, band)
                     except InputError:
                         row["failed"] = True
                     rows.append(row)

@@ -567,6 +567,7 @@ def test_fast_telephone_speech_passes_with_its_empty_band_filled(monkeypatch):
     from confidence import degrade
 
     import lipsync_core.speech.align as aligner
+    from lipsync_core.speech.audio import to_mono
     from lipsync_core.speech.tts import say
 
     text = "The train leaves in 15 minutes, so hurry up."
@@ -575,7 +576,7 @@ def test_fast_telephone_speech_passes_with_its_empty_band_filled(monkeypatch):
     assert align(y, sp.sample_rate, text).flagged == []
     with pytest.raises(InputError):
         align(y, sp.sample_rate, "My phone number is easy to remember.")
-    monkeypatch.setattr(aligner, "fill_empty_band", lambda x: x)
+    monkeypatch.setattr(aligner, "speech_band", lambda x, sr: (to_mono(x, sr, 16000), None))
     assert any("fit 41 per frame worse" in f for f in align(y, sp.sample_rate, text, force=True).flagged)
 
 

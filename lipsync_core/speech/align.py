@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from lipsync_core.errors import InputError
-from lipsync_core.speech.audio import empty_above, fill_empty_band, read_audio, to_int16, to_mono
+from lipsync_core.speech.audio import read_audio, speech_band, to_int16
 from lipsync_core.speech.boundaries import refine_stops
 from lipsync_core.speech.checks import (
     GOP_SCALE,
@@ -228,9 +228,7 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     tokens = normalize(text)
     if not tokens:
         raise InputError("the transcript has no words to align", "--text")
-    mono = to_mono(samples, sample_rate, 16000)
-    band = empty_above(mono)  # where a narrow band ends (Hz), for the checks
-    x = fill_empty_band(mono)  # = speech_input(samples, sample_rate)
+    x, band = speech_band(samples, sample_rate)
     duration = len(x) / 16000
     pcm = to_int16(x).tobytes()
     owner: list[Token] = [t for t in tokens for _ in t.words]

@@ -84,7 +84,10 @@ def empty_above(x: np.ndarray, sr: int = 16000) -> float | None:
 def fill_empty_band(x: np.ndarray, sr: int = 16000, seed: int = 0) -> np.ndarray:
     """Mono ``x`` with `empty_above`'s band filled with noise `FILL_LEVEL` under its RMS
     (seeded: the same recording gets the same noise); ``x`` itself when it has no empty band."""
-    edge = empty_above(x, sr)
+    return _filled_above(x, empty_above(x, sr), sr, seed)
+
+
+def _filled_above(x: np.ndarray, edge: float | None, sr: int, seed: int) -> np.ndarray:
     if edge is None:
         return x
     noise = np.fft.rfft(np.random.default_rng(seed).standard_normal(len(x)))
@@ -97,7 +100,15 @@ def fill_empty_band(x: np.ndarray, sr: int = 16000, seed: int = 0) -> np.ndarray
 def speech_input(data: np.ndarray, sr: int) -> np.ndarray:
     """What the aligner and the recognizer hear of a recording: 16 kHz mono (`to_mono`), an
     empty upper band filled (`fill_empty_band`). Applied again it changes nothing."""
-    return fill_empty_band(to_mono(data, sr, 16000))
+    return speech_band(data, sr)[0]
+
+
+def speech_band(data: np.ndarray, sr: int) -> tuple[np.ndarray, float | None]:
+    """`speech_input` and where the recording's own band ended before the fill (Hz,
+    `empty_above`; None for a full band), which the transcript checks ask."""
+    x = to_mono(data, sr, 16000)
+    edge = empty_above(x)
+    return _filled_above(x, edge, 16000, 0), edge
 
 
 def to_int16(x: np.ndarray, seed: int = 0) -> np.ndarray:
