@@ -6,9 +6,11 @@ Cases: sentences of benchmarks/sentences.txt spoken by espeak-ng (160 wpm; 120 a
 30 and 70) and Festival's slt and kal, plus the natural human recordings of
 `benchmarks/natural_speech.py`; each clean, with white noise at 30, 20 and 10 dB SNR, with
 reverberation (an exponentially decaying noise tail, RT60 0.5 s) and through a lossy codec (Ogg
-Vorbis at its lowest quality). Each against four transcripts: the right one, a wrong one (the next
-sentence's), a truncated one (the last two words dropped) and one with two extra words. A case is
-refused when the alignment fails or `findings` (at the given minimum confidence) lists anything.
+Vorbis at its lowest quality). Each against six transcripts: the right one, a wrong one (the next
+sentence's), a truncated one (the last two words dropped), one with two extra words, one with a
+word substituted (`substituted`: an actor's ad-lib, the error the line-level checks catch least)
+and one missing a word inside the line (`omitted`: truncation's mid-line twin). A case is refused
+when the alignment fails or `findings` (at the given minimum confidence) lists anything.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-KINDS = ("right", "wrong", "truncated", "extra")
+KINDS = ("right", "wrong", "truncated", "extra", "substituted", "omitted")
 CONDITIONS = ("clean", "snr30", "snr20", "snr10", "reverb", "vorbis")
 #: Conditions the benchmarks offer beyond the ROC's default six (``--conditions``): ``tel``, a
 #: telephone line (300-3400 Hz at 8 kHz, 8-bit mu-law), the narrow band of voice chat and
@@ -74,11 +76,45 @@ def telephone(x: np.ndarray, sr: int) -> np.ndarray:
 
 
 def transcripts(text: str, other: str) -> dict[str, str]:
+    """The ROC's transcripts (`KINDS`) of a recording of ``text``; ``other``: another sentence."""
     words = text.split()
     out = {"right": text, "wrong": other, "extra": text.rstrip(".?!") + " right away"}
+    if (sub := substituted(text, other)) is not None:
+        out["substituted"] = sub
     if len(words) >= 4:
         out["truncated"] = " ".join(words[:-2])
+        k = _inner_word(words)
+        out["omitted"] = " ".join(words[:k] + words[k + 1:])
     return out
+
+
+def _inner_word(words: list[str]) -> int:
+    """The longest word that neither starts nor ends the line (ties: the one nearest the middle)."""
+    from lipsync_core.speech.normalize import bare_word
+
+    return max(range(1, len(words) - 1),
+               key=lambda i: (len(bare_word(words[i])), -abs(i - (len(words) - 1) / 2)))
+
+
+def substituted(text: str, other: str) -> str | None:
+    """``text`` with one inner word replaced by a word of ``other`` of about its length: the
+    longest word that neither starts nor ends the line (ties: the one nearest the middle), for
+    the alphabetic word of ``other`` closest in letters that ``text`` lacks (ties: the first).
+    None for a line under three words or when ``other`` has no such word."""
+    from lipsync_core.speech.normalize import bare_word
+
+    words = text.split()
+    if len(words) < 3:
+        return None
+    k = _inner_word(words)
+    have = {bare_word(w).lower() for w in words}
+    pool = [b for w in other.split() if (b := bare_word(w).lower()).replace("'", "").isalpha()
+            and b not in have]
+    if not pool:
+        return None
+    old = bare_word(words[k])
+    new = min(pool, key=lambda w: abs(len(w) - len(old)))
+    return " ".join(words[:k] + [words[k].replace(old, new, 1)] + words[k + 1:])  # punctuation kept
 
 
 def voices(texts: list[str], natural: bool = True) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
@@ -181,7 +217,7 @@ def print_roc(rows: list[dict], default: float) -> None:
         print(f"{kind:10} {len(sel):6d} " + " ".join(
             f"{np.mean([refused(r, t) for r in sel]):6.3f}" for t in THRESHOLDS))
     print(f"\nAt the default {default:g}, by voice and condition (right refused / wrong accepted / "
-          "truncated accepted / extra accepted):")
+          "truncated accepted / extra accepted / substituted accepted / omitted accepted):")
     groups = sorted({(r["voice"], r["condition"]) for r in rows})
     for voice, cond in groups:
         sel = [r for r in rows if r["voice"] == voice and r["condition"] == cond]

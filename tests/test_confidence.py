@@ -3,6 +3,7 @@ own test data, `benchmarks/natural_speech.py`, fetched by `make test`) and Festi
 phone recognition without a transcript."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -526,6 +527,70 @@ def test_words_missing_under_reverberation_are_heard_in_the_pause(recordings):
     assert align(y, sr, text, source=name).flagged == []
     with pytest.raises(InputError, match=r"speech at .*a free phone decode hears [3-9] phones"):
         align(y, sr, "four queen", source=name)
+
+
+def _said(words: list[tuple[float, ...]]):
+    """A line of words given as (seconds of each phone, LLR per frame of each phone...), and a
+    free decode of one phone per aligned phone scoring -10 per frame (so a phone's GOP is its
+    LLR less 10)."""
+    phones, loop = [], []
+    for w, (dur, *fits) in enumerate(words):
+        for k, d in enumerate(fits):
+            phones.append((("B", "AA", "N")[k], dur, d - 10, w))
+            loop.append((("B", "AA", "N")[k], round(dur * 100), -10))
+    return _line(*phones), _loop(*loop)
+
+
+def test_a_word_fitting_far_worse_than_the_rest_of_the_line_was_not_said():
+    """One word for another ("where" read over "believe"): the transcript's word, three phones,
+    fits 100 per frame worse than a free decode while the line's other words fit within 5;
+    refused, the word named. One or two phones as bad (a slip, or a voice the model fits poorly
+    on one vowel), or the word only 60 worse, pass."""
+    from lipsync_core.speech.checks import SUBSTITUTED, against_loop
+
+    ok = (0.1, -5, -5, -5)
+    assert SUBSTITUTED == (40.0, 3, 800.0)
+    found = against_loop(*_said([ok, ok, ok, (0.1, -100, -100, -100), ok, ok]))
+    assert len(found) == 1 and found[0].startswith("'w3' at 0.90-1.20 s does not match what was said")
+    assert "3 phones fitting 95 per frame worse" in found[0]
+    assert against_loop(*_said([ok, ok, ok, (0.1, -100, -100, -5), ok, ok])) == []
+    assert against_loop(*_said([ok, ok, ok, (0.1, -60, -60, -60), ok, ok])) == []
+
+
+@natural
+def test_a_natural_recording_read_with_one_word_replaced_is_refused_naming_it(recordings):
+    """'an ill hearted young man' read over 'an ill disposed young man' (a LibriVox sentence at
+    30 dB SNR, the ROC's noise): every other rule lets it through; three of 'hearted''s phones
+    fit far worse than the rest of the line, and it is refused with the word named. The right
+    transcript of the same audio passes."""
+    from confidence import degrade
+
+    k, (name, x, sr, text) = next((k, r) for k, r in enumerate(recordings)
+                                  if r[3] == "he was not an ill disposed young man")
+    y = degrade(np.asarray(x, float), sr, "snr30", seed=k)
+    assert align(y, sr, text, source=name).flagged == []
+    found = align(y, sr, text.replace("disposed", "hearted"), source=name, force=True).flagged
+    assert len(found) == 1 and re.match(r"'hearted' at [0-9.]+-[0-9.]+ s does not match what was said",
+                                        found[0])
+
+
+def test_the_substituted_transcript_replaces_one_inner_word_with_another_sentences():
+    """The ROC's substituted kind: the same words but one, which neither starts nor ends the
+    line, replaced by a word of the other sentence that the line lacks, of about its length; its
+    omitted kind: the line without that word."""
+    from confidence import substituted, transcripts
+
+    text, other = "Please bring my brother a bowl of soup.", "She wouldn't tell me what happened."
+    sub = substituted(text, other)
+    a, b = text.split(), sub.split()
+    changed = [k for k in range(len(a)) if a[k] != b[k]]
+    assert len(a) == len(b) and changed == [3] and b[3] == "wouldn't"
+    assert substituted("We'll meet at the bridge at 7 tonight.", "Meet me at 7.").split()[-1] == "tonight."
+    assert substituted("four queen", other) is None  # no inner word
+    assert substituted(text, "my soup") is None  # nothing the line lacks
+    assert "substituted" not in transcripts("ten", other)
+    assert transcripts(text, other)["omitted"] == "Please bring my a bowl of soup."
+    assert "omitted" not in transcripts("four queen of", other)
 
 
 def test_the_telephone_condition_is_band_limited_and_keeps_the_length():

@@ -138,6 +138,19 @@ ENDING_ABSORBED = (4, -25.0)
 #: sentences' right lines); a line with two words too many at the end holds 2-3 ("right away": R
 #: and W at -110 to -190), a card phrase read over a shorter one 2 ("four queen" in "ten").
 CRAMMED_EDGE = (2, 2, -90.0)
+#: A word said differently from the transcript (an actor's ad-lib, one word for another) leaves
+#: the transcript's word phones that fit far worse than the rest of the line: a run of at least
+#: SUBSTITUTED[1] consecutive phones (pauses skipped) each fitting more than SUBSTITUTED[0] per
+#: frame worse than the line's median phone (against the free decode), by more than
+#: SUBSTITUTED[2] frames' worth of LLR beyond that in all (three phones of 70 ms at 80 under the
+#: median: a word, not one phone's slip). Right lines' poorly fitting runs are mostly one or two
+#: phones long (espeak-ng's EY of 'came' fits 80-100 under the decode over 0.2 s in every right
+#: line that has it: a run of any length refused eleven right lines of sentences 21-26); their
+#: runs of three reach 536 (Festival's kal at 10 dB SNR, refused at the first limit of 500, read
+#: off sentences 0-26) and 675 (a line refused by another rule) over sentences 0-38's 1578.
+#: A word squeezed into 30 ms phones inside the line, as `CRAMMED_EDGE` judges at its edges, was
+#: left out: two such phones at 100-120 under the decode are in right lines at 10 dB SNR too.
+SUBSTITUTED = (40.0, 3, 800.0)
 #: A sibilant's cue is frication above 4 kHz: in a recording whose band ends below
 #: OUT_OF_BAND[0] Hz (a telephone line ends at 3.4, `audio.empty_above`) the aligner cannot find
 #: OUT_OF_BAND[1]'s phones and squeezes them, so `CRAMMED_EDGE` does not count them there: a
@@ -275,9 +288,10 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone],
     alignment's ``phones`` miss, one line each (times in s): phones that fit far worse on average
     than the decode (`LOOP_FIT`), single phones that hold several of its phones (`ABSORBED`), and
     pauses where it hears speech (`HEARD_IN_PAUSE`), a last word that holds the missing words of
-    a truncated transcript (`ENDING_ABSORBED`), and words the audio lacks crammed against either
+    a truncated transcript (`ENDING_ABSORBED`), words the audio lacks crammed against either
     end of the line (`CRAMMED_EDGE`; ``band``: where the recording's band ends, Hz, None for a
-    full band, `OUT_OF_BAND`)."""
+    full band, `OUT_OF_BAND`), and a word said differently, as a run of phones fitting far
+    worse than the rest of the line (`SUBSTITUTED`)."""
     if not loop:
         return []
     scores = frame_scores(loop)
@@ -302,6 +316,7 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone],
     # the line as a whole, only where no phone or last word was found holding the missing words
     out += ending or ([] if absorbing else _stretched(phones, rated, loop))
     out += _crammed_edges(rated, band)
+    out += _poor_runs(rated, absorbing)
     for p in phones:
         if (p.phoneme == "SIL" and p.gop is not None
                 and (n := speech_spanned(loop, p.start, p.end)) >= HEARD_IN_PAUSE[0]
@@ -310,18 +325,24 @@ def against_loop(phones: list[AlignedPhone], loop: list[LoopPhone],
     return out
 
 
+def _runs(items: list, keep) -> list[list]:
+    """The maximal runs of consecutive ``items`` for which ``keep`` holds."""
+    runs: list[list] = [[]]
+    for item in items:
+        if keep(item):
+            runs[-1].append(item)
+        elif runs[-1]:
+            runs.append([])
+    return [r for r in runs if r]
+
+
 def _stretched(phones: list[AlignedPhone], rated: list[tuple[AlignedPhone, float]],
                loop: list[LoopPhone]) -> list[str]:
     """`STRETCHED`'s finding for the whole transcript, if it has one."""
     worst, most, least = STRETCHED
     poor = {id(p) for p, d in rated if d < worst}
-    runs: list[list[AlignedPhone]] = [[]]
-    for p in phones:  # runs of poorly fitting phones, so that no decoded phone counts twice
-        if id(p) in poor:
-            runs[-1].append(p)
-        elif runs[-1]:
-            runs.append([])
-    runs = [r for r in runs if r]
+    # runs of poorly fitting phones, so that no decoded phone counts twice
+    runs = _runs(phones, lambda p: id(p) in poor)
     if len(runs) < least:
         return []
     spans = speech_spanned_each(loop, [r[0].start for r in runs], [r[-1].end for r in runs])
@@ -377,6 +398,25 @@ def _crammed_edges(rated: list[tuple[AlignedPhone, float]], band: float | None =
                    f"({'extra' if where == 'last' else 'wrong'} words?)")
         if last - first < words:  # a short line: both edges are the same words
             break
+    return out
+
+
+def _poor_runs(rated: list[tuple[AlignedPhone, float]], named: set[int | None]) -> list[str]:
+    """`SUBSTITUTED`'s findings for runs of phones (pauses skipped) fitting far worse than the
+    line's median phone, where none of a run's words was ``named`` already (a phone found
+    holding missing words fits worse too)."""
+    slack, least, most = SUBSTITUTED
+    median = statistics.median(d for _, d in rated)
+    out = []
+    for run in _runs(rated, lambda pd: pd[1] < median - slack):
+        excess = sum((median - d - slack) * max(p.end - p.start, FRAME) / FRAME for p, d in run)
+        if len(run) < least or excess <= most or any(p.word_index in named for p, _ in run):
+            continue
+        fit = _frame_mean([(d, p.end - p.start) for p, d in run])
+        said = " ".join(dict.fromkeys(repr(p.word) for p, _ in run if p.word is not None))
+        out.append(f"{said} at {run[0][0].start:.2f}-{run[-1][0].end:.2f} s does not match what "
+                   f"was said: {len(run)} phones fitting {median - fit:.0f} per frame worse than the "
+                   "line's median phone against a free decode (another word said?)")
     return out
 
 
