@@ -42,9 +42,12 @@ demo: $(STAMP) $(CLIENT)
 	@if [ "$(SERVE)" = 1 ]; then $(VENV)/bin/lipsync study serve --stimuli $(OUT)/stimuli \
 	  --data $(OUT)/study --demo-participant; fi
 
+# One pytest worker per core (pytest-xdist), a test file to a worker so that its module fixtures
+# (servers, browsers, built sets) are made once: on two cores the suite took 16 min, not 22.
+TEST_WORKERS ?= auto
 test: $(STAMP) $(CLIENT) natural-speech
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # Natural human recordings (pocketsphinx's own test data, from its PyPI source distribution) for
 # the speech checks; fetched once into .cache/natural-speech, a warning when offline.
