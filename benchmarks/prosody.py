@@ -169,7 +169,8 @@ def speech_table(limit: int) -> None:
     and on the natural recordings `make natural-speech` fetches (LibriVox, read English; tags
     from our forced alignment), one row each."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from quality import sentences, speak
+    from quality import speak
+    from sentences import sentences
 
     from lipsync_core.speech.align import align_file, tags_from_phones
     from lipsync_core.speech.audio import read_audio, to_mono

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 from scratch import scratch_dir
+from sentences import sentences
 
 from lipsync_core import rig
 from lipsync_core.errors import InputError
@@ -88,11 +89,6 @@ class Row:
             mine[1] += rates[key]["tags"]
         self.seconds += seconds
         self.audio += audio
-
-
-def sentences() -> list[str]:
-    lines = (HERE / "sentences.txt").read_text(encoding="utf-8").splitlines()
-    return [s.strip() for s in lines if s.strip() and not s.startswith("#")]
 
 
 def speak(text: str, voice: str):

@@ -15,10 +15,9 @@ from lipsync_core.speech.espeak import synthesize
 from lipsync_core.speech.normalize import normalize, number_words, ordinal_words, words_of
 from lipsync_core.speech.tts import STOPS, say
 
-
-def sentences():
-    lines = (ROOT / "benchmarks" / "sentences.txt").read_text().splitlines()
-    return [s for s in lines if s.strip() and not s.startswith("#")]
+# appended, not first: benchmarks/analysis.py would hide the analysis package from later tests
+sys.path.append(str(ROOT / "benchmarks"))
+from sentences import sentences  # noqa: E402  (the benchmarks' sentences, numbered as there)
 
 
 def test_sentence_set_is_big_enough():
