@@ -28,6 +28,7 @@ import numpy as np
 from scratch import scratch_dir
 from sentences import sentences
 
+from lipsync_core.fileio import write_atomic
 from lipsync_core.speech.accuracy import (
     bilabial_hits,
     evaluate_sentence,
@@ -144,6 +145,8 @@ def main() -> int:
                     help="ENGINE[:VOICE],... (default %(default)s; Festival's left out where it "
                          "is not installed)")
     ap.add_argument("--json", help="with --roc: every case's findings as JSON here")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="with --roc: another realization of the noise and reverberation (default 0)")
     ap.add_argument("--command-time", action="store_true",
                     help="instead: only the whole-process time of one `lipsync align`")
     ap.add_argument("--phonetic", action="store_true",
@@ -169,10 +172,10 @@ def main() -> int:
 
         conditions = _conditions(ap, args.conditions or ",".join(CONDITIONS))
         rows = measure(sentences()[args.skip: args.skip + (args.limit or 12)], natural=not args.skip,
-                       conditions=conditions)
+                       conditions=conditions, first=args.skip, seed=args.seed)
         print_roc(rows, MIN_CONFIDENCE)
         if args.json:
-            Path(args.json).write_text(json.dumps(rows), encoding="utf-8")
+            write_atomic(args.json, json.dumps(rows))  # a long run is not lost half-written
         return 0
     texts = sentences()[: args.limit]
     peer = not args.no_peer and RHUBARB.exists()

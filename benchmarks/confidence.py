@@ -11,6 +11,11 @@ sentence's), a truncated one (the last two words dropped), one with two extra wo
 word substituted (`substituted`: an actor's ad-lib, the error the line-level checks catch least)
 and one missing a word inside the line (`omitted`: truncation's mid-line twin). A case is refused
 when the alignment fails or `findings` (at the given minimum confidence) lists anything.
+
+A recording's noise and reverberation tail are drawn from its sentence's place in
+benchmarks/sentences.txt (`case_seed`), so a case is the same whichever ``--skip``/``--limit`` set
+runs it; ``--seed`` draws another realization of every case, to see how much of a tally is the
+noise's.
 """
 
 from __future__ import annotations
@@ -117,22 +122,31 @@ def substituted(text: str, other: str) -> str | None:
     return " ".join(words[:k] + [words[k].replace(old, new, 1)] + words[k + 1:])  # punctuation kept
 
 
-def voices(texts: list[str], natural: bool = True) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
-    """(voice, index, float audio, rate, transcript) for every synthetic recording and, with
-    ``natural``, every natural one."""
+def case_seed(index: int, seed: int = 0) -> int:
+    """The noise seed of recording ``index`` (its sentence's in benchmarks/sentences.txt, a
+    natural recording's among them) in realization ``seed``. (Until 2026-12-24 it was the
+    recording's place in the set run, so a held-out set's noise depended on its ``--skip``.)"""
+    return index + 1_000_003 * seed
+
+
+def voices(texts: list[str], natural: bool = True,
+           first: int = 0) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
+    """(voice, index, float audio, rate, transcript) for every synthetic recording (``index``:
+    its sentence's in the whole list, ``texts`` being that list from ``first`` on) and, with
+    ``natural``, every natural one (its index among them)."""
     from lipsync_core.speech.tts import say
 
     for label, kw in ESPEAK_VARIANTS.items():
         for i, text in enumerate(texts):
             sp = say(text, **kw)
-            yield label, i, sp.audio / 32768.0, sp.sample_rate, text
+            yield label, first + i, sp.audio / 32768.0, sp.sample_rate, text
     if shutil.which("festival"):
         from lipsync_core.speech.festival import synthesize
 
         for name in ("slt", "kal"):
             for i, text in enumerate(texts):
                 audio, sr, _ = synthesize(text, name)
-                yield f"festival {name}", i, audio, sr, text
+                yield f"festival {name}", first + i, audio, sr, text
     if not natural:
         return
     try:
@@ -143,10 +157,12 @@ def voices(texts: list[str], natural: bool = True) -> Iterator[tuple[str, int, n
         print(f"natural recordings left out ({e})", file=sys.stderr)
 
 
-def measure(texts: list[str], natural: bool = True,
-            conditions: tuple[str, ...] = CONDITIONS) -> list[dict]:
+def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] = CONDITIONS,
+            first: int = 0, seed: int = 0) -> list[dict]:
     """One row per case: voice, condition (of ``conditions``), kind, and what the aligner found
-    (``failed``; the lowest word confidence; the threshold-free findings)."""
+    (``failed``; the lowest word confidence; the threshold-free findings). ``texts``: the
+    benchmark's sentences from number ``first`` on; ``seed``: the noise's realization
+    (`case_seed`)."""
     from lipsync_core.errors import InputError
     from lipsync_core.speech.align import align
     from lipsync_core.speech.audio import speech_band
@@ -155,19 +171,19 @@ def measure(texts: list[str], natural: bool = True,
 
     rows = []
     by_voice: dict[str, list] = {}
-    for v in voices(texts, natural):
+    for v in voices(texts, natural, first):
         by_voice.setdefault(v[0], []).append(v)
     for label, items in by_voice.items():
         for n, (_, i, x, sr, text) in enumerate(items):
             other = items[(n + 1) % len(items)][4]
             for condition in conditions:
-                y = degrade(x, sr, condition, seed=i)
+                y = degrade(x, sr, condition, seed=case_seed(i, seed))
                 y16, band = speech_band(y, sr)  # once per recording
                 loop = phone_loop(y16)  # the checks' free decode, one per recording
                 scores = frame_scores(loop)
                 for kind, tr in transcripts(text, other).items():
                     row = {"voice": label, "condition": condition, "kind": kind, "failed": False,
-                           "index": i, "transcript": tr,
+                           "index": i, "seed": seed, "transcript": tr,
                            "min_confidence": 1.0, "other": [], "confidence": []}
                     try:
                         # the phones as the checks see them (before the stop refinement,

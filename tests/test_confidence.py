@@ -835,3 +835,19 @@ def test_a_transcript_that_is_the_free_decode_s_own_path_has_no_finding(segments
     shifted = [LoopPhone(p.name, max(0, p.start - rnd.randint(0, 5)), p.frames, p.score - 70.0)
                for p in reversed(loop)]
     assert all(isinstance(m, str) and m for m in against_loop(phones, shifted))
+
+
+def test_a_roc_case_has_the_same_noise_whichever_set_it_is_run_in(monkeypatch):
+    """`confidence.voices` numbers each recording by its sentence's place in the whole list, and
+    its noise is drawn from that (`case_seed`): a case of `--skip 21 --limit 6` is the same case in
+    `--skip 6 --limit 20`; ``--seed`` draws other noise for every case."""
+    import confidence
+    from confidence import case_seed, voices
+
+    texts = ["Hello there, Anna.", "Good morning, everyone!", "Can you keep a secret?"]
+    monkeypatch.setattr(confidence.shutil, "which", lambda name: None)  # espeak-ng's voices only
+    whole = {(v, t): i for v, i, _, _, t in voices(texts, natural=False)}
+    later = {(v, t): i for v, i, _, _, t in voices(texts[1:], natural=False, first=1)}
+    assert later and all(whole[k] == i for k, i in later.items())
+    assert len({case_seed(i) for i in range(50)}) == 50
+    assert {case_seed(i, 1) for i in range(50)}.isdisjoint(case_seed(i) for i in range(50))
