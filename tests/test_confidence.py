@@ -251,30 +251,6 @@ def _loop(*segs):
     return out
 
 
-def test_a_long_last_phone_is_judged_against_the_free_decode_not_the_transcripts_own_states():
-    """`LONG_PHONE`: a last vowel of 0.35 s at a GOP of -56 that the free decode's two phones
-    there fit only 34 better (a vowel the model fits poorly wherever it is: espeak-ng's EY at
-    120 wpm) passes; one at a GOP of -50 that they fit 45 better has taken the missing words;
-    with no decode at hand the GOP decides."""
-    from lipsync_core.speech.checks import LONG_PHONE, implausible
-
-    ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0),
-          ("S", 0.1, -10, 1), ("IY", 0.15, -9, 1), ("K", 0.08, -10, 2)]
-    head = [("SIL", 20, -5), ("K", 8, -10), ("AE", 15, -8), ("T", 9, -12), ("S", 10, -10),
-            ("IY", 15, -9), ("K", 8, -10)]
-
-    def found(gop, decoded):
-        line = _line(*ok, ("EY", 0.35, gop, 2), ("SIL", 0.3, -5, None))
-        loop = _loop(*head, ("EH", 15, decoded), ("IY", 20, decoded), ("SIL", 30, -5))
-        return implausible(line, 0.0, loop), implausible(line, 0.0)
-
-    assert LONG_PHONE[0] <= 0.35 and LONG_PHONE[2] == -38.0
-    assert found(-56, -22) == ([], ["EY of 'w2' at 0.85-1.20 s seems to hold words missing from the "
-                                    "transcript (held 0.35 s)"])
-    taken, without_decode = found(-50, -5)
-    assert len(taken) == 1 and "EY of 'w2'" in taken[0] and without_decode == []
-
-
 def test_one_phone_found_by_several_checks_is_one_line_with_all_their_evidence():
     """A stop held 0.5 s over three of the free decode's phones, fitting 60 under them, is held
     too long for its manner and holds the decode's phones: two rules, one phone, one line

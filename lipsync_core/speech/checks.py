@@ -51,16 +51,11 @@ MIN_CONFIDENCE = 0.5
 #: extra-word line depended on one (the ROC's extra words, "right away", have 3 phones each,
 #: so that side is barely tested).
 WORD_DROP = (60.0, 10.0)
-#: A phone of at least LONG_PHONE[0] s that fits worse than LONG_PHONE[2] per frame than the free
-#: phone decode of the same frames (LONG_PHONE[1] in GOP where no decode is at hand), in the last
-#: word or a word before a pause (where missing words are absorbed), has absorbed words the
-#: transcript is missing (a long phone that fits, a drawn-out final fricative or a held vowel, is
-#: speech; and inside a long recording a stray one is more likely an alignment slip than a
-#: missing word). Against the decode, not in GOP, since 2026-12-24: GOP is relative to the
-#: transcript's own states, so a vowel the acoustic model fits poorly wherever it is (espeak-ng's
-#: EY at 120 wpm: GOP -56, 34 under the decode) read as badly as one that took other words
-#: (reverberant truncations' last phones at GOP -52, 43 under).
-LONG_PHONE = (0.3, -55.0, -38.0)
+#: A phone of at least LONG_PHONE[0] s that fits worse than LONG_PHONE[1], in the last word or a
+#: word before a pause (where missing words are absorbed), has absorbed words the transcript is
+#: missing (a long phone that fits, a drawn-out final fricative or a held vowel, is speech; and
+#: inside a long recording a stray one is more likely an alignment slip than a missing word).
+LONG_PHONE = (0.3, -55.0)
 #: The longest a phone of each manner lasts in speech the transcript matches (s, as the aligner
 #: segments it): held longer, and fitting less than well (GOP under HELD_GOP), it has absorbed
 #: words the transcript lacks, anywhere in the line. On the ROC's right transcripts the longest
@@ -260,14 +255,13 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
         out.append(f"words the audio does not have (far under the recording's other words): "
                    f"{named(dropped)}")
     last = max(words)
-    scores = frame_scores(loop) if loop else None
     before_pause = {phones[k].word_index for k in range(len(phones) - 1)
                     if phones[k + 1].phoneme == "SIL" and phones[k].word_index is not None}
     for p in phones:
         held = p.end - p.start
         manner = _MANNER.get(p.phoneme)
         too_long = p.phoneme != "SIL" and p.gop is not None and (
-            (held >= LONG_PHONE[0] and _fits_poorly(p, scores)
+            (held >= LONG_PHONE[0] and p.gop < LONG_PHONE[1]
              and (p.word_index == last or p.word_index in before_pause))
             or (manner is not None and held > HELD_PHONE[manner]
                 and (p.gop < HELD_GOP or manner == "aspiration")))
@@ -277,13 +271,6 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
               and (p.gop < PAUSE[1] or p.gop < median - PAUSE[2])):
             out.append(f"{_unsaid(p)} (it fits silence poorly)")
     return out
-
-
-def _fits_poorly(p: AlignedPhone, scores: np.ndarray | None) -> bool:
-    """`LONG_PHONE`'s fit test of ``p``: against the free decode's frame ``scores`` where they
-    cover it, else in GOP."""
-    d = llr(p.gop, p.start, p.end, scores) if scores is not None else None
-    return d < LONG_PHONE[2] if d is not None else p.gop < LONG_PHONE[1]
 
 
 def speech_in_pauses(phones: list[AlignedPhone], x: np.ndarray) -> list[str]:
