@@ -137,16 +137,16 @@ def voices(texts: list[str], natural: bool = True,
     from lipsync_core.speech.tts import say
 
     for label, kw in ESPEAK_VARIANTS.items():
-        for i, text in enumerate(texts):
+        for i, text in enumerate(texts, first):
             sp = say(text, **kw)
-            yield label, first + i, sp.audio / 32768.0, sp.sample_rate, text
+            yield label, i, sp.audio / 32768.0, sp.sample_rate, text
     if shutil.which("festival"):
         from lipsync_core.speech.festival import synthesize
 
         for name in ("slt", "kal"):
-            for i, text in enumerate(texts):
+            for i, text in enumerate(texts, first):
                 audio, sr, _ = synthesize(text, name)
-                yield f"festival {name}", first + i, audio, sr, text
+                yield f"festival {name}", i, audio, sr, text
     if not natural:
         return
     try:
