@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from scratch import scratch_dir
-from sentences import sentences
+from sentences import SHORT, TEXT, sentences
 
 from lipsync_core.fileio import write_atomic
 from lipsync_core.speech.accuracy import (
@@ -140,6 +140,12 @@ def main() -> int:
     ap.add_argument("--skip", type=int, default=0,
                     help="with --roc: start at this sentence (a held-out set; natural recordings "
                          "only when 0)")
+    ap.add_argument("--natural", action="store_true",
+                    help="only the natural recordings (benchmarks/natural_speech.py): with --roc their "
+                         "ROC, else their timing against others' phone labels")
+    ap.add_argument("--short", action="store_true",
+                    help="with --roc: lines of one or two words (benchmarks/short_lines.txt), "
+                         "all of them unless --limit, no natural recordings unless --natural")
     ap.add_argument("--no-peer", action="store_true", help="skip Rhubarb")
     ap.add_argument("--voices", default="espeak,festival:slt,festival:kal",
                     help="ENGINE[:VOICE],... (default %(default)s; Festival's left out where it "
@@ -171,7 +177,11 @@ def main() -> int:
         from lipsync_core.speech.align import MIN_CONFIDENCE
 
         conditions = _conditions(ap, args.conditions or ",".join(CONDITIONS))
-        rows = measure(sentences()[args.skip: args.skip + (args.limit or 12)], natural=not args.skip,
+        texts = sentences(SHORT if args.short else TEXT)[args.skip:]
+        if args.natural and not args.short:
+            texts = []
+        texts = texts[: args.limit or (None if args.short else 12)]
+        rows = measure(texts, natural=args.natural or not (args.skip or args.short),
                        conditions=conditions, first=args.skip, seed=args.seed)
         print_roc(rows, MIN_CONFIDENCE)
         if args.json:
@@ -179,6 +189,13 @@ def main() -> int:
         return 0
     texts = sentences()[: args.limit]
     peer = not args.no_peer and RHUBARB.exists()
+    if args.natural:
+        from confidence import CONDITIONS
+        from natural_timing import print_timing, timing_rows
+
+        print_timing(timing_rows(_conditions(ap, args.conditions or ",".join(CONDITIONS)),
+                                 (lambda w, t, d: run_rhubarb(w, t, d)[0]) if peer else None))
+        return 0
     if args.phonetic:
         phonetic(texts, voice_list(args.voices), peer, _conditions(ap, args.conditions or "snr30"),
                  args.variants)

@@ -133,7 +133,8 @@ def voices(texts: list[str], natural: bool = True,
            first: int = 0) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
     """(voice, index, float audio, rate, transcript) for every synthetic recording (``index``:
     its sentence's in the whole list, ``texts`` being that list from ``first`` on) and, with
-    ``natural``, every natural one (its index among them)."""
+    ``natural``, every natural one (its index among them; voice "natural" for the set the checks
+    were tuned on, "natural held out" for the others)."""
     from lipsync_core.speech.tts import say
 
     for label, kw in ESPEAK_VARIANTS.items():
@@ -151,8 +152,8 @@ def voices(texts: list[str], natural: bool = True,
         return
     try:
         from natural_speech import clips
-        for i, (_, x, sr, text) in enumerate(clips()):
-            yield "natural", i, np.asarray(x, float), sr, text
+        for i, c in enumerate(clips()):
+            yield "natural held out" if c.held_out else "natural", i, c.samples, c.rate, c.text
     except OSError as e:
         print(f"natural recordings left out ({e})", file=sys.stderr)
 
