@@ -182,7 +182,7 @@ def main() -> int:
             texts = []
         texts = texts[: args.limit or (None if args.short else 12)]
         rows = measure(texts, natural=args.natural or not (args.skip or args.short),
-                       conditions=conditions, first=args.skip, seed=args.seed)
+                       conditions=conditions, first=args.skip, seed=args.seed, held_out=args.natural)
         print_roc(rows, MIN_CONFIDENCE)
         if args.json:
             write_atomic(args.json, json.dumps(rows))  # a long run is not lost half-written

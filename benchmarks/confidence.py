@@ -129,12 +129,12 @@ def case_seed(index: int, seed: int = 0) -> int:
     return index + 1_000_003 * seed
 
 
-def voices(texts: list[str], natural: bool = True,
-           first: int = 0) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
+def voices(texts: list[str], natural: bool = True, first: int = 0,
+           held_out: bool = False) -> Iterator[tuple[str, int, np.ndarray, int, str]]:
     """(voice, index, float audio, rate, transcript) for every synthetic recording (``index``:
     its sentence's in the whole list, ``texts`` being that list from ``first`` on) and, with
-    ``natural``, every natural one (its index among them; voice "natural" for the set the checks
-    were tuned on, "natural held out" for the others)."""
+    ``natural``, every natural one the checks were tuned on (voice "natural"; its index among the
+    natural recordings), with ``held_out`` the others too ("natural held out")."""
     from lipsync_core.speech.tts import say
 
     for label, kw in ESPEAK_VARIANTS.items():
@@ -152,18 +152,18 @@ def voices(texts: list[str], natural: bool = True,
         return
     try:
         from natural_speech import clips
-        for i, c in enumerate(clips()):
+        for i, c in enumerate(clips(held_out=None if held_out else False)):
             yield "natural held out" if c.held_out else "natural", i, c.samples, c.rate, c.text
     except OSError as e:
         print(f"natural recordings left out ({e})", file=sys.stderr)
 
 
 def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] = CONDITIONS,
-            first: int = 0, seed: int = 0) -> list[dict]:
+            first: int = 0, seed: int = 0, held_out: bool = False) -> list[dict]:
     """One row per case: voice, condition (of ``conditions``), kind, and what the aligner found
     (``failed``; the lowest word confidence; the threshold-free findings). ``texts``: the
     benchmark's sentences from number ``first`` on; ``seed``: the noise's realization
-    (`case_seed`)."""
+    (`case_seed`); ``natural``, ``held_out``: as `voices`."""
     from lipsync_core.errors import InputError
     from lipsync_core.speech.align import align
     from lipsync_core.speech.audio import speech_band
@@ -172,7 +172,7 @@ def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] 
 
     rows = []
     by_voice: dict[str, list] = {}
-    for v in voices(texts, natural, first):
+    for v in voices(texts, natural, first, held_out):
         by_voice.setdefault(v[0], []).append(v)
     for label, items in by_voice.items():
         for n, (_, i, x, sr, text) in enumerate(items):

@@ -71,6 +71,10 @@ def test_the_tuning_recordings_come_first_and_each_held_out_ones_wrong_transcrip
     assert len(tuning) == 11 and tuning[5].name == "goforward" and not any(c.held_out for c in tuning)
     assert len(held) == 13 and all(c.held_out for c in held)
     assert all(a.text != b.text for a, b in zip(held, held[1:] + held[:1], strict=True))
+    from confidence import voices  # the ROC's tuning run keeps to the tuning set
+
+    assert [t for _, _, _, _, t in voices([], natural=True)] == [c.text for c in tuning]
+    assert {v for v, *_ in voices([], natural=True, held_out=True)} == {"natural", "natural held out"}
 
 
 @natural
