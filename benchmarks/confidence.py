@@ -231,6 +231,8 @@ def print_roc(rows: list[dict], default: float) -> None:
     print(f"{'kind':10} {'cases':>6} " + " ".join(f"{t:>6g}" for t in THRESHOLDS))
     for kind in KINDS:
         sel = [r for r in rows if r["kind"] == kind]
+        if not sel:  # lines too short to truncate or substitute (--short)
+            continue
         print(f"{kind:10} {len(sel):6d} " + " ".join(
             f"{np.mean([refused(r, t) for r in sel]):6.3f}" for t in THRESHOLDS))
     print(f"\nAt the default {default:g}, by voice and condition (right refused / wrong accepted / "
