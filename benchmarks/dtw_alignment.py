@@ -109,18 +109,18 @@ def english() -> list[tuple]:
 
 
 def natural() -> tuple | None:
-    from lipsync_core.speech.align import align
-    from lipsync_core.speech.audio import read_audio, to_mono
+    from natural_speech import librivox
 
-    folder = HERE.parent / ".cache" / "natural-speech"
-    files = sorted(folder.glob("librivox_*.wav"))
+    from lipsync_core.speech.align import align
+    from lipsync_core.speech.audio import to_mono
+
+    files = librivox()
     if not files:
         return None
-    texts = [f.with_suffix(".txt").read_text().strip().lower() for f in files]
+    texts = [c.text.lower() for c in files]
     agree, right, wrong = [], 0, 0
-    for i, (f, text) in enumerate(zip(files, texts, strict=True)):
-        samples, sr = read_audio(f)
-        x = to_mono(samples, sr)
+    for i, (c, text) in enumerate(zip(files, texts, strict=True)):
+        x = to_mono(c.samples, c.rate)
         ps = align(x, 16000, text, force=True).tags
         agree.append(onset_errors(ps, align_dtw(x, 16000, text, "en-us", force=True).tags))
         right += refused(x, 16000, text, "en-us")

@@ -87,6 +87,7 @@ class Clip:
     rate: int            # Hz
     text: str
     held_out: bool       # no check's limit was read from it
+    path: Path           # the cached recording
     reference: Path | None = None  # phone labels made by others (HTS .lab or a TextGrid)
 
 
@@ -119,6 +120,7 @@ def fetch_source(src: Source, dest: Path = CACHE) -> Path:
 
 
 def fetched(dest: Path = CACHE) -> bool:
+    """Whether every source is in ``dest`` already."""
     return all((dest / s.name / "done").exists() for s in SOURCES)
 
 
@@ -130,8 +132,8 @@ def fetch(dest: Path = CACHE) -> Path:
 
 
 def clips(dest: Path = CACHE, held_out: bool | None = None) -> list[Clip]:
-    """Every recording (fetched if needed); ``held_out``: only those (True) or only the tuning
-    set (False)."""
+    """Every recording (fetched if needed: OSError offline); ``held_out``: only those (True) or
+    only the tuning set (False)."""
     import numpy as np
     import soundfile as sf
 
@@ -159,8 +161,17 @@ def clips(dest: Path = CACHE, held_out: bool | None = None) -> list[Clip]:
                 continue
             ref = next((r for r in (path.with_suffix(".lab"), path.with_suffix(".TextGrid"))
                         if r.exists()), None)
-            out.append(Clip(stem, np.asarray(x, float), int(sr), text, src.held_out, ref))
+            out.append(Clip(stem, np.asarray(x, float), int(sr), text, src.held_out, path, ref))
     return out
+
+
+def librivox(dest: Path = CACHE) -> list[Clip]:
+    """The five LibriVox sentences (read English, no phone labels), [] when they cannot be
+    fetched."""
+    try:
+        return [c for c in clips(dest, held_out=False) if c.name.startswith("librivox-")]
+    except OSError:
+        return []
 
 
 def reference_phones(path: Path) -> list[tuple[str, float, float]]:

@@ -173,7 +173,7 @@ def speech_table(limit: int) -> None:
     from sentences import sentences
 
     from lipsync_core.speech.align import align_file, tags_from_phones
-    from lipsync_core.speech.audio import read_audio, to_mono
+    from lipsync_core.speech.audio import to_mono
 
     print("\n| voice | sentences | speech (s) | analysis RTF | blinks/min | blink s | head pitch "
           "range (deg) | nod vs accent r | jaw vs loudness r | layer's jaw vs loudness r |")
@@ -187,12 +187,11 @@ def speech_table(limit: int) -> None:
             continue
         tags = tags_from_phones(truth, max(len(audio) / SR, truth[-1].end))
         print(_speech_row(voice, limit, audio, tags))
-    natural = Path(__file__).resolve().parents[1] / ".cache" / "natural-speech"
-    for wav in sorted(natural.glob("librivox*.wav")):
-        text = wav.with_suffix(".txt").read_text().strip()
-        data, rate = read_audio(wav)
-        tags = align_file(wav, text, None, None, force=True).tags
-        print(_speech_row(f"natural {wav.stem[-4:]}", 1, to_mono(data, rate, SR), tags))
+    from natural_speech import librivox
+
+    for c in librivox():
+        tags = align_file(c.path, c.text, None, None, force=True).tags
+        print(_speech_row(f"natural {c.name[-4:]}", 1, to_mono(c.samples, c.rate, SR), tags))
 
 
 def main() -> int:
