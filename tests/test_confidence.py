@@ -891,6 +891,17 @@ def test_a_transcript_that_is_the_free_decode_s_own_path_has_no_finding(segments
     assert all(isinstance(m, str) and m for m in against_loop(phones, shifted))
 
 
+def test_the_short_lines_roc_asks_right_wrong_and_extra_of_one_and_two_word_lines():
+    from confidence import transcripts
+    from sentences import SHORT, sentences
+
+    lines = sentences(SHORT)
+    assert len(lines) == 24 and all(1 <= len(t.split()) <= 2 for t in lines)
+    assert not {"one", "two", "three", "four", "five"} & {t.strip(".!?").lower() for t in lines}
+    kinds = transcripts(lines[0], lines[1])
+    assert set(kinds) == {"right", "wrong", "extra"} and kinds["extra"] == "Yes right away"
+
+
 def test_a_roc_case_has_the_same_noise_whichever_set_it_is_run_in(monkeypatch):
     """`confidence.voices` numbers each recording by its sentence's place in the whole list, and
     its noise is drawn from that (`case_seed`): a case of `--skip 21 --limit 6` is the same case in
