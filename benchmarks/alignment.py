@@ -177,10 +177,9 @@ def main() -> int:
         from lipsync_core.speech.align import MIN_CONFIDENCE
 
         conditions = _conditions(ap, args.conditions or ",".join(CONDITIONS))
-        texts = sentences(SHORT if args.short else TEXT)[args.skip:]
-        if args.natural and not args.short:
-            texts = []
-        texts = texts[: args.limit or (None if args.short else 12)]
+        limit = args.limit or (None if args.short else 12)  # the short lines are few
+        texts = ([] if args.natural and not args.short
+                 else sentences(SHORT if args.short else TEXT)[args.skip:][:limit])
         rows = measure(texts, natural=args.natural or not (args.skip or args.short),
                        conditions=conditions, first=args.skip, seed=args.seed, held_out=args.natural)
         print_roc(rows, MIN_CONFIDENCE)

@@ -72,9 +72,12 @@ SOURCES = (
             **{f"{PM}{n}_{who}.wav": f"digit-{n}-{who}.wav" for who in "by" for n in range(1, 6)}},
            held_out=True),
 )
-#: The held-out recordings' transcripts (CMU ARCTIC's prompts a0007 and a0009; the parselmouth
-#: recordings' words as their documentation and TextGrid give them).
-TEXTS = {"arctic-a0007": "And you always want to see it in the superlative degree.",
+#: Transcripts of the recordings that carry none (a LibriVox sentence's is its .txt): the card
+#: phrases and "go forward", CMU ARCTIC's prompts a0007 and a0009, the parselmouth recordings'
+#: words as their documentation and TextGrid give them.
+TEXTS = {**{f"cards-{k}": text for k, text in CARDS.items()},
+         "goforward": "go forward ten meters",
+         "arctic-a0007": "And you always want to see it in the superlative degree.",
          "arctic-a0009": "He turned sharply, and faced Gregson across the table.",
          "north-wind": "The north wind and the sun",
          **{f"digit-{n}-{who}": DIGITS[n - 1] for n in range(1, 6) for who in "by"}}
@@ -146,19 +149,14 @@ def clips(dest: Path = CACHE, held_out: bool | None = None) -> list[Clip]:
         for stored in src.members.values():
             path = folder / stored
             stem = path.stem
-            if path.suffix == ".raw":
+            if path.suffix == ".raw":  # 16 kHz, 16-bit little-endian, no header
                 x, sr = np.frombuffer(path.read_bytes(), dtype="<i2") / 32768.0, 16000
-                text = "go forward ten meters"
             elif path.suffix == ".wav":
                 x, sr = sf.read(path)
-                if stem.startswith("librivox-"):
-                    text = path.with_suffix(".txt").read_text(encoding="utf-8").strip()
-                elif stem.startswith("cards-"):
-                    text = CARDS[stem.removeprefix("cards-")]
-                else:
-                    text = TEXTS[stem]
             else:
                 continue
+            txt = path.with_suffix(".txt")
+            text = txt.read_text(encoding="utf-8").strip() if txt.exists() else TEXTS[stem]
             ref = next((r for r in (path.with_suffix(".lab"), path.with_suffix(".TextGrid"))
                         if r.exists()), None)
             out.append(Clip(stem, np.asarray(x, float), int(sr), text, src.held_out, path, ref))

@@ -11,18 +11,12 @@ same audio for the P/B/M column.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import numpy as np
 from scratch import scratch_dir
 
 from lipsync_core.speech.accuracy import match_phones, viseme_intervals
 from lipsync_core.speech.audio import write_wav
-
-
-class _Phone:
-    def __init__(self, phoneme: str, start: float, end: float):
-        self.phoneme, self.start, self.end = phoneme, start, end
 
 
 def timing_rows(conditions: tuple[str, ...], rhubarb=None) -> list[dict]:
@@ -34,14 +28,14 @@ def timing_rows(conditions: tuple[str, ...], rhubarb=None) -> list[dict]:
     from lipsync_core.errors import InputError
     from lipsync_core.speech.accuracy import bilabial_hits
     from lipsync_core.speech.align import align
+    from lipsync_core.speech.tts import Phone
 
     tmp = scratch_dir("lipsync-natural-")
     rows = []
-    every = clips()
-    for index, c in enumerate(every):
+    for index, c in enumerate(clips()):
         if c.reference is None:
             continue
-        truth = [_Phone(*p) for p in reference_phones(c.reference)]
+        truth = [Phone(ph, a, b, None) for ph, a, b in reference_phones(c.reference)]
         for condition in conditions:
             x = degrade(c.samples, c.rate, condition, seed=case_seed(index))
             row = {"name": c.name, "condition": condition, "truth": len(truth), "matched": 0,
@@ -56,9 +50,9 @@ def timing_rows(conditions: tuple[str, ...], rhubarb=None) -> list[dict]:
             except InputError as e:
                 row["failed"] = e.message
             if rhubarb is not None:
-                wav = Path(tmp) / f"{c.name}-{condition}.wav"
+                wav = tmp / f"{c.name}-{condition}.wav"
                 write_wav(wav, x, c.rate)
-                row["theirs"] = bilabial_hits(truth, rhubarb(wav, c.text, Path(tmp)))
+                row["theirs"] = bilabial_hits(truth, rhubarb(wav, c.text, tmp))
             rows.append(row)
             print(f"  natural timing {c.name} {condition}", file=sys.stderr)
     return rows
