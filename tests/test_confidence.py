@@ -93,17 +93,13 @@ def test_reference_labels_of_the_held_out_recordings_are_read_as_arpabet_phones(
 def test_held_out_natural_recordings_align_close_to_their_labels():
     """No limit of the checks was read from these; their phones land near others' labels
     (measured 14 and 16 ms mean onset error clean; benchmarks/alignment.py --natural)."""
-    from lipsync_core.speech.accuracy import match_phones
+    from natural_timing import timing_rows
 
-    for c in clips(held_out=True):
-        if c.reference is None:
-            continue
-        truth = reference_phones(c.reference)
-        hyp = [p for p in align(c.samples, c.rate, c.text, source=c.name).phones if p.phoneme != "SIL"]
-        pairs = match_phones([p for p, _, _ in truth], [p.phoneme for p in hyp])
-        errors = [abs(hyp[j].start - truth[i][1]) for i, j in pairs]
-        assert len(pairs) >= 0.85 * len(truth), c.name
-        assert np.mean(errors) < 0.03 and np.percentile(errors, 95) < 0.07, c.name
+    rows = timing_rows(("clean",))
+    assert {r["name"] for r in rows} == {"arctic-a0009", "north-wind"}
+    for r in rows:
+        assert r["failed"] is None and r["matched"] >= 0.85 * r["truth"], r["name"]
+        assert np.mean(r["errors"]) < 0.03 and np.percentile(r["errors"], 95) < 0.07, r["name"]
 
 
 @natural
