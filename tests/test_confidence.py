@@ -912,3 +912,59 @@ def test_a_roc_case_has_the_same_noise_whichever_set_it_is_run_in(monkeypatch):
     assert later and all(whole[k] == i for k, i in later.items())
     assert len({case_seed(i) for i in range(50)}) == 50
     assert {case_seed(i, 1) for i in range(50)}.isdisjoint(case_seed(i) for i in range(50))
+
+
+def test_a_short_line_is_judged_on_the_scale_of_every_senone():
+    """A line of one or two words is aligned a second time with every senone scored: its phones
+    fitting, frame-weighted, 75 per frame under the free decode on that scale are refused, at 60
+    under they pass; pauses are not counted, and with no decode frames under the phones there is
+    nothing to judge."""
+    from lipsync_core.speech.checks import SHORT_LINE, short_line
+
+    assert SHORT_LINE == (2, -70.0)
+    loop = _loop(("SIL", 20, -5), ("Y", 10, -10), ("EH", 20, -10), ("S", 15, -10), ("SIL", 30, -5))
+
+    def line(*fits):
+        return _line(("SIL", 0.2, -5, None), *[(ph, d, f - 10, 0) for ph, d, f in fits],
+                     ("SIL", 0.3, -500, None))
+
+    found = short_line(line(("N", 0.15, -75), ("OW", 0.3, -75)), loop)
+    assert len(found) == 1 and "fit 75 per frame worse" in found[0] and "limit 70" in found[0]
+    assert short_line(line(("N", 0.15, -60), ("OW", 0.3, -60)), loop) == []
+    # weighted by time: a short phone far under, a long one near
+    assert short_line(line(("N", 0.05, -150), ("OW", 0.4, -50)), loop) == []
+    assert short_line(line(("N", 0.3, -150), ("OW", 0.15, -20)), loop)
+    assert short_line(line(("N", 0.15, -75)), []) == []
+
+
+def test_only_lines_of_one_or_two_words_are_aligned_again():
+    """`align` keeps a short line's all-senone alignment (same words, same phones as its own,
+    every phone with a score) and makes none for a longer line, which would cost the time."""
+    from lipsync_core.speech.tts import say
+
+    sp = say("Look out!")
+    a = align(sp.audio / 32768.0, sp.sample_rate, "Look out!")
+    assert a.all_senones is not None
+    assert [p.phoneme for p in a.all_senones if p.phoneme != "SIL"] == [
+        p.phoneme for p in a.phones if p.phoneme != "SIL"]
+    assert all(p.gop is not None for p in a.all_senones)
+    sp = say("Look out for the bridge.")
+    assert align(sp.audio / 32768.0, sp.sample_rate, "Look out for the bridge.").all_senones is None
+
+
+@pytest.mark.skipif(subprocess.run(["which", "festival"], capture_output=True).returncode != 0,
+                    reason="festival not installed")
+def test_a_wrong_one_word_line_the_sentence_rules_pass_is_refused_on_every_senone():
+    """Festival's slt saying "Run!" and "Yes.", read as "Help!" and "No!": every other rule
+    passes them (the words fit their own few senones), scored against every senone they fit
+    90-110 per frame under the free decode and are refused by that finding alone; the right
+    transcripts pass."""
+    from lipsync_core.speech.festival import synthesize
+
+    for said, read in (("Run!", "Help!"), ("Yes.", "No!")):
+        audio, sr, _ = synthesize(said, "slt")
+        assert align(audio, sr, said).flagged == []
+        flagged = align(audio, sr, read, force=True).flagged
+        assert len(flagged) == 1 and "scored against every senone" in flagged[0], flagged
+        with pytest.raises(InputError, match="scored against every senone"):
+            align(audio, sr, read)

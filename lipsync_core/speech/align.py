@@ -10,6 +10,7 @@ minutes align in one pass (4 minutes of speech take about 15 s here).
 from __future__ import annotations
 
 import re
+from contextlib import suppress
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -22,6 +23,7 @@ from lipsync_core.speech.boundaries import refine_stops
 from lipsync_core.speech.checks import (
     GOP_SCALE,
     MIN_CONFIDENCE,
+    SHORT_LINE,
     findings,
     loud_run,
     loud_silence,
@@ -76,6 +78,8 @@ class Alignment:
     oov: dict[str, str] = field(default_factory=dict)
     confidence: list[float] = field(default_factory=list)
     flagged: list[str] = field(default_factory=list)
+    #: a short line's phones aligned again with every senone scored (`checks.SHORT_LINE`)
+    all_senones: list[AlignedPhone] | None = None
 
 
 def parse_dictionary(text: str, source: str = "dictionary") -> dict[str, str]:
@@ -179,10 +183,11 @@ def _dictionary(words: list[str], user: dict[str, str]) -> tuple[str, dict[str, 
     return "\n".join(lines) + "\n", oov
 
 
-def _decoder(dictionary_text: str, beam: int, probs: tuple[float, float]):
-    """The aligner's decoder for one beam setting and pause probabilities."""
+def _decoder(dictionary_text: str, beam: int, probs: tuple[float, float], all_senones: bool = False):
+    """The aligner's decoder for one beam setting and pause probabilities; with ``all_senones``
+    it scores every senone of the model in each frame, not only the transcript's."""
     return new_decoder(dictionary_text, lm=None, bestpath=False, silprob=probs[0], fillprob=probs[1],
-                       **BEAMS[beam])
+                       compallsen=all_senones, **BEAMS[beam])
 
 
 def _run(dec, pcm: bytes, words: list[str]):
@@ -240,8 +245,8 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
         raise ValueError("loop: a phone decode of other audio than samples")
     pending = loop or start_phone_loop(x)
     try:
-        phones, word_times, oov, problems = _aligned(pcm, x, words, owner, dictionary, source,
-                                                     duration, min_confidence, pending, band)
+        phones, word_times, oov, problems, all_senones = _aligned(
+            pcm, x, words, owner, dictionary, source, duration, min_confidence, pending, band)
     finally:
         pending.cancel()
     if problems and not force:
@@ -252,16 +257,18 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     by_word = {p.word_index: p.confidence for p in phones if p.word_index is not None}
     confidence = [by_word[i] for i in range(len(word_times))]
     return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov,
-                     confidence, problems)
+                     confidence, problems, all_senones)
 
 
 def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
              dictionary: dict[str, str], source: str, duration: float, min_confidence: float,
              pending: PendingLoop, band: float | None):
-    """`align`'s search: the phones, word times, words that took espeak-ng's pronunciation, and
-    the checks' findings (``band``: where the recording's band ends, Hz, or None)."""
+    """`align`'s search: the phones, word times, words that took espeak-ng's pronunciation, the
+    checks' findings (``band``: where the recording's band ends, Hz, or None) and, for a short
+    line, its phones aligned again with every senone scored (else None)."""
     aligned, oov = _align_words(pcm, words, dictionary, PAUSE_PROBS[0], source, duration)
     phones, word_times = _phones(aligned, owner)
+    used = PAUSE_PROBS[0]
     for probs in PAUSE_PROBS[1:]:
         if loud_silence(phones, x)[1] < RETRY_LOUD_RUN:
             break
@@ -274,13 +281,20 @@ def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
             continue
         if loud_silence(again[0], x)[1] < RETRY_LOUD_RUN and _keeps_pauses(phones, again[0], x):
             phones, word_times = again
+            used = probs
+    all_senones = None
+    if len(words) <= SHORT_LINE[0]:
+        with suppress(InputError):  # the other checks judge it; this one needs the alignment
+            all_senones = _phones(_align_words(pcm, words, dictionary, used, source, duration,
+                                               all_senones=True)[0], owner)[0]
     loop = pending()
     phones = rate_words(phones, loop)
-    return phones, word_times, oov, findings(phones, x, min_confidence, loop, band)
+    return (phones, word_times, oov, findings(phones, x, min_confidence, loop, band, all_senones),
+            all_senones)
 
 
 def _align_words(pcm: bytes, words: list[str], dictionary: dict[str, str],
-                 probs: tuple[float, float], source: str, duration: float):
+                 probs: tuple[float, float], source: str, duration: float, all_senones: bool = False):
     """pocketsphinx's alignment of ``words`` to ``pcm`` as (word, start frame, frames, score,
     phones) tuples (phones as (name, start, frames, score)), and the words that took espeak-ng's
     pronunciation; the wider beam is tried when the first fails. Raises `InputError` when
@@ -288,7 +302,7 @@ def _align_words(pcm: bytes, words: list[str], dictionary: dict[str, str],
     text, oov = _dictionary(words, dictionary)
     result, got = None, None
     for i in range(len(BEAMS)):
-        result, got = _run(_decoder(text, i, probs), pcm, words)
+        result, got = _run(_decoder(text, i, probs, all_senones), pcm, words)
         if result is not None:
             break
     if result is None:

@@ -151,6 +151,19 @@ CRAMMED_EDGE = (2, 2, -90.0)
 #: A word squeezed into 30 ms phones inside the line, as `CRAMMED_EDGE` judges at its edges, was
 #: left out: two such phones at 100-120 under the decode are in right lines at 10 dB SNR too.
 SUBSTITUTED = (40.0, 3, 800.0)
+#: A line of at most SHORT_LINE[0] words computes so few senones that its own scale (`GOP_SCALE`)
+#: flatters any transcript ("Okay." over "Help!" fits 18 per frame *better* than the free decode).
+#: Such a line is aligned again with every senone scored, so that each frame is scored against
+#: the best senone of the whole model (the standard GOP), and its phones must fit, on average, no
+#: worse than SHORT_LINE[1] per frame under the free decode (on the decode's own scale, which
+#: stands in for how well the model fits the recording at all). Right lines of one or two words
+#: (benchmarks/short_lines.txt, 7 voices, 6 conditions) reach -64 (espeak-ng through the codec;
+#: Festival -59, natural digits -41); wrong ones sit at a median -67, and a fifth of those the
+#: other rules pass are under the limit. Against a decode with every senone scored too (one scale
+#: on both sides) right and wrong lines overlap more (at the right lines' lowest, 427 of 1008
+#: wrong ones pass, against 366). Longer lines are left to the other rules: their own scale is
+#: fair there, and the second alignment would cost a 4 s line ~0.3 s.
+SHORT_LINE = (2, -70.0)
 #: A sibilant's cue is frication above 4 kHz: in a recording whose band ends below
 #: OUT_OF_BAND[0] Hz (a telephone line ends at 3.4, `audio.empty_above`) the aligner cannot find
 #: OUT_OF_BAND[1]'s phones and squeezes them, so `CRAMMED_EDGE` does not count them there: a
@@ -420,15 +433,41 @@ def _poor_runs(rated: list[tuple[AlignedPhone, float]], named: set[int | None]) 
     return out
 
 
+def shared_scale_fit(all_senones: list[AlignedPhone], loop: list[LoopPhone]) -> float | None:
+    """The frame-weighted LLR per frame of an alignment made with every senone scored
+    (``all_senones``, pauses left out) against the free phone decode ``loop`` (`SHORT_LINE`);
+    None where the decode has no frames under its phones."""
+    scores = frame_scores(loop)
+    parts = [(llr(p.gop, p.start, p.end, scores), p.end - p.start) for p in all_senones
+             if p.phoneme != "SIL" and p.gop is not None]
+    if not scores.size or not any(d is not None for d, _ in parts):
+        return None
+    return _frame_mean(parts)
+
+
+def short_line(all_senones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]:
+    """`SHORT_LINE`'s finding (one line, or none) for a short line's alignment with every senone
+    scored (``all_senones``) against the free phone decode ``loop`` (`shared_scale_fit`)."""
+    fit = shared_scale_fit(all_senones, loop)
+    if fit is None or fit >= SHORT_LINE[1]:
+        return []
+    return [f"the line does not fit the audio: scored against every senone, its phones fit {-fit:.0f} "
+            f"per frame worse than a free phone decode (limit {-SHORT_LINE[1]:.0f} for lines of "
+            f"{SHORT_LINE[0]} words or fewer)"]
+
+
 def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
-             loop: list[LoopPhone] | None = None, band: float | None = None) -> list[str]:
+             loop: list[LoopPhone] | None = None, band: float | None = None,
+             all_senones: list[AlignedPhone] | None = None) -> list[str]:
     """Everything the checks find in an alignment (``x``: the audio, 16 kHz mono): `implausible`,
-    `speech_in_pauses` and `against_loop` (``loop``: the free phone decode of ``x``, decoded here
+    `speech_in_pauses`, `against_loop` (``loop``: the free phone decode of ``x``, decoded here
     when not given, ~0.07 s per second of audio; ``band``: where the recording's band ends, Hz,
-    None for a full band), one line per phone, pause or rule (`merged`)."""
+    None for a full band) and, for a short line aligned again with every senone scored
+    (``all_senones``), `short_line`; one line per phone, pause or rule (`merged`)."""
     loop = phone_loop(x) if loop is None else loop
     return merged(implausible(phones, min_confidence, loop) + speech_in_pauses(phones, x)
-                  + against_loop(phones, loop, band))
+                  + against_loop(phones, loop, band)
+                  + (short_line(all_senones, loop) if all_senones is not None else []))
 
 
 def _rms(x: np.ndarray, a: float, b: float) -> float:
