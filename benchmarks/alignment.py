@@ -146,6 +146,9 @@ def main() -> int:
     ap.add_argument("--short", action="store_true",
                     help="with --roc: lines of one or two words (benchmarks/short_lines.txt), "
                          "all of them unless --limit, no natural recordings unless --natural")
+    ap.add_argument("--lines", metavar="FILE",
+                    help="with --roc: the lines of FILE (one a line, # comments), as --short does "
+                         "its own (benchmarks/phrases.txt: three or four words)")
     ap.add_argument("--no-peer", action="store_true", help="skip Rhubarb")
     ap.add_argument("--voices", default="espeak,festival:slt,festival:kal",
                     help="ENGINE[:VOICE],... (default %(default)s; Festival's left out where it "
@@ -177,10 +180,11 @@ def main() -> int:
         from lipsync_core.speech.align import MIN_CONFIDENCE
 
         conditions = _conditions(ap, args.conditions or ",".join(CONDITIONS))
-        limit = args.limit or (None if args.short else 12)  # the short lines are few
-        texts = ([] if args.natural and not args.short
-                 else sentences(SHORT if args.short else TEXT)[args.skip:][:limit])
-        rows = measure(texts, natural=args.natural or not (args.skip or args.short),
+        lines = Path(args.lines) if args.lines else SHORT if args.short else None
+        limit = args.limit or (None if lines else 12)  # the short lines are few
+        texts = ([] if args.natural and not lines
+                 else sentences(lines or TEXT)[args.skip:][:limit])
+        rows = measure(texts, natural=args.natural or not (args.skip or lines),
                        conditions=conditions, first=args.skip, seed=args.seed, held_out=args.natural)
         print_roc(rows, MIN_CONFIDENCE)
         if args.json:

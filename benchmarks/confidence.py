@@ -167,7 +167,7 @@ def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] 
     from lipsync_core.errors import InputError
     from lipsync_core.speech.align import align
     from lipsync_core.speech.audio import speech_band
-    from lipsync_core.speech.checks import findings, loud_silence, shared_scale_fit
+    from lipsync_core.speech.checks import all_senone_fit, findings, loud_silence
     from lipsync_core.speech.phoneloop import frame_scores, phone_loop
 
     rows = []
@@ -199,7 +199,7 @@ def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] 
                         row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
                         row["other"] = findings(a.phones, y16, 0.0, loop, band, a.all_senones)
                         if a.all_senones is not None:
-                            row["shared_fit"] = shared_scale_fit(a.all_senones, loop)
+                            row["all_senone_fit"] = all_senone_fit(a.all_senones, loop)
                     except InputError:
                         row["failed"] = True
                     rows.append(row)

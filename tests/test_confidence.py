@@ -898,6 +898,23 @@ def test_the_short_lines_roc_asks_right_wrong_and_extra_of_one_and_two_word_line
     assert set(kinds) == {"right", "wrong", "extra"} and kinds["extra"] == "Yes right away"
 
 
+def test_the_phrases_roc_asks_every_kind_of_three_and_four_word_lines():
+    """benchmarks/phrases.txt (`--roc --lines`): 24 lines of three or four words, no digits; a
+    four-word line gets all six kinds, its truncation of two words judged by the short-line rule."""
+    from confidence import transcripts
+    from sentences import SHORT, sentences
+
+    from lipsync_core.speech.checks import SHORT_LINE
+
+    lines = sentences(SHORT.with_name("phrases.txt"))
+    assert len(lines) == 24 and all(3 <= len(t.split()) <= 4 for t in lines)
+    assert not {"one", "two", "three", "four", "five"} & {w.strip(",.!?").lower() for t in lines for w in t.split()}
+    four = next(t for t in lines if len(t.split()) == 4)
+    kinds = transcripts(four, lines[0])
+    assert set(kinds) == {"right", "wrong", "extra", "substituted", "truncated", "omitted"}
+    assert len(kinds["truncated"].split()) <= SHORT_LINE[0]
+
+
 def test_a_roc_case_has_the_same_noise_whichever_set_it_is_run_in(monkeypatch):
     """`confidence.voices` numbers each recording by its sentence's place in the whole list, and
     its noise is drawn from that (`case_seed`): a case of `--skip 21 --limit 6` is the same case in

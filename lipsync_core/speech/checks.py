@@ -433,7 +433,7 @@ def _poor_runs(rated: list[tuple[AlignedPhone, float]], named: set[int | None]) 
     return out
 
 
-def shared_scale_fit(all_senones: list[AlignedPhone], loop: list[LoopPhone]) -> float | None:
+def all_senone_fit(all_senones: list[AlignedPhone], loop: list[LoopPhone]) -> float | None:
     """The frame-weighted LLR per frame of an alignment made with every senone scored
     (``all_senones``, pauses left out) against the free phone decode ``loop`` (`SHORT_LINE`);
     None where the decode has no frames under its phones."""
@@ -447,8 +447,8 @@ def shared_scale_fit(all_senones: list[AlignedPhone], loop: list[LoopPhone]) -> 
 
 def short_line(all_senones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]:
     """`SHORT_LINE`'s finding (one line, or none) for a short line's alignment with every senone
-    scored (``all_senones``) against the free phone decode ``loop`` (`shared_scale_fit`)."""
-    fit = shared_scale_fit(all_senones, loop)
+    scored (``all_senones``) against the free phone decode ``loop`` (`all_senone_fit`)."""
+    fit = all_senone_fit(all_senones, loop)
     if fit is None or fit >= SHORT_LINE[1]:
         return []
     return [f"the line does not fit the audio: scored against every senone, its phones fit {-fit:.0f} "
