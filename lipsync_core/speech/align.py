@@ -222,8 +222,10 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     Raises `InputError` (naming ``source``) when the transcript has no words, the alignment fails,
     the aligned words differ from the transcript, or `findings` lists something (the words' mean
     confidence under ``min_confidence``, a word far under the others, a long phone that does not
-    fit, a pause that holds speech, phones a free phone decode explains far better): never
-    returns partial tags. With ``force`` the findings are listed in ``flagged`` instead.
+    fit, a pause that holds speech, phones a free phone decode explains far better, a line of one
+    or two words that fits far worse scored against every senone): never returns partial tags.
+    With ``force`` the findings are listed in ``flagged`` instead; a short line's all-senone
+    alignment is in ``all_senones``.
 
     ``loop``: the free phone decode of the same audio, begun by the caller
     (``start_phone_loop(speech_input(samples, sample_rate))``) so that it runs beside the caller's
