@@ -219,8 +219,14 @@ def loop_fit(p, scores, loop) -> tuple[float | None, int]:
 
 def refused(row: dict, threshold: float) -> bool:
     """The aligner's verdict at ``min_confidence`` = ``threshold``: ``other`` holds what
-    `findings` lists at 0 (everything but the mean-confidence rule)."""
+    `findings` lists at 0 (everything but the mean-confidence rule and the short-line rule,
+    which are judged here at ``threshold``)."""
+    from lipsync_core.speech.checks import short_line_limit
+
     if row["failed"] or row["other"]:
+        return True
+    fit = row.get("all_senone_fit")
+    if fit is not None and fit < short_line_limit(threshold):
         return True
     conf = row["confidence"]
     return bool(conf) and float(np.exp(np.mean(np.log(np.maximum(conf, 1e-9))))) < threshold
@@ -228,7 +234,8 @@ def refused(row: dict, threshold: float) -> bool:
 
 def print_roc(rows: list[dict], default: float) -> None:
     print("\nTranscript checks: share refused, by transcript kind and --min-confidence (the words' "
-          "mean confidence; the other checks as they are) "
+          "mean confidence, and its square for a short line scored against every senone; the "
+          "other checks as they are) "
           f"(default {default:g}; target: every wrong and truncated one refused, no right one)")
     print(f"{'kind':10} {'cases':>6} " + " ".join(f"{t:>6g}" for t in THRESHOLDS))
     for kind in KINDS:

@@ -411,7 +411,8 @@ def register(commands) -> None:
 
     p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help="refuse a transcript whose words' mean confidence is under this, 0-1 "
-                        "(default %(default)s)")
+                        "(default %(default)s), and a line of one or two words whose fit scored "
+                        "against every senone is under its square")
     p.add_argument("--force", action="store_true",
                    help="keep an alignment the checks doubt, with a warning per finding")
     p.add_argument("--lang", help="the recording's language, an espeak-ng voice (default English, "

@@ -933,12 +933,17 @@ def test_a_roc_case_has_the_same_noise_whichever_set_it_is_run_in(monkeypatch):
 
 def test_a_short_line_is_judged_on_the_scale_of_every_senone():
     """A line of one or two words is aligned a second time with every senone scored: its phones
-    fitting, frame-weighted, 75 per frame under the free decode on that scale are refused, at 60
-    under they pass; pauses are not counted, and with no decode frames under the phones there is
-    nothing to judge."""
-    from lipsync_core.speech.checks import SHORT_LINE, short_line
+    fitting, frame-weighted, 75 per frame under the free decode on that scale are refused at the
+    default minimum confidence (0.5: the fit as a confidence must reach 0.25, -69 per frame), at
+    60 under they pass, unless the minimum is raised to 0.6 (-51); at 0 nothing is refused.
+    Pauses are not counted, and with no decode frames under the phones there is nothing to judge."""
+    import math
 
-    assert SHORT_LINE == (2, -70.0)
+    from lipsync_core.speech.checks import GOP_SCALE, SHORT_LINE, short_line, short_line_limit
+
+    assert SHORT_LINE == (2, 2.0)
+    assert short_line_limit() == pytest.approx(2 * GOP_SCALE * math.log(0.5))
+    assert math.exp(short_line_limit(0.6) / GOP_SCALE) == pytest.approx(0.36)
     loop = _loop(("SIL", 20, -5), ("Y", 10, -10), ("EH", 20, -10), ("S", 15, -10), ("SIL", 30, -5))
 
     def line(*fits):
@@ -946,8 +951,10 @@ def test_a_short_line_is_judged_on_the_scale_of_every_senone():
                      ("SIL", 0.3, -500, None))
 
     found = short_line(line(("N", 0.15, -75), ("OW", 0.3, -75)), loop)
-    assert len(found) == 1 and "fit 75 per frame worse" in found[0] and "limit 70" in found[0]
+    assert len(found) == 1 and "fit 75 per frame worse" in found[0] and "limit 69" in found[0]
     assert short_line(line(("N", 0.15, -60), ("OW", 0.3, -60)), loop) == []
+    assert "limit 51" in short_line(line(("N", 0.15, -60), ("OW", 0.3, -60)), loop, 0.6)[0]
+    assert short_line(line(("N", 0.15, -300)), loop, 0.0) == []
     # weighted by time: a short phone far under, a long one near
     assert short_line(line(("N", 0.05, -150), ("OW", 0.4, -50)), loop) == []
     assert short_line(line(("N", 0.3, -150), ("OW", 0.15, -20)), loop)
@@ -985,3 +992,28 @@ def test_a_wrong_one_word_line_the_sentence_rules_pass_is_refused_on_every_senon
         assert len(flagged) == 1 and "scored against every senone" in flagged[0], flagged
         with pytest.raises(InputError, match="scored against every senone"):
             align(audio, sr, read)
+
+
+@pytest.mark.skipif(subprocess.run(["which", "festival"], capture_output=True).returncode != 0,
+                    reason="festival not installed")
+def test_min_confidence_tightens_the_short_line_rule_too(tmp_path):
+    """`lipsync align --min-confidence 0.6` holds a short line to a fit of -51 per frame scored
+    against every senone (the default 0.5: -69): Festival's slt saying "Stop!" read as "Come
+    here." (59 under) passes at the default and is refused at 0.6, naming the limit, exit 2 and
+    no tags; "Stop!" itself passes at 0.6."""
+    from lipsync_core.speech.festival import synthesize
+
+    audio, sr, _ = synthesize("Stop!", "slt")
+    wav = tmp_path / "stop.wav"
+    sf.write(wav, audio, sr)
+    exe = [sys.executable, "-m", "lipsync_core.cli", "align", str(wav)]
+    ok = subprocess.run(exe + ["--text", "Come here.", "-o", str(tmp_path / "a.json")], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    out = tmp_path / "b.json"
+    bad = subprocess.run(exe + ["--text", "Come here.", "--min-confidence", "0.6", "-o", str(out)],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "scored against every senone" in bad.stderr and "limit 51" in bad.stderr
+    assert not out.exists()
+    right = subprocess.run(exe + ["--text", "Stop!", "--min-confidence", "0.6", "-o", str(out)],
+                           capture_output=True, text=True)
+    assert right.returncode == 0, right.stderr

@@ -8,6 +8,7 @@ sentences (`--skip`).
 
 from __future__ import annotations
 
+import math
 import statistics
 from typing import TYPE_CHECKING
 
@@ -154,16 +155,20 @@ SUBSTITUTED = (40.0, 3, 800.0)
 #: A line of at most SHORT_LINE[0] words computes so few senones that its own scale (`GOP_SCALE`)
 #: flatters any transcript ("Okay." over "Help!" fits 18 per frame *better* than the free decode).
 #: Such a line is aligned again with every senone scored, so that each frame is scored against
-#: the best senone of the whole model (the standard GOP), and its phones must fit, on average, no
-#: worse than SHORT_LINE[1] per frame under the free decode (on the decode's own scale, which
-#: stands in for how well the model fits the recording at all). Right lines of one or two words
-#: (benchmarks/short_lines.txt, 7 voices, 6 conditions) reach -64 (espeak-ng through the codec;
-#: Festival -59, natural digits -41); wrong ones sit at a median -67, and a fifth of those the
-#: other rules pass are under the limit. Against a decode with every senone scored too (one scale
-#: on both sides) right and wrong lines overlap more (at the right lines' lowest, 427 of 1008
-#: wrong ones pass, against 366). Longer lines are left to the other rules: their own scale is
-#: fair there, and the second alignment would cost a 4 s line ~0.3 s.
-SHORT_LINE = (2, -70.0)
+#: the best senone of the whole model (the standard GOP), and its phones' fit against the free
+#: decode (`all_senone_fit`, on the decode's own scale, which stands in for how well the model
+#: fits the recording at all), as a confidence exp(fit / GOP_SCALE), must reach the minimum
+#: confidence to the power SHORT_LINE[1]: at the default 0.5, 0.25, a fit of -69 per frame
+#: (`short_line_limit`). Right lines of one or two words (benchmarks/short_lines.txt, 7 voices,
+#: 6 conditions) reach -64 (espeak-ng through the codec; Festival -59, natural digits -41); wrong
+#: ones sit at a median -67, and a fifth of those the other rules pass are under the limit.
+#: So ``--min-confidence`` tightens short lines too: at 0.6 (-51) the natural digits held out
+#: from tuning refuse all but 4-5 of 60 wrong ones, and 0-1 of 60 right ones, where the synthetic
+#: voices lose 79 of 1008 right short lines. Against a decode with every senone scored too (one
+#: scale on both sides) right and wrong lines overlap more (at the right lines' lowest, 427 of
+#: 1008 wrong ones pass, against 366). Longer lines are left to the other rules: their own scale
+#: is fair there, and the second alignment would cost a 4 s line ~0.3 s.
+SHORT_LINE = (2, 2.0)
 #: A sibilant's cue is frication above 4 kHz: in a recording whose band ends below
 #: OUT_OF_BAND[0] Hz (a telephone line ends at 3.4, `audio.empty_above`) the aligner cannot find
 #: OUT_OF_BAND[1]'s phones and squeezes them, so `CRAMMED_EDGE` does not count them there: a
@@ -445,15 +450,25 @@ def all_senone_fit(all_senones: list[AlignedPhone], loop: list[LoopPhone]) -> fl
     return _frame_mean(parts)
 
 
-def short_line(all_senones: list[AlignedPhone], loop: list[LoopPhone]) -> list[str]:
+def short_line_limit(min_confidence: float = MIN_CONFIDENCE) -> float:
+    """The lowest `all_senone_fit` (per frame) a short line may have at ``min_confidence``
+    (`SHORT_LINE`); -inf at 0, where nothing is refused."""
+    if min_confidence <= 0.0:
+        return -math.inf
+    return SHORT_LINE[1] * GOP_SCALE * math.log(min_confidence)
+
+
+def short_line(all_senones: list[AlignedPhone], loop: list[LoopPhone],
+               min_confidence: float = MIN_CONFIDENCE) -> list[str]:
     """`SHORT_LINE`'s finding (one line, or none) for a short line's alignment with every senone
     scored (``all_senones``) against the free phone decode ``loop`` (`all_senone_fit`)."""
     fit = all_senone_fit(all_senones, loop)
-    if fit is None or fit >= SHORT_LINE[1]:
+    limit = short_line_limit(min_confidence)
+    if fit is None or fit >= limit:
         return []
     return [f"the line does not fit the audio: scored against every senone, its phones fit {-fit:.0f} "
-            f"per frame worse than a free phone decode (limit {-SHORT_LINE[1]:.0f} for lines of "
-            f"{SHORT_LINE[0]} words or fewer)"]
+            f"per frame worse than a free phone decode (limit {-limit:.0f} for lines of "
+            f"{SHORT_LINE[0]} words or fewer at --min-confidence {min_confidence:g})"]
 
 
 def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,
@@ -463,11 +478,12 @@ def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = 
     `speech_in_pauses`, `against_loop` (``loop``: the free phone decode of ``x``, decoded here
     when not given, ~0.07 s per second of audio; ``band``: where the recording's band ends, Hz,
     None for a full band) and, for a short line aligned again with every senone scored
-    (``all_senones``), `short_line`; one line per phone, pause or rule (`merged`)."""
+    (``all_senones``), `short_line` (at ``min_confidence``, as `implausible`'s mean-confidence
+    rule; 0 leaves both out); one line per phone, pause or rule (`merged`)."""
     loop = phone_loop(x) if loop is None else loop
     return merged(implausible(phones, min_confidence, loop) + speech_in_pauses(phones, x)
                   + against_loop(phones, loop, band)
-                  + (short_line(all_senones, loop) if all_senones is not None else []))
+                  + (short_line(all_senones, loop, min_confidence) if all_senones is not None else []))
 
 
 def _rms(x: np.ndarray, a: float, b: float) -> float:
