@@ -197,7 +197,7 @@ def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] 
                                          for q in a.phones]
                         row["loop"] = [(q.name, q.start, q.frames, round(q.score, 1)) for q in loop]
                         row["min_confidence"] = min(a.confidence) if a.confidence else 1.0
-                        row["other"] = findings(a.phones, y16, 0.0, loop, band, a.all_senones)
+                        row["other"] = findings(a.phones, y16, 0.0, loop, band)
                         if a.all_senones is not None:
                             row["all_senone_fit"] = all_senone_fit(a.all_senones, loop)
                     except InputError:
@@ -219,8 +219,8 @@ def loop_fit(p, scores, loop) -> tuple[float | None, int]:
 
 def refused(row: dict, threshold: float) -> bool:
     """The aligner's verdict at ``min_confidence`` = ``threshold``: ``other`` holds what
-    `findings` lists at 0 (everything but the mean-confidence rule and the short-line rule,
-    which are judged here at ``threshold``)."""
+    `findings` lists at 0 (everything but the mean-confidence rule and the short-line rule, whose
+    ``all_senone_fit`` is judged here at ``threshold``)."""
     from lipsync_core.speech.checks import short_line_limit
 
     if row["failed"] or row["other"]:

@@ -4,6 +4,7 @@ by `make test`) and Festival speech; and phone recognition without a transcript.
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 
@@ -23,6 +24,7 @@ sys.path.append(str(ROOT / "benchmarks"))
 from natural_speech import clips, fetched, reference_phones  # noqa: E402
 
 natural = pytest.mark.skipif(not fetched(), reason="natural recordings not fetched (make natural-speech)")
+festival = pytest.mark.skipif(shutil.which("festival") is None, reason="festival not installed")
 
 
 @pytest.fixture(scope="module")
@@ -141,8 +143,7 @@ def test_confidence_in_tags_is_validated():
             parse_tags_json({**head, "tags": [{"time": 0, "viseme": "sil", "confidence": bad}]})
 
 
-@pytest.mark.skipif(subprocess.run(["which", "festival"], capture_output=True).returncode != 0,
-                    reason="festival not installed")
+@festival
 @pytest.mark.parametrize("voice", ["slt", "kal"])
 def test_festival_speech_right_passes_wrong_is_refused(voice):
     from lipsync_core.speech.festival import synthesize
@@ -156,8 +157,7 @@ def test_festival_speech_right_passes_wrong_is_refused(voice):
             align(audio, sr, texts[1 - k])
 
 
-@pytest.mark.skipif(subprocess.run(["which", "festival"], capture_output=True).returncode != 0,
-                    reason="festival not installed")
+@festival
 def test_no_transcript_recognizes_phones_with_confidence(tmp_path):
     """Phone recognition on Festival's slt (espeak-ng's formant voice defeats pocketsphinx's
     acoustic model, as it does Rhubarb's: see the alignment benchmark)."""
@@ -976,8 +976,7 @@ def test_only_lines_of_one_or_two_words_are_aligned_again():
     assert align(sp.audio / 32768.0, sp.sample_rate, "Look out for the bridge.").all_senones is None
 
 
-@pytest.mark.skipif(subprocess.run(["which", "festival"], capture_output=True).returncode != 0,
-                    reason="festival not installed")
+@festival
 def test_a_wrong_one_word_line_the_sentence_rules_pass_is_refused_on_every_senone():
     """Festival's slt saying "Run!" and "Yes.", read as "Help!" and "No!": every other rule
     passes them (the words fit their own few senones), scored against every senone they fit
@@ -994,8 +993,7 @@ def test_a_wrong_one_word_line_the_sentence_rules_pass_is_refused_on_every_senon
             align(audio, sr, read)
 
 
-@pytest.mark.skipif(subprocess.run(["which", "festival"], capture_output=True).returncode != 0,
-                    reason="festival not installed")
+@festival
 def test_min_confidence_tightens_the_short_line_rule_too(tmp_path):
     """`lipsync align --min-confidence 0.6` holds a short line to a fit of -51 per frame scored
     against every senone (the default 0.5: -69): Festival's slt saying "Stop!" read as "Come
