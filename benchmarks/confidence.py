@@ -217,19 +217,26 @@ def loop_fit(p, scores, loop) -> tuple[float | None, int]:
     return (None if d is None else round(d, 1)), speech_spanned(loop, p.start, p.end)
 
 
+def passes_up_to(row: dict) -> float:
+    """`checks.passes_up_to` of a row: the highest ``--min-confidence`` its words' mean confidence
+    and, for a short line, its ``all_senone_fit`` pass (0 where ``other`` refuses it anyway)."""
+    from lipsync_core.speech.checks import GOP_SCALE, SHORT_LINE
+
+    if row["failed"] or row["other"]:
+        return 0.0
+    conf = row["confidence"]
+    limit = float(np.exp(np.mean(np.log(np.maximum(conf, 1e-9))))) if conf else 1.0
+    fit = row.get("all_senone_fit")
+    if fit is not None:
+        limit = min(limit, float(np.exp(fit / (SHORT_LINE[1] * GOP_SCALE))))
+    return limit
+
+
 def refused(row: dict, threshold: float) -> bool:
     """The aligner's verdict at ``min_confidence`` = ``threshold``: ``other`` holds what
     `findings` lists at 0 (everything but the mean-confidence rule and the short-line rule, whose
     ``all_senone_fit`` is judged here at ``threshold``)."""
-    from lipsync_core.speech.checks import short_line_limit
-
-    if row["failed"] or row["other"]:
-        return True
-    fit = row.get("all_senone_fit")
-    if fit is not None and fit < short_line_limit(threshold):
-        return True
-    conf = row["confidence"]
-    return bool(conf) and float(np.exp(np.mean(np.log(np.maximum(conf, 1e-9))))) < threshold
+    return bool(row["failed"] or row["other"]) or passes_up_to(row) < threshold
 
 
 def print_roc(rows: list[dict], default: float) -> None:

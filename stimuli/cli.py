@@ -131,6 +131,8 @@ def cmd_batch(args) -> int:
 
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"expected at least 1 job, got {args.jobs}", "--jobs")
+    if args.calibrate:
+        return _calibrate(args)
     try:
         with progress("batch", quiet=True if args.quiet else None) as bar:
             outcomes = run_batch(args.manifest, args.output, args.jobs, args.scheduler, args.force, bar)
@@ -147,6 +149,40 @@ def cmd_batch(args) -> int:
     for o in failed:
         print(f"  failed {o.line.id} (manifest line {o.line.row}): {o.reason}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def _calibrate(args) -> int:
+    """`lipsync batch --calibrate`: the speakers' suggested min_confidence, printed and written."""
+    from stimuli.batch.calibrate import calibrate, write_calibration
+
+    try:
+        with progress("calibrate", quiet=True if args.quiet else None) as bar:
+            speakers, skipped = calibrate(args.manifest, args.jobs, args.scheduler, bar)
+    except KeyboardInterrupt:
+        print("lipsync batch --calibrate: interrupted; nothing written", file=sys.stderr)
+        return 130
+    write_calibration(args.output, speakers, skipped, Path(args.manifest).name)
+    print(f"{'speaker':20} {'lines':>5} {'refused':>7} {'lowest':>6} {'bound':>6} {'suggested':>9}")
+    for who in speakers:
+        s = who.suggestion
+        name = who.name or "(no speaker)"
+        if s is None:
+            print(f"{name[:20]:20} {len(who.known):5d} {len(who.refused):7d}  no suggestion: {who.problem}")
+            continue
+        print(f"{name[:20]:20} {s.lines:5d} {len(who.refused):7d} {s.lowest:6.2f} {s.bound:6.2f} "
+              f"{s.min_confidence:9.2f}" + (f"  (the default refuses {s.refused_by_default} of these "
+                                             "known-good lines: wrong transcripts pass more easily)"
+                                             if s.refused_by_default else ""))
+    for who in speakers:
+        for line, why in who.refused:
+            print(f"lipsync batch --calibrate: {line.id} (manifest line {line.row}) is refused whatever "
+                  f"the setting: {why}", file=sys.stderr)
+    if skipped:
+        print(f"lipsync batch --calibrate: {len(skipped)} lines not used (see calibration.csv)",
+              file=sys.stderr)
+    print(f"wrote {args.output}/calibration.toml (copy its tables into the defaults file) and "
+          "calibration.csv", file=sys.stderr)
+    return 0 if all(who.suggestion for who in speakers) and speakers else 1
 
 
 def register(commands) -> None:
@@ -202,11 +238,15 @@ def register(commands) -> None:
     p = commands.add("batch", "a manifest of dialogue lines -> tags, clips, exports and a QA report "
                               "for each (resumable; every core, or a Dask cluster)", cmd_batch)
     p.add_argument("manifest", help="CSV or JSON lines (id,text,audio,tags,language,method,velocity,"
-                                    "character,exports), or a folder of NAME.wav + NAME.txt")
+                                    "character,exports,speaker,min_confidence,doubtful), or a folder of "
+                                    "NAME.wav + NAME.txt")
     p.add_argument("-o", "--output", required=True, help="output folder (OUT/<id>/, report.csv, report.html)")
     p.add_argument("--jobs", type=int, help="local worker processes (default: the cores)")
     p.add_argument("--scheduler", help="a Dask scheduler, tcp://HOST:PORT: run the lines on its workers")
     p.add_argument("--force", action="store_true", help="redo every line, up to date or not")
+    p.add_argument("--calibrate", action="store_true",
+                   help="only align the manifest's recordings, taken as known to be right, and suggest "
+                        "each speaker's min_confidence (OUT/calibration.toml)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
     p = commands.add("stimuli", "build or check the study's stimulus set")

@@ -137,6 +137,18 @@ def test_align_any_format_rate_and_channels(tmp_path, secret):
         assert [w for w, _, _ in result.words][-1] == "cats"
 
 
+def test_integer_pcm_aligns_as_its_float_and_integer_scaled_floats_are_refused(secret):
+    """`say` gives int16: once clipped to [-1, 1] as if float, it aligned as noise (a right
+    espeak-ng line was refused); integers are now scaled, and floats far past full scale refused."""
+    text, audio = secret
+    pcm = np.round(audio * 32768.0).clip(-32768, 32767).astype(np.int16)
+    a, b = align(audio, 16000, text), align(pcm, 16000, text)
+    assert [(p.phoneme, p.start, p.end) for p in a.phones] == [(p.phoneme, p.start, p.end) for p in b.phones]
+    assert a.passes_up_to == pytest.approx(b.passes_up_to, abs=0.01)
+    with pytest.raises(ValueError, match="peak at .*expected \\[-1, 1\\]"):
+        align(pcm.astype(np.float64), 16000, text)
+
+
 def test_resample_is_band_limited_exact_in_length_and_undelayed():
     """Recordings mostly come at 44.1 or 48 kHz; the aligner works at 16 kHz."""
     from lipsync_core.speech.audio import resample

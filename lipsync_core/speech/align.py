@@ -27,6 +27,7 @@ from lipsync_core.speech.checks import (
     findings,
     loud_run,
     loud_silence,
+    passes_up_to,
     rate_words,
     speech_level,
 )
@@ -80,6 +81,9 @@ class Alignment:
     flagged: list[str] = field(default_factory=list)
     #: a short line's phones aligned again with every senone scored (`checks.SHORT_LINE`)
     all_senones: list[AlignedPhone] | None = None
+    #: the highest ``--min-confidence`` the transcript passes (`checks.passes_up_to`): what a
+    #: known-good line tells `lipsync_core.speech.calibration`
+    passes_up_to: float = 1.0
 
 
 def parse_dictionary(text: str, source: str = "dictionary") -> dict[str, str]:
@@ -247,7 +251,7 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
         raise ValueError("loop: a phone decode of other audio than samples")
     pending = loop or start_phone_loop(x)
     try:
-        phones, word_times, oov, problems, all_senones = _aligned(
+        phones, word_times, oov, problems, all_senones, up_to = _aligned(
             pcm, x, words, owner, dictionary, source, duration, min_confidence, pending, band)
     finally:
         pending.cancel()
@@ -259,15 +263,15 @@ def align(samples: np.ndarray, sample_rate: int, text: str, dictionary: dict[str
     by_word = {p.word_index: p.confidence for p in phones if p.word_index is not None}
     confidence = [by_word[i] for i in range(len(word_times))]
     return Alignment(phones, tags_from_phones(phones, duration, visemes, source), word_times, oov,
-                     confidence, problems, all_senones)
+                     confidence, problems, all_senones, up_to)
 
 
 def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
              dictionary: dict[str, str], source: str, duration: float, min_confidence: float,
              pending: PendingLoop, band: float | None):
     """`align`'s search: the phones, word times, words that took espeak-ng's pronunciation, the
-    checks' findings (``band``: where the recording's band ends, Hz, or None) and, for a short
-    line, its phones aligned again with every senone scored (else None)."""
+    checks' findings (``band``: where the recording's band ends, Hz, or None), for a short line
+    its phones aligned again with every senone scored (else None), and `passes_up_to`."""
     aligned, oov = _align_words(pcm, words, dictionary, PAUSE_PROBS[0], source, duration)
     phones, word_times = _phones(aligned, owner)
     used = PAUSE_PROBS[0]
@@ -292,7 +296,7 @@ def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
     loop = pending()
     phones = rate_words(phones, loop)
     return (phones, word_times, oov, findings(phones, x, min_confidence, loop, band, all_senones),
-            all_senones)
+            all_senones, passes_up_to(phones, loop, all_senones))
 
 
 def _align_words(pcm: bytes, words: list[str], dictionary: dict[str, str],

@@ -39,9 +39,31 @@ def resample(x: np.ndarray, sr: int, target: int) -> np.ndarray:
     return soxr.resample(x, int(sr), int(target), quality="HQ")
 
 
+#: Float samples may overshoot full scale a little (a mix, a filter's ringing) but not this much.
+FLOAT_PEAK = 4.0
+
+
+def as_float(data: np.ndarray) -> np.ndarray:
+    """Samples as float64 in [-1, 1]: integer PCM (int16 from `say`, a WAV read as integers) is
+    scaled by its type's full scale. Raises `ValueError` for float samples far outside [-1, 1],
+    which are integer PCM cast to float: clipped to [-1, 1] they would align as noise."""
+    data = np.asarray(data)
+    if np.issubdtype(data.dtype, np.integer):
+        info = np.iinfo(data.dtype)
+        return (data.astype(np.float64) - (info.max + 1 + info.min) / 2) / ((info.max - info.min + 1) / 2)
+    x = np.asarray(data, dtype=np.float64)
+    peak = float(np.max(np.abs(x))) if x.size else 0.0
+    if peak > FLOAT_PEAK:
+        raise ValueError(f"float samples peak at {peak:g}: expected [-1, 1] (integer PCM? pass its "
+                         "integer array, or divide by its full scale)")
+    return x
+
+
 def to_mono(data: np.ndarray, sr: int, target: int = 16000) -> np.ndarray:
-    """Mix channels down and resample to ``target`` Hz (`resample`). float64."""
-    x = data.mean(axis=1) if data.ndim == 2 else np.asarray(data, dtype=np.float64)
+    """Mix channels down and resample to ``target`` Hz (`resample`). float64 in [-1, 1]
+    (`as_float`: integer PCM is scaled)."""
+    x = as_float(data)
+    x = x.mean(axis=1) if x.ndim == 2 else x
     return resample(x, sr, target)
 
 

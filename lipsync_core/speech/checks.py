@@ -240,6 +240,14 @@ def merged(lines: list[str]) -> list[str]:
             for subject, ev in out.items()]
 
 
+def mean_confidence(phones: list[AlignedPhone]) -> float:
+    """The words' mean confidence (geometric, 0-1; 1 for a line without rated words), which
+    ``--min-confidence`` bounds."""
+    conf = {p.word_index: p.confidence for p in phones
+            if p.word_index is not None and p.confidence is not None}
+    return float(np.exp(np.mean(np.log(np.maximum(list(conf.values()), 1e-9))))) if conf else 1.0
+
+
 def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDENCE,
                 loop: list[LoopPhone] | None = None) -> list[str]:
     """What in an alignment the audio does not support, one line each (times in s): a transcript
@@ -257,7 +265,7 @@ def implausible(phones: list[AlignedPhone], min_confidence: float = MIN_CONFIDEN
     gop = {i: _frame_mean([(p.gop, p.end - p.start) for p in ps]) for i, ps in words.items()}
     median = statistics.median(gop.values())
     conf = {i: ps[0].confidence for i, ps in words.items() if ps[0].confidence is not None}
-    mean_conf = float(np.exp(np.mean(np.log(np.maximum(list(conf.values()), 1e-9))))) if conf else 1.0
+    mean_conf = mean_confidence(phones)
 
     def named(ids):
         return ", ".join(f"{words[i][0].word!r} {words[i][0].start:.2f}-{words[i][-1].end:.2f} s "
@@ -469,6 +477,19 @@ def short_line(all_senones: list[AlignedPhone], loop: list[LoopPhone],
     return [f"the line does not fit the audio: scored against every senone, its phones fit {-fit:.0f} "
             f"per frame worse than a free phone decode (limit {-limit:.0f} for lines of "
             f"{SHORT_LINE[0]} words or fewer at --min-confidence {min_confidence:g})"]
+
+
+def passes_up_to(phones: list[AlignedPhone], loop: list[LoopPhone],
+                 all_senones: list[AlignedPhone] | None = None) -> float:
+    """The highest ``--min-confidence`` (0-1) at which the two rules it sets pass the alignment:
+    the words' `mean_confidence` and, for a short line aligned again with every senone scored
+    (``all_senones``), `short_line` (whose fit, as exp(fit / (SHORT_LINE[1] * GOP_SCALE)), must
+    reach the setting). The other findings do not depend on the setting."""
+    limit = mean_confidence(phones)
+    fit = all_senone_fit(all_senones, loop) if all_senones is not None else None
+    if fit is not None:
+        limit = min(limit, math.exp(fit / (SHORT_LINE[1] * GOP_SCALE)))
+    return limit
 
 
 def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,

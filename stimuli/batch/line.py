@@ -48,6 +48,10 @@ class Job:
     size: str = "640x360"
     character: str | None = None
     plots: str = "all"              # all, flagged (lines with a QA flag) or none
+    min_confidence: float = 0.5     # the aligner's --min-confidence
+    keep_doubtful: bool = False     # keep an alignment the checks doubt, flagged (--force)
+    pronunciations: dict[str, str] | None = None  # [batch] dict's, for the aligner
+    calibrate: bool = False         # only align, for `lipsync batch --calibrate` (`_calibrate`)
 
 
 @dataclass
@@ -125,13 +129,18 @@ def _work(job: Job, tmp: Path) -> Result:
                 raise InputError(f"recordings align in English only (pocketsphinx en-us); language is "
                                  f"{job.language!r}: give hand-corrected tags instead")
             from lipsync_core.speech.align import align_file
+            from lipsync_core.speech.checks import mean_confidence
 
-            result = align_file(wav, job.text, None, visemes)
+            result = align_file(wav, job.text, job.pronunciations, visemes, job.min_confidence,
+                                job.keep_doubtful)
             tags = result.tags
             speech = [p for p in result.phones if p.phoneme != "SIL"]
             squeezed = sum(1 for p in speech if p.end - p.start <= 0.030 + 1e-9) / max(len(speech), 1)
             alignment = {"source": "aligned (pocketsphinx)", "oov": dict(result.oov),
-                         "squeezed_share": round(squeezed, 4), "words": len(result.words)}
+                         "squeezed_share": round(squeezed, 4), "words": len(result.words),
+                         "confidence": round(mean_confidence(result.phones), 4),
+                         "passes_up_to": round(result.passes_up_to, 4),
+                         "min_confidence": job.min_confidence, "doubtful": list(result.flagged)}
     write_tags(out / f"{job.id}.tags.json", tags)
     opts = SolverOptions(max_velocity=job.velocity, velocity_mode=job.velocity_mode)
     clip = animate(tags, job.method, visemes, opts)
@@ -197,7 +206,28 @@ def _qa(metrics: dict, clip) -> tuple[dict, list[str]]:
         flags.append("pronounced by rules: " + " ".join(sorted(a["oov"])))
     if a.get("squeezed_share", 0) > SQUEEZED_SHARE:
         flags.append(f"alignment doubtful: {a['squeezed_share']:.0%} of phones at the 30 ms minimum")
+    flags += [f"kept though doubtful: {finding}" for finding in a.get("doubtful", [])]
+    if "confidence" in a:
+        summary["confidence"] = a["confidence"]
     return summary, flags
+
+
+def _calibrate(job: Job, tmp: Path) -> Result:
+    """A known-good recording's alignment at every setting: its summary holds `passes_up_to` (the
+    highest min_confidence it passes) and ``refused_by``, what refuses it whatever the setting."""
+    if job.audio is None or job.tags is not None or not _english(job.language):
+        return Result(job.id, "skipped", "only English recordings without hand-corrected tags are aligned")
+    from lipsync_core.speech.align import align_file
+
+    wav = tmp / (job.audio_name or f"input{job.audio_suffix}")
+    wav.write_bytes(job.audio)
+    result = align_file(wav, job.text, job.pronunciations, None, min_confidence=0.0, force=True)
+    return Result(job.id, "ok", summary={"passes_up_to": round(result.passes_up_to, 4),
+                                         "refused_by": list(result.flagged)})
+
+
+#: align's hint names the command's flag; a batch keeps a doubtful alignment by its column
+_KEEP_HINT = ("--force keeps the alignment, flagged", 'doubtful = "keep" keeps the alignment, flagged')
 
 
 def process(job: Job) -> Result:
@@ -205,9 +235,10 @@ def process(job: Job) -> Result:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="lipsync-batch-") as tmp:
         try:
-            res = _work(job, Path(tmp))
+            res = (_calibrate if job.calibrate else _work)(job, Path(tmp))
         except InputError as e:
-            res = Result(job.id, "failed", e.message if not e.where else f"{e.where}: {e.message}")
+            res = Result(job.id, "failed", (e.message if not e.where else f"{e.where}: {e.message}")
+                         .replace(*_KEEP_HINT))
         except Exception as e:  # noqa: BLE001 - one line's crash must not stop the batch
             res = Result(job.id, "failed", f"{type(e).__name__}: {e}")
         if res.reason:

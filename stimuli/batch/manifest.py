@@ -6,8 +6,14 @@ when there is no audio), ``audio`` (a WAV, FLAC or OGG; relative paths from the 
 folder), and optional ``tags`` (hand-corrected tags for that audio), ``language`` (``en``;
 another language only for synthesized lines, as an espeak-ng voice), ``method``, ``velocity``
 (max articulator speed, travel per second; ``inf`` for none), ``character`` (a glb for the glb
-export) and ``exports`` (any of clip, csv, glb, livelink, mp4, separated by ``;``, ``,`` or
-spaces). The defaults file is ``MANIFEST.toml`` or ``batch.toml`` in the manifest's folder.
+export), ``exports`` (any of clip, csv, glb, livelink, mp4, separated by ``;``, ``,`` or
+spaces) and, for recordings the aligner checks, ``speaker`` (a name, for ``[speakers.NAME]``
+settings and ``lipsync batch --calibrate``), ``min_confidence`` (0-1, the aligner's
+``--min-confidence``) and ``doubtful`` (``fail``, or ``keep`` an alignment the checks doubt,
+flagged). The defaults file is ``MANIFEST.toml`` or ``batch.toml`` in the manifest's folder: a
+``[batch]`` table (a default for each optional column, the run's settings, and ``dict``, a
+CMU-format pronunciations file for every aligned line) and ``[speakers.NAME]`` tables
+(``min_confidence``).
 
 A manifest that cannot be read as a whole (not CSV or JSON lines, no ``id`` or ``text`` column, a
 duplicated id, a bad defaults file) is an `InputError` naming the file, line and column; a row
@@ -27,15 +33,21 @@ from pathlib import Path
 
 from lipsync_core.errors import InputError
 from lipsync_core.methods import METHODS
-from lipsync_core.tomlkeys import check_keys
+from lipsync_core.speech.checks import MIN_CONFIDENCE
+from lipsync_core.tomlkeys import ANY, check_keys
 
 EXPORTS = ("clip", "csv", "glb", "livelink", "mp4")
-COLUMNS = ("id", "text", "audio", "tags", "language", "method", "velocity", "character", "exports")
+COLUMNS = ("id", "text", "audio", "tags", "language", "method", "velocity", "character", "exports",
+           "speaker", "min_confidence", "doubtful")
 #: The [batch] table's keys: a default for each optional column, and the run's settings.
 DEFAULTS = {"method": "constraint", "velocity": 5.0, "velocity_mode": "contact", "exports": "clip",
             "language": "en", "character": None, "fps": 60.0, "engine": "espeak", "voice": None,
-            "size": "640x360", "plots": "all"}
-BATCH_KEYS = {"batch": dict.fromkeys(DEFAULTS)}
+            "size": "640x360", "plots": "all", "min_confidence": MIN_CONFIDENCE, "doubtful": "fail",
+            "dict": None}
+#: What a speaker's table may set (its lines' column values still win).
+SPEAKER_KEYS = ("min_confidence",)
+BATCH_KEYS = {"batch": dict.fromkeys(DEFAULTS), "speakers": {ANY: dict.fromkeys(SPEAKER_KEYS)}}
+DOUBTFUL = ("fail", "keep")
 _ID = re.compile(r"[A-Za-z0-9_.-]{1,100}")
 
 
@@ -53,6 +65,9 @@ class Line:
     velocity: float = 5.0
     character: Path | None = None
     exports: tuple[str, ...] = ("clip",)
+    speaker: str | None = None
+    min_confidence: float = MIN_CONFIDENCE
+    doubtful: str = "fail"        # or "keep": an alignment the checks doubt is kept, flagged
     error: str | None = None      # "line N column C: what was wrong"
 
 
@@ -76,8 +91,50 @@ def _defaults(manifest: Path) -> dict:
             if isinstance(fps, bool) or not isinstance(fps, int | float) or not 1 <= fps <= 1000:
                 raise InputError(f"expected frames per second from 1 to 1000, got {fps!r}", str(candidate),
                                  "batch.fps")
+            if d["doubtful"] not in DOUBTFUL:
+                raise InputError(f"expected one of {', '.join(DOUBTFUL)}, got {d['doubtful']!r}",
+                                 str(candidate), "batch.doubtful")
+            for where, value in [("batch.min_confidence", d["min_confidence"])] + [
+                    (f"speakers.{name}.min_confidence", t["min_confidence"])
+                    for name, t in raw.get("speakers", {}).items() if "min_confidence" in t]:
+                if _confidence(value) is None:
+                    raise InputError(f"expected a number from 0 to 1, got {value!r}", str(candidate), where)
+            d["speakers"] = raw.get("speakers", {})
+            d["pronunciations"] = _pronunciations(d["dict"], candidate)
             return d
-    return dict(DEFAULTS)
+    return {**DEFAULTS, "speakers": {}, "pronunciations": None}
+
+
+def _confidence(value) -> float | None:
+    """A ``--min-confidence`` from a TOML value or a cell, or None when it is not one (0-1)."""
+    if isinstance(value, bool):
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if 0.0 <= v <= 1.0 else None
+
+
+def _pronunciations(value, defaults: Path) -> dict[str, str] | None:
+    """``[batch] dict``'s pronunciations (a CMU-format file, relative to the defaults file)."""
+    if value is None:
+        return None
+    from lipsync_core.speech.align import parse_dictionary
+
+    if not isinstance(value, str) or not value.strip():
+        raise InputError(f"expected the path of a pronunciations file, got {value!r}", str(defaults),
+                         "batch.dict")
+    path = Path(value) if Path(value).is_absolute() else defaults.parent / value
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise InputError(f"cannot read the pronunciations file {value} ({e.strerror})", str(defaults),
+                         "batch.dict") from None
+    except UnicodeDecodeError:
+        raise InputError(f"the pronunciations file {value} is not UTF-8 text", str(defaults),
+                         "batch.dict") from None
+    return parse_dictionary(text, str(path))
 
 
 def _rows(manifest: Path) -> list[tuple[int, dict]]:
@@ -169,6 +226,16 @@ def _check_line(n: int, row: dict, base: Path, d: dict) -> Line:
     if wrong or not names:
         return bad("exports", f"expected some of {', '.join(EXPORTS)}, got {exports!r}")
     line.exports = tuple(e for e in EXPORTS if e in names)
+    line.speaker = str(row.get("speaker") or "").strip() or None
+    speaker = d["speakers"].get(line.speaker, {}) if line.speaker else {}
+    cell = row.get("min_confidence", "")
+    value = speaker.get("min_confidence", d["min_confidence"]) if cell in ("", None) else cell
+    if _confidence(value) is None:
+        return bad("min_confidence", f"expected a number from 0 to 1, got {value!r}")
+    line.min_confidence = _confidence(value)
+    line.doubtful = str(row.get("doubtful") or d["doubtful"]).strip()
+    if line.doubtful not in DOUBTFUL:
+        return bad("doubtful", f"expected one of {', '.join(DOUBTFUL)}, got {line.doubtful!r}")
     return line
 
 

@@ -10,7 +10,8 @@ from pathlib import Path
 
 from lipsync_core.fileio import write_atomic
 
-COLUMNS = ("id", "line", "status", "reason", "duration", "seconds", "method", "exports", "constraints",
+COLUMNS = ("id", "line", "status", "reason", "duration", "seconds", "speaker", "confidence", "method",
+           "exports", "constraints",
            "bilabial_sealed", "labiodental_tucked", "vowel_sealed_midpoint", "velocity_limited_spans",
            "flags", "plot")
 
@@ -23,6 +24,7 @@ def rows(outcomes: list) -> list[dict]:
         out.append({
             "id": o.line.id, "line": o.line.row, "status": o.status, "reason": o.reason or "",
             "duration": s.get("duration", ""), "seconds": "" if o.seconds is None else f"{o.seconds:.2f}",
+            "speaker": o.line.speaker or "", "confidence": s.get("confidence", ""),
             "method": o.line.method, "exports": " ".join(o.line.exports),
             "constraints": s.get("constraints", ""), "bilabial_sealed": s.get("bilabial_sealed", ""),
             "labiodental_tucked": s.get("labiodental_tucked", ""),

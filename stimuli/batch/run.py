@@ -50,7 +50,8 @@ def _sha(data: bytes) -> str:
 def line_key(line: Line, defaults: dict, code: str) -> str:
     """The hash of everything a line's outputs are made from."""
     parts = {"code": code, "text": line.text, "language": line.language, "method": line.method,
-             "velocity": line.velocity, "exports": line.exports,
+             "velocity": line.velocity, "exports": line.exports, "min_confidence": line.min_confidence,
+             "doubtful": line.doubtful, "pronunciations": defaults["pronunciations"],
              **{k: defaults[k] for k in ("velocity_mode", "fps", "engine", "voice", "size", "plots")}}
     for name in ("audio", "tags", "character"):
         path = getattr(line, name)
@@ -73,7 +74,8 @@ def up_to_date(folder: Path, key: str) -> dict | None:
     return rec
 
 
-def _job(line: Line, defaults: dict) -> Job:
+def line_job(line: Line, defaults: dict) -> Job:
+    """The picklable work for ``line`` under the run's ``defaults`` (its files read as bytes)."""
     return Job(id=line.id, text=line.text,
                audio=line.audio.read_bytes() if line.audio else None,
                audio_suffix=line.audio.suffix.lower() if line.audio else ".wav",
@@ -83,7 +85,8 @@ def _job(line: Line, defaults: dict) -> Job:
                language=line.language, method=line.method, velocity=line.velocity,
                velocity_mode=defaults["velocity_mode"], exports=line.exports, fps=float(defaults["fps"]),
                engine=defaults["engine"], voice=defaults["voice"], size=defaults["size"],
-               plots=defaults["plots"],
+               plots=defaults["plots"], min_confidence=line.min_confidence,
+               keep_doubtful=line.doubtful == "keep", pronunciations=defaults["pronunciations"],
                character=str(line.character) if line.character else None)
 
 
@@ -104,7 +107,7 @@ def _store(folder: Path, key: str, res: Result) -> None:
     write_atomic(folder / RESULT, json.dumps(rec, indent=1, sort_keys=True) + "\n")
 
 
-class _LocalPool:
+class LocalPool:
     """A process pool that survives a worker killed mid-line: the pool is rebuilt and the lines
     it held are sent again (a line that kills its worker three times fails)."""
 
@@ -163,7 +166,7 @@ class _LocalPool:
             self.pool.shutdown(wait=False, cancel_futures=True)
 
 
-class _DaskPool:
+class DaskPool:
     """The same lines on a Dask distributed cluster; results come back here to be written."""
 
     def __init__(self, address: str):
@@ -243,10 +246,10 @@ def run_batch(manifest: str | Path, out: str | Path, jobs: int | None = None, sc
     tick(done, total, f"{failed} failed, {total - done} to do")
     keys = {line.id: key for line, key in todo}
     by_id = {line.id: line for line, _ in todo}
-    pool = (_DaskPool(scheduler) if scheduler else _LocalPool(jobs or os.cpu_count() or 1)) if todo else None
+    pool = (DaskPool(scheduler) if scheduler else LocalPool(jobs or os.cpu_count() or 1)) if todo else None
     try:
         if pool:
-            for job, res in pool.run(_job(line, defaults) for line, _ in todo):
+            for job, res in pool.run(line_job(line, defaults) for line, _ in todo):
                 _store(out / job.id, keys[job.id], res)
                 outcomes[job.id] = Outcome(by_id[job.id], res.status, res.reason, res.summary, res.flags,
                                            sorted(res.files), res.seconds, res.peak_rss_mb)
