@@ -153,6 +153,7 @@ def cmd_batch(args) -> int:
 
 def _calibrate(args) -> int:
     """`lipsync batch --calibrate`: the speakers' suggested min_confidence, printed and written."""
+    from lipsync_core.speech.calibration import hundredths
     from stimuli.batch.calibrate import calibrate, write_calibration
 
     try:
@@ -169,7 +170,8 @@ def _calibrate(args) -> int:
         if s is None:
             print(f"{name[:20]:20} {len(who.known):5d} {len(who.refused):7d}  no suggestion: {who.problem}")
             continue
-        print(f"{name[:20]:20} {s.lines:5d} {len(who.refused):7d} {s.lowest:6.2f} {s.bound:6.2f} "
+        print(f"{name[:20]:20} {s.lines:5d} {len(who.refused):7d} {hundredths(s.lowest):6.2f} "
+              f"{hundredths(s.bound):6.2f} "
               f"{s.min_confidence:9.2f}" + (f"  (the default refuses {s.refused_by_default} of these "
                                              "known-good lines: wrong transcripts pass more easily)"
                                              if s.refused_by_default else ""))

@@ -74,5 +74,10 @@ def suggest_min_confidence(limits: Sequence[float], coverage: float = COVERAGE,
     lowest = min(limits)
     refused = sum(v < default for v in limits)
     setting = min(bound, lowest) if refused else max(default, min(bound, lowest))
-    # two decimals, rounded down, so that printing it cannot raise it above a line's limit
-    return Suggestion(len(limits), lowest, bound, math.floor(setting * 100 + 1e-9) / 100, refused)
+    return Suggestion(len(limits), lowest, bound, hundredths(setting), refused)
+
+
+def hundredths(value: float) -> float:
+    """``value`` rounded down to two decimals, as settings are written and shown: rounded up, a
+    suggestion could refuse the line it rests on."""
+    return math.floor(value * 100 + 1e-9) / 100

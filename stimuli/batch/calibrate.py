@@ -21,7 +21,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from lipsync_core.fileio import write_atomic
-from lipsync_core.speech.calibration import ENOUGH_LINES, MIN_LINES, Suggestion, suggest_min_confidence
+from lipsync_core.speech.calibration import (
+    ENOUGH_LINES,
+    MIN_LINES,
+    Suggestion,
+    hundredths,
+    suggest_min_confidence,
+)
 from stimuli.batch.manifest import Line, read_manifest
 from stimuli.batch.run import DaskPool, LocalPool, line_job
 
@@ -105,7 +111,8 @@ def calibration_toml(speakers: list[Speaker], manifest: str) -> str:
         if s is None:
             out += [f"# {header}: no suggestion: {who.problem}", ""]
             continue
-        note = (f"{s.lines} lines, lowest {s.lowest:.2f}, tolerance bound {s.bound:.2f}"
+        note = (f"{s.lines} lines, lowest {hundredths(s.lowest):.2f}, "
+                f"tolerance bound {hundredths(s.bound):.2f}"
                 + (f"; the default refuses {s.refused_by_default} of them" if s.refused_by_default else "")
                 + (f"; fewer than {ENOUGH_LINES} lines: a wide bound" if s.lines < ENOUGH_LINES else ""))
         out += [header, f"min_confidence = {s.min_confidence:.2f}  # {note}", ""]
