@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lipsync_core.errors import InputError
+from lipsync_core.speech.checks import MIN_CONFIDENCE
 
 #: A line is flagged when more of its phones than this sit at the aligner's 30 ms minimum.
 SQUEEZED_SHARE = 0.15
@@ -48,7 +49,7 @@ class Job:
     size: str = "640x360"
     character: str | None = None
     plots: str = "all"              # all, flagged (lines with a QA flag) or none
-    min_confidence: float = 0.5     # the aligner's --min-confidence
+    min_confidence: float = MIN_CONFIDENCE  # the aligner's --min-confidence
     keep_doubtful: bool = False     # keep an alignment the checks doubt, flagged (--force)
     pronunciations: dict[str, str] | None = None  # [batch] dict's, for the aligner
     calibrate: bool = False         # only align, for `lipsync batch --calibrate` (`_calibrate`)
