@@ -73,12 +73,12 @@ def test_a_runs_pronunciations_reach_every_aligned_line(tmp_path, takes):
 
 
 @pytest.mark.parametrize("toml, needle", [
-    ('[batch]\nmin_confidence = 2\n', "", "lines.toml: batch.min_confidence: expected a number from 0 to 1"),
-    ('[speakers.ann]\nmin_confidence = "high"\n', "", "speakers.ann.min_confidence: expected a number"),
-    ('[speakers.ann]\nvelocity = 3\n', "", "speakers.ann.velocity"),
-    ('[batch]\ndoubtful = "maybe"\n', "", "batch.doubtful: expected one of fail, keep"),
-    ('[batch]\ndict = "missing.dict"\n', "", "batch.dict: cannot read the pronunciations file missing.dict"),
-    ('[batch]\ndict = "bad.dict"\n', "", "bad.dict: line 2: unknown ARPAbet phoneme(s) QQ"),
+    ('[batch]\nmin_confidence = 2\n', "lines.toml: batch.min_confidence: expected a number from 0 to 1"),
+    ('[speakers.ann]\nmin_confidence = "high"\n', "speakers.ann.min_confidence: expected a number"),
+    ('[speakers.ann]\nvelocity = 3\n', "speakers.ann.velocity"),
+    ('[batch]\ndoubtful = "maybe"\n', "batch.doubtful: expected one of fail, keep"),
+    ('[batch]\ndict = "missing.dict"\n', "batch.dict: cannot read the pronunciations file missing.dict"),
+    ('[batch]\ndict = "bad.dict"\n', "bad.dict: line 2: unknown ARPAbet phoneme(s) QQ"),
 ])
 def test_bad_settings_exit_2_naming_file_and_key(tmp_path, toml, needle):
     (tmp_path / "bad.dict").write_text("ok  OW K EY\nzork  Z QQ R K\n")
