@@ -162,6 +162,10 @@ def _calibrate(args) -> int:
     except KeyboardInterrupt:
         print("lipsync batch --calibrate: interrupted; nothing written", file=sys.stderr)
         return 130
+    if not speakers:
+        print(f"lipsync batch --calibrate: {args.manifest} has no recordings to align (lines with an "
+              "audio column and no hand-corrected tags); nothing written", file=sys.stderr)
+        return 1
     write_calibration(args.output, speakers, skipped, Path(args.manifest).name)
     print(f"{'speaker':20} {'lines':>5} {'refused':>7} {'lowest':>6} {'bound':>6} {'suggested':>9}")
     for who in speakers:
@@ -184,7 +188,7 @@ def _calibrate(args) -> int:
               file=sys.stderr)
     print(f"wrote {args.output}/calibration.toml (copy its tables into the defaults file) and "
           "calibration.csv", file=sys.stderr)
-    return 0 if all(who.suggestion for who in speakers) and speakers else 1
+    return 0 if all(who.suggestion for who in speakers) else 1
 
 
 def register(commands) -> None:

@@ -128,3 +128,8 @@ def test_calibrate_suggests_what_passes_its_own_lines_and_a_batch_takes_it(tmp_p
     got = report(tmp_path / "out")
     assert all(got[k]["status"] == "ok" for k in [f"k{i}" for i in range(6)] + ["short", "z", "said"]), r.stderr
     assert got["misread"]["status"] == "failed"
+    # a manifest with nothing to align says so and writes nothing
+    said = tmp_path / "said.csv"
+    said.write_text('id,text\nsaid,"Hello there."\n')
+    r = batch(said, "-o", tmp_path / "cal2", "--calibrate")
+    assert r.returncode == 1 and "no recordings to align" in r.stderr and not (tmp_path / "cal2").exists()
