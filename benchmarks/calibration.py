@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from confidence import KINDS, passes_up_to  # noqa: E402
+from confidence import KINDS, passes_up_to, refused  # noqa: E402
 
 from lipsync_core.speech.calibration import MIN_LINES, suggest_min_confidence  # noqa: E402
 from lipsync_core.speech.checks import MIN_CONFIDENCE  # noqa: E402
@@ -53,8 +53,8 @@ def cross_validate(rows: list[dict], default: float = MIN_CONFIDENCE) -> tuple[d
                     continue
                 counts[(part, "cases", r["kind"])] += 1
                 for name, t in (("default", default), ("calibrated", setting)):
-                    refused = bool(r["failed"] or r["other"]) or passes_up_to(r) < t
-                    counts[(part, name, r["kind"])] += refused if r["kind"] == "right" else not refused
+                    no = refused(r, t)
+                    counts[(part, name, r["kind"])] += no if r["kind"] == "right" else not no
     return counts, suggestions
 
 

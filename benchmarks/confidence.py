@@ -220,16 +220,13 @@ def loop_fit(p, scores, loop) -> tuple[float | None, int]:
 def passes_up_to(row: dict) -> float:
     """`checks.passes_up_to` of a row: the highest ``--min-confidence`` its words' mean confidence
     and, for a short line, its ``all_senone_fit`` pass (0 where ``other`` refuses it anyway)."""
-    from lipsync_core.speech.checks import GOP_SCALE, SHORT_LINE
+    from lipsync_core.speech.checks import setting_limit
 
     if row["failed"] or row["other"]:
         return 0.0
     conf = row["confidence"]
-    limit = float(np.exp(np.mean(np.log(np.maximum(conf, 1e-9))))) if conf else 1.0
-    fit = row.get("all_senone_fit")
-    if fit is not None:
-        limit = min(limit, float(np.exp(fit / (SHORT_LINE[1] * GOP_SCALE))))
-    return limit
+    return setting_limit(float(np.exp(np.mean(np.log(np.maximum(conf, 1e-9))))) if conf else 1.0,
+                         row.get("all_senone_fit"))
 
 
 def refused(row: dict, threshold: float) -> bool:

@@ -485,11 +485,14 @@ def passes_up_to(phones: list[AlignedPhone], loop: list[LoopPhone],
     the words' `mean_confidence` and, for a short line aligned again with every senone scored
     (``all_senones``), `short_line` (whose fit, as exp(fit / (SHORT_LINE[1] * GOP_SCALE)), must
     reach the setting). The other findings do not depend on the setting."""
-    limit = mean_confidence(phones)
-    fit = all_senone_fit(all_senones, loop) if all_senones is not None else None
-    if fit is not None:
-        limit = min(limit, math.exp(fit / (SHORT_LINE[1] * GOP_SCALE)))
-    return limit
+    return setting_limit(mean_confidence(phones),
+                         all_senone_fit(all_senones, loop) if all_senones is not None else None)
+
+
+def setting_limit(mean_conf: float, fit: float | None) -> float:
+    """`passes_up_to` from its two parts: the words' mean confidence (0-1) and a short line's
+    `all_senone_fit` (LLR per frame; None for a longer line)."""
+    return mean_conf if fit is None else min(mean_conf, math.exp(fit / (SHORT_LINE[1] * GOP_SCALE)))
 
 
 def findings(phones: list[AlignedPhone], x: np.ndarray, min_confidence: float = MIN_CONFIDENCE,

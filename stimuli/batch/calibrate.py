@@ -28,6 +28,7 @@ from lipsync_core.speech.calibration import (
     hundredths,
     suggest_min_confidence,
 )
+from stimuli.batch.line import english
 from stimuli.batch.manifest import Line, read_manifest
 from stimuli.batch.run import DaskPool, LocalPool, line_job
 
@@ -59,6 +60,8 @@ def calibrate(manifest: str | Path, jobs: int | None = None, scheduler: str | No
             skipped.append((line, line.error))
         elif line.audio is None or line.tags is not None:
             skipped.append((line, "no recording to align" if line.audio is None else "hand-corrected tags"))
+        elif not english(line.language):
+            skipped.append((line, "recordings align in English only (pocketsphinx en-us)"))
         else:
             todo.append(line)
     by_id = {line.id: line for line in todo}
@@ -73,9 +76,7 @@ def calibrate(manifest: str | Path, jobs: int | None = None, scheduler: str | No
         for n, (job, res) in enumerate(pool.run(jobs_), 1):
             line = by_id[job.id]
             who = speakers[line.speaker]
-            if res.status == "skipped":
-                skipped.append((line, res.reason or ""))
-            elif res.status != "ok":
+            if res.status != "ok":
                 who.refused.append((line, res.reason or "failed"))
             elif res.summary["refused_by"]:
                 who.refused.append((line, "; ".join(res.summary["refused_by"])))

@@ -67,13 +67,14 @@ class Result:
     peak_rss_mb: float = 0.0
 
 
-def _english(language: str) -> bool:
+def english(language: str) -> bool:
+    """Whether ``language`` names English, the one language recordings align in (pocketsphinx)."""
     return language.lower() in ("en", "en-us", "en-gb", "english")
 
 
 def _synthesize(job: Job, tmp: Path) -> tuple[Path, Path]:
     wav, tags = tmp / f"{job.id}.wav", tmp / f"{job.id}.tags.json"
-    voice = job.voice or ("slt" if job.engine == "festival" else "en-us" if _english(job.language)
+    voice = job.voice or ("slt" if job.engine == "festival" else "en-us" if english(job.language)
                           else job.language)
     cmd = [sys.executable, "-m", "lipsync_core.cli", "say", job.text, "-o", str(wav), "--tags", str(tags),
            "--engine", job.engine, "--voice", voice]
@@ -126,7 +127,7 @@ def _work(job: Job, tmp: Path) -> Result:
             tags = read_tags(src, visemes)
             alignment = {"source": "hand-corrected tags"}
         else:
-            if not _english(job.language):
+            if not english(job.language):
                 raise InputError(f"recordings align in English only (pocketsphinx en-us); language is "
                                  f"{job.language!r}: give hand-corrected tags instead")
             from lipsync_core.speech.align import align_file
@@ -216,8 +217,6 @@ def _qa(metrics: dict, clip) -> tuple[dict, list[str]]:
 def _calibrate(job: Job, tmp: Path) -> Result:
     """A known-good recording's alignment at every setting: its summary holds `passes_up_to` (the
     highest min_confidence it passes) and ``refused_by``, what refuses it whatever the setting."""
-    if job.audio is None or job.tags is not None or not _english(job.language):
-        return Result(job.id, "skipped", "only English recordings without hand-corrected tags are aligned")
     from lipsync_core.speech.align import align_file
 
     wav = tmp / (job.audio_name or f"input{job.audio_suffix}")
