@@ -217,23 +217,15 @@ def _load_data_folder(folder: Path) -> StudyData:
     import tempfile
 
     from study_app.export import write_export
-    from study_app.protocol import load_protocol
-    from study_app.sessions import Study
-    from study_app.store import Store
+    from study_app.folder import open_study
 
-    cfg_path = folder / "study.json"
-    if not cfg_path.exists():
-        raise InputError("a study.sqlite without study.json (the server writes it at start)", str(folder))
-    cfg = json.loads(cfg_path.read_text())
-    store = Store(folder)
+    study = open_study(folder)  # read-only, scored by the protocol each participant was given
     try:
-        study = Study(load_protocol(cfg["protocol"]), store, [tuple(c) for c in cfg["conditions"]],
-                      cfg.get("stimuli_sha256"))
         with tempfile.TemporaryDirectory() as tmp:
             write_export(study, tmp)
             return load_export(tmp)
     finally:
-        store.close()
+        study.store.close()
 
 
 def _exclude(d: StudyData) -> None:

@@ -11,10 +11,13 @@ from fastapi.responses import FileResponse, RedirectResponse, Response
 DIST = Path(__file__).parent / "web" / "dist"
 
 
-def serve_bundle(app: FastAPI, prefix: str, page: str, what: str) -> None:
+def serve_bundle(app: FastAPI, prefix: str, page: str, what: str,
+                 names: tuple[str, ...] | None = None) -> None:
     """``/`` redirects to ``/prefix/``, which serves ``page``; ``/prefix/NAME`` serves a file of
-    the bundle. ``what`` names the page in the error when the bundle is not built."""
-    files = {p.name: p for p in DIST.iterdir() if p.is_file()} if DIST.is_dir() else {}
+    the bundle (of ``names`` only, when given). ``what`` names the page in the error when the
+    bundle is not built."""
+    files = {p.name: p for p in DIST.iterdir() if p.is_file() and (names is None or p.name in names)} \
+        if DIST.is_dir() else {}
     no_cache = {"Cache-Control": "no-cache"}
 
     @app.get("/", include_in_schema=False)

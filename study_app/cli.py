@@ -55,8 +55,11 @@ def check_port(host: str, port: int) -> None:
 
 
 def cmd_study_serve(args) -> int:
+    import socket
+
     import uvicorn
 
+    from study_app.folder import FolderLock, check_folder
     from study_app.server import create_app
 
     if args.host not in ("127.0.0.1", "localhost", "::1") and not args.tls:
@@ -64,18 +67,21 @@ def cmd_study_serve(args) -> int:
                          "for a Quest over USB use `adb reverse tcp:PORT tcp:PORT` and 127.0.0.1",
                          "--host")
     check_port(args.host, args.port)  # before anything is made or announced
-    app = create_app(args.data, args.stimuli, args.protocol, args.experimenter_token)
+    scheme = "https" if args.tls else "http"
+    base = f"{scheme}://{args.host}:{args.port}"
+    lock = FolderLock(check_folder(args.data), base)  # one server per data folder, for its life
+    # The names a browser may reach this server by (any IP address too): a page under another
+    # name (DNS rebinding) is refused.
+    hosts = [args.host, "localhost", socket.gethostname(), *(args.tls_name or [])]
+    app = create_app(args.data, args.stimuli, args.protocol, args.experimenter_token, allowed_hosts=hosts)
     tls = {}
-    scheme = "http"
     if args.tls:
         from study_app.tls import self_signed
 
         names = [args.host, "localhost", "127.0.0.1", *(args.tls_name or [])]
         cert, key = self_signed(args.data, names)
         tls = {"ssl_certfile": str(cert), "ssl_keyfile": str(key)}
-        scheme = "https"
         print(f"TLS: self-signed certificate {cert} (accept it once in the headset's browser)")
-    base = f"{scheme}://{args.host}:{args.port}"
     print(f"study server on {base}/  dashboard: {base}/dashboard  "
           f"experimenter token: {app.state.experimenter_token}", flush=True)
     if args.demo_participant:
@@ -88,23 +94,24 @@ def cmd_study_serve(args) -> int:
               f"    over the network: serve with --tls --host 0.0.0.0 and open "
               f"https://<this machine>:{args.port}/study/#token={p['token']}\n"
               f"  Ctrl-C stops the server; answers are in {args.data}/study.sqlite", flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning", **tls)
+    try:
+        uvicorn.run(app, host=args.host, port=args.port, log_level="warning", **tls)
+    finally:
+        lock.release()
     return 0
 
 
 def cmd_study_export(args) -> int:
     from study_app.export import write_export
-    from study_app.protocol import load_protocol
-    from study_app.sessions import Study
-    from study_app.store import Store
+    from study_app.folder import open_study
 
-    cfg_path = Path(args.data) / "study.json"
-    if not cfg_path.exists():
-        raise InputError("not a study data folder (no study.json; was it served?)", args.data)
-    cfg = json.loads(cfg_path.read_text())
-    study = Study(load_protocol(cfg["protocol"]), Store(args.data),
-                  [tuple(c) for c in cfg["conditions"]], cfg["stimuli_sha256"])
-    write_export(study, args.output)
+    # Read-only, with the protocol the folder recorded: an archived or read-only mounted study
+    # exports as it was run, whatever has become of its protocol's file since.
+    study = open_study(args.data)
+    try:
+        write_export(study, args.output)
+    finally:
+        study.store.close()
     print(f"wrote the study export to {args.output}/")
     return 0
 

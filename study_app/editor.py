@@ -171,7 +171,8 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
                 state["error"] = str(e)
         return state
 
-    serve_bundle(app, "edit", "editor.html", "the editor")
+    serve_bundle(app, "edit", "editor.html", "the editor",
+                 ("editor.html", "editor.js", "editor.js.map", "editor.css"))
 
     @app.get("/api/edit/state")
     def state() -> dict:

@@ -12,15 +12,16 @@ from study_app.sessions import Study
 
 
 def export_tables(study: Study) -> dict[str, pd.DataFrame]:
-    """Every table of the contract, built from the stored submissions."""
-    proto = study.protocol
-    top = proto.scale_points - 1
+    """Every table of the contract, built from the stored submissions; each participant's
+    answers laid out and scored by the protocol they were given (recorded in the store)."""
     parts, ratings, quest, tlx, pairs, comments = [], [], [], [], [], []
-    vrux_items = {it["id"]: it for it in proto.questionnaires.get("vrux", {}).get("items", [])}
-    vscale = proto.questionnaires.get("vrux", {}).get("scale", {"min": 1, "max": 7})
     for p in study.store.query("SELECT * FROM participants ORDER BY enrolment_index"):
         p = dict(p)
         pid = p["participant_id"]
+        proto = study.protocol_of(p)
+        top = proto.scale_points - 1
+        vrux_items = {it["id"]: it for it in proto.questionnaires.get("vrux", {}).get("items", [])}
+        vscale = proto.questionnaires.get("vrux", {}).get("scale", {"min": 1, "max": 7})
         done = study.store.done_units(pid)
         units = study.units(p)
         demo = done.get("demographics", {}).get("answers", {})
@@ -39,6 +40,7 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
                 "finished_at": p["finished_at"],
                 "completed": all(u.name in done for u in units),
                 "mode": modes.pop() if len(modes) == 1 else ("mixed" if modes else None),
+                "protocol_sha256": proto.sha256,
             }
         )
         for u in units:
@@ -132,6 +134,8 @@ def write_export(study: Study, folder: str | Path) -> None:
         "methods": methods,
         "phrases": sorted({ph for ph, _ in study.conditions}),
         "protocol_sha256": study.protocol.sha256,
+        # every protocol an answer in the export was given under (one, unless migrated)
+        "protocols": sorted({p["protocol_sha256"] for p in tables["participants"].to_dict("records")}),
         "stimuli_sha256": study.stimuli_sha256,
     }
     write_tables(tables, folder, manifest)

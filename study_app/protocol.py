@@ -47,8 +47,20 @@ class Protocol:
     questionnaires: dict[str, dict] = field(default_factory=dict)
     require_play: bool = True  # the server refuses a trial's ratings before its phrase played
     messages: dict[str, dict] = field(default_factory=dict)  # page name -> title, body, ...
-    sha256: str = ""
+    sha256: str = ""  # of everything above (`content_sha256`): what a participant was given
     source: str = ""
+    file_sha256: str = ""  # of the protocol file's bytes alone (what stores before 2026-12 kept)
+
+
+def content_sha256(p: Protocol) -> str:
+    """SHA-256 of what a protocol shows and scores by (its steps, statements, scale, ordering,
+    questionnaires with their wording, pages of text): the questionnaire and message files it
+    reads count as much as its own file does."""
+    import dataclasses
+    import json
+
+    body = {k: v for k, v in dataclasses.asdict(p).items() if k not in ("sha256", "source", "file_sha256")}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 
 
 def _read_toml(path: Path, what: str, schema: dict | None = None) -> dict:
@@ -165,6 +177,8 @@ def load_protocol(path: str | Path | None = None) -> Protocol:
             base = {k: v for k, v in base.items() if k not in ("body_vr", "body_desktop")}
         messages[name] = {**base, **own}
     statements = {a: d["statement"] for a, d in contract()["aspects"].items()}
-    return Protocol(raw.get("name", path.stem), steps, scheme, scale, SCALES[scale], labels,
-                    raw.get("practice"), aspects(), statements, qs, require_play, messages,
-                    hashlib.sha256(raw_bytes).hexdigest(), src)
+    protocol = Protocol(raw.get("name", path.stem), steps, scheme, scale, SCALES[scale], labels,
+                        raw.get("practice"), aspects(), statements, qs, require_play, messages,
+                        source=src, file_sha256=hashlib.sha256(raw_bytes).hexdigest())
+    protocol.sha256 = content_sha256(protocol)
+    return protocol

@@ -3,7 +3,10 @@ opaque id. Routes only; the state machine lives in `study_app.sessions`.
 
 Participant calls carry their session token (``Authorization: Bearer ...``); experimenter calls
 the experimenter token printed at start. Stimuli are served by opaque ids from the stimulus
-set's manifest, never by path, so no request can reach another file.
+set's manifest, never by path, so no request can reach another file, and as frames of one
+layout (`study_app.served`), so nothing the page receives tells a trial's method. A write the
+disk refuses is answered 503 with its reason and ``Retry-After``: the study pauses, it does not
+fail, and the client retries until the disk takes the answer.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import hashlib
 import io
 import json
 import secrets
+import sqlite3
 import zipfile
 from pathlib import Path
 from typing import Annotated
@@ -23,15 +27,20 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator
 
 from lipsync_core.errors import InputError
 from study_app.bundle import serve_bundle
-from study_app.gate import Gate
+from study_app.folder import check_folder, fix_study
+from study_app.gate import Gate, paused_body
 from study_app.protocol import load_protocol
 from study_app.sessions import Study, StudyError
-from study_app.store import Store, now
+from study_app.store import RETRY_AFTER, StorageError, Store, storage_fault
 
 # Numbers are JSON numbers: finite, and never booleans (pydantic's lax mode would take true as 1).
 Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 Id = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
 EVENT_DATA_MAX = 2048  # bytes of one event's data, as JSON
+#: The built bundle's files the participant's page loads (the editor's are not served here).
+CLIENT_FILES = ("index.html", "client.js", "client.js.map", "client.css")
+FRAMES_DOC = ("little-endian float32 frames, one row per frame at the layout's fps, one column per "
+              "channel of /api/character/info's frames layout; every stimulus of a phrase the same size")
 
 
 class Closed(BaseModel):
@@ -47,7 +56,7 @@ class Submission(Closed):
 class Event(Closed):
     kind: str = Field(pattern=r"^[a-z][a-z0-9_]{0,31}$")
     t: Number | None = None  # client clock, s
-    data: dict = Field(default_factory=dict)
+    data: dict = Field(default_factory=dict, description=f"at most {EVENT_DATA_MAX} bytes as JSON")
 
     @field_validator("data")
     @classmethod
@@ -81,6 +90,8 @@ class Poses(Closed):
 
 class Enrolment(Closed):
     participant_id: str | None = Field(default=None, pattern=r"^P[0-9]{3,6}$")
+    request_id: Id | None = Field(default=None, description="client-made, kept across retries: "
+                                  "the same id returns the same participant and link")
 
 
 class Problem(BaseModel):
@@ -95,8 +106,24 @@ def problems(*codes: int) -> dict:
             404: "no such step, stimulus or participant",
             409: "out of order, already answered, an id reused for something else, or not played",
             413: "the body is over the route's limit (see docs/study.md)",
-            422: "the body or an answer breaks its schema"}
+            422: "the body or an answer breaks its schema",
+            503: "the study is paused: the disk refused the write (full, read-only, I/O error); "
+                 "nothing of the request was stored, retry after Retry-After seconds"}
     return {c: {"model": Problem, "description": text[c]} for c in codes}
+
+
+def inline_script_hashes(html: str) -> tuple[str, ...]:
+    """The CSP hashes ('sha256-...' without the quotes) of a page's inline scripts."""
+    import base64
+    import re
+
+    return tuple(base64.b64encode(hashlib.sha256(m.encode()).digest()).decode()
+                 for m in re.findall(r"<script[^>]*>(.*?)</script>", html, flags=re.S))
+
+
+def paused(e: StorageError) -> JSONResponse:
+    """A disk fault as the client and the dashboard read it."""
+    return JSONResponse(paused_body(e), status_code=503, headers={"Retry-After": str(RETRY_AFTER)})
 
 
 def load_stimuli(folder: Path) -> tuple[list[tuple[str, str]], dict, str]:
@@ -117,12 +144,57 @@ def load_stimuli(folder: Path) -> tuple[list[tuple[str, str]], dict, str]:
     return conditions, manifest, digest
 
 
+class Served:
+    """Every stimulus of a set as the participant's page receives it (`study_app.served`):
+    frames on one layout, and each phrase's one audio file, read once at start so that every
+    answer takes the same path and time whatever the method."""
+
+    def __init__(self, stimuli: Path, manifest: dict):
+        from lipsync_core.clip import read_clip
+        from study_app import served
+
+        avatar = bool(manifest.get("character"))
+        self.frames: dict[tuple[str, str], bytes] = {}
+        self.audio: dict[str, bytes] = {}
+        docs = {(ph["id"], m): json.loads((stimuli / f["weights"]).read_text()) if avatar
+                else read_clip(stimuli / f["clip"])
+                for ph in manifest["phrases"] for m, f in ph["methods"].items()}
+        self.layout = (served.avatar_layout if avatar else served.head_layout)(list(docs.values()))
+        listeners = [] if avatar else [d.meta.get("expressive", {}).get("listener") for d in docs.values()]
+        # where an expressive clip's gaze was aimed (the client re-aims it at the participant):
+        # one for the set, the spec's
+        self.listener = next((x for x in listeners if x), None)
+        self.practice_method: dict[str, str] = {}
+        for ph in manifest["phrases"]:
+            self.audio[ph["id"]] = (stimuli / ph["audio"]).read_bytes()
+            seconds = max([served.audio_seconds(stimuli / ph["audio"])] + [
+                float(d["duration"]) if avatar else d.duration
+                for (pid, _), d in docs.items() if pid == ph["id"]])
+            n = served.frame_count(seconds, self.layout.fps)
+            for m in ph["methods"]:
+                doc = docs[(ph["id"], m)]
+                self.frames[(ph["id"], m)] = (served.avatar_frames(doc, self.layout, n) if avatar
+                                              else served.head_frames(doc, self.layout, n))
+            if ph.get("practice"):  # the practice trial shows the first method, as the export records
+                self.practice_method[ph["id"]] = next(iter(ph["methods"]))
+
+    def of(self, phrase: str, method: str | None) -> tuple[bytes, bytes] | None:
+        """(frames, audio) of ``phrase`` by ``method`` (None: the practice's), or None."""
+        method = self.practice_method.get(phrase) if method is None else method
+        frames = self.frames.get((phrase, method))
+        return None if frames is None else (frames, self.audio[phrase])
+
+
 def create_app(
     data: str | Path,
     stimuli: str | Path,
     protocol_path: str | Path | None = None,
     experimenter_token: str | None = None,
+    allowed_hosts: list[str] | None = None,
 ) -> FastAPI:
+    """The study server's app on data folder ``data`` (made if missing, refused if it cannot be
+    written) for the set ``stimuli``. ``allowed_hosts``: the Host names answered (None: any,
+    for in-process clients); the caller holds the folder's lock (`study_app.folder`)."""
     data, stimuli = Path(data), Path(stimuli)
     protocol = load_protocol(protocol_path)
     conditions, manifest, stimuli_sha = load_stimuli(stimuli)
@@ -133,37 +205,34 @@ def create_app(
     except ValueError as e:
         raise InputError(f"{e} ({len(conditions)} trials over {len({p for p, _ in conditions})} "
                          f"phrases; {protocol.scheme} ordering)", str(stimuli)) from None
-    store = Store(data)
+    check_folder(data)
+    try:
+        store = Store(data)
+    except (sqlite3.Error, StorageError) as e:
+        fault = storage_fault(e)
+        raise InputError(f"cannot open the study's store ({fault or e})",
+                         str(data / "study.sqlite")) from None
+    fix_study(store, data, protocol, stimuli, stimuli_sha, conditions)
     study = Study(protocol, store, conditions, stimuli_sha)
     token = experimenter_token or secrets.token_urlsafe(18)
-    (data / "study.json").write_text(
-        json.dumps(
-            {
-                "protocol": str(Path(protocol.source).resolve()),
-                "stimuli": str(stimuli.resolve()),
-                "conditions": conditions,
-                "protocol_sha256": protocol.sha256,
-                "stimuli_sha256": stimuli_sha,
-            },
-            indent=1,
-        )
-    )
-    files = {}  # (phrase, method) or the practice's id -> its files
-    for ph in manifest["phrases"]:
-        for m, f in ph["methods"].items():
-            files[(ph["id"], m)] = {"audio": ph["audio"], "clip": f["clip"]} | (
-                {"weights": f["weights"]} if "weights" in f else {})
-            if ph.get("practice"):  # the practice trial shows the first method, as the export records
-                files.setdefault(f"practice-{ph['id']}", files[(ph["id"], m)])
+    served = Served(stimuli, manifest)
 
-    app = FastAPI(title="lipsync study", version="1")
+    app = FastAPI(title="lipsync study", version="1",
+                  description="The A/B study's participant and experimenter calls (docs/study.md).")
     app.state.study, app.state.experimenter_token = study, token
-    # Authenticate and bound each request before its body is read (study_app/gate.py).
-    app.add_middleware(Gate, study=study, experimenter_token=token)
+    # Authenticate and bound each request before its body is read, answer the methods a path
+    # takes, and put the security headers on every answer (study_app/gate.py).
+    dashboard_html = (Path(__file__).parent / "web" / "dashboard.html").read_text(encoding="utf-8")
+    app.add_middleware(Gate, study=study, experimenter_token=token, router=app.router,
+                       allowed_hosts=allowed_hosts, script_hashes=inline_script_hashes(dashboard_html))
 
     @app.exception_handler(StudyError)
     async def study_error(_: Request, e: StudyError):
         return JSONResponse({"detail": str(e)}, status_code=e.status)
+
+    @app.exception_handler(StorageError)
+    async def storage_error(_: Request, e: StorageError):
+        return paused(e)
 
     @app.exception_handler(RequestValidationError)
     async def invalid(_: Request, e: RequestValidationError):
@@ -183,7 +252,7 @@ def create_app(
 
     # The session calls are async on purpose: each is a short SQLite transaction, and running
     # them on the event loop instead of a thread pool doubles throughput.
-    @app.get("/api/session/next", responses=problems(401))
+    @app.get("/api/session/next", responses=problems(400, 401, 503))
     async def session_next(t: str = Depends(participant_token)) -> dict:
         pos = study.position(t)
         u = pos.pop("unit")
@@ -191,61 +260,60 @@ def create_app(
             else {"unit": u.name, "kind": u.kind, "payload": u.payload}
         return head | pos
 
-    @app.post("/api/session/submit", responses=problems(401, 404, 409, 413, 422))
+    @app.post("/api/session/submit", responses=problems(400, 401, 404, 409, 413, 422, 503))
     async def session_submit(s: Submission, t: str = Depends(participant_token)) -> dict:
         return study.submit(t, s.submission_id, s.unit, s.answer)
 
-    @app.post("/api/session/events", responses=problems(401, 409, 413, 422))
+    @app.post("/api/session/events", responses=problems(400, 401, 409, 413, 422, 503))
     async def session_events(b: Events, t: str = Depends(participant_token)) -> dict:
         return study.store_batch(t, b.batch_id, "events", [
-            (b.unit, e.kind, e.t, json.dumps(e.data), now()) for e in b.items])
+            (b.unit, e.kind, e.t, json.dumps(e.data, sort_keys=True)) for e in b.items])
 
-    @app.post("/api/session/poses", responses=problems(401, 409, 413, 422))
+    @app.post("/api/session/poses", responses=problems(400, 401, 409, 413, 422, 503))
     async def session_poses(b: Poses, t: str = Depends(participant_token)) -> dict:
         return study.store_batch(t, b.batch_id, "poses", [
             (b.unit, p.t, json.dumps(p.head), json.dumps(p.left), json.dumps(p.right)) for p in b.items])
 
-    binary = {"application/json": {"schema": {"description": "the clip (lipsync.clip JSON)"}},
+    binary = {"application/octet-stream": {"schema": {"type": "string", "format": "binary",
+                                                      "description": FRAMES_DOC}},
               "audio/wav": {"schema": {"type": "string", "format": "binary"}}}
+    plain = {"Cache-Control": "no-store"}  # no ETag, no Last-Modified: nothing of the file's history
 
-    @app.get("/api/stimulus/{key}/{kind}", responses={200: {"content": binary}, **problems(401, 404)})
-    def stimulus(key: str, kind: str, t: str = Depends(participant_token)):
+    @app.get("/api/stimulus/{key}/{kind}", responses={200: {"content": binary}, **problems(400, 401, 404)})
+    async def stimulus(key: str, kind: str, t: str = Depends(participant_token)) -> Response:
+        """A stimulus by the opaque id the participant was given: ``frames`` (the face's
+        frames on the layout `/api/character/info` gives) or ``audio`` (wav)."""
         p = study.participant(t)
         # only the ids this participant was given resolve: another's, or a guess, is a 404
-        entry = files.get(key) if key.startswith("practice-") else files.get(
-            study.stimulus_of(p["participant_id"], key))
-        if entry is None or kind not in entry:
+        given = study.stimulus_of(p["participant_id"], key)
+        found = served.of(*given) if given else None
+        if found is None or kind not in ("frames", "audio"):
             raise HTTPException(404, "no such stimulus")
-        if kind == "clip":  # blinded: the method's name and the solver's notes stay on the server
-            clip = json.loads((stimuli / entry["clip"]).read_text())
-            # ... all but where an expressive clip's gaze was aimed: the client re-aims it at
-            # the participant (its channels already show the layer; this adds nothing)
-            listener = (clip.get("meta") or {}).get("expressive", {}).get("listener")
-            clip["method"], clip["meta"] = key, ({"listener": listener} if listener else {})
-            return JSONResponse(clip)
-        if kind == "weights":  # the avatar's weights: no method or solver in them (avatar_weights)
-            return FileResponse(stimuli / entry[kind], media_type="application/json")
-        return FileResponse(stimuli / entry[kind], media_type="audio/wav")
+        frames, audio = found
+        if kind == "frames":
+            return Response(frames, media_type="application/octet-stream", headers=plain)
+        return Response(audio, media_type="audio/wav", headers=plain)
 
     glb = {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}}}
 
     @app.get("/api/character", response_class=FileResponse,
-             responses={200: {"content": glb}, **problems(401)})
+             responses={200: {"content": glb}, **problems(400, 401)})
     def character(t: str = Depends(participant_token)):
         study.participant(t)
         return FileResponse(stimuli / "character.glb", media_type="model/gltf-binary")
 
-    # What the client needs to place and drive the set's character: our head (driven by the
-    # clip through /api/rig), or the user's avatar (driven by each stimulus's weights file).
+    # What the client needs to place and drive the set's character (our head through /api/rig,
+    # or the user's avatar's own morph targets) and to read every stimulus's frames.
     face = manifest.get("character") or {"kind": "head"}
-    face = {k: face[k] for k in ("kind", "convention", "weights_fps", "placement") if k in face}
+    face = {k: face[k] for k in ("kind", "convention", "placement") if k in face}
+    face |= {"frames": served.layout.to_json(), "listener": served.listener}
 
-    @app.get("/api/character/info", responses=problems(401))
+    @app.get("/api/character/info", responses=problems(400, 401))
     def character_info(t: str = Depends(participant_token)) -> dict:
         study.participant(t)
         return face
 
-    @app.get("/api/rig")
+    @app.get("/api/rig", responses=problems(400))
     def rig_table() -> dict:
         """How a clip drives our head: the blendshapes each signed rig parameter drives (the
         client splits curves), the face channels' targets, the channels that turn nodes."""
@@ -253,24 +321,36 @@ def create_app(
 
         return client_rig()
 
-    @app.post("/api/participants", dependencies=[Depends(experimenter)], responses=problems(403, 409, 422))
-    async def enrol(e: Enrolment) -> dict:  # on the loop like the session calls: no thread-pool queue
-        return study.enrol(e.participant_id)
+    @app.post("/api/participants", dependencies=[Depends(experimenter)],
+              responses=problems(400, 403, 409, 413, 422, 503))
+    async def enrol(e: Enrolment | None = None) -> dict:  # on the loop: no thread-pool queue
+        """Enrol a participant. The body is optional; a ``request_id`` makes a retry return
+        the same participant and link."""
+        e = e or Enrolment()
+        return study.enrol(e.participant_id, e.request_id)
 
     @app.post("/api/participants/{participant_id}/token", dependencies=[Depends(experimenter)],
-              responses=problems(403, 404))
+              responses=problems(400, 403, 404, 503))
     async def reissue(participant_id: str) -> dict:
         """A new link for a participant (the old token stops working); the session resumes."""
         return study.reissue_token(participant_id)
 
-    @app.get("/api/participants", dependencies=[Depends(experimenter)], responses=problems(403))
+    @app.get("/api/health", dependencies=[Depends(experimenter)], responses=problems(400, 403))
+    async def health() -> dict:
+        """The store's state for the dashboard: ``ok``, or the disk's last refusal (since when,
+        why) until a write succeeds again."""
+        f = store.fault
+        return {"storage": "ok"} if f is None else {
+            "storage": "paused", "reason": f.reason, "detail": f.detail, "since": store.fault_since}
+
+    @app.get("/api/participants", dependencies=[Depends(experimenter)], responses=problems(400, 403, 503))
     async def progress() -> list[dict]:
         return study.progress()
 
     zipped = {"application/zip": {"schema": {"type": "string", "format": "binary"}}}
 
     @app.get("/api/export", dependencies=[Depends(experimenter)], response_class=Response,
-             responses={200: {"content": zipped}, **problems(403)})
+             responses={200: {"content": zipped}, **problems(400, 403, 503)})
     def export() -> Response:
         import tempfile
 
@@ -288,12 +368,11 @@ def create_app(
             headers={"Content-Disposition": "attachment; filename=study-export.zip"},
         )
 
-    dashboard_html = (Path(__file__).parent / "web" / "dashboard.html").read_text(encoding="utf-8")
-
-    @app.get("/dashboard", response_class=HTMLResponse)
+    @app.get("/dashboard", response_class=HTMLResponse, responses=problems(400))
     def dashboard() -> str:
         return dashboard_html
 
-    serve_bundle(app, "study", "index.html", "the study client")  # the participant's page
+    # the participant's page, and only its files: the editor is served where the editor runs
+    serve_bundle(app, "study", "index.html", "the study client", CLIENT_FILES)
 
     return app

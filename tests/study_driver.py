@@ -5,7 +5,7 @@ import sys
 
 from study_app.protocol import load_protocol
 from study_app.sessions import Study
-from study_app.store import Store, now
+from study_app.store import Store
 
 CONDITIONS = [(p, m) for p in ("secret", "fine", "believe") for m in ("baseline", "constraint")]
 
@@ -39,7 +39,7 @@ def answer_for(unit, rng_value=3):
 def played(study, token: str, unit) -> None:
     """What the client reports when the participant presses Play (the protocol requires it)."""
     if unit.kind == "trial":
-        study.store_batch(token, f"play-{unit.name}", "events", [(unit.name, "play", 0.0, "{}", now())])
+        study.store_batch(token, f"play-{unit.name}", "events", [(unit.name, "play", 0.0, "{}")])
 
 
 def run(data: str, token: str | None, delay: float = 0.0) -> None:

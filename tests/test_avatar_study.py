@@ -199,14 +199,32 @@ def servers(sets):
 
 
 def test_the_server_gives_the_avatar_and_blinded_weights(servers, sets):
+    """The avatar's weights reach the page as frames on the set's one layout: the weights file's
+    numbers at its own rate, every target any method drives a column (so no method shows by
+    the targets it leaves out)."""
+    import numpy as np
+
     s = servers["oculus"]
     code, info = s.call("GET", "/api/character/info", s.token)
     assert code == 200 and info["kind"] == "avatar" and info["convention"] == "oculus"
-    assert set(info) == {"kind", "convention", "weights_fps", "placement"}  # no file names
+    assert set(info) == {"kind", "convention", "placement", "frames", "listener"}  # no file names
     assert s.call("GET", "/api/character/info")[0] == 401
-    code, doc = s.call("GET", f"/api/stimulus/{s.stimulus}/weights", s.token)
-    assert code == 200 and check_document(doc)
-    assert s.call("GET", "/api/stimulus/practice-nope/weights", s.token)[0] == 404
+    folder, m = sets[1]["oculus"]
+    docs = [check_document(json.loads((folder / f["weights"]).read_text()))
+            for ph in m["phrases"] for f in ph["methods"].values()]
+    layout = info["frames"]
+    assert layout["kind"] == "avatar" and layout["fps"] == docs[0]["fps"]
+    assert sorted(map(tuple, layout["channels"])) == sorted(
+        {(mm["mesh"], t) for d in docs for mm in d["meshes"] for t in mm["targets"]})
+    code, raw = s.call("GET", f"/api/stimulus/{s.stimulus}/frames", s.token, raw=True)
+    frames = np.frombuffer(raw, "<f4").reshape(-1, len(layout["channels"]))
+    practice = next(ph for ph in m["phrases"] if ph.get("practice"))
+    doc = json.loads((folder / practice["methods"][m["methods"][0]]["weights"]).read_text())
+    for k in range(0, min(len(frames), doc["frames"]), 7):
+        for mesh, targets in weights_at(doc, k / layout["fps"]).items():
+            for j, w in targets.items():
+                assert abs(frames[k, layout["channels"].index([mesh, j])] - w) < 1e-6
+    assert s.call("GET", "/api/stimulus/practice-nope/frames", s.token)[0] == 404
 
 
 def test_the_study_page_plays_a_trial_on_each_avatar(servers, sets):

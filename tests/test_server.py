@@ -31,6 +31,7 @@ def test_whole_session_over_http(server, tmp_path):
     assert code == 200 and p["participant_id"] == "P001"
     token = p["token"]
     seen_methods = set()
+    layout = server.call("GET", "/api/character/info", token)[1]["frames"]
     while True:
         code, nxt = server.call("GET", "/api/session/next", token)
         assert code == 200
@@ -40,10 +41,9 @@ def test_whole_session_over_http(server, tmp_path):
         assert "baseline" not in text and "constraint" not in text
         if nxt["kind"] == "trial":
             stim = nxt["payload"]["stimulus"]
-            code, clip = server.call("GET", f"/api/stimulus/{stim}/clip", token)
-            assert code == 200 and clip["format"] == "lipsync.clip"
-            assert clip["method"] == stim and clip["meta"] == {}  # blinded
-            seen_methods.add(json.dumps(clip["parameters"])[:2000])
+            code, frames = server.call("GET", f"/api/stimulus/{stim}/frames", token, raw=True)
+            assert code == 200 and len(frames) % (4 * len(layout["channels"])) == 0  # float32 rows
+            seen_methods.add(frames)
             code, wav = server.call("GET", f"/api/stimulus/{stim}/audio", token, raw=True)
             assert code == 200 and wav[:4] == b"RIFF"
             assert server.call("POST", "/api/session/events", token,
@@ -59,7 +59,7 @@ def test_whole_session_over_http(server, tmp_path):
         code, ack = server.call("POST", "/api/session/submit", token, body)
         assert code == 200, ack
         assert server.call("POST", "/api/session/submit", token, body)[1]["duplicate"]  # retry
-    assert len(seen_methods) == 7  # practice + six different clips
+    assert len(seen_methods) == 7  # practice + six different animations
     code, glb = server.call("GET", "/api/character", token, raw=True)
     assert code == 200 and glb[:4] == b"glTF"
     code, prog = server.call("GET", "/api/participants", TOKEN)
@@ -102,8 +102,8 @@ def test_auth(server):
     server.call("POST", "/api/participants", TOKEN, {})
     # A participant cannot act as the experimenter, nor reach stimuli outside the set.
     assert server.call("GET", "/api/participants", a)[0] == 403
-    assert server.call("GET", "/api/stimulus/..%2F..%2Fetc%2Fpasswd/clip", a)[0] == 404
-    assert server.call("GET", "/api/stimulus/sdeadbeef0000/clip", a)[0] == 404
+    assert server.call("GET", "/api/stimulus/..%2F..%2Fetc%2Fpasswd/frames", a)[0] == 404
+    assert server.call("GET", "/api/stimulus/sdeadbeef0000/frames", a)[0] == 404
     # Another participant's submission id cannot be reused to write as someone else.
     b = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
     assert server.call("POST", "/api/session/submit", a, {"submission_id": "same", "unit": "consent",
@@ -174,7 +174,9 @@ def test_kill_9_at_random_points_across_sessions(server):
     db = sqlite3.connect(server.data / "study.sqlite")
     tok2pid = dict(db.execute("SELECT token, participant_id FROM participants"))
     stored = set(db.execute("SELECT participant_id, unit FROM submissions"))
-    assert acked and {(tok2pid[t], u) for t, u in acked} <= stored
+    from study_app.store import token_hash  # the store keeps tokens hashed, never in plain text
+    assert not set(tok2pid) & set(tokens)
+    assert acked and {(tok2pid[token_hash(t)], u) for t, u in acked} <= stored
     for t in tokens:  # each resumes at its first unanswered step and can finish
         while (nxt := server.call("GET", "/api/session/next", t)[1])["kind"] != "done":
             assert (tok2pid[t], nxt["unit"]) not in stored
@@ -237,8 +239,8 @@ def test_a_stimulus_id_resolves_only_for_its_participant(server):
         while (n := server.call("GET", "/api/session/next", t)[1])["unit"] != "trial:0":
             server.answer(t, n, f"{t[:6]}-{n['unit']}")
         ids.append(n["payload"]["stimulus"])
-        assert server.call("GET", f"/api/stimulus/{ids[-1]}/clip", t)[0] == 200
-    assert server.call("GET", f"/api/stimulus/{ids[0]}/clip", tokens[1])[0] == 404
+        assert server.call("GET", f"/api/stimulus/{ids[-1]}/frames", t, raw=True)[0] == 200
+    assert server.call("GET", f"/api/stimulus/{ids[0]}/frames", tokens[1])[0] == 404
     assert server.call("GET", f"/api/stimulus/{ids[1]}/audio", tokens[0])[0] == 404
 
 

@@ -55,7 +55,7 @@ def headers_only(server, path, token, size, start=b""):
     refuses from the headers answers without the rest (a client sending it all would see the
     connection reset after the answer)."""
     with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
-        s.sendall(f"POST {path} HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {token}\r\n"
+        s.sendall(f"POST {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {token}\r\n"
                   f"Content-Type: application/json\r\nContent-Length: {size}\r\n\r\n".encode() + start)
         reply = read_reply(s)
     status = int(reply.split(" ", 2)[1])
@@ -175,7 +175,7 @@ def test_a_wrong_token_is_refused_before_the_body_is_read(server):
     assert headers_only(server, "/api/session/poses", token, size)[0] == 413
     # Chunked, with no length declared: cut off at the limit.
     with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
-        s.sendall(f"POST /api/session/poses HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {token}\r\n"
+        s.sendall(f"POST /api/session/poses HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {token}\r\n"
                   f"Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n".encode())
         chunk = b"x" * 65536
         reply = b""

@@ -15,6 +15,7 @@ export class Api {
     this.token = token;
     this.base = base;
     this.onRetry = () => {};
+    this.onPaused = () => {}; // the server's disk refused a write: nothing was stored, it will retry
   }
 
   headers(json = false) {
@@ -24,7 +25,9 @@ export class Api {
   }
 
   // Retries network failures and 5xx with backoff (the server may be restarting); a 4xx is an
-  // answer, not an outage, and is thrown at once.
+  // answer, not an outage, and is thrown at once. A 503 that says the study is paused (its
+  // disk refused the write) is retried as long as it lasts, after its Retry-After: the
+  // answer is kept here until the server can keep it.
   async request(method, path, body, { retries = 8 } = {}) {
     for (let attempt = 0; ; attempt++) {
       let r;
@@ -39,6 +42,16 @@ export class Api {
         this.onRetry(attempt);
         await sleep(Math.min(4000, 250 * 2 ** attempt));
         continue;
+      }
+      if (r.status === 503) {
+        const body = await r.json().catch(() => ({}));
+        if (body.paused) {
+          this.onPaused(body);
+          const wait = Number(r.headers.get('retry-after')) || 5;
+          await sleep(Math.min(30, Math.max(1, wait)) * 1000);
+          attempt = -1; // not an outage of the network: start the backoff anew afterwards
+          continue;
+        }
       }
       if (r.status >= 500 && attempt < retries) {
         this.onRetry(attempt);
@@ -59,9 +72,8 @@ export class Api {
     return this.request('POST', '/api/session/submit', { submission_id: submissionId, unit, answer });
   }
   rig() { return this.request('GET', '/api/rig'); }
-  clip(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/clip`); }
+  frames(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/frames`); }
   audio(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/audio`); }
-  weights(stimulus) { return this.request('GET', `/api/stimulus/${encodeURIComponent(stimulus)}/weights`); }
   characterInfo() { return this.request('GET', '/api/character/info'); }
   characterUrl() { return `${this.base}/api/character`; }
 

@@ -5,26 +5,27 @@ import { Vector3 } from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 
 import { Api, ApiError, newId } from './api.js';
-import { clipSampler } from './clip.js';
+import { avatarFrames, headFrames } from './frames.js';
 import { aimGaze, seenFrom } from './turns.js';
 import { clearDraft, loadDraft, saveDraft } from './draft.js';
 import { Input } from './input.js';
 import { Panel } from './panel.js';
 import { Playback } from './playback.js';
 import { FrameStats } from './stats.js';
-import { weightsSampler } from './avatar.js';
 import { buildStage, DESKTOP_VIEW, PANEL_SIZE, placePanel, placeSetCharacter } from './stage.js';
 import { Telemetry } from './telemetry.js';
 import { makeView, stepTitle } from './views.js';
 
 const $ = (id) => document.getElementById(id);
 const status = (text) => { $('status').textContent = text; };
+const PAUSED = 'The study is paused, your answers are kept. It goes on by itself in a moment.';
 
 class Client {
   constructor(token) {
     this.token = token;
     this.api = new Api(token);
     this.api.onRetry = () => status('Reconnecting to the study server…');
+    this.api.onPaused = () => this.paused();
     this.stage = buildStage(document.body);
     this.panel = new Panel(PANEL_SIZE, PANEL_SIZE, 1280 / PANEL_SIZE);
     placePanel(this.stage.scene, this.panel);
@@ -107,13 +108,13 @@ class Client {
   }
 
   async loadStimulus(stimulus) {
-    // Our head plays the clip through the rig's blendshapes; an avatar its weights file.
-    const avatar = this.characterInfo.kind === 'avatar';
-    const [face, audio] = await Promise.all([
-      avatar ? this.api.weights(stimulus) : this.api.clip(stimulus), this.api.audio(stimulus)]);
-    this.sampler = avatar ? weightsSampler(face) : clipSampler(face, this.rig);
-    // where an expressive clip's gaze was aimed when it was made (re-aimed at the participant)
-    this.gazeListener = avatar ? null : face.meta?.listener || null;
+    // Frames on the set's one layout (blinded: every method's the same size and shape), played
+    // through our head's blendshapes or as an avatar's own morph weights.
+    const info = this.characterInfo;
+    const [frames, audio] = await Promise.all([this.api.frames(stimulus), this.api.audio(stimulus)]);
+    this.sampler = info.kind === 'avatar' ? avatarFrames(frames, info.frames) : headFrames(frames, info.frames, this.rig);
+    // where an expressive set's gaze was aimed when it was made (re-aimed at the participant)
+    this.gazeListener = info.kind === 'avatar' ? null : info.listener || null;
     await this.playback.load(audio);
   }
 
@@ -135,6 +136,16 @@ class Client {
       v.busy = false;
       v.message = e instanceof ApiError && e.status ? `Not saved: ${e.message}` : `Not saved (${e.message}). Try again.`;
       v.messageError = true;
+      this.panel.refresh();
+    }
+  }
+
+  // The server cannot store answers for now (its disk): say so where the participant looks.
+  paused() {
+    status(PAUSED);
+    if (this.view && this.view.busy) {
+      this.view.message = PAUSED;
+      this.view.messageError = false;
       this.panel.refresh();
     }
   }

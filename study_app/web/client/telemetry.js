@@ -1,7 +1,9 @@
 // Head and controller poses at 10 Hz and the session's events, sent in batches once a second
 // (and on leaving the page), each batch tagged with the unit on screen and a batch id made
 // once: a batch that fails stays queued and is resent with the same id until the server has
-// it, so a retry after a crash or a dropped answer is stored once.
+// it, so a retry after a crash or a dropped answer is stored once. A batch that reports a
+// playback is also kept in localStorage until the server has it: if the page closes before it
+// is delivered, the reopened link sends it again (the server needs it to take the ratings).
 import * as THREE from 'three';
 
 import { ApiError, newId } from './api.js';
@@ -9,6 +11,8 @@ import { ApiError, newId } from './api.js';
 const POSE_HZ = 10;
 const FLUSH_MS = 1000;
 const MAX_QUEUED = 200; // batches kept while the server is unreachable (about three minutes)
+const PENDING = 'lipsync-playback:'; // + the session token: playback batches not yet acknowledged
+const PLAYBACK = new Set(['play', 'replay']);
 
 function poseOf(obj) {
   const p = new THREE.Vector3();
@@ -23,8 +27,9 @@ export class Telemetry {
     this.unit = null;
     this.poses = [];
     this.events = [];
-    this.queue = []; // [{path, body}] not yet acknowledged, oldest first
-    this.sealed = 0; // batches made so far
+    this.key = PENDING + api.token;
+    this.queue = this.restored(); // [{path, body, playback}] not yet acknowledged, oldest first
+    this.sealed = this.queue.length; // batches made so far (the restored ones first)
     this.sent = 0; // of those, acknowledged (or dropped): the queue holds the rest
     this.sending = null;
     this.lastPose = -Infinity;
@@ -39,13 +44,31 @@ export class Telemetry {
 
   now() { return performance.now() / 1000; }
 
+  restored() {
+    try {
+      const kept = JSON.parse(localStorage.getItem(this.key) || '[]');
+      return Array.isArray(kept) ? kept.filter((b) => b && b.path && b.body) : [];
+    } catch { return []; }
+  }
+
+  // The playback batches still queued, kept where a reopened page finds them.
+  persist() {
+    const keep = this.queue.filter((b) => b.playback);
+    try {
+      if (keep.length) localStorage.setItem(this.key, JSON.stringify(keep));
+      else localStorage.removeItem(this.key);
+    } catch { /* storage full or denied: the in-memory queue still resends while the page lives */ }
+  }
+
   setUnit(unit) {
     this.seal();
     this.unit = unit;
   }
 
   log(kind, data = {}) {
-    if (this.unit) this.events.push({ kind, t: this.now(), data });
+    if (!this.unit) return;
+    this.events.push({ kind, t: this.now(), data });
+    if (PLAYBACK.has(kind)) this.seal(); // stored (and kept) at once, not at the next flush
   }
 
   // Called every frame; samples at POSE_HZ. `head` is the viewer (the XR camera in VR).
@@ -65,8 +88,10 @@ export class Telemetry {
   seal() {
     if (!this.unit) return;
     const add = (path, items) => {
-      this.queue.push({ path, body: { batch_id: newId(), unit: this.unit, items } });
+      const playback = items.some((e) => PLAYBACK.has(e.kind));
+      this.queue.push({ path, body: { batch_id: newId(), unit: this.unit, items }, playback });
       this.sealed += 1;
+      if (playback) this.persist();
     };
     if (this.poses.length) add('/api/session/poses', this.poses.splice(0));
     if (this.events.length) add('/api/session/events', this.events.splice(0));
@@ -104,6 +129,7 @@ export class Telemetry {
     }
     this.queue.shift();
     this.sent += 1;
+    if (b.playback) this.persist();
   }
 
   // The page is closing or hidden: send what is queued with keepalive. The batches stay
