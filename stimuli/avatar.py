@@ -25,6 +25,17 @@ CONVERT_HINT = ("convert it first, e.g. `npx @gltf-transform/cli copy IN OUT` (d
                 "meshopt and Draco) and `npx @gltf-transform/cli png IN OUT` (textures)")
 
 
+def check_decodable(gltf, path: str | Path, writing: bool = False) -> None:
+    """InputError naming the extension unless lipsync can read every buffer it needs: a file
+    that requires compressed data is refused; one ``writing`` into also when it only uses it
+    (its fallback buffers hold no data, and a rewritten file's views would not fit them)."""
+    listed = (gltf.extensionsUsed or []) if writing else (gltf.extensionsRequired or [])
+    for ext in listed:
+        if ext in UNDECODABLE:
+            raise InputError(f"needs {ext} ({UNDECODABLE[ext]}), which lipsync cannot decode: {CONVERT_HINT}",
+                             str(path))
+
+
 @lru_cache(maxsize=1)
 def conventions() -> dict:
     return tomllib.loads(resources.files("stimuli").joinpath("avatar_conventions.toml").read_text())

@@ -14,7 +14,7 @@ import numpy as np
 
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
-from stimuli.avatar import conventions, detect_conventions, read_avatar
+from stimuli.avatar import check_decodable, conventions, detect_conventions, read_avatar
 from stimuli.retarget import Retarget, arkit_retarget, own_retarget, viseme_retarget
 
 _FLOAT = 5126
@@ -103,6 +103,7 @@ def export_to_avatar(clips: list[tuple[str, Clip]], avatar: str | Path, out: str
     if not (fps > 0 and np.isfinite(fps)):
         raise InputError(f"frame rate {fps} must be a positive number", "--fps")
     gltf = read_avatar(avatar)
+    check_decodable(gltf, avatar, writing=True)
     if not str(avatar).lower().endswith((".glb", ".vrm")) and gltf.buffers and gltf.buffers[0].uri:
         raise InputError("export writes into a binary avatar (.glb or .vrm); convert a .gltf with "
                          "external buffers first (e.g. `npx @gltf-transform/cli copy in.gltf out.glb`)",

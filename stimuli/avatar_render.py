@@ -18,10 +18,9 @@ import numpy as np
 
 from lipsync_core.errors import InputError
 from stimuli.avatar import (
-    CONVERT_HINT,
-    UNDECODABLE,
     accessor_data,
     binary_of,
+    check_decodable,
     read_avatar,
 )
 from stimuli.render import (
@@ -268,10 +267,7 @@ class AvatarRenderer(OffscreenRenderer):
         self.gl = GL
         self.width, self.height, self.msaa = int(width), int(height), 0
         self.gltf = read_avatar(avatar)
-        for ext in self.gltf.extensionsRequired or []:
-            if ext in UNDECODABLE:
-                raise InputError(f"needs {ext} ({UNDECODABLE[ext]}), which lipsync cannot decode: "
-                                 f"{CONVERT_HINT}", str(avatar))
+        check_decodable(self.gltf, avatar)
         face = AvatarFace.of(self.gltf, retarget)  # binds resolved once, used every frame
         self.meshes, self.retarget, self.kind, self._binds = face.meshes, face.retarget, face.kind, face.binds
         self._driven = face.driven()

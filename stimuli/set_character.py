@@ -16,7 +16,7 @@ SUFFIXES = (".glb", ".vrm")
 def check_character(spec: dict, base: Path, src: str) -> None:
     """Raise InputError (naming the spec and its key) unless the spec's character and retarget,
     if given, are an avatar the set can play and render, and a table that drives it."""
-    from stimuli.avatar import CONVERT_HINT, UNDECODABLE, avatar_meshes, read_avatar
+    from stimuli.avatar import avatar_meshes, check_decodable, read_avatar
     from stimuli.avatar_export import choose_retarget
 
     if "retarget" in spec and "character" not in spec:
@@ -32,10 +32,7 @@ def check_character(spec: dict, base: Path, src: str) -> None:
         raise InputError(f"avatar file not found: {rel}", src, "character")
     try:
         gltf = read_avatar(path)
-        for ext in gltf.extensionsRequired or []:
-            if ext in UNDECODABLE:  # the set's video must render it, and the client show it
-                raise InputError(f"needs {ext} ({UNDECODABLE[ext]}), which lipsync cannot decode: "
-                                 f"{CONVERT_HINT}", str(path))
+        check_decodable(gltf, path)  # the set's video must render it, and the client show it
         meshes = avatar_meshes(gltf)
         if "retarget" in spec:
             table = spec["retarget"]

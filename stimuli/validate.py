@@ -15,7 +15,8 @@ def validate_gltf(path: str | Path) -> dict:
     node = shutil.which("node")
     if node is None:
         raise RuntimeError("node is not installed (the glTF-Validator runs on Node.js)")
-    r = subprocess.run([node, str(ROOT / "stimuli" / "validate_gltf.mjs"), str(path)],
+    # The validator runs in the kit's folder: a path relative to the caller's must be resolved first.
+    r = subprocess.run([node, str(ROOT / "stimuli" / "validate_gltf.mjs"), str(Path(path).resolve())],
                        capture_output=True, text=True, cwd=ROOT, timeout=120)
     if r.returncode != 0:
         raise RuntimeError(f"glTF-Validator failed: {r.stderr.strip()[:400]}")

@@ -11,7 +11,6 @@ with the protocol it was given under, whatever has become of the protocol's file
 
 from __future__ import annotations
 
-import dataclasses
 import fcntl
 import json
 import os
@@ -19,7 +18,8 @@ from pathlib import Path
 
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_json
-from study_app.protocol import Protocol
+from study_app.protocol import Protocol, from_snapshot, load_protocol, snapshot
+from study_app.sessions import Study
 from study_app.store import StorageError, Store, now
 
 LOCK_NAME = "server.lock"
@@ -85,16 +85,6 @@ def check_folder(folder: str | Path) -> Path:
     return folder
 
 
-def _snapshot(protocol: Protocol) -> str:
-    return json.dumps(dataclasses.asdict(protocol), sort_keys=True)
-
-
-def stored_protocol(store: Store, sha256: str) -> Protocol | None:
-    """The protocol recorded under ``sha256`` when it was first served, or None."""
-    raw = store.meta(f"protocol:{sha256}")
-    return Protocol(**json.loads(raw)) if raw else None
-
-
 def fix_study(store: Store, folder: Path, protocol: Protocol, stimuli: Path, stimuli_sha: str,
               conditions: list[tuple[str, str]]) -> None:
     """Record the study's protocol and stimulus set at its first start; refuse (exit 2, naming
@@ -127,7 +117,7 @@ def fix_study(store: Store, folder: Path, protocol: Protocol, stimuli: Path, sti
                              "start a new --data folder", str(folder))
     with store.transaction() as db:
         db.execute("INSERT OR IGNORE INTO meta VALUES (?, ?)", (f"protocol:{protocol.sha256}",
-                                                               _snapshot(protocol)))
+                                                               snapshot(protocol)))
         db.execute("INSERT OR REPLACE INTO meta VALUES ('study', ?)", (json.dumps(record),))
     if not (folder / "study.json").exists() or raw is None:
         write_json(folder / "study.json", {k: v for k, v in record.items() if k != "fixed_at"})
@@ -137,9 +127,6 @@ def open_study(folder: str | Path):
     """The study in data folder ``folder`` as it was served, opened read-only: its recorded
     protocol (or, for a folder from before the record, the one study.json names), conditions
     and set hash. The caller closes ``study.store``."""
-    from study_app.protocol import load_protocol
-    from study_app.sessions import Study
-
     folder = Path(folder)
     cfg_path = folder / "study.json"
     if not (folder / "study.sqlite").exists():
@@ -151,7 +138,7 @@ def open_study(folder: str | Path):
     raw = store.meta("study")
     if raw is not None:
         cfg = json.loads(raw)
-        protocol = stored_protocol(store, cfg["protocol_sha256"])
+        protocol = from_snapshot(store.meta(f"protocol:{cfg['protocol_sha256']}"))
     else:
         if not cfg_path.exists():
             store.close()

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import json
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -52,13 +54,20 @@ class Protocol:
     file_sha256: str = ""  # of the protocol file's bytes alone (what stores before 2026-12 kept)
 
 
+def snapshot(p: Protocol) -> str:
+    """The whole protocol as JSON, as a study's store records it at its first start."""
+    return json.dumps(dataclasses.asdict(p), sort_keys=True)
+
+
+def from_snapshot(raw: str) -> Protocol:
+    """A protocol back from `snapshot`."""
+    return Protocol(**json.loads(raw))
+
+
 def content_sha256(p: Protocol) -> str:
     """SHA-256 of what a protocol shows and scores by (its steps, statements, scale, ordering,
     questionnaires with their wording, pages of text): the questionnaire and message files it
     reads count as much as its own file does."""
-    import dataclasses
-    import json
-
     body = {k: v for k, v in dataclasses.asdict(p).items() if k not in ("sha256", "source", "file_sha256")}
     return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 

@@ -21,7 +21,7 @@ import numpy as np
 from study_app.answers import AnswerError, check_answer
 from study_app.contract import tlx_dimensions
 from study_app.design import trial_order
-from study_app.protocol import Protocol
+from study_app.protocol import Protocol, from_snapshot
 from study_app.store import Store, content_digest, now, token_hash
 
 
@@ -62,13 +62,11 @@ class Study:
         if sha in (self.protocol.sha256, self.protocol.file_sha256):
             return self.protocol
         if sha not in self._protocols:
-            from study_app.folder import stored_protocol
-
-            found = stored_protocol(self.store, sha)
-            if found is None:
+            raw = self.store.meta(f"protocol:{sha}")  # recorded at the study's first start
+            if raw is None:
                 raise StudyError(f"participant {p['participant_id']} answered under protocol {sha[:12]}, "
                                  "which this data folder does not record", 409)
-            self._protocols[sha] = found
+            self._protocols[sha] = from_snapshot(raw)
         return self._protocols[sha]
 
     def stimulus_id(self, participant_id: str, phrase: str, method: str) -> str:

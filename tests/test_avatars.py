@@ -284,6 +284,28 @@ def test_render_command_on_an_avatar_and_a_compressed_file(avatars, tmp_path):
     assert r.returncode == 2 and "EXT_meshopt_compression" in r.stderr and "gltf-transform" in r.stderr
     assert not (tmp_path / "x.mp4").exists()
     assert "EXT_meshopt_compression" in inspect_avatar(packed, validate=False)["undecodable"]
+    # export refuses it as render does, and writes nothing; so does a file that only uses it
+    r = run("export", clip, "--character", packed, "-o", tmp_path / "x.glb")
+    assert r.returncode == 2 and "EXT_meshopt_compression" in r.stderr and "gltf-transform" in r.stderr, r.stderr
+    gltf.extensionsRequired = []
+    gltf.save_binary(str(packed))
+    r = run("export", clip, "--character", packed, "-o", tmp_path / "x.glb")
+    assert r.returncode == 2 and "EXT_meshopt_compression" in r.stderr, r.stderr
+    assert not (tmp_path / "x.glb").exists()
+
+
+def test_inspect_takes_a_path_relative_to_where_it_runs(tmp_path):
+    """The README's `lipsync character inspect avatar.vrm`, run beside the file: the validator
+    reads it (no Node trace), and the report says so."""
+    exe = Path(sys.executable).with_name("lipsync")
+    assert subprocess.run([exe, "character", "sample", "vrm1", "-o", "avatar.vrm"], cwd=tmp_path,
+                          capture_output=True).returncode == 0
+    r = subprocess.run([exe, "character", "inspect", "avatar.vrm", "--json"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert "not_run" not in report["validator"] and report["validator"]["errors"] == 0, report["validator"]
+    assert "ENOENT" not in r.stdout + r.stderr
 
 
 def test_a_gltf_with_an_external_buffer(avatars, clips, tmp_path):

@@ -127,6 +127,7 @@ async function answerRows(unit, choose, rows = null) {
 }
 
 const moving = [];
+const done = []; // the final page's texts, before and after a reload
 let immersiveStats = null;
 let teleported = null;
 let reloaded = false;
@@ -143,7 +144,15 @@ await page.evaluate(() => window.__study.resetStats());
 for (let guard = 0; guard < 200; guard++) {
   const st = await state();
   log(mode, st.unit, st.kind, `page ${st.page}`);
-  if (st.kind === 'done') { await shot('done'); break; }
+  if (st.kind === 'done') {
+    await shot('done');
+    // The last page says the study is over, also when the link is opened again.
+    done.push(await page.evaluate(() => window.__study.texts()));
+    await page.reload();
+    await open();
+    done.push(await page.evaluate(() => window.__study.texts()));
+    break;
+  }
   if (st.unit === stopAt) break;
   // The frame statistics of the immersive part (the client leaves VR for the comments form).
   if (st.mode === 'vr') immersiveStats = await page.evaluate(() => window.__study.stats());
@@ -213,4 +222,4 @@ for (let guard = 0; guard < 200; guard++) {
 const stats = immersiveStats || await page.evaluate(() => window.__study.stats());
 await context.close();
 rmSync(profile, { recursive: true, force: true });
-process.stdout.write(`${JSON.stringify({ mode, picks, moving, stats, errors, shots, teleported })}\n`);
+process.stdout.write(`${JSON.stringify({ mode, picks, moving, stats, errors, shots, teleported, done })}\n`);

@@ -67,7 +67,8 @@ class Client {
   async loadNext({ resumed = false } = {}) {
     const next = await this.api.next();
     this.position = next;
-    const unit = next.kind === 'done' ? { unit: 'done', kind: 'done', payload: {} } : next;
+    // The end: the server's `done` page (its message) under a fixed unit name for the view.
+    const unit = next.kind === 'done' ? { unit: 'done', kind: 'done', payload: next.payload || {} } : next;
     const stored = loadDraft(this.token, unit.unit);
     const draft = stored || { submissionId: newId(), seconds: 0 };
     this.unitShownAt = performance.now();
