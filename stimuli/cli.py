@@ -4,6 +4,8 @@ entry point."""
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
 from pathlib import Path
 
@@ -134,12 +136,12 @@ def cmd_batch(args) -> int:
     if args.calibrate:
         return _calibrate(args)
     try:
-        with progress("batch", quiet=True if args.quiet else None) as bar:
+        with progress("batch", quiet=True if args.quiet else None) as bar, stopped_by_signals():
             outcomes = run_batch(args.manifest, args.output, args.jobs, args.scheduler, args.force, bar)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         print(f"lipsync batch: interrupted; finished lines are kept in {args.output}/, run the same "
               "command again to resume", file=sys.stderr)
-        return 130
+        return 128 + getattr(e, "signum", 2)
     ok = sum(o.status == "ok" for o in outcomes)
     fresh = sum(o.status == "up to date" for o in outcomes)
     failed = [o for o in outcomes if o.status == "failed"]
@@ -149,6 +151,29 @@ def cmd_batch(args) -> int:
     for o in failed:
         print(f"  failed {o.line.id} (manifest line {o.line.row}): {o.reason}", file=sys.stderr)
     return 1 if failed else 0
+
+
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, handled as Ctrl-C is: the run stops, its workers with it."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def stopped_by_signals():
+    """Within: SIGTERM and SIGHUP raise `Stopped` (a `kill PID` or a closed terminal ends the
+    batch as Ctrl-C does, workers and all); the old handlers come back after."""
+    def stop(signum, _frame):
+        raise Stopped(signum)
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _calibrate(args) -> int:

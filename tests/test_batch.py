@@ -283,3 +283,27 @@ def test_a_synthesized_line_is_the_same_whichever_lines_its_worker_said_before(t
         for ext in ("wav", "tags.json", "clip.json"):
             assert ((tmp_path / "first" / lid / f"{lid}.{ext}").read_bytes()
                     == (tmp_path / "second" / lid / f"{lid}.{ext}").read_bytes()), (lid, ext)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL], ids=["term", "hup", "kill"])
+def test_workers_die_with_the_batch(tmp_path, voices, sig):
+    """`kill PID` (SIGTERM), a closed terminal (SIGHUP) or `kill -9` on the batch alone, not its
+    process group: every process it started (spawn workers, the resource tracker) ends too."""
+    import psutil
+
+    m = manifest(tmp_path, voices, 10)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([LIPSYNC, "batch", m, "-o", out, "--jobs", "2"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    parent = psutil.Process(proc.pid)
+    deadline = time.time() + 120
+    while time.time() < deadline and len([c for c in parent.children() if "spawn_main" in " ".join(c.cmdline())]) < 2:
+        time.sleep(0.05)
+    kids = parent.children(recursive=True)
+    assert len([c for c in kids if "spawn_main" in " ".join(c.cmdline())]) == 2, [c.cmdline() for c in kids]
+    proc.send_signal(sig)
+    code = proc.wait(timeout=60)
+    _, alive = psutil.wait_procs(kids, timeout=20)
+    assert not alive, [p.cmdline() for p in alive]
+    if sig != signal.SIGKILL:  # it stopped as Ctrl-C stops it, saying how to resume
+        assert code == 128 + sig and "run the same command again to resume" in proc.stderr.read()

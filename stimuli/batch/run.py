@@ -107,9 +107,38 @@ def _store(folder: Path, key: str, res: Result) -> None:
     write_atomic(folder / RESULT, json.dumps(rec, indent=1, sort_keys=True) + "\n")
 
 
+def _die_with_parent(parent: int) -> None:
+    """A worker's initializer: the worker ends when the batch that started it does, however
+    that ends (SIGTERM, SIGHUP, even SIGKILL, which runs no clean-up in the parent). Linux is
+    told to send SIGTERM when the parent dies; everywhere a watch thread sees the parent go."""
+    import contextlib
+    import signal
+    import sys
+    import threading
+    import time
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent:  # gone already, between the fork and the prctl
+        os._exit(1)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
+
+
 class LocalPool:
     """A process pool that survives a worker killed mid-line: the pool is rebuilt and the lines
-    it held are sent again (a line that kills its worker three times fails)."""
+    it held are sent again (a line that kills its worker three times fails). Its workers never
+    outlive the batch: an exception here (Ctrl-C, or SIGTERM/SIGHUP turned into one by the
+    command) ends them, and a batch killed outright takes them along (`_die_with_parent`)."""
 
     def __init__(self, workers: int):
         self.workers = workers
@@ -120,7 +149,14 @@ class LocalPool:
         from concurrent.futures import ProcessPoolExecutor
 
         # spawn, not fork: the client may hold threads (rich's progress), and fork copies locks
-        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_die_with_parent, initargs=(os.getpid(),))
+
+    def _end_workers(self) -> None:
+        # The executor keeps its worker processes in `_processes` (CPython 3.8-3.13); shutdown
+        # alone lets a busy worker finish its line first.
+        for proc in list((getattr(self.pool, "_processes", None) or {}).values()):
+            proc.terminate()
 
     def run(self, jobs: Iterator[Job]) -> Iterator[tuple[Job, Result]]:
         from concurrent.futures import FIRST_COMPLETED, wait
@@ -162,6 +198,9 @@ class LocalPool:
                     pending.clear()
                     self.pool.shutdown(wait=False, cancel_futures=True)
                     self.pool = self._new()
+        except BaseException:
+            self._end_workers()
+            raise
         finally:
             self.pool.shutdown(wait=False, cancel_futures=True)
 
