@@ -13,9 +13,11 @@ rasteriser versions); their content is rebuilt from bit-stable inputs.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import platform
+import shutil
 import tomllib
 from collections.abc import Callable
 from importlib import metadata, resources
@@ -246,7 +248,26 @@ class _Builder:
 
 def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False, render: bool = True,
               size: str | None = None, progress=None) -> dict:
-    """Build (or bring up to date) the stimulus set in ``out``; returns the manifest."""
+    """Build (or bring up to date) the stimulus set in ``out``; returns the manifest. A build
+    that fails leaves nothing it started: a new folder goes, and in an existing set the files
+    and folders this run added (what it replaced was already the new build's)."""
+    out = Path(out)
+    existed = out.exists()
+    before = set(out.rglob("*")) if existed else set()
+    try:
+        return _build_set(spec_path, out, force, render, size, progress)
+    except BaseException:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        else:
+            for p in sorted(set(out.rglob("*")) - before, key=lambda p: len(p.parts), reverse=True):
+                with contextlib.suppress(OSError):
+                    p.rmdir() if p.is_dir() and not p.is_symlink() else p.unlink()
+        raise
+
+
+def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: bool, size: str | None,
+               progress) -> dict:
     import soundfile as sf
 
     from lipsync_core.clip import read_clip, write_clip
@@ -260,7 +281,10 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
     from stimuli.export import export_clips, write_character
 
     spec, base = load_spec(spec_path)
-    out = Path(out)
+    # The voice is resolved before any work, where a phrase needs one: a voice that cannot speak
+    # fails the build with nothing made (a set of recordings needs no engine at all).
+    speaker = voice.resolve(spec["voice"], str(spec_path or default_spec_path())) \
+        if any("audio" not in ph for ph in spec["phrases"]) else None
     out.mkdir(parents=True, exist_ok=True)
     b = _Builder(spec, base, out, force, render, size, progress)
     if render:
@@ -300,7 +324,6 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
     tick("character")
     entries = []
     lead, tail = spec["silence"]["lead_in"], spec["silence"]["tail"]
-    speaker = None  # resolved when a phrase needs synthesis: a set of recordings needs no engine
     for ph in phrases:
         pid = ph["id"]
         wav_rel, tags_rel = f"{pid}/{pid}.wav", f"{pid}/{pid}.tags.json"
@@ -325,11 +348,9 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
                     write_tags(p, shifted(align_file(a, text, None, visemes).tags, o, tail))
             tags_sha = b.make(tags_rel, "tags", tags_key, copy_tags)
         else:
-            if speaker is None:
-                speaker = voice.resolve(spec["voice"], str(spec_path or default_spec_path()))
-                if speaker["fallback_reason"]:
-                    warnings.append(f"voice: {speaker['fallback_reason']}; phrases spoken by "
-                                    f"{speaker['engine']} ({speaker['name']}) instead")
+            if speaker["fallback_reason"] and not any(w.startswith("voice:") for w in warnings):
+                warnings.append(f"voice: {speaker['fallback_reason']}; phrases spoken by "
+                                f"{speaker['engine']} ({speaker['name']}) instead")
             key = _hash("say", ph["text"], speaker, lead, tail, b.code)
             if b.fresh(wav_rel, key) and b.fresh(tags_rel, key):
                 b.files[wav_rel], b.files[tags_rel] = dict(b.old[wav_rel]), dict(b.old[tags_rel])

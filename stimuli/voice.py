@@ -62,27 +62,31 @@ def settings(voice: dict, engine: str, src: str = "spec") -> dict:
     return out
 
 
-def _unavailable(engine: str, name: str) -> str | None:
-    """Why ``engine`` cannot speak with voice ``name`` here, or None when it can."""
+def _unavailable(engine: str, name: str) -> tuple[str, str] | None:
+    """Why ``engine`` cannot speak with voice ``name`` here, and the spec key at fault
+    (``engine`` when the engine is missing, ``ENGINE.name`` when the voice is), or None."""
     if engine == "espeak":
         from lipsync_core.speech.espeak import version
 
         try:
             version()
         except Exception as e:  # noqa: BLE001 - any failure to load the library is "unavailable"
-            return f"espeak-ng cannot be loaded ({e})"
+            return f"espeak-ng cannot be loaded ({e})", "engine"
         return None
     from lipsync_core.speech import festival
 
     if festival.version() is None:
-        return "Festival is not installed (Debian: festival festvox-us-slt-hts festvox-kallpc16k)"
+        return "Festival is not installed (Debian: festival festvox-us-slt-hts festvox-kallpc16k)", "engine"
     try:
         wanted = festival.voice_name(name)
     except InputError as e:
-        return e.message
-    if wanted not in festival.installed_voices():
-        package = festival.package_of(name) or "a Festival voice package"
-        return f"Festival has no voice {wanted} (Debian package {package})"
+        return e.message, f"{engine}.name"
+    installed = festival.installed_voices()
+    if wanted not in installed:
+        package = festival.package_of(name)
+        hint = f"; Debian package {package}" if package else ""
+        return (f"Festival has no voice {name!r} (installed: {', '.join(installed) or 'none'}{hint})",
+                f"{engine}.name")
     return None
 
 
@@ -103,13 +107,14 @@ def resolve(voice: dict, src: str = "spec") -> dict:
     check(voice, src)
     engine = voice.get("engine", "espeak")
     fallback = voice.get("fallback")
-    chosen, reason = engine, _unavailable(engine, settings(voice, engine, src)["name"])
-    if reason is not None:
+    chosen, why = engine, _unavailable(engine, settings(voice, engine, src)["name"])
+    reason = why[0] if why else None
+    if why is not None:
         if fallback is None:
-            raise InputError(reason, src, "voice.engine")
+            raise InputError(reason, src, f"voice.{why[1]}")
         second = _unavailable(fallback, settings(voice, fallback, src)["name"])
         if second is not None:
-            raise InputError(f"{reason}; the fallback too: {second}", src, "voice.fallback")
+            raise InputError(f"{reason}; the fallback too: {second[0]}", src, "voice.fallback")
         chosen = fallback
     own = settings(voice, chosen, src)
     return {"engine": chosen, **own, "rate": voice.get("rate", RATE), "requested": engine,

@@ -268,3 +268,46 @@ def test_bad_expressive_options(tmp_path, extra, needle):
     p.write_text(spec)
     with pytest.raises(InputError, match=needle):
         load_spec(p)
+
+
+def test_a_missing_voice_is_named_and_a_failed_build_leaves_nothing(tmp_path):
+    """A Festival voice that is not installed: the spec's key for it, the installed voices, exit
+    2, and no set folder. A build that fails half-way (a recording that is no audio) removes
+    the new folder it started, and in an existing set only what that run added."""
+    spec = default_spec_path().read_text().replace('name = "slt"', 'name = "nosuch"')
+    spec = "\n".join(line for line in spec.splitlines() if not line.startswith("fallback"))
+    (tmp_path / "spec.toml").write_text(spec)
+    r = subprocess.run([LIPSYNC, "stimuli", "build", tmp_path / "spec.toml", "-o", tmp_path / "set"],
+                       capture_output=True, text=True, timeout=300)
+    from lipsync_core.speech import festival
+    assert r.returncode == 2 and "voice.festival.name: Festival has no voice 'nosuch'" in r.stderr, r.stderr
+    if festival.version() is not None:
+        assert f"installed: {', '.join(festival.installed_voices())}" in r.stderr
+    assert "Debian package a Festival" not in r.stderr and not (tmp_path / "set").exists()
+
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    assert subprocess.run([LIPSYNC, "say", "Can you keep a secret?", "-o", rec / "good.wav"]).returncode == 0
+    (rec / "bad.wav").write_bytes(b"RIFF\0\0\0\0WAVEnot audio at all")
+    two = '''format = "lipsync.stimuli-spec"
+version = 1
+methods = ["constraint"]
+[[phrases]]
+id = "good"
+text = "Can you keep a secret?"
+audio = "rec/good.wav"
+[[phrases]]
+id = "bad"
+text = "Can you keep a secret?"
+audio = "rec/BAD"
+'''
+    (tmp_path / "two.toml").write_text(two.replace("BAD", "bad.wav"))
+    with pytest.raises(Exception):  # noqa: B017 - whatever the audio reader raises
+        build_set(tmp_path / "two.toml", tmp_path / "new", render=False)
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "one.toml").write_text(two.split("[[phrases]]\nid = \"bad\"")[0])
+    build_set(tmp_path / "one.toml", tmp_path / "old", render=False)
+    before = sorted(p.relative_to(tmp_path / "old") for p in (tmp_path / "old").rglob("*"))
+    with pytest.raises(Exception):  # noqa: B017
+        build_set(tmp_path / "two.toml", tmp_path / "old", render=False)
+    assert sorted(p.relative_to(tmp_path / "old") for p in (tmp_path / "old").rglob("*")) == before
