@@ -12,7 +12,9 @@ Bad input (:class:`InputError`) exits with code 2 and one line on stderr naming 
 from __future__ import annotations
 
 import argparse
+import difflib
 import os
+import re
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -41,6 +43,79 @@ class Part:
         return getattr(self.module, "ORDER", 100)
 
 
+#: Option names people bring from other tools, and ours for them (the "did you mean" of an
+#: unknown option, beside spelling).
+SYNONYMS = {"--resolution": "--size", "--res": "--size", "--dimensions": "--size", "--framerate": "--fps",
+            "--frame-rate": "--fps", "--rate": "--fps", "--out": "--output", "--input": "--audio",
+            "--wav": "--audio", "--model": "--method", "--algorithm": "--method", "--avatar": "--character"}
+
+
+def _worth_saying(action: argparse.Action) -> bool:
+    return (action.default not in (None, False, argparse.SUPPRESS) and action.nargs != 0
+            and bool(action.option_strings) and "default" not in (action.help or "").lower())
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's, with each option's default said where it has one worth saying."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        return f"{text} (default: %(default)s)" if _worth_saying(action) and text.strip() else text
+
+
+def _close(word: str, choices) -> str:
+    choices = list(choices)
+    if SYNONYMS.get(word) in choices:
+        return f"; did you mean {SYNONYMS[word]}?"
+    found = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
+    return f"; did you mean {found[0]}?" if found else ""
+
+
+class Parser(argparse.ArgumentParser):
+    """The kit's parsers: usage lines name the command as typed, unknown options and commands
+    get a "did you mean", and the internal names of multi-word commands stay out of sight."""
+
+    hidden: set[str] = set()  # internal names of multi-word commands (`character-inspect`)
+    spelled: dict[str, str] = {}  # ... and how each is typed
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args, **kwargs):
+        action = super().add_argument(*args, **kwargs)
+        if not action.help and _worth_saying(action):  # argparse shows nothing for no help at all
+            action.help = "default: %(default)s"
+        return action
+
+    def parse_known_args(self, args=None, namespace=None):
+        ns, extras = super().parse_known_args(args, namespace)
+        if not hasattr(ns, "_leaf"):  # the innermost parser that ran finishes first
+            ns._leaf = self
+        return ns, extras
+
+    def parse_args(self, args=None, namespace=None):
+        ns, extras = self.parse_known_args(args, namespace)
+        if extras:
+            leaf = ns._leaf
+            options = [o for a in leaf._actions for o in a.option_strings]
+            hint = next((_close(x.split("=")[0], options) for x in extras if x.startswith("-")), "")
+            leaf.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
+        del ns._leaf
+        return ns
+
+    def error(self, message: str):
+        m = re.match(r"argument (\S+): invalid choice: '([^']*)' \(choose from (.*)\)$", message)
+        if m:
+            choices = [c.strip(" '") for c in m.group(3).split(",")]
+            shown = [c for c in choices if c not in self.hidden]
+            typed = shown + [self.spelled[c] for c in choices if c in self.hidden]
+            what = "command" if m.group(1) == "COMMAND" else f"{self.prog.removeprefix('lipsync ')} command"
+            message = (f"unknown {what} {m.group(2)!r}{_close(m.group(2), typed)} (one of: "
+                       f"{', '.join(shown)}; lipsync --help lists them all)")
+        super().error(message)
+
+
 class Commands:
     """What a part's ``register`` receives: it adds subcommands under the part's heading."""
 
@@ -55,7 +130,8 @@ class Commands:
         subcommands of its own passes no ``run`` and adds them to the parser it gets back."""
         if name in self._sub.choices:
             raise RuntimeError(f"command {name!r} is registered twice")
-        p = self._sub.add_parser(name, help=help, description=kwargs.pop("description", help), **kwargs)
+        p = self._sub.add_parser(name, help=help, description=kwargs.pop("description", help),
+                                 prog=f"lipsync {name}", **kwargs)
         if run is not None:
             p.set_defaults(func=run)
         p.set_defaults(command=name)
@@ -68,6 +144,8 @@ class Commands:
         argument (``lipsync analyze EXPORT`` beside ``lipsync analyze simulate``)."""
         hidden = "-".join(words)
         p = self._sub.add_parser(hidden, prog=f"lipsync {' '.join(words)}", description=help)
+        Parser.hidden.add(hidden)
+        Parser.spelled[hidden] = " ".join(words)
         p.set_defaults(func=run, command=" ".join(words))
         self._aliases[words] = hidden
         self.part.listed.append((" ".join(words), help))
@@ -132,7 +210,7 @@ def build_parser(modules: list[ModuleType] | None = None
                  ) -> tuple[argparse.ArgumentParser, dict[tuple[str, ...], str]]:
     """The whole parser and the multi-word aliases, from the parts' modules."""
     modules = discover() if modules is None else modules
-    ap = argparse.ArgumentParser(prog="lipsync", usage="%(prog)s [-h] [--version] COMMAND ...",
+    ap = Parser(prog="lipsync", usage="%(prog)s [-h] [--version] COMMAND ...",
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  description="Constraint-based lip-sync for games and VR: tags -> clip "
                                              "-> exports -> stimuli -> study -> analysis.")
@@ -153,7 +231,26 @@ def build_parser(modules: list[ModuleType] | None = None
         part.listed = rows
         parts.append(part)
     ap.epilog = _listing(parts)  # grouped by part (argparse's own one-block listing is suppressed)
+    _describe(sub)
+    for words, hidden in aliases.items():  # `lipsync character --help` names `character inspect`
+        first = sub.choices.get(words[0])
+        if first is not None:
+            first.formatter_class = argparse.RawDescriptionHelpFormatter
+            verb = sub.choices[hidden]
+            first.epilog = (first.epilog + "\n" if first.epilog else "more commands:\n") + \
+                f"  lipsync {' '.join(words):<26} {verb.description}"
     return ap, aliases
+
+
+def _describe(sub: argparse._SubParsersAction) -> None:
+    """Every (sub)command's help page opens with its one line, as its listing gives it."""
+    helps = {a.dest: a.help for a in sub._choices_actions}
+    for name, parser in sub.choices.items():
+        if parser.description is None and helps.get(name):
+            parser.description = helps[name]
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                _describe(action)
 
 
 def _expand(argv: list[str], aliases: dict[tuple[str, ...], str]) -> list[str]:

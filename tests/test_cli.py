@@ -177,3 +177,28 @@ def test_import_cli(tmp_path):
     bad = tmp_path / "c.tsv"
     bad.write_text("0.0\tX\n0.1\tZ\n")
     one_line_error(run("import", bad, "--format", "rhubarb", "-o", out), "c.tsv", "line 2")
+
+
+def test_help_names_commands_as_typed_and_suggests(tmp_path):
+    """Usage lines start `lipsync render`, not the root's usage; an unknown option or command
+    gets a "did you mean" and never an internal name; a command lists its multi-word siblings;
+    every (sub)command's help opens with its description; defaults are shown."""
+    r = run("render", "c.json", "--audio", "a.wav", "-o", "x.mp4", "--resolution", "640x360")
+    assert r.returncode == 2 and r.stderr.startswith("usage: lipsync render ")
+    assert "COMMAND ..." not in r.stderr and "did you mean --size?" in r.stderr
+    r = run("animate", "t.json", "-o", "c.json", "--metod", "baseline")
+    assert "did you mean --method?" in r.stderr
+    r = run("nosuch")
+    assert r.returncode == 2 and "unknown command 'nosuch'" in r.stderr
+    assert "character-inspect" not in r.stderr and "analyze-power" not in r.stderr
+    assert "did you mean character?" in run("caracter").stderr
+    assert "did you mean serve?" in run("study", "serv").stderr
+    out = run("character", "--help").stdout
+    assert "lipsync character inspect" in out and "lipsync character sample" in out
+    assert "lipsync analyze simulate" in run("analyze", "--help").stdout
+    for cmd in (("stimuli", "build"), ("study", "serve"), ("study", "export"), ("stimuli", "check")):
+        lines = run(*cmd, "--help").stdout.split("\n\n")
+        assert lines[0].startswith(f"usage: lipsync {' '.join(cmd)} ") and lines[1].strip(), (cmd, lines[:2])
+    assert "default: constraint" in run("animate", "--help").stdout
+    assert "default: 8770" in run("edit", "--help").stdout
+    assert "default: 30.0" in run("render", "--help").stdout
