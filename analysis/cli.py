@@ -11,6 +11,14 @@ TITLE = "analysis: the study export -> statistics, tables, report"
 ORDER = 40
 
 
+def _sd(summary: dict) -> str:
+    """The SD as a person reads it: none for one participant (n - 1 = 0), not "nan"."""
+    sd = summary.get("sd")
+    if sd is None or sd != sd:
+        return f"SD undefined with n = {summary.get('n', 1)}"
+    return f"SD {sd:.2f}"
+
+
 def cmd_analyze(args) -> int:
     from analysis.load import filter_mode, load_export
     from analysis.report import write_outputs
@@ -27,7 +35,7 @@ def cmd_analyze(args) -> int:
     r = stats["ratings"]
     print(f"{stats['participants']['analysed']} participants analysed, "
           f"{len(stats['participants']['excluded'])} excluded; overall rating "
-          + ", ".join(f"{m} {r[m]['overall']['mean']:.2f}% (SD {r[m]['overall']['sd']:.2f})"
+          + ", ".join(f"{m} {r[m]['overall']['mean']:.2f}% ({_sd(r[m]['overall'])})"
                       for m in stats["methods"]) + f"; wrote {args.output}/stats.json, report.html")
     for e in stats["participants"]["excluded"] + stats["flags"]:
         print(f"  excluded {e['participant_id']} ({e['scope']}): {e['reason']}", file=sys.stderr)

@@ -94,9 +94,12 @@ def cmd_animate(args) -> int:
     write_clip(args.output, clip, fps=args.fps, weights=args.weights)
     cons = clip.meta.get("constraints")
     if cons and not args.quiet:
-        state = "all met" if cons["all_met"] else f"{cons['violated']} violated"
+        state = "all met" if cons["all_met"] else (
+            f"{cons['violated']} not met (where the --max-velocity limit kept the curve from reaching a "
+            f"viseme in time; the first ten, with viseme, parameter and time, are in the clip's "
+            f"meta.constraints.violations)")
         print(f"{args.output}: {args.method}, {clip.key_count} keys, "
-              f"{cons['checked']} constraints {state}, "
+              f"{cons['checked']} viseme constraints checked, {state}, "
               f"velocity pass moved {clip.meta['velocity']['keys_moved']} keys"
               + (f", limit exceeded on {len(clip.meta['velocity']['exceeded'])} spans to keep contacts"
                  if clip.meta["velocity"].get("exceeded") else ""), file=sys.stderr)

@@ -20,6 +20,12 @@ def _umask() -> int:
 _UMASK = _umask()  # read once: os.umask can only be read by setting it
 
 
+def usual_mode(path: str | os.PathLike) -> None:
+    """Give ``path`` the permissions a plain new file gets (0666 less the umask): a temp file
+    renamed into place keeps mkstemp's 0600 otherwise."""
+    os.chmod(path, 0o666 & ~_UMASK)
+
+
 def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
     """Write ``data`` to ``path`` via a temp file in the same folder and a rename.
 
@@ -35,7 +41,7 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
+        usual_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -14,6 +14,7 @@ import numpy as np
 
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
+from lipsync_core.fileio import usual_mode
 from stimuli.avatar import check_decodable, conventions, detect_conventions, read_avatar
 from stimuli.retarget import Retarget, arkit_retarget, own_retarget, viseme_retarget
 
@@ -151,6 +152,7 @@ def export_to_avatar(clips: list[tuple[str, Clip]], avatar: str | Path, out: str
         with open(tmp, "rb") as f:
             if struct.unpack("<4s", f.read(4))[0] != b"glTF":
                 raise RuntimeError("pygltflib wrote no GLB")
+        usual_mode(tmp)
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -18,6 +18,7 @@ from PIL import Image, ImageDraw, ImageFont
 from lipsync_core import rig
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
+from lipsync_core.fileio import usual_mode
 from lipsync_core.visemes import VisemeSet, default_visemes
 from stimuli.character import Character, build_character
 
@@ -222,7 +223,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise InputError(f"ffmpeg could not add the audio: {res.stderr.strip()[:300]}", str(audio))
-        os.chmod(final, 0o644)
+        usual_mode(final)
         os.replace(final, out)
     finally:
         if encoder is not None:

@@ -248,12 +248,25 @@ class Study:
         return sum(per.get(step, 1) for step in self.protocol.steps)
 
     def progress(self) -> list[dict]:
-        """Each participant's answered and total units, in order of enrolment (two queries)."""
+        """Each participant's answered and total units, times (UTC, ISO 8601) and where their
+        trials were rated (``vr``, ``desktop``, ``mixed``, or None before the first), in order of
+        enrolment (three queries)."""
         done = dict(self.store.query(
             "SELECT participant_id, COUNT(*) FROM submissions GROUP BY participant_id"))
+        modes: dict[str, set] = {}
+        for r in self.store.query("SELECT DISTINCT participant_id, json_extract(payload, '$.mode') AS mode "
+                                  "FROM submissions WHERE unit LIKE 'trial:%' OR unit = 'practice'"):
+            if r["mode"]:
+                modes.setdefault(r["participant_id"], set()).add(r["mode"])
         total = self.unit_count()
+
+        def mode(pid: str) -> str | None:
+            seen = modes.get(pid, set())
+            return next(iter(seen)) if len(seen) == 1 else ("mixed" if seen else None)
+
         return [{"participant_id": p["participant_id"], "done": done.get(p["participant_id"], 0),
-                 "total": total, "started_at": p["started_at"], "finished_at": p["finished_at"]}
+                 "total": total, "started_at": p["started_at"], "finished_at": p["finished_at"],
+                 "mode": mode(p["participant_id"])}
                 for p in self.store.query("SELECT participant_id, started_at, finished_at FROM participants "
                                           "ORDER BY enrolment_index")]
 

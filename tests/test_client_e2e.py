@@ -199,6 +199,11 @@ def test_what_a_desktop_participant_sees(server):
     dash = out["dashboard"]
     assert dash["exportMessage"].startswith("Export failed: the experimenter token was refused"), dash
     assert dash["downloads"] == 0
+    # local times, not raw UTC; the mode each participant rated in
+    assert dash["head"][:5] == ["participant", "progress", "mode", "started", "finished"], dash["head"]
+    started = [r[3] for r in dash["rows"] if r[3]]
+    assert started and not any(re.search(r"\d{4}-\d\d-\d\dT|Z$", t) for t in started), started
+    assert "desktop" in [r[2] for r in dash["rows"]], dash["rows"]
     new_token = dash["newLink"].split("#token=")[1]
     assert new_token != spare["token"] and server.call("GET", "/api/session/next", new_token)[0] == 200
     assert server.call("GET", "/api/session/next", spare["token"])[0] == 401

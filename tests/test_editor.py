@@ -66,6 +66,10 @@ def test_drag_undo_redo_save(line):
     # The drag moved exactly that tag by 60 px worth of time (and nothing else); the curve
     # changed there.
     assert abs(out["movedSelected"] - moved_to) < 0.01
+    assert f"@ {out['movedSelected']:.3f} s" in out["movedPanel"], out["movedPanel"]  # the panel follows
+    lap = out["overlap"]
+    assert lap is not None and lap["length"] > 0.02, lap  # a phone that could overlap, moved
+    assert lap["time"] < lap["end"] <= lap["next"] + 1e-9, lap  # ...ends at the next tag, not past it
     assert sorted(set(out["moved"]) ^ set(out["undone"])) == sorted([out["pick"]["time"], out["movedSelected"]])
     change = max(abs(out["after"][p] - out["before"][p]) for p in out["before"])
     assert change > 0.02, f"no curve moved at the new time ({change})"

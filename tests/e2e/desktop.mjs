@@ -57,6 +57,8 @@ await page.click('#rows tr:last-child button'); // the newest participant's
 await page.waitForFunction(() => document.querySelector('#msg a'));
 out.dashboard.newLink = await page.getAttribute('#msg a', 'href');
 out.dashboard.downloads = downloads;
+out.dashboard.head = await page.$$eval('thead th', (ths) => ths.map((th) => th.textContent));
+out.dashboard.rows = await page.$$eval('#rows tr', (trs) => trs.map((tr) => [...tr.children].map((td) => td.textContent)));
 
 // A wrong link: a plain message on the page, no canvas, no page error.
 await page.goto(`${base}/study/#token=${badToken}`);

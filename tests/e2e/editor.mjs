@@ -97,6 +97,7 @@ await page.mouse.up();
 await page.keyboard.up('Alt');
 await settled(n + 1);
 const moved = await ed();
+moved.panel = await page.textContent('#selection'); // the side panel, after the drag
 const after = await valuesAt(newTime);
 await page.screenshot({ path: join(artifacts, 'editor-dragged.png') });
 
@@ -128,7 +129,20 @@ await page.click('#save');
 await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('saved'), null, { timeout: 10000 });
 const status = await page.textContent('#status');
 const final = await page.evaluate(() => window.__editor.doc());
+// A phone with an end dragged up to the next tag: its end stops there (it does not overlap).
+const overlap = await page.evaluate(() => {
+  const e = window.__editor;
+  const i = e.tags.findIndex((t, k) => t.end !== undefined && k + 1 < e.tags.length && e.tags[k + 1].time - t.time > 0.05);
+  if (i < 0) return null;
+  const next = e.tags[i + 1].time;
+  const { time, end } = e.tags[i];
+  e.selected = new Set([i]);
+  e.moveTag(i, time, end, next - time - 0.02);
+  e.changed();
+  const k = e.tags.findIndex((t) => Math.abs(t.time - (next - 0.02)) < 1e-9);
+  return { next, end: e.tags[k].end, time: e.tags[k].time, length: end - time };
+});
 await browser.close();
 process.stdout.write(`${JSON.stringify({ pick, newTime, before, after, afterUndo, original: start.tags, moved: moved.tags,
-  movedSelected: moved.selected, undone: undone.tags,
+  movedSelected: moved.selected, movedPanel: moved.panel, overlap, undone: undone.tags,
   redone: redone.tags, latencies, phases, status, final, errors })}\n`);

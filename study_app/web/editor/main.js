@@ -66,8 +66,21 @@ class Editor {
     this.version += 1;
     this.editAt = performance.now();
     if (!live) this.sortTags();
+    this.fitEnds();
+    this.showSelection(); // the side panel follows a drag or a nudge, not only a click
     this.drawLane();
     this.solve();
+  }
+
+  // A phone ends by the next tag at the latest: a moved phone keeps its length only where
+  // there is room for it (two sounds do not overlap).
+  fitEnds() {
+    const order = this.tags.map((t, i) => i).sort((a, b) => this.tags[a].time - this.tags[b].time);
+    order.forEach((i, k) => {
+      const tag = this.tags[i];
+      const next = k + 1 < order.length ? this.tags[order[k + 1]].time : this.duration;
+      if (tag.end !== undefined) tag.end = Math.max(tag.time, Math.min(tag.end, next));
+    });
   }
 
   sortTags() {
@@ -128,11 +141,16 @@ class Editor {
   undo() { const s = this.history.undo(this.tags); if (s) { this.tags = s; this.selected.clear(); this.changed(); this.selectionChanged(); } }
   redo() { const s = this.history.redo(this.tags); if (s) { this.tags = s; this.selected.clear(); this.changed(); this.selectionChanged(); } }
 
-  selectionChanged() {
+  showSelection() {
     const sel = [...this.selected].map((i) => this.tags[i]).filter(Boolean);
     $('selection').textContent = sel.length
       ? `${sel.length} selected: ${sel.slice(0, 6).map((t) => `${t.viseme} @ ${t.time.toFixed(3)} s`).join(', ')}${sel.length > 6 ? '…' : ''}`
       : 'No tag selected.';
+    return sel;
+  }
+
+  selectionChanged() {
+    const sel = this.showSelection();
     if (sel.length) $('viseme').value = sel[0].viseme;
     this.drawLane();
   }
