@@ -1,10 +1,11 @@
 """Tests between methods, per aspect and overall.
 
-Two methods: paired t-test (t, df, p, 95% CI of the mean difference, and Cohen's d as pingouin
-gives it: |mean difference| / root mean square of the two SDs, "d_av"; the signed d_z, mean
-difference / SD of the differences, beside it for power planning) and Wilcoxon signed-rank (W,
-p with the continuity correction when the normal approximation is used, rank-biserial
-correlation), with Holm's correction across the seven aspects (overall is not in the family).
+Two methods: paired t-test (t, df, p, 95% CI of the mean difference, and Cohen's d_av: mean
+difference / root mean square of the two SDs, signed like t and the CI (pingouin gives its
+size); the signed d_z, mean difference / SD of the differences, beside it for power planning)
+and Wilcoxon signed-rank (W, p with the continuity correction when the normal approximation is
+used, rank-biserial correlation), with Holm's correction across the seven aspects (overall is
+not in the family).
 More methods: repeated-measures ANOVA and Friedman per aspect, with Holm-corrected paired post
 hoc tests.
 """
@@ -86,7 +87,9 @@ def two_methods(scores: pd.DataFrame, first: str, second: str) -> dict:
             t = pg.ttest(x, y, paired=True).iloc[0]
         w, p_w, rbc = wilcoxon(x, y)
         out[a] = {"t": float(t["T"]), "df": float(t["dof"]), "p": float(t["p_val"]),
-                  "cohen_d": float(t["cohen_d"]), "ci95": [float(v) for v in t["CI95"]],
+                  # pingouin's d is a size; the sign is the difference's, as t's and the CI's
+                  "cohen_d": float(np.copysign(abs(t["cohen_d"]), np.mean(x - y))),
+                  "ci95": [float(v) for v in t["CI95"]],
                   "cohen_dz": float(np.mean(x - y) / np.std(x - y, ddof=1)) if len(x) > 1 else None,
                   "w": w, "p_wilcoxon": p_w, "rbc": rbc,
                   "n": int(len(x)), "difference": f"{second} - {first}"}

@@ -140,6 +140,43 @@ def _heatmap(table: pd.DataFrame) -> str | None:
     return _png(fig)
 
 
+def _forest_chart(models: pd.DataFrame, tests: pd.DataFrame | None) -> str | None:
+    """A forest plot: per aspect (and method against the reference), the mixed model's effect
+    and the paired t's difference with their CIs, and the ordinal odds ratio with its CI."""
+    rows = models[models["lmm_estimate"].notna() | models["odds_ratio"].notna()]
+    if rows.empty:
+        return None
+    labels = [a.replace("_", " ") + (f" ({m})" if models["method"].nunique() > 1 else "")
+              for a, m in zip(rows["aspect"], rows["method"], strict=True)]
+    y = np.arange(len(rows))[::-1]
+    fig = Figure(figsize=(9, 0.42 * len(rows) + 1.3), layout="constrained")
+    left, right = fig.subplots(1, 2, sharey=True)
+    paired = {} if tests is None else {t["aspect"]: t for _, t in tests.iterrows()}
+    for yi, (_, r) in zip(y, rows.iterrows(), strict=True):
+        if pd.notna(r["lmm_estimate"]):
+            left.errorbar(r["lmm_estimate"], yi + 0.12, xerr=[[r["lmm_estimate"] - r["lmm_ci95_low"]],
+                                                              [r["lmm_ci95_high"] - r["lmm_estimate"]]],
+                          fmt="o", color="#3b5b86", capsize=3, label="mixed model" if yi == y[0] else None)
+        t = paired.get(r["aspect"])
+        if t is not None and pd.notna(t.get("ci95_low")) and len(paired) and models["method"].nunique() == 1:
+            mid = (t["ci95_low"] + t["ci95_high"]) / 2
+            left.errorbar(mid, yi - 0.12, xerr=[[mid - t["ci95_low"]], [t["ci95_high"] - mid]], fmt="s",
+                          color="#c07a2c", capsize=3, label="paired t" if yi == y[0] else None)
+        if pd.notna(r["odds_ratio"]):
+            right.errorbar(r["odds_ratio"], yi, xerr=[[r["odds_ratio"] - r["or_ci95_low"]],
+                                                      [r["or_ci95_high"] - r["odds_ratio"]]],
+                           fmt="o", color="#2c7a4b", capsize=3)
+    left.axvline(0, color="#888", lw=1)
+    right.axvline(1, color="#888", lw=1)
+    right.set_xscale("log")
+    left.set_yticks(y, labels)
+    left.set_xlabel("effect, scale points (95% CI)")
+    right.set_xlabel("odds ratio, ordinal model (95% CI)")
+    if left.get_legend_handles_labels()[0]:
+        left.legend(loc="lower right", fontsize=8)
+    return _png(fig)
+
+
 def p_text(p) -> str:
     """APA style: '< .001', else three decimals without the leading zero; '' when missing."""
     if p is None or (isinstance(p, float) and not np.isfinite(p)):
@@ -191,9 +228,11 @@ def models_table(models: dict) -> pd.DataFrame:
                 "var_participant": v.get("participant"), "var_phrase": v.get("phrase"),
                 "var_participant_method": v.get("participant_method"), "var_residual": v.get("residual"),
                 "lmm_converged": lm.get("converged"), "lmm_reason": lm.get("reason", ""),
+                "lmm_boundary": ", ".join(lm.get("boundary") or []),
                 "odds_ratio": o["odds_ratio"] if o else None,
                 "or_ci95_low": o["ci95"][0] if o else None, "or_ci95_high": o["ci95"][1] if o else None,
-                "ordinal_p": o["p"] if o else None, "ordinal_reason": od.get("reason", "")})
+                "ordinal_p": o["p"] if o else None, "ordinal_reason": od.get("reason", ""),
+                "ordinal_converged": od.get("converged")})
     return pd.DataFrame(rows)
 
 
@@ -216,8 +255,30 @@ def models_html(table: pd.DataFrame) -> pd.DataFrame:
             "p (ordinal)": p_text(r["ordinal_p"]),
             "not fitted / flags": "; ".join(x for x in (
                 r["lmm_reason"], "" if r["lmm_converged"] is not False else "mixed model did not converge",
-                r["ordinal_reason"] if r["aspect"] != "overall" else "") if x)})
+                boundary_note(r.get("lmm_boundary")) if fitted else "",
+                f"ordinal: {r['ordinal_reason']}" if r["ordinal_reason"] else "",
+                "ordinal model did not converge (estimates shown as fitted)"
+                if r.get("ordinal_converged") is False else "") if x)})
     return pd.DataFrame(rows)
+
+
+#: What a random effect at zero variance means for the method effect's test.
+BOUNDARY = {
+    "participant_method": "the participants' method preferences vary less than the trials do, so the "
+                          "mixed model tests the method against the trial-to-trial noise and its p "
+                          "differs from the paired t's (which tests against the participants' spread)",
+    "phrase": "the phrases do not differ beyond the trials' noise (no phrase effect to generalise over)",
+    "participant": "the participants' own levels do not differ beyond the trials' noise",
+}
+
+
+def boundary_note(names) -> str:
+    """Why a mixed model's variance at its boundary (0) matters, for the flags column."""
+    if not isinstance(names, str) or not names:
+        return ""
+    keys = [n.strip() for n in names.split(",") if n.strip()]
+    return "; ".join(f"{k.replace('_', '-by-')} variance at its boundary (0): "
+                     f"{BOUNDARY.get(k, 'not estimable')}" for k in keys)
 
 
 def _provenance(m: dict) -> list[str]:
@@ -231,6 +292,11 @@ def _provenance(m: dict) -> list[str]:
         out.append(f"<li>{what} sha256: <code>{html.escape(v)}</code></li>" if v
                    else f"<li>{what}: not recorded in the export's manifest</li>")
     return out
+
+
+def _apa(df: pd.DataFrame, columns) -> pd.DataFrame:
+    """``columns`` of p-values as the report prints every p (APA style, `p_text`)."""
+    return df.assign(**{c: df[c].map(p_text) for c in columns if c in df.columns})
 
 
 def _html_table(df: pd.DataFrame, digits: int = 2) -> str:
@@ -278,6 +344,12 @@ def report_html(stats: dict, tables: dict, figures: dict[str, pd.DataFrame]) -> 
                   "rating on that statement under the method, respecting that a 7-point scale is "
                   "ordered categories, not a ruler.</p>",
                   "<div class='wide'>", _html_table(models_html(figures["models"])), "</div>"]
+        forest = _forest_chart(figures["models"], figures.get("tests"))
+        if forest:
+            parts += ["<p><b>Every aspect's effect</b> with its 95% CI: the mixed model's (points; the "
+                      "paired t's mean difference beside it, where two methods were compared) and the "
+                      "ordinal model's odds ratio (log scale; 1 is no effect).</p>",
+                      f"<img alt='forest plot' src='data:image/png;base64,{forest}'>"]
     if stats["tlx"]:
         parts += ["<h2>NASA-TLX (Fig. 10)</h2>",
                   f"<img alt='tlx' src='data:image/png;base64,{_tlx_chart(stats)}'>",
@@ -301,7 +373,7 @@ def report_html(stats: dict, tables: dict, figures: dict[str, pd.DataFrame]) -> 
               _html_table(excl) if len(excl) else "<p>none</p>",
               "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in stats["notes"]) + "</ul>",
               "<h2>Checks against the paper</h2><p>p recomputed from each reported r with n = 30.</p>",
-              _html_table(pd.DataFrame(stats["paper_checks"]), 6),
+              _html_table(_apa(pd.DataFrame(stats["paper_checks"]), ("p_printed", "p_recomputed")), 3),
               "<h2>Provenance</h2><ul>", *_provenance(m),
               "".join(f"<li>{html.escape(k)} {html.escape(str(v))}</li>"
                       for k, v in stats["provenance"]["versions"].items()),

@@ -196,7 +196,8 @@ def test_outputs(study, tmp_path):
     fig8 = pd.read_csv(tmp_path / "fig8_ratings.csv")
     assert list(fig8["aspect"]) == [*ASPECTS, "overall"]
     html = (tmp_path / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 4 and "Exclusions" in html  # ratings, TLX, VR UX, correlations
+    # ratings, the models' forest plot, TLX, VR UX, correlations
+    assert html.count("data:image/png;base64,") == 5 and "Exclusions" in html and "forest plot" in html
 
 
 def modified(tmp_path, edit, n=12, seed=5):
@@ -381,3 +382,30 @@ def test_an_export_before_version_2_reads_with_empty_modes(tmp_path):
         df.drop(columns="mode").to_csv(folder / name, index=False)
     data = load_export(folder)
     assert data.participants["mode"].isna().all() and data.ratings["mode"].isna().all()
+
+
+def test_the_report_reads_straight_at_four_participants(tmp_path):
+    """n = 4: d carries the sign t and the CI carry; a mixed model whose variance sits at its
+    boundary says so (and why its p differs from the paired t's) in the flags column; the
+    overall row says why it has no ordinal model; every p is printed one way; a forest plot."""
+    import re
+
+    from analysis.report import models_html
+
+    simulate_export(tmp_path / "x", n=4, seed=3)
+    st, tables = analyze(load_export(tmp_path / "x"))
+    for a, t in st["tests"].items():
+        if t["t"] is not None:
+            assert np.sign(t["cohen_d"]) == np.sign(t["t"]) == np.sign(sum(t["ci95"])), (a, t)
+    write_outputs(st, tables, tmp_path / "out")
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert not re.search(r"<td>0\.000\d*</td>", html)  # p < .001 reads "< .001" everywhere
+    from analysis.report import figure_tables
+    shown = models_html(figure_tables(st)["models"]).set_index("aspect")
+    bounded = [a for a, b in st["models"].items() if "participant_method" in (b["lmm"].get("boundary") or [])]
+    assert bounded, "seed 3 at n = 4 puts a slope variance at its boundary"
+    for a in bounded:
+        flags = shown.loc[a.replace("_", " "), "not fitted / flags"]
+        assert "boundary" in flags and "paired t" in flags, flags
+    assert "not one ordinal response" in shown.loc["overall", "not fitted / flags"]
+    assert "forest plot" in html
