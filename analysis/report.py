@@ -153,10 +153,10 @@ def _forest_chart(models: pd.DataFrame, tests: pd.DataFrame | None) -> str | Non
     left, right = fig.subplots(1, 2, sharey=True)
     paired = {} if tests is None else {t["aspect"]: t for _, t in tests.iterrows()}
     for yi, (_, r) in zip(y, rows.iterrows(), strict=True):
-        if pd.notna(r["lmm_estimate"]):
-            left.errorbar(r["lmm_estimate"], yi + 0.12, xerr=[[r["lmm_estimate"] - r["lmm_ci95_low"]],
-                                                              [r["lmm_ci95_high"] - r["lmm_estimate"]]],
-                          fmt="o", color="#3b5b86", capsize=3, label="mixed model" if yi == y[0] else None)
+        if pd.notna(r["lmm_estimate"]):  # in percent of the scale, as the paired t's differences are
+            e, lo, hi = r["lmm_percent"], r["lmm_ci95_percent_low"], r["lmm_ci95_percent_high"]
+            left.errorbar(e, yi + 0.12, xerr=[[e - lo], [hi - e]], fmt="o", color="#3b5b86", capsize=3,
+                          label="mixed model" if yi == y[0] else None)
         t = paired.get(r["aspect"])
         if t is not None and pd.notna(t.get("ci95_low")) and len(paired) and models["method"].nunique() == 1:
             mid = (t["ci95_low"] + t["ci95_high"]) / 2
@@ -170,10 +170,10 @@ def _forest_chart(models: pd.DataFrame, tests: pd.DataFrame | None) -> str | Non
     right.axvline(1, color="#888", lw=1)
     right.set_xscale("log")
     left.set_yticks(y, labels)
-    left.set_xlabel("effect, scale points (95% CI)")
+    left.set_xlabel("effect, percent of the scale (95% CI)")
     right.set_xlabel("odds ratio, ordinal model (95% CI)")
     if left.get_legend_handles_labels()[0]:
-        left.legend(loc="lower right", fontsize=8)
+        fig.legend(*left.get_legend_handles_labels(), loc="outside upper left", ncols=2, fontsize=8)
     return _png(fig)
 
 
@@ -224,6 +224,8 @@ def models_table(models: dict) -> pd.DataFrame:
                 "lmm_estimate": e["estimate"] if e else None,
                 "lmm_percent": e["estimate_percent"] if e else None,
                 "lmm_ci95_low": e["ci95"][0] if e else None, "lmm_ci95_high": e["ci95"][1] if e else None,
+                "lmm_ci95_percent_low": e["ci95_percent"][0] if e else None,
+                "lmm_ci95_percent_high": e["ci95_percent"][1] if e else None,
                 "lmm_p": e["p"] if e else None,
                 "var_participant": v.get("participant"), "var_phrase": v.get("phrase"),
                 "var_participant_method": v.get("participant_method"), "var_residual": v.get("residual"),
@@ -346,9 +348,9 @@ def report_html(stats: dict, tables: dict, figures: dict[str, pd.DataFrame]) -> 
                   "<div class='wide'>", _html_table(models_html(figures["models"])), "</div>"]
         forest = _forest_chart(figures["models"], figures.get("tests"))
         if forest:
-            parts += ["<p><b>Every aspect's effect</b> with its 95% CI: the mixed model's (points; the "
-                      "paired t's mean difference beside it, where two methods were compared) and the "
-                      "ordinal model's odds ratio (log scale; 1 is no effect).</p>",
+            parts += ["<p><b>Every aspect's effect</b> with its 95% CI: the mixed model's (percent of "
+                      "the scale; the paired t's mean difference beside it, where two methods were "
+                      "compared) and the ordinal model's odds ratio (log scale; 1 is no effect).</p>",
                       f"<img alt='forest plot' src='data:image/png;base64,{forest}'>"]
     if stats["tlx"]:
         parts += ["<h2>NASA-TLX (Fig. 10)</h2>",
