@@ -125,10 +125,15 @@ def check_answer(kind: str, payload: dict, answer, *, aspects: list[str], scale_
                               f"expected one of {', '.join(MODES)}, got {_show(answer['mode'])}")
     elif kind == "questionnaire":
         items = {it["id"]: it for it in payload["items"]}
-        keys(answer, {"answers"}, "answer")
+        keys(answer, {"answers"}, "answer", optional={"wording"})
         ans = keys(answer["answers"], set(items), "answer.answers")
         for k, v in ans.items():
             check_item(items[k], payload.get("scale"), v, f"answer.answers.{k}")
+        # which words an item with a desktop variant was answered to: the headset's or the desktop's
+        two = {k for k, it in items.items() if it.get("text_desktop")}
+        for k, v in keys(answer.get("wording", {}), set(), "answer.wording", optional=two).items():
+            if v not in MODES:
+                raise AnswerError(f"answer.wording.{k}", f"expected one of {', '.join(MODES)}, got {_show(v)}")
     elif kind == "tlx_ratings":
         keys(answer, {"ratings"}, "answer")
         r = keys(answer["ratings"], tlx_dimensions(), "answer.ratings")

@@ -82,6 +82,7 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
                             "scale_min": vscale["min"],
                             "scale_max": vscale["max"],
                             "reverse_keyed": it["reverse"],
+                            "wording": a.get("wording", {}).get(item),
                         }
                     )
             elif u.name == "tlx_ratings":

@@ -29,8 +29,8 @@ PROTOCOL_KEYS = {
 QUESTIONNAIRE_KEYS = {
     "format": None, "version": None, "id": None, "scale": {"min": None, "max": None},
     "anchors": None, "pairwise": None,
-    "items": [{"id": None, "text": None, "kind": None, "min": None, "max": None, "options": None,
-               "anchors": None, "component": None, "reverse": None}],
+    "items": [{"id": None, "text": None, "text_desktop": None, "kind": None, "min": None, "max": None,
+               "options": None, "anchors": None, "component": None, "reverse": None}],
     "dimensions": [{"id": None, "title": None, "text": None, "anchors": None}],
 }
 

@@ -236,3 +236,53 @@ def test_what_a_desktop_participant_sees(server):
     assert cx0 >= 1280 or cx1 <= 0 or cy0 >= 800 or cy1 <= 0, trial["closeUp"]["panel"]
     assert "Pair 1 of 15" in pairs["texts"] and not any(t.startswith("Page ") for t in pairs["texts"])
     assert not any("Pair 1 of 15" in t and t != "Pair 1 of 15" for t in pairs["texts"])
+
+
+def overlaps(a, b, slack=1.0) -> bool:
+    """Two boxes [x0, y0, x1, y1] share more than ``slack`` px both ways."""
+    return min(a[2], b[2]) - max(a[0], b[0]) > slack and min(a[3], b[3]) - max(a[1], b[1]) > slack
+
+
+def test_no_two_boxes_of_a_panel_overlap(server):
+    """Every unit, on the desktop and in the emulated headset: no two texts of the panel overlap,
+    no text runs into a widget, everything stays on the panel, and the Play disc covers none of
+    the panel from where the participant looks. The desktop's VR UX items use their desktop
+    words."""
+    units = ["consent", "demographics", "practice", "trial:0", "vrux", "tlx_ratings", "tlx_pairs",
+             "comments", "debrief", "done"]
+    named = []
+    for name in units:
+        p = server.call("POST", "/api/participants", TOKEN, {})[1]
+        while (nxt := server.call("GET", "/api/session/next", p["token"])[1])["kind"] != "done" \
+                and nxt["unit"] != name:
+            assert server.answer(p["token"], nxt, f"{p['token'][:8]}-{nxt['unit']}")[0] == 200
+        named.append(f"{name.replace(':', '')}={p['token']}")
+    shots = ARTIFACTS / "layout"
+    shots.mkdir(parents=True, exist_ok=True)
+    r = subprocess.run(["node", str(ROOT / "tests" / "e2e" / "layout.mjs"), f"http://127.0.0.1:{server.port}",
+                        str(shots), *named], capture_output=True, text=True, timeout=600, cwd=ROOT,
+                       env={**os.environ, "CHROMIUM": os.environ.get("CHROMIUM", "/usr/bin/chromium")})
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["errors"] == []
+    assert len(out["units"]) == 2 * len(units)
+    for key, u in out["units"].items():
+        assert u["mode"] == key.split(":")[0], (key, u["mode"])
+        texts = [t for t in u["layout"]["texts"] if t["text"].strip()]
+        for i, a in enumerate(texts):
+            x0, y0, x1, y1 = a["box"]
+            assert -1 <= x0 and x1 <= 1281 and -1 <= y0 and y1 <= 1281, (key, a)
+            for b in texts[i + 1:]:
+                assert not overlaps(a["box"], b["box"]), (key, a, b)
+            for w in u["layout"]["widgets"]:  # a text inside a card is its label; across an edge, a clash
+                inside = all(w["box"][k] - 1 <= a["box"][k] for k in (0, 1)) and \
+                    all(a["box"][k] <= w["box"][k] + 1 for k in (2, 3))
+                assert inside or not overlaps(a["box"], w["box"]), (key, a, w)
+        if u["kind"] == "trial":
+            assert u["playOverPanel"] == 0, (key, u["playOverPanel"])
+    from study_app.protocol import load_protocol as _load
+    items = {it["id"]: it for it in _load().questionnaires["vrux"]["items"]}
+    desk = [t["text"] for t in out["units"]["desktop:vrux"]["layout"]["texts"]]
+    vr = [t["text"] for t in out["units"]["vr:vrux"]["layout"]["texts"]]
+    assert items["presence_1"]["text_desktop"] in desk and items["presence_1"]["text"] not in desk
+    assert items["presence_1"]["text"] in vr

@@ -227,23 +227,30 @@ def test_a_method_with_the_expressive_layer(tmp_path):
     assert layer["meta"]["expressive"]["audio"] and layer["meta"]["expressive"]["seed"] == 4
     doc, _ = read_glb(tmp_path / "out" / fine["constraint_expressive"]["glb"])
     assert doc["meshes"][0]["extras"]["targetNames"] == list(TARGETS)
-    # The study serves it blinded, all but where its gaze was aimed (the client re-aims it at
-    # the participant): a plain clip's meta stays empty.
+    # The study serves it blinded: every stimulus as frames on one layout (the layer's head and
+    # gaze channels a column for the plain method too, at rest there), the same size per phrase;
+    # where the gaze was aimed is the set's, in /api/character/info (the client re-aims it).
+    import numpy as np
     from study_driver import answer_for
     from study_server import TOKEN, Server
 
     server = Server(tmp_path / "out", tmp_path / "data").start()
     try:
         token = server.call("POST", "/api/participants", TOKEN, {})[1]["token"]
-        metas = []
-        while len(metas) < 6:
+        info = server.call("GET", "/api/character/info", token)[1]
+        channels = info["frames"]["channels"]
+        assert "head_pitch" in channels and info["listener"] == {"yaw": 0.0, "pitch": 0.0}
+        pitch, sizes = [], {}
+        while len(pitch) < 6:
             nxt = server.call("GET", "/api/session/next", token)[1]
             if nxt["kind"] == "done":
                 break
             if nxt["kind"] == "trial":
                 stim = nxt["payload"]["stimulus"]
-                clip = server.call("GET", f"/api/stimulus/{stim}/clip", token)[1]
-                metas.append((("head_pitch" in clip["parameters"]), clip["meta"]))
+                raw = server.call("GET", f"/api/stimulus/{stim}/frames", token, raw=True)[1]
+                frames = np.frombuffer(raw, "<f4").reshape(-1, len(channels))
+                pitch.append(bool(np.abs(frames[:, channels.index("head_pitch")]).max() > 1e-6))
+                sizes.setdefault(nxt["payload"]["phrase"], set()).add(len(raw))
                 server.call("POST", "/api/session/events", token, {"batch_id": f"e-{nxt['unit']}",
                             "unit": nxt["unit"], "items": [{"kind": "play", "t": 1.0}]})
             unit = type("U", (), {"kind": nxt["kind"], "payload": nxt["payload"], "name": nxt["unit"]})
@@ -251,9 +258,8 @@ def test_a_method_with_the_expressive_layer(tmp_path):
             assert server.call("POST", "/api/session/submit", token, body)[0] == 200
     finally:
         server.kill()
-    assert {m == {"listener": {"yaw": 0.0, "pitch": 0.0}} for layered, m in metas if layered} == {True}
-    assert {m == {} for layered, m in metas if not layered} == {True}
-    assert len({layered for layered, _ in metas}) == 2, metas
+    assert len(set(pitch)) == 2, pitch  # the layer's head moves, the plain method's rests
+    assert all(len(v) == 1 for v in sizes.values()), sizes
 
 
 @pytest.mark.parametrize("extra, needle", [

@@ -327,7 +327,12 @@ function expose(client) {
     // skin meshes, head and neck; an avatar's first mesh) or 'panel' (its four corners).
     box: (what) => {
       const pts = [];
-      if (what === 'panel') {
+      if (what === 'play') { // the Play disc's rim
+        const disc = client.stage.play;
+        disc.updateWorldMatrix(true, false);
+        const pos = disc.geometry.attributes.position;
+        for (let i = 0; i < pos.count; i++) pts.push(new Vector3().fromBufferAttribute(pos, i).applyMatrix4(disc.matrixWorld));
+      } else if (what === 'panel') {
         const { width, height } = client.panel.mesh.geometry.parameters;
         client.panel.mesh.updateWorldMatrix(true, false);
         for (const x of [-width / 2, width / 2]) {
@@ -361,6 +366,37 @@ function expose(client) {
       return Math.abs(b.y - a.y) / 2 * client.stage.renderer.domElement.getBoundingClientRect().height;
     },
     texts: () => client.panel.texts.map((t) => t.text),
+    // How much of the Play disc, seen from the viewer's eye, lies over the panel: the share of
+    // points sampled across the disc whose line of sight meets the panel (0: it covers nothing).
+    playOverPanel: () => {
+      const { play, camera } = client.stage;
+      const { mesh } = client.panel;
+      play.updateWorldMatrix(true, false);
+      mesh.updateWorldMatrix(true, false);
+      const eye = camera.getWorldPosition(new Vector3());
+      const { width, height } = mesh.geometry.parameters;
+      const r = play.geometry.parameters.radius;
+      let over = 0;
+      let n = 0;
+      for (let i = 0; i <= 6; i++) {
+        for (let k = 0; k < 24; k++) {
+          const a = (2 * Math.PI * k) / 24;
+          const p = new Vector3((r * i / 6) * Math.cos(a), (r * i / 6) * Math.sin(a), 0).applyMatrix4(play.matrixWorld);
+          const from = mesh.worldToLocal(eye.clone());
+          const to = mesh.worldToLocal(p);
+          n += 1;
+          if (Math.abs(to.z - from.z) < 1e-9 || from.z * (from.z - to.z) <= 0) continue;
+          const hit = from.clone().lerp(to, from.z / (from.z - to.z)); // where the sight line meets z = 0
+          if (Math.abs(hit.x) <= width / 2 && Math.abs(hit.y) <= height / 2) over += 1;
+        }
+      }
+      return over / n;
+    },
+    // The panel's text boxes and widget rectangles, in its canvas's pixels (the layout test).
+    layout: () => ({
+      texts: client.panel.texts.map((t) => ({ text: t.text, box: t.box })),
+      widgets: client.panel.widgets.map((w) => ({ id: w.id, box: [w.x, w.y, w.x + w.w, w.y + w.h] })),
+    }),
     // The hovered widget, whether its patch is drawn, and how often the panel's canvas has
     // been uploaded (a hover must not upload it).
     hover: () => ({ id: client.panel.hovered, patch: client.panel.patch.visible, uploads: client.panel.texture.version }),

@@ -132,29 +132,43 @@ export class Ui {
 
   font(size, weight = 400) { this.ctx.font = `${weight} ${size}px system-ui, "DejaVu Sans", sans-serif`; }
 
-  // Wrapped text from (x, y) top-left; returns the height used.
+  // Wrapped text from (x, y) top-left; returns the height used. `maxHeight` (px): the text is
+  // set smaller (down to 60%) until its lines fit in it, so a long statement cannot run into
+  // the row below. Each call's box is kept (`texts`) for the layout test.
   text(str, x, y, { size = 30, weight = 400, color = COLORS.ink, maxWidth = this.width - 2 * this.pad,
-    align = 'left', lineHeight = 1.3 } = {}) {
+    align = 'left', lineHeight = 1.3, maxHeight = Infinity } = {}) {
     const { ctx } = this;
-    this.texts.push({ text: String(str), size });
-    this.font(size, weight);
+    let lines;
+    let lh;
+    for (let s = size; ; s -= 1) {
+      this.font(s, weight);
+      lines = this.wrap(String(str), maxWidth);
+      lh = s * lineHeight;
+      if (lines.length * lh <= maxHeight || s <= size * 0.6) { size = s; break; }
+    }
     ctx.fillStyle = color;
     ctx.textAlign = align;
+    lines.forEach((l, i) => ctx.fillText(l, x, y + lh * (i + 0.5)));
+    const width = Math.max(0, ...lines.map((l) => ctx.measureText(l).width));
+    const x0 = align === 'right' ? x - width : align === 'center' ? x - width / 2 : x;
+    this.texts.push({ text: String(str), size, box: [x0, y, x0 + width, y + lines.length * lh] });
+    return lines.length * lh;
+  }
+
+  wrap(str, maxWidth) {
     const lines = [];
-    for (const para of String(str).split('\n')) {
+    for (const para of str.split('\n')) {
       let line = '';
       for (const word of para.split(' ')) {
         const test = line ? `${line} ${word}` : word;
-        if (ctx.measureText(test).width > maxWidth && line) {
+        if (this.ctx.measureText(test).width > maxWidth && line) {
           lines.push(line);
           line = word;
         } else line = test;
       }
       lines.push(line);
     }
-    const lh = size * lineHeight;
-    lines.forEach((l, i) => ctx.fillText(l, x, y + lh * (i + 0.5)));
-    return lines.length * lh;
+    return lines;
   }
 
   // A rectangular button; `selected` fills it, `enabled: false` greys it out and makes it inert.

@@ -12,6 +12,7 @@ export const ROOM = { width: 6, depth: 6, height: 3 }; // m
 export const CHARACTER_AT = new THREE.Vector3(-0.42, 0, -1.15); // feet; faces +z, the participant
 export const PANEL_AT = new THREE.Vector3(0.32, 1.45, -1.05);
 export const PANEL_SIZE = 0.85; // m, square
+export const PLAY_AT = new THREE.Vector3(-0.26, 1.25, -0.9); // the Play disc's centre
 // Where the desktop camera stands and looks: the face and the panel both in view, the face as
 // large as that allows (about 260 px tall in a 1280x800 window, the statements about 17 px;
 // measured by tests/e2e/desktop.mjs), the Play button below between them. Turned 20 degrees
@@ -121,9 +122,10 @@ export function buildStage(canvasParent) {
   scene.add(body);
 
   // The play button, on a stand in front of the gap between the character and the panel (not
-  // in front of the body), at chest height.
+  // in front of the body), at chest height; far enough left that, seen from the desktop view or
+  // a standing participant, it covers no corner of the panel (tests/e2e/layout.mjs measures it).
   const stand = new THREE.Mesh(new THREE.CylinderGeometry(0.02, 0.05, 1.2, 12), new THREE.MeshLambertMaterial({ color: '#555' }));
-  stand.position.set(-0.2, 0.6, -0.92);
+  stand.position.set(PLAY_AT.x, 0.6, PLAY_AT.z - 0.02);
   scene.add(stand);
   const looks = { idle: playButtonTexture('Play'), playing: playButtonTexture('Playing', true) };
   const play = new THREE.Mesh(
@@ -131,7 +133,7 @@ export function buildStage(canvasParent) {
     new THREE.MeshBasicMaterial({ map: looks.idle, transparent: true, toneMapped: false }),
   );
   play.name = 'play';
-  play.position.set(-0.2, 1.25, -0.9);
+  play.position.copy(PLAY_AT);
   play.lookAt(new THREE.Vector3(0, 1.5, 0));
   scene.add(play);
 

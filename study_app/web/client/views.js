@@ -5,6 +5,7 @@
 const W = 1280;
 const PAD = 48;
 const FOOT = 1140; // top of the footer's buttons
+const ROW = 124; // px from one trial statement to the next
 
 
 function chunk(items, n) {
@@ -161,8 +162,10 @@ class TrialView extends View {
     ui.text(labels[labels.length - 1] || '', ox + ow, 186, { size: 20, color: c.faint, align: 'right', maxWidth: 200 });
     const rows = this.rows();
     rows.forEach((r, i) => {
-      const y = 232 + i * 124;
-      ui.text(this.aspects[i].statement, PAD, y + 4, { size: 32, maxWidth: ox - PAD - 24, color: r.enabled ? c.ink : c.faint });
+      const y = 232 + i * ROW;
+      // at most the row's height: a three-line statement is set smaller, never into the next row
+      ui.text(this.aspects[i].statement, PAD, y + 4, { size: 32, maxWidth: ox - PAD - 24, maxHeight: ROW - 12,
+        color: r.enabled ? c.ink : c.faint });
       if (r.n > 11) ui.slider(r.id, r.n, r.value, ox, y + 18, ow, 60, { enabled: r.enabled, focused: this.drawRowsFocus(i) });
       else {
         ui.options(r.id, r.n, r.value, ox, y, ow, 96, {
@@ -199,6 +202,16 @@ class QuestionnaireView extends View {
 
   complete() { return this.items.every((it) => this.draft.answers[it.id] !== undefined); }
 
+  // An item's words where the participant is: some have a desktop variant (no headset there).
+  words(it) { return this.env.desktop && it.text_desktop ? it.text_desktop : it.text; }
+
+  // ...and the answer records which of the two an item was answered to.
+  setOption(id, k) {
+    super.setOption(id, k);
+    const it = this.items.find((x) => x.id === id);
+    if (it?.text_desktop) (this.draft.wording ||= {})[id] = this.env.desktop ? 'desktop' : 'vr';
+  }
+
   // Stored answers: choice -> the option, scale -> min + index, number -> the number.
   answer() {
     const out = {};
@@ -207,7 +220,7 @@ class QuestionnaireView extends View {
       const v = this.draft.answers[it.id];
       out[it.id] = r.kind === 'choice' ? it.options[v] : r.kind === 'number' ? v : r.lo + v;
     }
-    return { answers: out };
+    return this.draft.wording ? { answers: out, wording: this.draft.wording } : { answers: out };
   }
 
   other(id) {
@@ -241,7 +254,10 @@ class QuestionnaireView extends View {
       const it = this.pageItems[this.draft.page][i];
       const y = 180 + i * 190;
       if (this.drawRowsFocus(i)) ui.focus(PAD - 12, y - 6, W - 2 * PAD + 24, 180);
-      ui.text(r.kind === 'number' ? `${it.text} (use − and +, from ${it.min})` : it.text, PAD, y, { size: 28, weight: 600 });
+      const words = this.words(it);
+      // one line above its answers: a longer item is set smaller rather than run into them
+      ui.text(r.kind === 'number' ? `${words} (use − and +, from ${it.min})` : words, PAD, y,
+        { size: 28, weight: 600, maxHeight: 50 });
       const cy = y + 56;
       if (r.kind === 'choice') {
         const w = (W - 2 * PAD) / it.options.length;
