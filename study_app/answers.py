@@ -133,7 +133,8 @@ def check_answer(kind: str, payload: dict, answer, *, aspects: list[str], scale_
         two = {k for k, it in items.items() if it.get("text_desktop")}
         for k, v in keys(answer.get("wording", {}), set(), "answer.wording", optional=two).items():
             if v not in MODES:
-                raise AnswerError(f"answer.wording.{k}", f"expected one of {', '.join(MODES)}, got {_show(v)}")
+                raise AnswerError(f"answer.wording.{k}",
+                                  f"expected one of {', '.join(MODES)}, got {_show(v)}")
     elif kind == "tlx_ratings":
         keys(answer, {"ratings"}, "answer")
         r = keys(answer["ratings"], tlx_dimensions(), "answer.ratings")

@@ -271,7 +271,7 @@ def test_no_two_boxes_of_a_panel_overlap(server):
         texts = [t for t in u["layout"]["texts"] if t["text"].strip()]
         for i, a in enumerate(texts):
             x0, y0, x1, y1 = a["box"]
-            assert -1 <= x0 and x1 <= 1281 and -1 <= y0 and y1 <= 1281, (key, a)
+            assert x0 >= -1 and x1 <= 1281 and y0 >= -1 and y1 <= 1281, (key, a)
             for b in texts[i + 1:]:
                 assert not overlaps(a["box"], b["box"]), (key, a, b)
             for w in u["layout"]["widgets"]:  # a text inside a card is its label; across an edge, a clash
