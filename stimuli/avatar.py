@@ -273,6 +273,12 @@ def format_report(r: dict) -> str:
             lines.append(f"    missing: {', '.join(c['missing'])}")
         lines.append(f"    can show: {', '.join(c['can_show']) or '-'}")
         lines.append(f"    cannot show: {', '.join(c['cannot_show']) or '-'}")
+        if c.get("measured"):
+            lines.append("    retarget residual on this file (0 = as our head shows it): " + ", ".join(
+                f"{k} {v:.2f}" for k, v in c["measured"].items()))
+    if r.get("default_convention") and len(r["conventions"]) > 1:
+        lines.append(f"  driven by default: {r['default_convention']} (it shows the most of speech here; "
+                     "--convention picks another)")
     v = r.get("validator")
     if v:
         lines.append(f"  glTF-Validator: {v['not_run']}" if "not_run" in v else

@@ -16,27 +16,107 @@ from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import usual_mode
 from stimuli.avatar import check_decodable, conventions, detect_conventions, read_avatar
-from stimuli.retarget import Retarget, arkit_retarget, own_retarget, viseme_retarget
+from stimuli.retarget import Retarget, arkit_retarget, own_retarget, pose_residual, viseme_retarget
 
 _FLOAT = 5126
 
 
-def choose_retarget(gltf, meshes=None) -> tuple[Retarget, str]:
-    """The retarget for the first convention found (our rig, ARKit, Oculus, VRM 1.0, VRM 0.x)
-    and that convention's name; no convention -> InputError."""
+#: The poses the default convention is chosen by (capabilities in avatar_conventions.toml): the
+#: contacts a viewer reads speech by, and which faces most often lose.
+SPEECH_POSES = ("lip seal (P, B, M)", "lower lip to teeth (F, V)")
+
+
+def convention_retarget(kind: str) -> Retarget:
+    """The retarget of convention ``kind`` (lipsync, arkit, oculus, vrm1, vrm0)."""
+    c = conventions()["conventions"]
+    if kind == "lipsync":
+        return own_retarget()
+    if kind == "arkit":
+        return arkit_retarget()
+    if kind == "oculus":
+        return viseme_retarget(c["oculus"]["targets"], "oculus")
+    return viseme_retarget(dict(c[kind]["expressions"]), kind)
+
+
+def capability_pose(name: str) -> dict[str, float]:
+    """Our blendshape weights of a capability (its first viseme's full pose; where it has none,
+    its blendshapes at full weight)."""
+    from stimuli.sample_avatars import viseme_pose
+
+    need = conventions()["capabilities"][name]
+    return viseme_pose(need["visemes"][0]) if need["visemes"] else {b: 1.0 for b in need["blendshapes"]}
+
+
+def measured(gltf, meshes, found: dict) -> dict[str, float]:
+    """Per capability, the retarget residual of its pose through convention ``found`` (one of
+    `detect_conventions`) with the targets (or VRM expressions) this file has, over the
+    blendshapes that make the capability (the lower lip's for the lip-teeth contact, the
+    tongue's for its raise: a viseme's other parts do not count against it)."""
+    from stimuli.avatar import vrm_expressions
+
+    kind = found["convention"]
+    if kind in ("vrm1", "vrm0"):
+        present = {k.lower() for k, binds in vrm_expressions(gltf, kind).items() if binds}
+    else:
+        on = set(found["meshes"])
+        present = {t.lower() for m in meshes if m.name in on for t in m.targets}
+    r = convention_retarget(kind)
+    caps = conventions()["capabilities"]
+    return {name: round(pose_residual(r, capability_pose(name), present, caps[name]["blendshapes"]), 3)
+            for name in caps}
+
+
+def choose_retarget(gltf, meshes=None, convention: str | None = None) -> tuple[Retarget, str]:
+    """The retarget of ``convention`` (one the file carries), or by default of the convention
+    that shows the most of speech on this file (`speech_score`: the retarget residuals of the
+    lip seal and the lip-teeth contact, then of every capability, measured with the file's own
+    targets), the detection order (our rig, ARKit, Oculus, VRM 1.0, VRM 0.x) breaking ties.
+    No convention -> InputError."""
+    from stimuli.avatar import avatar_meshes
+
+    meshes = meshes if meshes is not None else avatar_meshes(gltf)
     found = detect_conventions(gltf, meshes)
     if not found:
         raise InputError("no face set lipsync can drive (`lipsync character inspect` tells what the "
                          "file holds; give --retarget TABLE.toml for other names)", "--character")
-    kind = found[0]["convention"]
-    c = conventions()["conventions"]
-    if kind == "lipsync":
-        return own_retarget(), kind
-    if kind == "arkit":
-        return arkit_retarget(), kind
-    if kind == "oculus":
-        return viseme_retarget(c["oculus"]["targets"], "oculus"), kind
-    return viseme_retarget(dict(c[kind]["expressions"]), kind), kind
+    if convention is not None:
+        kinds = [d["convention"] for d in found]
+        if convention not in kinds:
+            raise InputError(f"the avatar has no {convention} face set (it has: {', '.join(kinds)})",
+                             "--convention")
+        return convention_retarget(convention), convention
+    kind = min(found, key=lambda d: speech_score(measured(gltf, meshes, d)))["convention"]  # first of ties
+    return convention_retarget(kind), kind
+
+
+#: A capability whose pose comes through with a residual at most this (our blendshape weights)
+#: is shown; above it the face loses it.
+SHOWN_BELOW = 0.15
+
+
+def measure_speech(report: dict, path) -> dict:
+    """An `inspect_avatar` report with, per convention, what it really shows on this file: each
+    capability's retarget residual (``measured``), ``can_show`` / ``cannot_show`` from them, and
+    the convention export, render, the study and the editor drive by default."""
+    from stimuli.avatar import avatar_meshes, read_avatar
+
+    if not report["conventions"]:
+        return report
+    gltf = read_avatar(path)
+    meshes = avatar_meshes(gltf)
+    for d in report["conventions"]:
+        d["measured"] = measured(gltf, meshes, d)
+        d["can_show"] = [c for c, r in d["measured"].items() if r <= SHOWN_BELOW]
+        d["cannot_show"] = [c for c, r in d["measured"].items() if r > SHOWN_BELOW]
+    best = min(report["conventions"], key=lambda d: speech_score(d["measured"]))
+    report["default_convention"] = best["convention"]
+    return report
+
+
+def speech_score(residuals: dict[str, float]) -> tuple[float, float]:
+    """How little of speech a convention loses on a file (smaller is better): the residuals of
+    the lip seal and the lip-teeth contact first, then of every capability; to 0.01."""
+    return (round(sum(residuals[p] for p in SPEECH_POSES), 2), round(sum(residuals.values()), 2))
 
 
 def expression_binds(gltf, kind: str) -> dict[str, list[tuple[int, int, float]]] | None:

@@ -45,7 +45,9 @@ class AvatarFace:
 
     @classmethod
     def open(cls, path: str | Path, retarget=None) -> AvatarFace:
-        """``retarget`` (a `stimuli.retarget.Retarget`) or the detected convention's."""
+        """``retarget``: a `stimuli.retarget.Retarget` table, the name of a convention the file
+        carries (``--convention``), or None: the convention that shows the most of speech on
+        it (`choose_retarget`)."""
         from stimuli.avatar import read_avatar
 
         return cls.of(read_avatar(path), retarget)
@@ -57,8 +59,8 @@ class AvatarFace:
         from stimuli.avatar_export import choose_retarget, expression_binds
 
         meshes = avatar_meshes(gltf)
-        if retarget is None:
-            retarget, kind = choose_retarget(gltf, meshes)
+        if retarget is None or isinstance(retarget, str):
+            retarget, kind = choose_retarget(gltf, meshes, retarget)
         else:
             kind = "names"  # a user's table drives morph targets by name
         return cls(gltf, meshes, retarget, kind, expression_binds(gltf, kind))

@@ -71,6 +71,7 @@ _EXPRESSIVE_KEYS = ("expressive", "style", "seed")
 _OPTIONS = dict.fromkeys(_SOLVER_KEYS + _EXPRESSIVE_KEYS)
 SPEC_KEYS = {
     "format": None, "version": None, "seed": None, "methods": None, "character": None, "retarget": None,
+    "convention": None,
     "solver": {**_OPTIONS, ANY: {"method": None, **_OPTIONS}},
     "voice": voice.KEYS,
     "silence": {"lead_in": None, "tail": None},
@@ -404,7 +405,10 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
                 from stimuli.avatar_weights import FPS, weights_document
 
                 weights_rel = f"{pid}/{m}.weights.json"
-                b.make(weights_rel, "weights", _hash("weights", char_sha, clip_sha, FPS, b.code),
+                # the avatar's file, its table or convention, and the one driven: a changed choice
+                # re-makes the weights though the file is the same
+                b.make(weights_rel, "weights", _hash("weights", char_sha, avatar_key, face.kind, clip_sha,
+                                                     FPS, b.code),
                        lambda p, c=clip: write_json(p, weights_document(c, face)))
                 tick(f"{pid}: {m} weights")
                 files = {"clip": clip_rel, "weights": weights_rel}

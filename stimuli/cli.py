@@ -19,6 +19,26 @@ TITLE = "stimuli: the character, glTF and Live Link export, video, the stimulus 
 ORDER = 20
 
 
+CONVENTION_NAMES = ("lipsync", "arkit", "oculus", "vrm1", "vrm0")
+CONVENTION_HELP = ("the avatar's face set to drive where it carries more than one (default: the one that "
+                   "shows the most of speech on it, as `lipsync character inspect` measures)")
+
+
+def avatar_retarget(args):
+    """--retarget's table, --convention's name, or None (the avatar's best convention)."""
+    if args.retarget and args.convention:
+        raise InputError("give --retarget or --convention, not both (a table drives names of its own)",
+                         "--convention")
+    if args.convention and not args.character:
+        raise InputError("--convention needs --character (the avatar whose face set it picks)",
+                         "--convention")
+    if args.retarget:
+        from stimuli.retarget import load_table
+
+        return load_table(args.retarget)
+    return args.convention
+
+
 def cmd_character(args) -> int:
     from stimuli.export import write_character
 
@@ -30,8 +50,9 @@ def cmd_character_inspect(args) -> int:
     import json
 
     from stimuli.avatar import format_report, inspect_avatar
+    from stimuli.avatar_export import measure_speech
 
-    report = inspect_avatar(args.avatar, validate=not args.no_validate)
+    report = measure_speech(inspect_avatar(args.avatar, validate=not args.no_validate), args.avatar)
     print(json.dumps(report, indent=1) if args.json else format_report(report))
     if not report["usable"]:
         return fail("character inspect", f"{args.avatar}: no face set lipsync can drive (no lipsync "
@@ -66,9 +87,8 @@ def cmd_export(args) -> int:
         raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`, "
                          "or give your avatar)", "--character")
     from stimuli.avatar_export import export_to_character
-    from stimuli.retarget import load_table
 
-    retarget = load_table(args.retarget) if args.retarget else None
+    retarget = avatar_retarget(args)
     names = [Path(p).name.split(".")[0] for p in args.clips]
     summary = export_to_character(list(zip(names, clips, strict=True)), args.character, args.output,
                                   retarget=retarget, fps=args.fps, audio=args.audio)
@@ -87,11 +107,7 @@ def cmd_render(args) -> int:
     if not Path(args.audio).exists():
         raise InputError("audio file not found", args.audio)
     size = parse_size(args.size)
-    retarget = None
-    if args.retarget:
-        from stimuli.retarget import load_table
-
-        retarget = load_table(args.retarget)
+    retarget = avatar_retarget(args)
     try:
         with progress(f"render {Path(args.output).name}") as bar:
             n = render_video(clip, args.audio, args.output, size, args.fps, other,
@@ -225,8 +241,9 @@ def register(commands) -> None:
     p.add_argument("--json", action="store_true", help="the report as JSON")
     p.add_argument("--no-validate", action="store_true", help="skip the Khronos glTF-Validator")
     p = commands.add_verb(("character", "sample"), "our head as an avatar in one convention (arkit, "
-                          "oculus, vrm1, vrm0), to try a pipeline on", cmd_character_sample)
-    p.add_argument("convention", choices=("arkit", "oculus", "vrm1", "vrm0"))
+                          "oculus, vrm1, vrm0, or arkit+oculus as Ready Player Me carries both), to try "
+                          "a pipeline on", cmd_character_sample)
+    p.add_argument("convention", choices=("arkit", "oculus", "vrm1", "vrm0", "arkit+oculus"))
     p.add_argument("--skinned", action="store_true", help="skinned (one joint, centimetres, Z up, a "
                                                           "bind pose far from identity) and textured")
     p.add_argument("--torso", action="store_true", help="with a torso under the head (a bust)")
@@ -243,7 +260,8 @@ def register(commands) -> None:
     p.add_argument("--character", help="the character glb (`lipsync character`) or your avatar "
                                        "(.glb/.vrm with ARKit, Oculus-viseme or VRM face shapes)")
     p.add_argument("--retarget", help="a lipsync.retarget TOML table: our blendshapes -> your "
-                                      "avatar's morph targets (default: from the detected convention)")
+                                      "avatar's morph targets (default: its convention's)")
+    p.add_argument("--convention", choices=CONVENTION_NAMES, help=CONVENTION_HELP)
     p.add_argument("--audio", help="audio file to reference in each animation's extras")
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of a Live Link CSV or of the "
                                                           "keys in an avatar")
@@ -261,7 +279,8 @@ def register(commands) -> None:
                    help="camera: face (default), mouth or three-quarter (stimuli/views.toml)")
     p.add_argument("--character", help="your avatar (.glb/.vrm): rendered at its rest pose, the face "
                                        "framed from what its morph targets move (default: our head)")
-    p.add_argument("--retarget", help="a lipsync.retarget table for --character (default: its convention)")
+    p.add_argument("--retarget", help="a lipsync.retarget table for --character (default: its convention's)")
+    p.add_argument("--convention", choices=CONVENTION_NAMES, help=CONVENTION_HELP)
     p.add_argument("--crf", type=int, default=18, choices=range(0, 52), metavar="0-51",
                    help="H.264 constant quality, lower is better (default 18, visually lossless)")
     p.add_argument("-o", "--output", required=True)

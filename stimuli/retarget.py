@@ -175,6 +175,34 @@ def retarget_weights(ours: dict[str, np.ndarray], target: Retarget
     return {name: x[i] for i, name in enumerate(names)}, residual
 
 
+def pose_residual(target: Retarget, pose: dict[str, float], present: set[str] | None = None,
+                  over: list[str] | None = None) -> float:
+    """How far what ``target`` gives an avatar of ``pose`` (our blendshape weights, 0..1) falls
+    from it: the distance, in our blendshape weights, between ``pose`` and what the avatar's
+    weights stand for, with only its ``present`` targets (lower-case names; None: all of
+    them). 0: the avatar can show the pose as ours does. A linear table stands for what the
+    least-squares inverse of its rows rebuilds (what it has no row for rebuilds as 0); a viseme
+    set for its fitted visemes' poses. ``over``: the blendshapes the distance is taken over
+    (default: all), e.g. only the lower lip's for the lip-teeth contact."""
+    w = np.array([pose.get(t, 0.0) for t in TARGETS])
+    names = [n for n in target.targets if present is None or n.lower() in present]
+    if not names:
+        return float(np.linalg.norm(w if over is None else [pose.get(b, 0.0) for b in over]))
+    if target.kind == "linear":
+        m = np.zeros((len(names), len(TARGETS)))
+        for j, t in enumerate(TARGETS):
+            for name, factor in (target.table or {}).get(t, {}).items():
+                if name in names:
+                    m[names.index(name), j] += factor
+        rebuilt = _nnls_rows(m, np.clip(m @ w, 0.0, 1.0)[:, None])[:, 0]
+    else:
+        sub = Retarget("visemes", names, visemes={n: target.visemes[n] for n in names})
+        x, _ = retarget_weights({t: np.array([v]) for t, v in zip(TARGETS, w, strict=True)}, sub)
+        rebuilt = _viseme_matrix([sub.visemes[n] for n in names]).T @ np.array([x[n][0] for n in names])
+    keep = slice(None) if over is None else [TARGETS.index(b) for b in over]
+    return float(np.linalg.norm((rebuilt - w)[keep]))
+
+
 def clip_blendshape_weights(clip, times: np.ndarray) -> dict[str, np.ndarray]:
     """Our blendshape weights of ``clip`` at ``times`` (s)."""
     return rig.blendshape_weights(clip.evaluate(np.asarray(times, dtype=float)))

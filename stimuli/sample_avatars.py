@@ -24,7 +24,7 @@ from stimuli.character import MATERIALS, TARGETS, build_character, by_material
 from stimuli.export import _normal_delta
 from stimuli.gltf import GlbBuilder, Primitive
 
-CONVENTIONS = ("arkit", "oculus", "vrm1", "vrm0")
+CONVENTIONS = ("arkit", "oculus", "vrm1", "vrm0", "arkit+oculus")
 #: VRoid Studio's names for the vowel and blink shapes, which VRM files commonly carry.
 VROID_NAMES = {"aa": "Fcl_MTH_A", "ih": "Fcl_MTH_I", "ou": "Fcl_MTH_U", "E": "Fcl_MTH_E",
                "oh": "Fcl_MTH_O", "blink": "Fcl_EYE_Close"}
@@ -53,7 +53,11 @@ def arkit_matrix() -> tuple[list[str], np.ndarray]:
 
 
 def shape_mixes(convention: str) -> tuple[list[str], np.ndarray]:
-    """Target names and the (targets x our targets) mix that builds each from our fields."""
+    """Target names and the (targets x our targets) mix that builds each from our fields;
+    ``a+b``: both sets on one mesh (as Ready Player Me avatars carry ARKit and Oculus)."""
+    if "+" in convention:
+        parts = [shape_mixes(c) for c in convention.split("+")]
+        return [n for names, _ in parts for n in names], np.vstack([m for _, m in parts])
     if convention == "arkit":
         names, m = arkit_matrix()
         # shapes S with S @ M ~ ours, i.e. driving S by the table reproduces our fields

@@ -19,6 +19,9 @@ def check_character(spec: dict, base: Path, src: str) -> None:
     from stimuli.avatar import avatar_meshes, check_decodable, read_avatar
     from stimuli.avatar_export import choose_retarget
 
+    for key in ("retarget", "convention"):
+        if key in spec and "character" not in spec:
+            raise InputError(f"{key} needs character = \"avatar.glb\" (the avatar it drives)", src, key)
     if "retarget" in spec and "character" not in spec:
         raise InputError("retarget needs character = \"avatar.glb\" (the avatar it drives)", src, "retarget")
     if "character" not in spec:
@@ -34,6 +37,8 @@ def check_character(spec: dict, base: Path, src: str) -> None:
         gltf = read_avatar(path)
         check_decodable(gltf, path)  # the set's video must render it, and the client show it
         meshes = avatar_meshes(gltf)
+        if "retarget" in spec and "convention" in spec:
+            raise InputError("give retarget or convention, not both", src, "convention")
         if "retarget" in spec:
             table = spec["retarget"]
             if not isinstance(table, str) or not (base / table).is_file():
@@ -42,16 +47,20 @@ def check_character(spec: dict, base: Path, src: str) -> None:
 
             load_table(base / table)
         else:
-            choose_retarget(gltf, meshes)
+            choice = spec.get("convention")
+            if choice is not None and not isinstance(choice, str):
+                raise InputError("convention must be a face set's name (arkit, oculus, ...)", src,
+                                 "convention")
+            choose_retarget(gltf, meshes, choice)
     except InputError as e:
         raise InputError(f"character {rel}: {e}", src, "character") from None
 
 
 def retarget_of(spec: dict, base: Path):
-    """The spec's retarget table (None: the avatar's detected convention)."""
+    """The spec's retarget table, or its ``convention``'s name, or None (the avatar's best)."""
     from stimuli.retarget import load_table
 
-    return load_table(base / spec["retarget"]) if "retarget" in spec else None
+    return load_table(base / spec["retarget"]) if "retarget" in spec else spec.get("convention")
 
 
 def manifest_entry(spec: dict, base: Path, copied: Path, face, sha256_file) -> dict:

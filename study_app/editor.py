@@ -117,18 +117,20 @@ def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: f
     return {"methods": out}
 
 
-def _avatar(character, retarget) -> tuple[object, dict]:
+def _avatar(character, retarget, convention=None) -> tuple[object, dict]:
     """The preview's character: our head (driven by the clip's blendshapes), or a user's avatar
     (driven by weights retargeted here, `stimuli.avatar_weights`) and where its face is."""
     if character is None:
         if retarget is not None:
             raise InputError("--retarget needs --character (the avatar it drives)", "--retarget")
+        if convention is not None:
+            raise InputError("--convention needs --character (the avatar it drives)", "--convention")
         return None, {"kind": "head"}
     from stimuli.avatar_render import placement
     from stimuli.avatar_weights import AvatarFace
     from stimuli.retarget import load_table
 
-    face = AvatarFace.open(character, load_table(retarget) if retarget else None)
+    face = AvatarFace.open(character, load_table(retarget) if retarget else convention)
     if face.kind == "lipsync":  # our own rig's names: the clip drives it directly
         return None, {"kind": "head"}
     return face, {"kind": "avatar", "convention": face.kind, "placement": placement(face)}
@@ -136,7 +138,8 @@ def _avatar(character, retarget) -> tuple[object, dict]:
 
 def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None = None,
                       visemes_path: str | Path | None = None, character: str | Path | None = None,
-                      cache: str | Path | None = None, retarget: str | Path | None = None) -> FastAPI:
+                      cache: str | Path | None = None, retarget: str | Path | None = None,
+                      convention: str | None = None) -> FastAPI:
     audio, tags_path = Path(audio), Path(tags_path)
     if not audio.is_file():
         raise InputError("no such audio file", str(audio))
@@ -153,7 +156,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
         use: resampling other rates imports scipy.signal (~1 s), which no plain edit needs."""
         return to_mono(samples, sr, 16000), 16000
     cache = Path(cache) if cache else tags_path.parent / ".lipsync-edit"
-    face, face_info = _avatar(character, retarget)
+    face, face_info = _avatar(character, retarget, convention)
     app = FastAPI(title="lipsync edit", version="1")
 
     @app.exception_handler(InputError)

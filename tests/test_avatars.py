@@ -17,13 +17,14 @@ from lipsync_core import rig
 from lipsync_core.errors import InputError
 from lipsync_core.methods import animate
 from lipsync_core.tags import read_tags
-from stimuli.avatar import inspect_avatar, read_avatar
+from stimuli.avatar import avatar_meshes, detect_conventions, inspect_avatar, read_avatar
 from stimuli.avatar_export import choose_retarget, export_to_avatar
 from stimuli.gltf import read_glb
 from stimuli.retarget import _nnls_rows, clip_blendshape_weights, load_table, retarget_weights
 from stimuli.sample_avatars import CONVENTIONS, write_sample_avatar
 from stimuli.validate import validate_gltf
 
+SINGLE = tuple(c for c in CONVENTIONS if "+" not in c)  # one face set each
 LIPSYNC = Path(sys.executable).with_name("lipsync")
 
 
@@ -35,10 +36,18 @@ def run(*args):
 def avatars(tmp_path_factory):
     d = tmp_path_factory.mktemp("avatars")
     out = {}
-    for c in CONVENTIONS:
+    for c in SINGLE:
         out[c] = d / f"{c}.{'vrm' if c.startswith('vrm') else 'glb'}"
         write_sample_avatar(c, out[c])
     return out
+
+
+@pytest.fixture(scope="module")
+def both(tmp_path_factory):
+    """Our head with ARKit's 52 and the 15 Oculus visemes on one mesh, as Ready Player Me's carry."""
+    path = tmp_path_factory.mktemp("both") / "both.glb"
+    write_sample_avatar("arkit+oculus", path)
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +65,8 @@ def clips():
 
 def test_inspect_finds_each_convention_and_what_it_cannot_show(avatars):
     found = {c: inspect_avatar(p, validate=False)["conventions"] for c, p in avatars.items()}
-    assert {c: [d["convention"] for d in f] for c, f in found.items()} == {c: [c] for c in CONVENTIONS}
-    arkit, oculus, vrm1, vrm0 = (found[c][0] for c in CONVENTIONS)
+    assert {c: [d["convention"] for d in f] for c, f in found.items()} == {c: [c] for c in SINGLE}
+    arkit, oculus, vrm1, vrm0 = (found[c][0] for c in SINGLE)
     assert (arkit["found"], arkit["of"], oculus["found"], oculus["of"]) == (52, 52, 15, 15)
     assert "tongue raise (T, D, N, L, TH)" in arkit["cannot_show"]  # ARKit has no tongue raise
     assert "lip seal (P, B, M)" in arkit["can_show"] and "lip seal (P, B, M)" in oculus["can_show"]
@@ -454,3 +463,85 @@ def test_quantized_geometry_and_webp_textures_are_decoded(skinned, avatars, tmp_
         assert np.abs(frames[1][0] - frames[1][1]).mean() > 1.0  # and the mouth still moves
     assert validate_gltf(quantized)["issues"]["numErrors"] == 0
     assert validate_gltf(webp)["issues"]["numErrors"] == 0
+
+
+def test_the_convention_can_be_chosen_and_the_default_shows_the_most(avatars, both, tmp_path):
+    """An avatar with ARKit and the Oculus visemes (as Ready Player Me's): the default is the
+    set that shows more of speech on it, measured (the Oculus visemes carry the tongue);
+    --convention picks the other for export and render, the stimulus spec and the editor; a
+    set the file lacks is refused naming those it has."""
+    from stimuli.avatar_export import choose_retarget, measured
+    from stimuli.avatar_weights import AvatarFace
+
+    gltf = read_avatar(both)
+    assert choose_retarget(gltf)[1] == "oculus"
+    assert choose_retarget(read_avatar(avatars["arkit"]))[1] == "arkit"  # one set: that one
+    assert choose_retarget(gltf, convention="arkit")[1] == "arkit"
+    with pytest.raises(InputError, match="no vrm1 face set.*it has: arkit, oculus"):
+        choose_retarget(gltf, convention="vrm1")
+    tags, clip = tmp_path / "l.tags.json", tmp_path / "l.clip.json"
+    assert run("say", "Five very fine violins", "-o", tmp_path / "l.wav", "--tags", tags).returncode == 0
+    assert run("animate", tags, "-o", clip).returncode == 0
+    for conv in ("arkit", "oculus"):
+        r = run("export", clip, "--character", both, "--convention", conv, "-o", tmp_path / f"{conv}.glb")
+        assert r.returncode == 0 and f"({conv}," in r.stderr, r.stderr
+    r = run("render", clip, "--audio", tmp_path / "l.wav", "--character", both, "--convention", "arkit",
+            "--size", "160x120", "-o", tmp_path / "a.mp4")
+    assert r.returncode == 0, r.stderr
+    r = run("export", clip, "--character", both, "--convention", "vrm0", "-o", tmp_path / "x.glb")
+    assert r.returncode == 2 and "--convention" in r.stderr and not (tmp_path / "x.glb").exists()
+    assert AvatarFace.open(both, "arkit").kind == "arkit" and AvatarFace.open(both).kind == "oculus"
+    from study_app.editor import _avatar
+    assert _avatar(both, None, "arkit")[1]["convention"] == "arkit"
+    # an ARKit set without the shapes that lift the lower lip cannot tuck it: measured on the
+    # file, and said so
+    g = read_avatar(avatars["arkit"])
+    d = next(c for c in detect_conventions(g) if c["convention"] == "arkit")
+    full = measured(g, avatar_meshes(g), d)
+    lift = {"mouthRollLower", "mouthShrugLower", "mouthUpperUpLeft", "mouthUpperUpRight"}
+    g.meshes[0].extras["targetNames"] = [f"unused{i}" if n in lift else n
+                                         for i, n in enumerate(g.meshes[0].extras["targetNames"])]
+    cut = measured(g, avatar_meshes(g), next(c for c in detect_conventions(g) if c["convention"] == "arkit"))
+    assert full["lower lip to teeth (F, V)"] == 0 and cut["lower lip to teeth (F, V)"] > 0.15, cut
+
+
+def test_inspect_says_what_each_convention_shows_on_the_file(both):
+    r = run("character", "inspect", both, "--json", "--no-validate")
+    report = json.loads(r.stdout)
+    by = {c["convention"]: c for c in report["conventions"]}
+    assert report["default_convention"] == "oculus"
+    assert "tongue raise (T, D, N, L, TH)" in by["arkit"]["cannot_show"]
+    assert "tongue raise (T, D, N, L, TH)" in by["oculus"]["can_show"]
+    assert all(v >= 0 for c in by.values() for v in c["measured"].values())
+    text = run("character", "inspect", both, "--no-validate").stdout
+    assert "driven by default: oculus" in text and "retarget residual on this file" in text
+
+
+def test_the_arkit_table_tucks_the_lower_lip():
+    """F and V through ARKit: the lower lip rolled in and lifted (mouthRollLower, mouthShrugLower)
+    and the upper lip off the teeth (mouthUpperUp), not a roll alone."""
+    from stimuli.retarget import arkit_retarget, retarget_weights
+    from stimuli.sample_avatars import viseme_pose
+
+    pose = viseme_pose("FF")
+    out, _ = retarget_weights({k: np.array([v]) for k, v in pose.items()}, arkit_retarget())
+    assert pose["lower_lip_in"] > 0.5
+    for name in ("mouthRollLower", "mouthShrugLower", "mouthUpperUpLeft", "mouthUpperUpRight"):
+        assert out[name][0] > 0.1, (name, out[name][0])
+
+
+def test_the_stimulus_spec_takes_a_convention(both):
+    """`convention = "arkit"` beside `character` in a stimulus spec: checked when the spec is
+    read (a set the file lacks, or a table and a convention both, refused naming the key), and
+    the set's weights follow it."""
+    from stimuli.set_character import check_character, retarget_of
+
+    base, rel = both.parent, both.name
+    check_character({"character": rel, "convention": "arkit"}, base, "spec.toml")
+    assert retarget_of({"character": rel, "convention": "arkit"}, base) == "arkit"
+    with pytest.raises(InputError, match="spec.toml: character: .*no vrm0 face set"):
+        check_character({"character": rel, "convention": "vrm0"}, base, "spec.toml")
+    with pytest.raises(InputError, match="convention needs character"):
+        check_character({"convention": "arkit"}, base, "spec.toml")
+    with pytest.raises(InputError, match="not both"):
+        check_character({"character": rel, "convention": "arkit", "retarget": "t.toml"}, base, "spec.toml")
