@@ -42,6 +42,19 @@ FACE_SHARE = {"face": 0.329, "mouth": 0.665, "three-quarter": 0.391}
 FACE_ABOVE_MOUTH = 0.266
 
 
+#: A mouth region (what the articulators' targets move) larger than this (m) is more than a
+#: face: the default framing then shows the avatar small, and `framing_note` says why.
+MOUTH_EXTENT_MAX = 0.2
+
+
+def framing_note(extent: float, view: str) -> str | None:
+    """Why an avatar's frame is wide, and what to do, or None when its mouth region is a face's."""
+    if extent <= MOUTH_EXTENT_MAX or view != "face":
+        return None
+    return (f"the avatar's mouth targets move vertices over {extent:.2f} m (more than a face), and the "
+            f"view frames all of it, so the head is small in the frame; --view mouth frames closer")
+
+
 class MorphFrame(dict):
     """mesh index -> {morph target index: weight}: the avatar's own weights for one frame
     (`stimuli.avatar_weights.weights_at`), drawn as they are, with no retarget."""
@@ -328,6 +341,7 @@ class AvatarRenderer(OffscreenRenderer):
     def _frame(self, view: str) -> None:
         lo, hi, front = self.face_bounds()
         extent = max(hi[1] - lo[1], hi[0] - lo[0], 1e-3)
+        self.mouth_extent = float(extent)  # m: what the framing is made from (`framing_note`)
         center = (lo + hi) / 2 + np.array([0.0, FACE_ABOVE_MOUTH * extent, 0.0])
         share = FACE_SHARE.get(view, FACE_SHARE["face"])
         distance = extent / share / (2 * np.tan(np.radians(FOV_Y) / 2))

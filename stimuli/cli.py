@@ -108,14 +108,17 @@ def cmd_render(args) -> int:
         raise InputError("audio file not found", args.audio)
     size = parse_size(args.size)
     retarget = avatar_retarget(args)
+    notes: list[str] = []
     try:
         with progress(f"render {Path(args.output).name}") as bar:
             n = render_video(clip, args.audio, args.output, size, args.fps, other,
                              progress=bar, msaa=args.msaa, crf=args.crf, view=args.view,
-                             avatar=args.character, retarget=retarget)
+                             avatar=args.character, retarget=retarget, notes=notes)
     except EncodeError as e:
         return fail("render", str(e))
     print(f"{args.output}: {n} frames at {args.fps:g} fps", file=sys.stderr)
+    for note in notes:
+        print(f"lipsync render: note: {note}", file=sys.stderr)
     return 0
 
 
@@ -276,7 +279,8 @@ def register(commands) -> None:
     p.add_argument("--msaa", type=int, choices=(0, 4), default=0,
                    help="4: multisampled edges, about half the speed on a CPU rasterizer (default 0)")
     p.add_argument("--view", default="face",
-                   help="camera: face (default), mouth or three-quarter (stimuli/views.toml)")
+                   help="camera: face (default), mouth or three-quarter (stimuli/views.toml); on an avatar "
+                        "the frame is sized from what its mouth targets move (face: the whole head, as ours)")
     p.add_argument("--character", help="your avatar (.glb/.vrm): rendered at its rest pose, the face "
                                        "framed from what its morph targets move (default: our head)")
     p.add_argument("--retarget", help="a lipsync.retarget table for --character (default: its convention's)")

@@ -148,8 +148,10 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
                  character: Character | None = None,
                  progress: Callable[[int, int], None] | None = None, msaa: int = 0,
                  crf: int = 18, preset: str = "veryfast", view: str = "face",
-                 avatar: str | Path | None = None, retarget=None, morphs: dict | None = None) -> int:
+                 avatar: str | Path | None = None, retarget=None, morphs: dict | None = None,
+                 notes: list[str] | None = None) -> int:
     """Render ``clip`` (and ``compare`` beside it) with ``audio`` to an mp4. Returns the frames.
+    ``notes`` collects what a person should know of the result (an avatar framed wide, and why).
 
     The video has round(duration x fps) frames, frame k showing the curves at k / fps; H.264 at
     constant quality ``crf`` (18: visually lossless) with x264's ``preset``; ``msaa`` 4 smooths
@@ -176,9 +178,11 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     character = character or build_character()
     tile_w = width // 2 if compare is not None else width
     if avatar is not None:
-        from stimuli.avatar_render import AvatarRenderer
+        from stimuli.avatar_render import AvatarRenderer, framing_note
 
         r = AvatarRenderer(avatar, tile_w, height, retarget=retarget, view=view)
+        if notes is not None and (note := framing_note(r.mouth_extent, view)):
+            notes.append(note)
     else:
         r = FaceRenderer(character, tile_w, height, msaa=msaa, **cam)
     n = max(1, int(round(duration * fps)))

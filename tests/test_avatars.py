@@ -545,3 +545,19 @@ def test_the_stimulus_spec_takes_a_convention(both):
         check_character({"convention": "arkit"}, base, "spec.toml")
     with pytest.raises(InputError, match="not both"):
         check_character({"character": rel, "convention": "arkit", "retarget": "t.toml"}, base, "spec.toml")
+
+
+def test_render_says_why_an_avatar_is_framed_wide(avatars, tmp_path):
+    """An avatar whose mouth targets move more than a face spans (here the sample at four times
+    its size) is framed to all of it, small in the frame: render says so and names --view
+    mouth; a face-sized one renders without the note."""
+    tags, clip, wav = tmp_path / "j.tags.json", tmp_path / "j.clip.json", tmp_path / "j.wav"
+    assert run("say", "Job", "-o", wav, "--tags", tags).returncode == 0
+    assert run("animate", tags, "-o", clip).returncode == 0
+    big = read_avatar(avatars["arkit"])
+    big.nodes[0].scale = [4.0, 4.0, 4.0]
+    big.save_binary(str(tmp_path / "big.glb"))
+    for path, noted in ((avatars["arkit"], False), (tmp_path / "big.glb", True)):
+        r = run("render", clip, "--audio", wav, "--character", path, "--size", "160x120", "-o", tmp_path / "x.mp4")
+        assert r.returncode == 0, r.stderr
+        assert ("--view mouth frames closer" in r.stderr) == noted, (path, r.stderr)
