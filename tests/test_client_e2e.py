@@ -47,7 +47,7 @@ def run_session(server, mode: str, reload_at: str | None, until: str | None = No
     return json.loads(r.stdout.strip().splitlines()[-1]), p["participant_id"]
 
 
-def expected_answers(server, pid: str, picks: list[dict]) -> dict[str, dict]:
+def expected_answers(server, pid: str, picks: list[dict], mode: str) -> dict[str, dict]:
     """What the database must hold, rebuilt from the clicks and the units' payloads."""
     cfg = json.loads((Path(server.data) / "study.json").read_text())
     study = Study(load_protocol(cfg["protocol"]), Store(server.data), [tuple(c) for c in cfg["conditions"]])
@@ -70,6 +70,8 @@ def expected_answers(server, pid: str, picks: list[dict]) -> dict[str, dict]:
             else:
                 value = (item["min"] if "min" in item else u.payload["scale"]["min"]) + pk["index"]
             out.setdefault(u.name, {"answers": {}})["answers"][pk["item"]] = value
+            if item.get("text_desktop"):  # which words it was answered to: the session's mode
+                out[u.name].setdefault("wording", {})[pk["item"]] = mode
         elif u.kind == "tlx_ratings":
             out.setdefault(u.name, {"ratings": {}})["ratings"][pk["item"]] = u.payload["scale"]["min"] + pk["index"]
         elif u.kind == "tlx_pairs":
@@ -85,7 +87,7 @@ def check_session(server, result: dict, pid: str, mode: str) -> None:
     db.row_factory = sqlite3.Row
     subs = {r["unit"]: json.loads(r["payload"]) for r in
             db.execute("SELECT unit, payload FROM submissions WHERE participant_id = ?", (pid,))}
-    expected = expected_answers(server, pid, result["picks"])
+    expected = expected_answers(server, pid, result["picks"], mode)
     # Every unit answered exactly once, with exactly the clicked values.
     assert db.execute("SELECT COUNT(*) FROM submissions WHERE participant_id = ?", (pid,)).fetchone()[0] == len(subs)
     assert subs["consent"] == {"consent": True}

@@ -22,7 +22,7 @@ from study_server import TOKEN, Server, free_port
 
 LIPSYNC = Path(sys.executable).with_name("lipsync")
 
-pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="making real disk faults needs root (mount)")
+ROOT_ONLY = pytest.mark.skipif(os.geteuid() != 0, reason="making real disk faults needs root (mount)")
 
 
 def sh(*cmd):
@@ -103,6 +103,7 @@ def enrol(server, n):
     return out
 
 
+@ROOT_ONLY
 def test_a_full_disk_pauses_the_study_and_it_resumes(stimuli_set, tmp_path):
     with mounted(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(tmp_path / "disk")], tmp_path / "disk") as disk:
         data = disk / "data"
@@ -135,6 +136,7 @@ def test_a_full_disk_pauses_the_study_and_it_resumes(stimuli_set, tmp_path):
             s.kill()
 
 
+@ROOT_ONLY
 def test_a_disk_turned_read_only_mid_study_pauses_it(stimuli_set, tmp_path):
     image = tmp_path / "disk.img"
     with open(image, "wb") as f:
@@ -145,6 +147,8 @@ def test_a_disk_turned_read_only_mid_study_pauses_it(stimuli_set, tmp_path):
     mnt = tmp_path / "mnt"
     try:
         with mounted(["mount", "-o", "errors=remount-ro", dev, str(mnt)], mnt):
+            if not Path(f"/sys/fs/ext4/{Path(dev).name}/trigger_fs_error").exists():
+                pytest.skip("this kernel has no ext4 trigger_fs_error (Linux 5.14 and later)")
             data = mnt / "data"
             s = Server(stimuli_set, data).start()
             try:
@@ -174,6 +178,7 @@ def test_a_disk_turned_read_only_mid_study_pauses_it(stimuli_set, tmp_path):
         subprocess.run(["losetup", "-d", dev], capture_output=True)
 
 
+@ROOT_ONLY
 def test_a_read_only_or_missing_folder_at_start_is_one_line_and_exit_2(stimuli_set, tmp_path):
     src = tmp_path / "src"
     src.mkdir()
@@ -187,6 +192,7 @@ def test_a_read_only_or_missing_folder_at_start_is_one_line_and_exit_2(stimuli_s
             assert str(data) in r.stderr and "study server on" not in r.stdout
 
 
+@ROOT_ONLY
 def test_export_reads_a_read_only_study(stimuli_set, tmp_path):
     """An archived study (read-only mount), left as a crash leaves it (its WAL not merged), and
     one closed cleanly: both export, with every answer."""
@@ -216,3 +222,22 @@ def test_export_reads_a_read_only_study(stimuli_set, tmp_path):
             ratings = pd.read_csv(out / "ratings.csv")
             trials = {(p, u) for p, u in acked if u.startswith(("trial", "practice"))}
             assert len(ratings) == 7 * len(trials)
+
+
+def test_disk_faults_are_told_apart():
+    """What SQLite and the system say of a disk, read as the reason the server answers."""
+    import errno as e
+    import sqlite3 as sq
+
+    from study_app.store import storage_fault
+
+    cases = [(sq.OperationalError("database or disk is full"), "disk full"),
+             (sq.OperationalError("attempt to write a readonly database"), "read-only"),
+             (sq.OperationalError("disk I/O error"), "I/O error"),
+             (OSError(e.ENOSPC, "No space left on device"), "disk full"),
+             (OSError(e.EROFS, "Read-only file system"), "read-only"),
+             (OSError(e.EIO, "Input/output error"), "I/O error")]
+    for err, reason in cases:
+        assert storage_fault(err).reason == reason, err
+    assert storage_fault(sq.OperationalError("no such table: x")) is None  # a bug, not the disk
+    assert storage_fault(ValueError("x")) is None
