@@ -409,3 +409,16 @@ def test_the_report_reads_straight_at_four_participants(tmp_path):
         assert "boundary" in flags and "paired t" in flags, flags
     assert "not one ordinal response" in shown.loc["overall", "not fitted / flags"]
     assert "forest plot" in html
+
+
+def test_one_participant_has_no_sd_nan(tmp_path):
+    """n = 1: the summary line says the SD is undefined, never "nan"."""
+    assert run_cli("analyze", "simulate", "-n", "2", "-o", tmp_path / "e").returncode == 0
+    gone = pd.read_csv(tmp_path / "e" / "participants.csv", dtype=str)["participant_id"].iloc[-1]
+    for f in (tmp_path / "e").glob("*.csv"):  # the second participant taken out of every table
+        df = pd.read_csv(f, dtype=str, keep_default_na=False)
+        if "participant_id" in df.columns:
+            df[df["participant_id"] != gone].to_csv(f, index=False)
+    r = run_cli("analyze", tmp_path / "e", "-o", tmp_path / "o")
+    assert r.returncode == 0, r.stderr
+    assert "nan" not in r.stdout.lower() and "SD undefined with n = 1" in r.stdout, r.stdout

@@ -561,3 +561,19 @@ def test_render_says_why_an_avatar_is_framed_wide(avatars, tmp_path):
         r = run("render", clip, "--audio", wav, "--character", path, "--size", "160x120", "-o", tmp_path / "x.mp4")
         assert r.returncode == 0, r.stderr
         assert ("--view mouth frames closer" in r.stderr) == noted, (path, r.stderr)
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (tmp_path / "x.mp4").stat().st_mode & 0o777 == 0o666 & ~mask  # not mkstemp's 0600
+
+
+def test_exported_avatars_and_videos_get_the_usual_file_mode(avatars, clips, tmp_path):
+    """Not mkstemp's 0600: the mode a plain new file gets under the umask."""
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    out = tmp_path / "talking.glb"
+    export_to_avatar(clips, avatars["oculus"], out)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~mask

@@ -202,3 +202,17 @@ def test_help_names_commands_as_typed_and_suggests(tmp_path):
     assert "default: constraint" in run("animate", "--help").stdout
     assert "default: 8770" in run("edit", "--help").stdout
     assert "default: 30.0" in run("render", "--help").stdout
+
+
+def test_animate_says_what_not_met_means(tmp_path):
+    """Constraints the speed limit keeps the curve from: counted, explained, and where to look."""
+    wav, tags = tmp_path / "p.wav", tmp_path / "p.tags.json"
+    assert run("say", "Peter picked a peck of pickled peppers", "-o", wav, "--tags", tags).returncode == 0
+    r = run("animate", tags, "--max-velocity", "5", "--velocity-mode", "paper", "-o", tmp_path / "c.json")
+    assert r.returncode == 0, r.stderr
+    assert "not met (where the --max-velocity limit kept the curve" in r.stderr, r.stderr
+    assert "meta.constraints.violations" in r.stderr and " violated" not in r.stderr
+    clip = json.loads((tmp_path / "c.json").read_text())
+    assert clip["meta"]["constraints"]["violations"]  # where the message sends the reader
+    r = run("animate", tags, "--max-velocity", "inf", "-o", tmp_path / "d.json")
+    assert "all met" in r.stderr, r.stderr
