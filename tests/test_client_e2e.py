@@ -117,14 +117,16 @@ def check_session(server, result: dict, pid: str, mode: str) -> None:
         x, _, z = result["teleported"]
         assert abs(x - 0.3) < 0.02 and abs(z + 0.5) < 0.02, result["teleported"]
         assert sum(json.loads(r) is not None for _, _, r in poses) > 20, "no controller poses in VR"
-    # The final page shows the protocol's done message (in the participant's mode), not a blank
-    # panel, and again after a reload.
+    # The final page shows the protocol's done message (in the mode the participant is in: a
+    # VR participant left the headset for the comments form), not a blank panel, and again
+    # after a reload (which enters VR again in the VR session).
     from study_app.protocol import load_protocol as _load
     done = _load().messages["done"]
-    body = done["body_vr" if mode == "vr" else "body_desktop"]
     assert len(result["done"]) == 2
-    for texts in result["done"]:
-        assert done["title"] in texts and body in texts, texts
+    for seen in result["done"]:
+        body = done["body_vr" if seen["mode"] == "vr" else "body_desktop"]
+        assert done["title"] in seen["texts"] and body in seen["texts"], seen
+    assert result["done"][-1]["mode"] == mode
     for name in ("consent", "trial", "vrux", "tlx_ratings", "tlx_pairs", "done"):
         shot = ARTIFACTS / f"{mode}-{name}.png"
         assert shot.stat().st_size > 10_000, shot

@@ -147,10 +147,11 @@ for (let guard = 0; guard < 200; guard++) {
   if (st.kind === 'done') {
     await shot('done');
     // The last page says the study is over, also when the link is opened again.
-    done.push(await page.evaluate(() => window.__study.texts()));
+    const last = async () => ({ mode: (await state()).mode, texts: await page.evaluate(() => window.__study.texts()) });
+    done.push(await last());
     await page.reload();
     await open();
-    done.push(await page.evaluate(() => window.__study.texts()));
+    done.push(await last());
     break;
   }
   if (st.unit === stopAt) break;
