@@ -151,14 +151,16 @@ def _forest_chart(models: pd.DataFrame, tests: pd.DataFrame | None) -> str | Non
     y = np.arange(len(rows))[::-1]
     fig = Figure(figsize=(9, 0.42 * len(rows) + 1.3), layout="constrained")
     left, right = fig.subplots(1, 2, sharey=True)
-    paired = {} if tests is None else {t["aspect"]: t for _, t in tests.iterrows()}
+    # the paired t's difference beside each aspect, where two methods were compared
+    two = tests is not None and models["method"].nunique() == 1
+    paired = {t["aspect"]: t for _, t in tests.iterrows()} if two else {}
     for yi, (_, r) in zip(y, rows.iterrows(), strict=True):
         if pd.notna(r["lmm_estimate"]):  # in percent of the scale, as the paired t's differences are
             e, lo, hi = r["lmm_percent"], r["lmm_ci95_percent_low"], r["lmm_ci95_percent_high"]
             left.errorbar(e, yi + 0.12, xerr=[[e - lo], [hi - e]], fmt="o", color="#3b5b86", capsize=3,
                           label="mixed model" if yi == y[0] else None)
         t = paired.get(r["aspect"])
-        if t is not None and pd.notna(t.get("ci95_low")) and len(paired) and models["method"].nunique() == 1:
+        if t is not None and pd.notna(t.get("ci95_low")):
             mid = (t["ci95_low"] + t["ci95_high"]) / 2
             left.errorbar(mid, yi - 0.12, xerr=[[mid - t["ci95_low"]], [t["ci95_high"] - mid]], fmt="s",
                           color="#c07a2c", capsize=3, label="paired t" if yi == y[0] else None)

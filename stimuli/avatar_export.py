@@ -85,7 +85,8 @@ def choose_retarget(gltf, meshes=None, convention: str | None = None) -> tuple[R
             raise InputError(f"the avatar has no {convention} face set (it has: {', '.join(kinds)})",
                              "--convention")
         return convention_retarget(convention), convention
-    kind = min(found, key=lambda d: speech_score(measured(gltf, meshes, d)))["convention"]  # first of ties
+    kind = found[0]["convention"] if len(found) == 1 else \
+        min(found, key=lambda d: speech_score(measured(gltf, meshes, d)))["convention"]  # first of ties
     return convention_retarget(kind), kind
 
 

@@ -10,6 +10,7 @@ import subprocess
 from pathlib import Path
 
 from lipsync_core.errors import InputError
+from stimuli.cli import CONVENTION_HELP, CONVENTION_NAMES
 
 TITLE = "study (study_app): the study server, its export, the tagging editor"
 ORDER = 30
@@ -124,8 +125,6 @@ def cmd_edit(args) -> int:
     audio = Path(args.audio)
     tags = Path(args.tags) if args.tags else audio.with_name(audio.stem + ".tags.json")
     check_port("127.0.0.1", args.port)
-    if args.retarget and args.convention:
-        raise InputError("give --retarget or --convention, not both", "--convention")
     app = create_editor_app(audio, tags, args.text, args.visemes, args.character, retarget=args.retarget,
                             convention=args.convention)
     print(f"lipsync edit: http://127.0.0.1:{args.port}/edit/  (tags: {tags}; Ctrl-C stops)", flush=True)
@@ -161,7 +160,5 @@ def register(commands) -> None:
     p.add_argument("--character", help="character for the preview: our head's glb (default: `lipsync "
                    "character`'s) or your avatar (.glb/.vrm, retargeted as `lipsync export --character`)")
     p.add_argument("--retarget", help="retarget table TOML for --character (default: its convention's)")
-    p.add_argument("--convention", choices=("lipsync", "arkit", "oculus", "vrm1", "vrm0"),
-                   help="the face set of --character to drive where it has more than one (default: the one "
-                        "that shows the most of speech, as `lipsync character inspect` measures)")
+    p.add_argument("--convention", choices=CONVENTION_NAMES, help=CONVENTION_HELP)
     p.add_argument("--port", type=int, default=8770)

@@ -120,6 +120,9 @@ def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: f
 def _avatar(character, retarget, convention=None) -> tuple[object, dict]:
     """The preview's character: our head (driven by the clip's blendshapes), or a user's avatar
     (driven by weights retargeted here, `stimuli.avatar_weights`) and where its face is."""
+    if retarget is not None and convention is not None:
+        raise InputError("give --retarget or --convention, not both (a table drives names of its own)",
+                         "--convention")
     if character is None:
         if retarget is not None:
             raise InputError("--retarget needs --character (the avatar it drives)", "--retarget")

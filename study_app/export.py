@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 
 from study_app.contract import contract, write_tables
-from study_app.sessions import Study
+from study_app.sessions import Study, participant_mode
 
 
 def export_tables(study: Study) -> dict[str, pd.DataFrame]:
@@ -26,7 +26,7 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
         units = study.units(p)
         demo = done.get("demographics", {}).get("answers", {})
         order = json.loads(p["trial_order"])
-        modes = {a.get("mode") for u, a in done.items() if u.startswith("trial:")} - {None}
+        modes = {a.get("mode") for u, a in done.items() if u.startswith("trial:")}
         parts.append(
             {
                 "participant_id": pid,
@@ -39,7 +39,7 @@ def export_tables(study: Study) -> dict[str, pd.DataFrame]:
                 "started_at": p["started_at"],
                 "finished_at": p["finished_at"],
                 "completed": all(u.name in done for u in units),
-                "mode": modes.pop() if len(modes) == 1 else ("mixed" if modes else None),
+                "mode": participant_mode(modes),
                 "protocol_sha256": proto.sha256,
             }
         )

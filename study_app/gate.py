@@ -72,12 +72,16 @@ def host_allowed(name: str, allowed: set[str]) -> bool:
         return False
 
 
-async def _answer(send, status: int, detail: str, extra: list | None = None,
-                  body: dict | None = None) -> None:
+async def _answer(send, status: int, detail: str, extra: list | None = None, body: dict | None = None,
+                  close: bool = False) -> None:
+    """A JSON answer from the gate. Unless ``close``, the connection stays open behind it, so
+    the server (uvicorn) reads and discards the rest of a body the gate refused, and a client
+    that writes all of it before reading still gets the answer."""
     data = json.dumps(body or {"detail": detail}).encode()
     await send({"type": "http.response.start", "status": status,
                 "headers": [(b"content-type", b"application/json"),
-                            (b"content-length", str(len(data)).encode()), *(extra or [])]})
+                            (b"content-length", str(len(data)).encode()),
+                            *(extra or []), *([(b"connection", b"close")] if close else [])]})
     await send({"type": "http.response.body", "body": data})
 
 
@@ -138,15 +142,6 @@ class Gate:
 
         return await self._checked(scope, receive, secured)
 
-    @staticmethod
-    async def _early(send, close: bool, status: int, detail: str, extra: list | None = None,
-                     body: dict | None = None) -> None:
-        """Answer before the route runs, at once. Unless ``close``, the connection stays open
-        behind the answer, so the server (uvicorn) reads and discards the rest of the body and a
-        client that writes all of it before reading still gets the answer."""
-        await _answer(send, status, detail, [*(extra or []), *([(b"connection", b"close")] if close else [])],
-                      body)
-
     async def _checked(self, scope, receive, send):
         path, method = scope["path"], scope["method"]
         headers = dict(scope["headers"])
@@ -155,19 +150,20 @@ class Gate:
         try:
             declared = None if declared_raw is None else int(declared_raw)
         except ValueError:
-            return await _answer(send, 400, "Content-Length is not a number", [(b"connection", b"close")])
+            return await _answer(send, 400, "Content-Length is not a number", close=True)
         # A refused body over DRAIN_MAX, or of unknown length, is not read on: the answer closes.
         close = chunked if declared is None else declared > DRAIN_MAX
         if self.allowed_hosts is not None and not host_allowed(_host_name(headers.get(b"host", b"")),
                                                                self.allowed_hosts):
-            return await self._early(send, close, 421, "this server does not answer to that "
-                                     "host name (use its address, or serve with --tls-name NAME)")
-        allowed = self.allowed_methods(scope)
+            return await _answer(send, 421, "this server does not answer to that host name (use its "
+                                 "address, or serve with --tls-name NAME)", close=close)
+        # Every route takes GET or POST: only other methods need the route table (off the hot path).
+        allowed = None if method in ("GET", "POST") else self.allowed_methods(scope)
         if method not in KNOWN_METHODS or (allowed is not None and method not in allowed
                                            and not (method == "HEAD" and "GET" in allowed)):
             allow = ", ".join(allowed or ["GET", "HEAD", "OPTIONS"])
-            return await self._early(send, close, 405, f"{method} is not allowed here",
-                                     [(b"allow", allow.encode())])
+            return await _answer(send, 405, f"{method} is not allowed here", [(b"allow", allow.encode())],
+                                 close=close)
         if method == "OPTIONS" and allowed is not None:
             await send({"type": "http.response.start", "status": 204,
                         "headers": [(b"allow", ", ".join(allowed).encode()), (b"content-length", b"0")]})
@@ -175,12 +171,12 @@ class Gate:
         try:
             refused = self.refusal(path, headers.get(b"authorization", b""))
         except StorageError as e:
-            return await self._early(send, close, 503, "", PAUSED_HEADERS, paused_body(e))
+            return await _answer(send, 503, "", PAUSED_HEADERS, paused_body(e), close=close)
         if refused:
-            return await self._early(send, close, *refused)
+            return await _answer(send, *refused, close=close)
         limit = BODY_LIMITS.get(path, DEFAULT_LIMIT)
         if declared is not None and declared > limit:
-            return await self._early(send, close, 413, too_large(limit))
+            return await _answer(send, 413, too_large(limit), close=close)
         if method in ("GET", "HEAD"):
             return await self.app(scope, receive, send)
         chunks, size = [], 0
@@ -191,7 +187,7 @@ class Gate:
             chunk = message.get("body", b"")
             size += len(chunk)
             if size > limit:
-                return await _answer(send, 413, too_large(limit), [(b"connection", b"close")])
+                return await _answer(send, 413, too_large(limit), close=True)
             chunks.append(chunk)
             if not message.get("more_body"):
                 break

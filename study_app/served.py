@@ -11,6 +11,7 @@ phrase has one frame count for all its methods (from its audio and its longest c
 
 from __future__ import annotations
 
+import json
 import wave
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from lipsync_core import rig
-from lipsync_core.clip import Clip
+from lipsync_core.clip import Clip, read_clip
 from lipsync_core.curves import evaluate, sample_times
 
 #: Frames per second of what is served: every frame of a 30, 60 or 90 Hz display lands on or
@@ -85,3 +86,41 @@ def avatar_frames(doc: dict, layout: Layout, frames: int) -> bytes:
         for i, target in enumerate(m["targets"]):
             out[:, column[(m["mesh"], target)]] = np.interp(times, src, w[:, i])
     return out.tobytes()
+
+
+class Served:
+    """Every stimulus of a set as the participant's page receives it: frames on one `Layout`,
+    and each phrase's one audio file, read once at start so that every answer takes the same
+    path and time whatever the method."""
+
+    def __init__(self, stimuli: Path, manifest: dict):
+        avatar = bool(manifest.get("character"))
+        self.frames: dict[tuple[str, str], bytes] = {}
+        self.audio: dict[str, bytes] = {}
+        docs = {(ph["id"], m): json.loads((stimuli / f["weights"]).read_text()) if avatar
+                else read_clip(stimuli / f["clip"])
+                for ph in manifest["phrases"] for m, f in ph["methods"].items()}
+        self.layout = (avatar_layout if avatar else head_layout)(list(docs.values()))
+        listeners = [] if avatar else [d.meta.get("expressive", {}).get("listener") for d in docs.values()]
+        # where an expressive clip's gaze was aimed (the client re-aims it at the participant):
+        # one for the set, the spec's
+        self.listener = next((x for x in listeners if x), None)
+        self.practice_method: dict[str, str] = {}
+        for ph in manifest["phrases"]:
+            self.audio[ph["id"]] = (stimuli / ph["audio"]).read_bytes()
+            seconds = max([audio_seconds(stimuli / ph["audio"])] + [
+                float(d["duration"]) if avatar else d.duration
+                for (pid, _), d in docs.items() if pid == ph["id"]])
+            n = frame_count(seconds, self.layout.fps)
+            for m in ph["methods"]:
+                doc = docs[(ph["id"], m)]
+                self.frames[(ph["id"], m)] = (avatar_frames(doc, self.layout, n) if avatar
+                                              else head_frames(doc, self.layout, n))
+            if ph.get("practice"):  # the practice trial shows the first method, as the export records
+                self.practice_method[ph["id"]] = next(iter(ph["methods"]))
+
+    def of(self, phrase: str, method: str | None) -> tuple[bytes, bytes] | None:
+        """(frames, audio) of ``phrase`` by ``method`` (None: the practice's), or None."""
+        method = self.practice_method.get(phrase) if method is None else method
+        frames = self.frames.get((phrase, method))
+        return None if frames is None else (frames, self.audio[phrase])

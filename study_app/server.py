@@ -11,9 +11,11 @@ fail, and the client retries until the disk takes the answer.
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import io
 import json
+import re
 import secrets
 import sqlite3
 import zipfile
@@ -30,6 +32,7 @@ from study_app.bundle import serve_bundle
 from study_app.folder import check_folder, fix_study
 from study_app.gate import Gate, paused_body
 from study_app.protocol import load_protocol
+from study_app.served import Served
 from study_app.sessions import Study, StudyError
 from study_app.store import RETRY_AFTER, StorageError, Store, storage_fault
 
@@ -114,9 +117,6 @@ def problems(*codes: int) -> dict:
 
 def inline_script_hashes(html: str) -> tuple[str, ...]:
     """The CSP hashes ('sha256-...' without the quotes) of a page's inline scripts."""
-    import base64
-    import re
-
     return tuple(base64.b64encode(hashlib.sha256(m.encode()).digest()).decode()
                  for m in re.findall(r"<script[^>]*>(.*?)</script>", html, flags=re.S))
 
@@ -142,47 +142,6 @@ def load_stimuli(folder: Path) -> tuple[list[tuple[str, str]], dict, str]:
     ]
     digest = hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()
     return conditions, manifest, digest
-
-
-class Served:
-    """Every stimulus of a set as the participant's page receives it (`study_app.served`):
-    frames on one layout, and each phrase's one audio file, read once at start so that every
-    answer takes the same path and time whatever the method."""
-
-    def __init__(self, stimuli: Path, manifest: dict):
-        from lipsync_core.clip import read_clip
-        from study_app import served
-
-        avatar = bool(manifest.get("character"))
-        self.frames: dict[tuple[str, str], bytes] = {}
-        self.audio: dict[str, bytes] = {}
-        docs = {(ph["id"], m): json.loads((stimuli / f["weights"]).read_text()) if avatar
-                else read_clip(stimuli / f["clip"])
-                for ph in manifest["phrases"] for m, f in ph["methods"].items()}
-        self.layout = (served.avatar_layout if avatar else served.head_layout)(list(docs.values()))
-        listeners = [] if avatar else [d.meta.get("expressive", {}).get("listener") for d in docs.values()]
-        # where an expressive clip's gaze was aimed (the client re-aims it at the participant):
-        # one for the set, the spec's
-        self.listener = next((x for x in listeners if x), None)
-        self.practice_method: dict[str, str] = {}
-        for ph in manifest["phrases"]:
-            self.audio[ph["id"]] = (stimuli / ph["audio"]).read_bytes()
-            seconds = max([served.audio_seconds(stimuli / ph["audio"])] + [
-                float(d["duration"]) if avatar else d.duration
-                for (pid, _), d in docs.items() if pid == ph["id"]])
-            n = served.frame_count(seconds, self.layout.fps)
-            for m in ph["methods"]:
-                doc = docs[(ph["id"], m)]
-                self.frames[(ph["id"], m)] = (served.avatar_frames(doc, self.layout, n) if avatar
-                                              else served.head_frames(doc, self.layout, n))
-            if ph.get("practice"):  # the practice trial shows the first method, as the export records
-                self.practice_method[ph["id"]] = next(iter(ph["methods"]))
-
-    def of(self, phrase: str, method: str | None) -> tuple[bytes, bytes] | None:
-        """(frames, audio) of ``phrase`` by ``method`` (None: the practice's), or None."""
-        method = self.practice_method.get(phrase) if method is None else method
-        frames = self.frames.get((phrase, method))
-        return None if frames is None else (frames, self.audio[phrase])
 
 
 def create_app(

@@ -25,6 +25,13 @@ from study_app.protocol import Protocol, from_snapshot
 from study_app.store import Store, content_digest, now, token_hash
 
 
+def participant_mode(modes: set[str]) -> str | None:
+    """Where a participant rated, from the modes of their trials: the one, ``mixed``, or None
+    before the first trial (the export's and the dashboard's rule)."""
+    modes = set(modes) - {None}
+    return next(iter(modes)) if len(modes) == 1 else ("mixed" if modes else None)
+
+
 class StudyError(Exception):
     """A refused request: ``status`` is the HTTP status the server answers with."""
 
@@ -255,18 +262,12 @@ class Study:
             "SELECT participant_id, COUNT(*) FROM submissions GROUP BY participant_id"))
         modes: dict[str, set] = {}
         for r in self.store.query("SELECT DISTINCT participant_id, json_extract(payload, '$.mode') AS mode "
-                                  "FROM submissions WHERE unit LIKE 'trial:%' OR unit = 'practice'"):
-            if r["mode"]:
-                modes.setdefault(r["participant_id"], set()).add(r["mode"])
+                                  "FROM submissions WHERE unit LIKE 'trial:%'"):
+            modes.setdefault(r["participant_id"], set()).add(r["mode"])
         total = self.unit_count()
-
-        def mode(pid: str) -> str | None:
-            seen = modes.get(pid, set())
-            return next(iter(seen)) if len(seen) == 1 else ("mixed" if seen else None)
-
         return [{"participant_id": p["participant_id"], "done": done.get(p["participant_id"], 0),
                  "total": total, "started_at": p["started_at"], "finished_at": p["finished_at"],
-                 "mode": mode(p["participant_id"])}
+                 "mode": participant_mode(modes.get(p["participant_id"], set()))}
                 for p in self.store.query("SELECT participant_id, started_at, finished_at FROM participants "
                                           "ORDER BY enrolment_index")]
 

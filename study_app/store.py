@@ -159,6 +159,12 @@ class Store:
         if self._copy is not None:
             self._copy.cleanup()
 
+    def _fault_of(self, e: BaseException) -> BaseException:
+        """``e`` as the `StorageError` it stands for (noted, the connection to be opened
+        again), or ``e`` itself where it is no disk fault: what the caller raises."""
+        fault = storage_fault(e)
+        return e if fault is None else self._faulted(fault)
+
     def _faulted(self, fault: StorageError) -> StorageError:
         self._broken = True
         if self.fault is None:
@@ -174,10 +180,7 @@ class Store:
             try:
                 self.db = self._connect()
             except sqlite3.Error as e:
-                fault = storage_fault(e)
-                if fault is None:
-                    raise
-                raise self._faulted(fault) from None
+                raise self._fault_of(e) from None
             self._broken = False
         return self.db
 
@@ -194,10 +197,7 @@ class Store:
                 finally:
                     db.row_factory = None
             except sqlite3.Error as e:
-                fault = storage_fault(e)
-                if fault is None:
-                    raise
-                raise self._faulted(fault) from None
+                raise self._fault_of(e) from None
 
     def meta(self, key: str) -> str | None:
         rows = self.query("SELECT value FROM meta WHERE key = ?", (key,))
@@ -237,10 +237,7 @@ class _Tx:
             db.execute("BEGIN IMMEDIATE")
         except BaseException as e:
             self.store.lock.release()
-            fault = storage_fault(e)
-            if fault is None:
-                raise
-            raise self.store._faulted(fault) from None
+            raise self.store._fault_of(e) from None
         return db
 
     def __exit__(self, exc_type, exc, tb) -> bool:

@@ -141,9 +141,13 @@ def test_a_disk_turned_read_only_mid_study_pauses_it(stimuli_set, tmp_path):
     image = tmp_path / "disk.img"
     with open(image, "wb") as f:
         f.truncate(64 * 2**20)
+    if not (shutil.which("mkfs.ext4") and shutil.which("losetup")):
+        pytest.skip("needs e2fsprogs and util-linux (mkfs.ext4, losetup)")
     sh("mkfs.ext4", "-q", str(image))
-    dev = subprocess.run(["losetup", "-f", "--show", str(image)], check=True, capture_output=True,
-                         text=True).stdout.strip()
+    loop = subprocess.run(["losetup", "-f", "--show", str(image)], capture_output=True, text=True)
+    if loop.returncode != 0:
+        pytest.skip(f"no loop device here ({loop.stderr.strip()})")
+    dev = loop.stdout.strip()
     mnt = tmp_path / "mnt"
     try:
         with mounted(["mount", "-o", "errors=remount-ro", dev, str(mnt)], mnt):
