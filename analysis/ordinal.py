@@ -23,7 +23,7 @@ import pandas as pd
 from scipy import optimize, stats
 from scipy.special import expit
 
-from analysis.models import MIN_PARTICIPANTS, Z95
+from analysis.lmm import MIN_PARTICIPANTS, Z95
 
 
 def _bounds(params: np.ndarray, x: np.ndarray, y: np.ndarray):

@@ -5,7 +5,7 @@ Each simulated study draws its ratings from the generative model of `analysis.si
 constraint method, per-rating noise), for ``n`` participants who rate every phrase with both
 methods, and runs the tests the analysis runs on the overall rating: the paired t-test and the
 Wilcoxon signed-rank test on participant means (`analysis.compare`), and the crossed linear
-mixed model (`analysis.models.lmm_balanced`, the analysis's own fit for a complete design).
+mixed model (`analysis.lmm.lmm_balanced`, the analysis's own fit for a complete design).
 Power is the share of studies whose two-sided p is below ``alpha``, with a Wilson 95% interval.
 
 Every simulated study has its own seed, derived from the run's seed and its (size, index), so a
@@ -23,7 +23,7 @@ import numpy as np
 from scipy import stats
 
 from analysis.compare import wilcoxon
-from analysis.models import Z95, lmm_balanced
+from analysis.lmm import Z95, lmm_balanced
 from analysis.simulate import METHODS, Model, responses, reversed_mask
 
 TESTS = ("t_test", "wilcoxon", "lmm")

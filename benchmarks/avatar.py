@@ -25,9 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from solver import synthetic_phones, to_tags  # noqa: E402
 
 from lipsync_core.methods import animate  # noqa: E402
-from stimuli.avatar_export import export_to_avatar  # noqa: E402
-from stimuli.avatar_render import AvatarRenderer  # noqa: E402
-from stimuli.sample_avatars import add_torso, make_skinned, sample_avatar_builder  # noqa: E402
+from stimuli.avatars.export import export_to_avatar  # noqa: E402
+from stimuli.avatars.render import AvatarRenderer  # noqa: E402
+from stimuli.avatars.samples import add_torso, make_skinned, sample_avatar_builder  # noqa: E402
 from stimuli.video import frame_weights  # noqa: E402
 
 

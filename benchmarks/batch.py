@@ -20,12 +20,11 @@ from pathlib import Path
 
 from scratch import scratch_dir
 
-HERE = Path(__file__).resolve().parent
-sys.path = [p for p in sys.path if Path(p or ".").resolve() != HERE]  # this folder holds analysis.py
+from lipsync_core.speech.audio import write_wav
+from lipsync_core.speech.tts import say
+from stimuli.batch.run import run_batch
 
-from lipsync_core.speech.audio import write_wav  # noqa: E402
-from lipsync_core.speech.tts import say  # noqa: E402
-from stimuli.batch.run import run_batch  # noqa: E402
+HERE = Path(__file__).resolve().parent
 
 
 def make_lines(folder: Path, n: int) -> tuple[Path, float]:

@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from confidence import KINDS, passes_up_to, refused  # noqa: E402
 
 from lipsync_core.speech.calibration import MIN_LINES, suggest_min_confidence  # noqa: E402
-from lipsync_core.speech.checks import MIN_CONFIDENCE  # noqa: E402
+from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE  # noqa: E402
 
 
 def cross_validate(rows: list[dict], default: float = MIN_CONFIDENCE) -> tuple[dict, list[float]]:

@@ -167,8 +167,8 @@ def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] 
     from lipsync_core.errors import InputError
     from lipsync_core.speech.align import align
     from lipsync_core.speech.audio import speech_band
-    from lipsync_core.speech.checks import all_senone_fit, findings, loud_silence
     from lipsync_core.speech.phoneloop import frame_scores, phone_loop
+    from lipsync_core.speech.transcript_checks import all_senone_fit, findings, loud_silence
 
     rows = []
     by_voice: dict[str, list] = {}
@@ -220,7 +220,7 @@ def loop_fit(p, scores, loop) -> tuple[float | None, int]:
 def passes_up_to(row: dict) -> float:
     """`checks.passes_up_to` of a row: the highest ``--min-confidence`` its words' mean confidence
     and, for a short line, its ``all_senone_fit`` pass (0 where ``other`` refuses it anyway)."""
-    from lipsync_core.speech.checks import setting_limit
+    from lipsync_core.speech.transcript_checks import setting_limit
 
     if row["failed"] or row["other"]:
         return 0.0

@@ -19,9 +19,9 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+from contact_qp_oracle import solve_general_qp  # noqa: E402
 
 from lipsync_core.methods.chain_dp import solve_chain_dp  # noqa: E402
-from lipsync_core.methods.contact_qp import solve_general_qp  # noqa: E402
 from lipsync_core.methods.velocity import EXCESS_COST  # noqa: E402
 
 

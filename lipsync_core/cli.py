@@ -20,7 +20,7 @@ from lipsync_core.visemes import load_visemes
 
 TITLE = "core (lipsync_core): tags, clips, speech, metrics"
 ORDER = 10
-#: The commands `register` adds (`lipsync_core.command` runs these without looking for the
+#: The commands `register` adds (`lipsync_core.entry` runs these without looking for the
 #: other parts: finding them costs a one-line `lipsync align` a tenth of a second).
 COMMANDS = ("animate", "metrics", "plot", "visemes", "say", "align", "import", "demo")
 EXAMPLE_TAGS = "data/examples/nice_job.tags.json"
@@ -410,7 +410,7 @@ def register(commands) -> None:
     src.add_argument("--text", help="the transcript (without it: phone recognition)")
     src.add_argument("--text-file")
     p.add_argument("--dict", help="extra pronunciations, CMU format: WORD PH PH ...")
-    from lipsync_core.speech.checks import MIN_CONFIDENCE
+    from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
 
     p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help="refuse a transcript whose words' mean confidence is under this, 0-1 "
@@ -439,9 +439,3 @@ def register(commands) -> None:
     p = commands.add("demo", "animate the bundled example with every method", cmd_demo)
     p.add_argument("-o", "--output", default="demo-out")
     p.add_argument("--max-velocity", type=float, default=5.0)
-
-
-if __name__ == "__main__":  # `python -m lipsync_core.cli say ...` as `lipsync say ...`
-    from lipsync_core.command import main
-
-    sys.exit(main())

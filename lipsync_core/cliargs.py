@@ -1,5 +1,5 @@
-"""What every part's command line shares: sizes, velocity specs, the solver's options, progress,
-and the error line. The parts' ``cli.py`` modules build on these; the library never calls them.
+"""What every part's command line shares: velocity specs, the solver's options, progress,
+and the error line. The parts' ``cli.py`` modules build on these; no library module calls them.
 
 Every parser here raises :class:`InputError` naming the option, so a bad value exits with code 2
 and a one-line reason (the dispatcher in ``lipsync_core.command`` prints it).
@@ -44,15 +44,6 @@ def parse_velocity(text: str) -> float | dict[str, float]:
     if not per:
         return default
     return {p: per.get(p, default) for p in rig.PARAMETERS}
-
-
-def parse_size(text: str, source: str = "--size") -> tuple[int, int]:
-    """``"1280x720"`` -> (1280, 720), in pixels."""
-    try:
-        w, h = (int(v) for v in str(text).lower().split("x"))
-    except ValueError:
-        raise InputError(f"expected WIDTHxHEIGHT, got {text!r}", source) from None
-    return w, h
 
 
 def add_solver_options(p: argparse.ArgumentParser) -> None:

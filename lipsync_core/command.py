@@ -153,14 +153,11 @@ class Commands:
 
 
 def discover() -> list[ModuleType]:
-    """The parts' command modules, from the installed entry points (the core's own if the kit
-    is run from a source tree that was never installed)."""
+    """The parts' command modules, from the installed entry points (none when the kit runs from
+    a source tree that was never installed)."""
     from importlib import metadata  # ~60 ms to import: only when another part is asked for
 
     eps = sorted(metadata.entry_points(group=GROUP), key=lambda e: e.name)
-    if not eps:
-        from lipsync_core import cli
-        return [cli]
     return [ep.load() for ep in eps]
 
 
@@ -260,17 +257,10 @@ def _expand(argv: list[str], aliases: dict[tuple[str, ...], str]) -> list[str]:
     return argv
 
 
-def modules_for(argv: list[str]) -> list[ModuleType] | None:
-    """The core's command module alone when ``argv`` runs one of its commands (no entry-point
-    search: a one-line `lipsync align` waits for it), else None: every part's."""
-    from lipsync_core import cli
-
-    return [cli] if argv and argv[0] in cli.COMMANDS else None
-
-
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, modules: list[ModuleType] | None = None) -> int:
+    """Run ``lipsync ARGV`` with the commands of ``modules`` (None: every installed part's)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser, aliases = build_parser(modules_for(argv))
+    parser, aliases = build_parser(modules)
     args = parser.parse_args(_expand(argv, aliases))
     try:
         return args.func(args)
@@ -280,7 +270,3 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `lipsync visemes | head`: the reader left; that is not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -110,7 +110,7 @@ def held_table(tags: TagTrack, visemes: VisemeSet, spans: bool = True,
     with ``spans`` False each at its tag's instant (the paper's reading). A relative constraint
     is a change made at one instant: it holds at its interval's start. With ``expression`` each
     tag's constraints are those its expression makes of its viseme's
-    (`lipsync_core.expressive.tagged`: effort, emotion targets); what the solver aims for, not
+    (`lipsync_core.articulation.tagged`: effort, emotion targets); what the solver aims for, not
     what the checks hold it to."""
     index, first, count, span_of, (param, cons, kind, lo, hi, req) = _constraint_rows(visemes)
     n = len(tags.tags)
@@ -141,8 +141,8 @@ def held_table(tags: TagTrack, visemes: VisemeSet, spans: bool = True,
 def _expressive_table(tags: TagTrack, visemes: VisemeSet, a: np.ndarray, b: np.ndarray,
                       names: np.ndarray) -> HeldTable:
     """`held_table` rows from each tag's expressive constraints, tag by tag."""
-    from lipsync_core.expressive.emotion import emotion_per_tag
-    from lipsync_core.expressive.tagged import tag_constraints
+    from lipsync_core.articulation.emotion import emotion_per_tag
+    from lipsync_core.articulation.tagged import tag_constraints
 
     rows: list[tuple] = []
     for i, (tag, emo) in enumerate(zip(tags.tags, emotion_per_tag(tags), strict=True)):

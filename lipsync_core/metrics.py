@@ -11,8 +11,8 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from lipsync_core import rig
-from lipsync_core.checks import check_constraints
 from lipsync_core.clip import Clip
+from lipsync_core.constraint_checks import check_constraints
 from lipsync_core.curves import (
     Curve,
     segment_jerk,

@@ -104,7 +104,7 @@ def _expression(e: dict, source: str, where: str
         art = (vals[0], vals[1])
     emotion = e.get("emotion")
     if emotion is not None:
-        from lipsync_core.expressive.emotion import emotion_names
+        from lipsync_core.articulation.emotion import emotion_names
 
         if not isinstance(emotion, str) or emotion not in emotion_names():
             raise InputError(f"unknown emotion {emotion!r} (expected one of "

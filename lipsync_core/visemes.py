@@ -14,7 +14,7 @@ from pathlib import Path
 from lipsync_core import rig
 from lipsync_core.constraints import Constraint
 from lipsync_core.errors import InputError
-from lipsync_core.tomlkeys import ANY, check_keys
+from lipsync_core.toml_schema import ANY, check_keys
 
 #: The 39 phonemes of the CMU Pronouncing Dictionary (ARPAbet, stress digits removed).
 CMU_PHONEMES = tuple(

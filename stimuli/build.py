@@ -27,7 +27,7 @@ from lipsync_core import __version__
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic, write_json
 from lipsync_core.methods.options import SolverOptions
-from lipsync_core.tomlkeys import ANY, check_keys
+from lipsync_core.toml_schema import ANY, check_keys
 from stimuli import voice
 
 FORMAT = "lipsync.stimuli"
@@ -289,7 +289,7 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
     out.mkdir(parents=True, exist_ok=True)
     b = _Builder(spec, base, out, force, render, size, progress)
     if render:
-        from lipsync_core.cliargs import parse_size
+        from stimuli.video import parse_size
 
         frame_size = parse_size(b.size, "render.size")  # checked once, before any work
     visemes = default_visemes()
@@ -308,7 +308,7 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
 
     face = character = None
     if "character" in spec:  # the user's avatar, copied as it is; each stimulus gets its weights
-        from stimuli.avatar_weights import AvatarFace
+        from stimuli.avatars.face import AvatarFace
         from stimuli.set_character import manifest_entry, retarget_of
 
         retarget = retarget_of(spec, base)
@@ -402,7 +402,7 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
             else:
                 # Not a copy of the user's avatar per stimulus (`lipsync export --character`
                 # makes one): the weights the client plays and the video shows.
-                from stimuli.avatar_weights import FPS, weights_document
+                from stimuli.avatars.weights import FPS, weights_document
 
                 weights_rel = f"{pid}/{m}.weights.json"
                 # the avatar's file, its table or convention, and the one driven: a changed choice

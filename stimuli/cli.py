@@ -9,7 +9,7 @@ import signal
 import sys
 from pathlib import Path
 
-from lipsync_core.cliargs import fail, parse_size, progress
+from lipsync_core.cliargs import fail, progress
 from lipsync_core.clip import read_clip
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
@@ -33,7 +33,7 @@ def avatar_retarget(args):
         raise InputError("--convention needs --character (the avatar whose face set it picks)",
                          "--convention")
     if args.retarget:
-        from stimuli.retarget import load_table
+        from stimuli.avatars.retarget import load_table
 
         return load_table(args.retarget)
     return args.convention
@@ -49,8 +49,7 @@ def cmd_character(args) -> int:
 def cmd_character_inspect(args) -> int:
     import json
 
-    from stimuli.avatar import format_report, inspect_avatar
-    from stimuli.avatar_export import measure_speech
+    from stimuli.avatars.inspection import format_report, inspect_avatar, measure_speech
 
     report = measure_speech(inspect_avatar(args.avatar, validate=not args.no_validate), args.avatar)
     print(json.dumps(report, indent=1) if args.json else format_report(report))
@@ -61,7 +60,7 @@ def cmd_character_inspect(args) -> int:
 
 
 def cmd_character_sample(args) -> int:
-    from stimuli.sample_avatars import write_sample_avatar
+    from stimuli.avatars.samples import write_sample_avatar
 
     write_sample_avatar(args.convention, args.output, skinned=args.skinned, torso=args.torso)
     return 0
@@ -86,7 +85,7 @@ def cmd_export(args) -> int:
     if not args.character:
         raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`, "
                          "or give your avatar)", "--character")
-    from stimuli.avatar_export import export_to_character
+    from stimuli.avatars.export import export_to_character
 
     retarget = avatar_retarget(args)
     names = [Path(p).name.split(".")[0] for p in args.clips]
@@ -100,7 +99,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from stimuli.video import EncodeError, render_video
+    from stimuli.video import EncodeError, parse_size, render_video
 
     clip = read_clip(args.clip)
     other = read_clip(args.compare) if args.compare else None

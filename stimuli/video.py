@@ -23,6 +23,15 @@ from lipsync_core.visemes import VisemeSet, default_visemes
 from stimuli.character import Character, build_character
 
 
+def parse_size(text: str, source: str = "--size") -> tuple[int, int]:
+    """``"1280x720"`` -> (1280, 720), in pixels."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise InputError(f"expected WIDTHxHEIGHT, got {text!r}", source) from None
+    return w, h
+
+
 def frame_weights(clip: Clip, t: float) -> dict[str, float]:
     """Our head's pose for ``clip`` at time ``t`` (s): frame k shows the curves at k / fps.
     Blendshape weights by target name, an expressive clip's face channels as the head's targets
@@ -158,7 +167,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     edges at about half the speed; ``view`` names a camera of ``stimuli/views.toml`` (on a user's
     ``avatar``, how much of the frame the face fills: `AvatarRenderer`, retargeted by
     ``retarget`` or its detected convention; or, with ``morphs``, an avatar-weights document of
-    ``clip`` played as it is, `stimuli.avatar_weights`, so the video shows the numbers the study
+    ``clip`` played as it is, `stimuli.avatars.weights`, so the video shows the numbers the study
     client plays). The audio
     is muxed in a second ffmpeg pass as AAC, and the file appears only when complete (temp
     file, then rename)."""
@@ -178,7 +187,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     character = character or build_character()
     tile_w = width // 2 if compare is not None else width
     if avatar is not None:
-        from stimuli.avatar_render import AvatarRenderer, framing_note
+        from stimuli.avatars.render import AvatarRenderer, framing_note
 
         r = AvatarRenderer(avatar, tile_w, height, retarget=retarget, view=view)
         if notes is not None and (note := framing_note(r.mouth_extent, view)):
@@ -201,8 +210,8 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
         if morphs is not None:
             if avatar is None or compare is not None:
                 raise ValueError("morphs plays one clip on an avatar")
-            from stimuli.avatar_render import MorphFrame
-            from stimuli.avatar_weights import weights_at
+            from stimuli.avatars.render import MorphFrame
+            from stimuli.avatars.weights import weights_at
 
             weights = (MorphFrame(weights_at(morphs, k / fps)) for k in range(n))
         else:

@@ -20,7 +20,7 @@ ENGINES = ("espeak", "festival")
 #: Settings each engine takes, with their defaults (rate, Hz, applies to both).
 SETTINGS = {"espeak": {"name": "en-us", "speed": 160, "pitch": 50}, "festival": {"name": "slt"}}
 RATE = 16000
-#: The spec keys of [voice] (tomlkeys.check_keys form).
+#: The spec keys of [voice] (toml_schema.check_keys form).
 KEYS = {"engine": None, "fallback": None, "name": None, "speed": None, "pitch": None, "rate": None,
         **{e: dict.fromkeys(SETTINGS[e]) for e in ENGINES}}
 
@@ -126,7 +126,7 @@ def say_fresh_process(text: str, voice: dict, wav: Path, tags: Path) -> None:
     utterance to the next, and `lipsync_core.speech.espeak.synthesize` undoes that only where
     its process may fork (the build's video encoder runs a thread), so a new process keeps every
     phrase reproducible to the sample (Festival runs as its own process anyway)."""
-    cmd = [sys.executable, "-m", "lipsync_core.cli", "say", text, "-o", str(wav), "--tags", str(tags),
+    cmd = [sys.executable, "-m", "lipsync_core", "say", text, "-o", str(wav), "--tags", str(tags),
            "--engine", voice["engine"], "--voice", voice["name"], "--rate", str(voice["rate"])]
     if voice["engine"] == "espeak":
         cmd += ["--speed", str(voice["speed"]), "--pitch", str(voice["pitch"])]

@@ -20,8 +20,8 @@ from fastapi import FastAPI, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
-from lipsync_core.checks import check_constraints
 from lipsync_core.clip import write_clip
+from lipsync_core.constraint_checks import check_constraints
 from lipsync_core.curves import segment_peak_speed
 from lipsync_core.errors import InputError
 from lipsync_core.expressive import style_names
@@ -97,7 +97,7 @@ def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: f
                   voice: tuple[np.ndarray, int] | None = None) -> dict:
     """Every requested method's clip (Hermite keys: the page evaluates them per pixel), its
     constraint violations and its velocity-limited spans; with ``face`` (a user's avatar,
-    `stimuli.avatar_weights.AvatarFace`) also the avatar's weights, as a stimulus set has them;
+    `stimuli.avatars.face.AvatarFace`) also the avatar's weights, as a stimulus set has them;
     with ``layer`` the expressive layer (`layered_clip`)."""
     opts = SolverOptions(max_velocity=max_velocity or math.inf, velocity_mode=velocity_mode)
     out = {}
@@ -111,7 +111,7 @@ def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: f
             "limited": velocity_limited(clip, max_velocity) if max_velocity else [],
         }
         if face is not None:
-            from stimuli.avatar_weights import weights_document
+            from stimuli.avatars.weights import weights_document
 
             out[m]["weights"] = weights_document(clip, face)
     return {"methods": out}
@@ -119,7 +119,7 @@ def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: f
 
 def _avatar(character, retarget, convention=None) -> tuple[object, dict]:
     """The preview's character: our head (driven by the clip's blendshapes), or a user's avatar
-    (driven by weights retargeted here, `stimuli.avatar_weights`) and where its face is."""
+    (driven by weights retargeted here, `stimuli.avatars.weights`) and where its face is."""
     if retarget is not None and convention is not None:
         raise InputError("give --retarget or --convention, not both (a table drives names of its own)",
                          "--convention")
@@ -129,9 +129,9 @@ def _avatar(character, retarget, convention=None) -> tuple[object, dict]:
         if convention is not None:
             raise InputError("--convention needs --character (the avatar it drives)", "--convention")
         return None, {"kind": "head"}
-    from stimuli.avatar_render import placement
-    from stimuli.avatar_weights import AvatarFace
-    from stimuli.retarget import load_table
+    from stimuli.avatars.face import AvatarFace
+    from stimuli.avatars.render import placement
+    from stimuli.avatars.retarget import load_table
 
     face = AvatarFace.open(character, load_table(retarget) if retarget else convention)
     if face.kind == "lipsync":  # our own rig's names: the clip drives it directly
@@ -253,7 +253,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
         if e.kind == "clip":
             write_clip(out, clip)
         elif e.kind == "glb" and face is not None:  # the user's file with the clip added
-            from stimuli.avatar_export import export_to_avatar
+            from stimuli.avatars.export import export_to_avatar
 
             export_to_avatar([(e.method, clip)], character, out, face.retarget)
         elif e.kind == "glb":

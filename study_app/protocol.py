@@ -11,7 +11,7 @@ from importlib import resources
 from pathlib import Path
 
 from lipsync_core.errors import InputError
-from lipsync_core.tomlkeys import ANY, check_keys, close_matches
+from lipsync_core.toml_schema import ANY, check_keys, close_matches
 from study_app.contract import aspects, contract, tlx_dimensions, vrux_components
 from study_app.design import SCHEMES
 

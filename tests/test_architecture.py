@@ -103,12 +103,13 @@ def test_a_core_command_starts_without_the_other_parts():
     """`lipsync align ...` builds only the core's parser (no entry-point search: importing
     importlib.metadata and scanning every installed package cost ~0.1 s of a one-line
     command); any other command, or none, gets every part's."""
-    from lipsync_core.command import modules_for
+    from lipsync_core.entry import modules_for
 
     assert modules_for(["align", "x.wav"]) == [core_cli]
-    assert modules_for(["stimuli", "build"]) is None and modules_for([]) is None
-    assert modules_for(["--help"]) is None
-    code = ("import sys; from lipsync_core.command import main\n"
+    everything = modules_for([])
+    assert len(everything) == 4 and modules_for(["stimuli", "build"]) == everything
+    assert modules_for(["--help"]) == everything
+    code = ("import sys; from lipsync_core.entry import main\n"
             "try:\n    main(['visemes', '--help'])\nexcept SystemExit:\n    pass\n"
             "print('importlib.metadata' in sys.modules, 'stimuli' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

@@ -14,10 +14,11 @@ import pytest
 from study_server import TOKEN, Server
 
 from lipsync_core.errors import InputError
-from stimuli.avatar import inspect_avatar, read_avatar
-from stimuli.avatar_weights import check_document, weights_at
+from stimuli.avatars.inspection import inspect_avatar
+from stimuli.avatars.reading import read_avatar
+from stimuli.avatars.samples import write_sample_avatar
+from stimuli.avatars.weights import check_document, weights_at
 from stimuli.build import build_set, load_spec
-from stimuli.sample_avatars import write_sample_avatar
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = {"arkit": ("arkit", False, False), "oculus": ("oculus", False, False),
@@ -144,7 +145,7 @@ def test_retarget_needs_a_character(tmp_path):
 def test_the_video_shows_the_weights_file(sets, tmp_path):
     """The set's video is rendered from the weights file the client plays: its frames equal
     the renderer's frames of the file's samples."""
-    from stimuli.avatar_render import AvatarRenderer, MorphFrame
+    from stimuli.avatars.render import AvatarRenderer, MorphFrame
     from stimuli.video import render_video
 
     folder, m = sets[1]["vrm1"]

@@ -17,11 +17,14 @@ from lipsync_core import rig
 from lipsync_core.errors import InputError
 from lipsync_core.methods import animate
 from lipsync_core.tags import read_tags
-from stimuli.avatar import avatar_meshes, detect_conventions, inspect_avatar, read_avatar
-from stimuli.avatar_export import choose_retarget, export_to_avatar
+from stimuli.avatars.conventions import detect_conventions
+from stimuli.avatars.export import export_to_avatar
+from stimuli.avatars.face import choose_retarget
+from stimuli.avatars.inspection import inspect_avatar
+from stimuli.avatars.reading import avatar_meshes, read_avatar
+from stimuli.avatars.retarget import _nnls_rows, clip_blendshape_weights, load_table, retarget_weights
+from stimuli.avatars.samples import CONVENTIONS, write_sample_avatar
 from stimuli.gltf import read_glb
-from stimuli.retarget import _nnls_rows, clip_blendshape_weights, load_table, retarget_weights
-from stimuli.sample_avatars import CONVENTIONS, write_sample_avatar
 from stimuli.validate import validate_gltf
 
 SINGLE = tuple(c for c in CONVENTIONS if "+" not in c)  # one face set each
@@ -149,8 +152,8 @@ def test_export_keeps_the_file_and_adds_retargeted_weights(avatars, clips, tmp_p
 
 def test_a_seal_survives_on_a_viseme_only_avatar(clips):
     """Oculus visemes: wherever our lips are pressed shut for the /b/ of job, PP is high."""
-    from stimuli.avatar import conventions
-    from stimuli.retarget import viseme_retarget
+    from stimuli.avatars.conventions import conventions
+    from stimuli.avatars.retarget import viseme_retarget
 
     clip = clips[0][1]
     t = np.arange(0, clip.duration, 1 / 120)
@@ -234,7 +237,7 @@ def test_the_b_of_job_is_sealed_on_every_avatar(avatars, skinned, clips):
     """Rendered at its seal, the /b/ of "job" shows no more of the mouth's interior than the
     rest pose, on each convention and on the skinned, textured variant (five vowels cannot seal,
     but the fit keeps VRM's lips together); the open /aa/ of "job" shows it."""
-    from stimuli.avatar_render import AvatarRenderer
+    from stimuli.avatars.render import AvatarRenderer
     from stimuli.video import frame_weights
 
     clip = clips[0][1]
@@ -256,7 +259,7 @@ def test_the_skinned_textured_variant(skinned, avatars, tmp_path, clips):
     """Skinning at the rest pose and the texture are applied: the head stands upright in the
     same place as the plain file's, with the texture's green stripes; it inspects as skinned and
     exports with its skin kept."""
-    from stimuli.avatar_render import AvatarRenderer
+    from stimuli.avatars.render import AvatarRenderer
 
     report = inspect_avatar(skinned)
     assert report["skins"] == 1 and report["textures"] == 1 and report["meshes"][0]["skinned"]
@@ -320,7 +323,7 @@ def test_inspect_takes_a_path_relative_to_where_it_runs(tmp_path):
 def test_a_gltf_with_an_external_buffer(avatars, clips, tmp_path):
     """The JSON form with its .bin beside it: inspected and rendered like the GLB; export
     (which writes one binary file) asks for a GLB; a missing .bin is named."""
-    from stimuli.avatar_render import AvatarRenderer
+    from stimuli.avatars.render import AvatarRenderer
 
     doc, blob = read_glb(avatars["oculus"])
     doc["buffers"] = [{"byteLength": len(blob), "uri": "head%20data.bin"}]
@@ -348,7 +351,7 @@ def test_a_gltf_with_an_external_buffer(avatars, clips, tmp_path):
 
 def test_an_avatar_without_normals_is_lit_smooth(avatars, tmp_path):
     """A file without NORMAL gets smooth vertex normals (trimesh's), lit close to the file's own."""
-    from stimuli.avatar_render import AvatarRenderer
+    from stimuli.avatars.render import AvatarRenderer
 
     gltf = read_avatar(avatars["oculus"])
     for mesh in gltf.meshes:
@@ -399,7 +402,7 @@ def _quantize(gltf, blob: bytearray, index: int, dtype) -> int:
     """A copy of float accessor ``index`` as normalized ``dtype`` (KHR_mesh_quantization)."""
     from pygltflib import Accessor
 
-    from stimuli.avatar import accessor_data
+    from stimuli.avatars.reading import accessor_data
 
     values = accessor_data(gltf, [bytes(blob)], index)
     q = np.round(np.clip(values, -1, 1) * np.iinfo(dtype).max).astype(dtype)
@@ -424,7 +427,7 @@ def test_quantized_geometry_and_webp_textures_are_decoded(skinned, avatars, tmp_
     from PIL import Image
     from pygltflib import Image as GImage
 
-    from stimuli.avatar_render import AvatarRenderer, _image
+    from stimuli.avatars.render import AvatarRenderer, _image
 
     gltf = read_avatar(avatars["oculus"])
     blob = bytearray(gltf.binary_blob())
@@ -470,8 +473,7 @@ def test_the_convention_can_be_chosen_and_the_default_shows_the_most(avatars, bo
     set that shows more of speech on it, measured (the Oculus visemes carry the tongue);
     --convention picks the other for export and render, the stimulus spec and the editor; a
     set the file lacks is refused naming those it has."""
-    from stimuli.avatar_export import choose_retarget, measured
-    from stimuli.avatar_weights import AvatarFace
+    from stimuli.avatars.face import AvatarFace, choose_retarget, measured
 
     gltf = read_avatar(both)
     assert choose_retarget(gltf)[1] == "oculus"
@@ -520,8 +522,7 @@ def test_inspect_says_what_each_convention_shows_on_the_file(both):
 def test_the_arkit_table_tucks_the_lower_lip():
     """F and V through ARKit: the lower lip rolled in and lifted (mouthRollLower, mouthShrugLower)
     and the upper lip off the teeth (mouthUpperUp), not a roll alone."""
-    from stimuli.retarget import arkit_retarget, retarget_weights
-    from stimuli.sample_avatars import viseme_pose
+    from stimuli.avatars.retarget import arkit_retarget, retarget_weights, viseme_pose
 
     pose = viseme_pose("FF")
     out, _ = retarget_weights({k: np.array([v]) for k, v in pose.items()}, arkit_retarget())

@@ -15,7 +15,7 @@ from lipsync_core.speech.calibration import (
     suggest_min_confidence,
     tolerance_factor,
 )
-from lipsync_core.speech.checks import MIN_CONFIDENCE
+from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
 from lipsync_core.speech.tts import say
 
 

@@ -19,7 +19,6 @@ from lipsync_core.errors import InputError
 from lipsync_core.speech.align import align
 from lipsync_core.tags import parse_tags_csv, parse_tags_json
 
-# appended, not first: benchmarks/analysis.py would hide the analysis package from later tests
 sys.path.append(str(ROOT / "benchmarks"))
 from natural_speech import clips, fetched, reference_phones  # noqa: E402
 
@@ -120,7 +119,7 @@ def test_force_keeps_a_doubtful_alignment_and_says_what_is_wrong(recordings, tmp
     name, x, sr, text = long[0]
     wav = tmp_path / "a.wav"
     sf.write(wav, x, sr)
-    cli = [sys.executable, "-m", "lipsync_core.cli", "align", str(wav), "--text", long[1][3]]
+    cli = [sys.executable, "-m", "lipsync_core", "align", str(wav), "--text", long[1][3]]
     r = subprocess.run(cli + ["-o", str(tmp_path / "no.json")], capture_output=True, text=True)
     assert r.returncode == 2 and "transcript" in r.stderr and not (tmp_path / "no.json").exists()
     r = subprocess.run(cli + ["-o", str(tmp_path / "yes.csv"), "--force"], capture_output=True,
@@ -163,11 +162,11 @@ def test_no_transcript_recognizes_phones_with_confidence(tmp_path):
     acoustic model, as it does Rhubarb's: see the alignment benchmark)."""
     wav, tags = tmp_path / "a.wav", tmp_path / "truth.json"
     text = "Bob may buy my big blue boat, if Fiona finds five of them."
-    subprocess.run([sys.executable, "-m", "lipsync_core.cli", "say", text, "-o", str(wav),
+    subprocess.run([sys.executable, "-m", "lipsync_core", "say", text, "-o", str(wav),
                     "--tags", str(tags), "--engine", "festival", "--voice", "slt"],
                    check=True, capture_output=True)
     out = tmp_path / "rec.json"
-    r = subprocess.run([sys.executable, "-m", "lipsync_core.cli", "align", str(wav), "-o", str(out)],
+    r = subprocess.run([sys.executable, "-m", "lipsync_core", "align", str(wav), "-o", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     rec = json.loads(out.read_text())["tags"]
@@ -194,7 +193,7 @@ def test_first_alignment_of_a_process_matches_a_later_one(recordings, tmp_path):
     wav = tmp_path / "a.wav"
     sf.write(wav, x, sr)
     out = tmp_path / "cli.json"
-    r = subprocess.run([sys.executable, "-m", "lipsync_core.cli", "align", str(wav), "--text", text,
+    r = subprocess.run([sys.executable, "-m", "lipsync_core", "align", str(wav), "--text", text,
                         "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     align(*recordings[1][1:3], recordings[1][3])  # this process now holds a whole-dictionary decoder
@@ -227,7 +226,7 @@ def test_a_phone_held_longer_than_its_manner_allows_is_refused_anywhere():
     """Duration plausibility: a stop held 0.5 s, fitting only loosely, mid-line, has absorbed
     words (the truncations the old last-word rule missed); the same stop fitting well, a vowel
     of 0.7 s (phrase-final lengthening) and a drawn-out vowel that fits pass."""
-    from lipsync_core.speech.checks import HELD_PHONE, implausible
+    from lipsync_core.speech.transcript_checks import HELD_PHONE, implausible
 
     ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
     tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
@@ -244,7 +243,7 @@ def test_a_held_phone_the_free_decode_hears_as_silence_or_one_phone_is_a_long_cl
     """With the free decode at hand, the stop held 0.5 s has absorbed words only where the decode
     hears speech phones in it (two or more: "AH N" of missing words); a decode that hears the
     closure as silence, or as one phone (a release in noise), says it is a stop held long."""
-    from lipsync_core.speech.checks import HELD_HEARD, implausible
+    from lipsync_core.speech.transcript_checks import HELD_HEARD, implausible
 
     ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
     tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
@@ -267,7 +266,7 @@ def test_a_pause_as_loud_as_the_words_is_speech_the_transcript_lacks():
     """Under noise the silence model takes missing words at a good fit; their loudness still
     shows: a pause holding 0.4 s as loud as the words is refused, 0.2 s (a breath, a click)
     is not, nor is a quiet pause."""
-    from lipsync_core.speech.checks import SPEECH_IN_PAUSE, speech_in_pauses
+    from lipsync_core.speech.transcript_checks import SPEECH_IN_PAUSE, speech_in_pauses
 
     rng = np.random.default_rng(0)
     phones = _line(("SIL", 0.3, -5, None), ("K", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("T", 0.1, -12, 0),
@@ -305,7 +304,7 @@ def test_one_phone_found_by_several_checks_is_one_line_with_all_their_evidence()
     """A stop held 0.5 s over three of the free decode's phones, fitting 60 under them, is held
     too long for its manner and holds the decode's phones: two rules, one phone, one line
     saying both (each check alone still gives its own line)."""
-    from lipsync_core.speech.checks import against_loop, findings, implausible, merged
+    from lipsync_core.speech.transcript_checks import against_loop, findings, implausible, merged
 
     ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
     tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
@@ -331,7 +330,7 @@ def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
     decode does not fit the audio."""
     from dataclasses import replace
 
-    from lipsync_core.speech.checks import ABSORBED, LOOP_FIT, against_loop
+    from lipsync_core.speech.transcript_checks import ABSORBED, LOOP_FIT, against_loop
 
     absorbed = _line(("SIL", 0.2, -5, None), ("K", 0.1, -20, 0), ("AE", 0.2, -15, 0), ("OW", 0.6, -60, 1))
     head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
@@ -356,7 +355,7 @@ def test_a_long_phone_heard_as_four_has_absorbed_words_a_short_one_has_not():
     well (10 worse) a drawn-out vowel, though not under one of 0.72 s 18 worse; three under the
     long one are not enough unless it fits them far worse (60 per frame: a wrong word stretched
     over another's phones)."""
-    from lipsync_core.speech.checks import against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
 
     head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
 
@@ -387,7 +386,7 @@ def test_a_phone_heard_as_eight_or_more_has_absorbed_words_however_near_it_fits(
     """A truncated line's D of 'buried', 0.38 s at 220 wpm, held the missing words as 8 of the
     decode's phones, 18 per frame under them: too short for the tiers of long phones, refused by
     the span alone; seven phones under it, or eight that fit it about as well, pass."""
-    from lipsync_core.speech.checks import ABSORBED, against_loop
+    from lipsync_core.speech.transcript_checks import ABSORBED, against_loop
 
     def line(gop: float):
         return _line(("SIL", 0.2, -5, None), ("D", 0.4, gop, 0), ("Y", 0.2, -10, 1))
@@ -410,7 +409,7 @@ def test_a_transcript_stretched_evenly_over_a_longer_line_is_refused():
     holds enough for the per-phone rules, the line does. Two of them drawn out, all of them
     fitting about as well (a slow speaker), or all of them in one stretch (one span the decode
     chatters over, for the per-phone and last-word rules to judge), pass."""
-    from lipsync_core.speech.checks import STRETCHED, against_loop
+    from lipsync_core.speech.transcript_checks import STRETCHED, against_loop
 
     phones = ("K", "AE", "N", "Y", "UW", "K", "IY", "P")
     words = (0, 0, 0, 1, 1, 2, 2, 2)
@@ -439,7 +438,7 @@ def test_a_last_word_that_holds_the_decode_s_phones_of_missing_words_is_refused(
     words' phones, a few under each of its own, the decode hearing four more than it has and
     fitting them 30 per frame better: refused; three more (the decode splitting a long vowel or a
     release), or four that fit about as well, pass, as does the same word before others."""
-    from lipsync_core.speech.checks import ENDING_ABSORBED, against_loop
+    from lipsync_core.speech.transcript_checks import ENDING_ABSORBED, against_loop
 
     def line(gop: float, after: bool = False):
         return _line(("SIL", 0.2, -5, None), ("K", 0.1, -12, 0), ("AE", 0.2, -10, 0),
@@ -467,7 +466,7 @@ def test_last_words_squeezed_into_the_shortest_phones_are_not_in_the_audio():
     wrong transcript's words squeezed into a shorter one's) refuse as well."""
     from dataclasses import replace
 
-    from lipsync_core.speech.checks import CRAMMED_EDGE, against_loop
+    from lipsync_core.speech.transcript_checks import CRAMMED_EDGE, against_loop
 
     def line(gop: float, first: int = 1):
         return _line(("SIL", 0.2, -5, None), ("M", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("P", 0.1, -10, 0),
@@ -501,7 +500,7 @@ def test_a_sibilant_squeezed_in_a_telephone_band_is_not_counted_as_crammed():
     """Through a telephone line (a band ending at 3.4-3.8 kHz) the aligner cannot find an S, whose
     frication lies above 4 kHz, and squeezes it: a final S beside one other squeezed phone does
     not refuse the line there; in a full band it does, and two other phones refuse in either."""
-    from lipsync_core.speech.checks import OUT_OF_BAND, against_loop
+    from lipsync_core.speech.transcript_checks import OUT_OF_BAND, against_loop
 
     def line(first: str):
         return _line(("SIL", 0.2, -5, None), ("M", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("P", 0.1, -10, 0),
@@ -522,7 +521,7 @@ def test_a_pause_where_the_free_decode_hears_phones_holds_missing_words():
     the pause: three or more refuse; two (a breath, a release) or a pause that fits do not."""
     from dataclasses import replace
 
-    from lipsync_core.speech.checks import HEARD_IN_PAUSE, against_loop
+    from lipsync_core.speech.transcript_checks import HEARD_IN_PAUSE, against_loop
 
     line = _line(("K", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("T", 0.1, -12, 0), ("SIL", 0.5, -30, None))
     head = [("K", 10, -10), ("AE", 20, -8), ("T", 10, -12)]
@@ -540,7 +539,7 @@ def test_a_word_s_confidence_is_its_likelihood_ratio_against_the_free_decode():
     """exp(LLR / GOP_SCALE) over the word's frames, capped at 1: a word the decode explains no
     better than the transcript is 1, one it explains 40 per frame better is exp(-0.8); its
     phones' GOP alone (the aligner's own scale) does not decide it."""
-    from lipsync_core.speech.checks import GOP_SCALE, rate_words
+    from lipsync_core.speech.transcript_checks import GOP_SCALE, rate_words
 
     line = _line(("SIL", 0.2, -5, None), ("K", 0.1, -50, 0), ("AE", 0.1, -50, 0),
                  ("S", 0.2, -20, 1), ("SIL", 0.2, -5, None))
@@ -596,7 +595,7 @@ def test_a_word_fitting_far_worse_than_the_rest_of_the_line_was_not_said():
     fits 100 per frame worse than a free decode while the line's other words fit within 5;
     refused, the word named. One or two phones as bad (a slip, or a voice the model fits poorly
     on one vowel), or the word only 60 worse, pass."""
-    from lipsync_core.speech.checks import SUBSTITUTED, against_loop
+    from lipsync_core.speech.transcript_checks import SUBSTITUTED, against_loop
 
     ok = (0.1, -5, -5, -5)
     assert SUBSTITUTED == (40.0, 3, 800.0)
@@ -710,7 +709,7 @@ def test_lipsync_align_judges_a_telephone_recording_by_its_band(tmp_path):
     write_wav(wav, degrade(sp.audio / 32768.0, sp.sample_rate, "tel", seed=8), sp.sample_rate)
 
     def run(transcript):
-        return subprocess.run([sys.executable, "-m", "lipsync_core.cli", "align", str(wav), "--text",
+        return subprocess.run([sys.executable, "-m", "lipsync_core", "align", str(wav), "--text",
                                transcript, "-o", str(tmp_path / "t.json")], capture_output=True, text=True)
 
     ok = run(text)
@@ -721,7 +720,7 @@ def test_lipsync_align_judges_a_telephone_recording_by_its_band(tmp_path):
 def test_a_one_phone_word_squeezed_far_under_the_rest_is_not_refused():
     """The word-drop rule leaves words of one phone alone ('a' squeezed to 30 ms at 220 wpm
     cannot be told from one said in passing); a word of two phones as far under is refused."""
-    from lipsync_core.speech.checks import WORD_DROP, implausible
+    from lipsync_core.speech.transcript_checks import WORD_DROP, implausible
 
     words = [(("K", 0.08, -10), ("AE", 0.15, -8)), (("S", 0.1, -10), ("IY", 0.15, -9)),
              (("M", 0.1, -10), ("AY", 0.2, -9)), (("T", 0.1, -12), ("UW", 0.15, -9))]
@@ -741,7 +740,7 @@ def test_a_one_phone_word_squeezed_far_under_the_rest_is_not_refused():
 def test_a_long_aspiration_is_refused_even_when_it_fits():
     """HH's model fits any breathy frame: a wrong transcript's first HH took 0.6 s of other words
     at a GOP of -1, which the fit-gated duration rule let through."""
-    from lipsync_core.speech.checks import HELD_PHONE, implausible
+    from lipsync_core.speech.transcript_checks import HELD_PHONE, implausible
 
     tail = [("EH", 0.12, -9, 0), ("L", 0.08, -10, 0), ("OW", 0.2, -9, 0), ("SIL", 0.3, -5, None)]
     assert implausible(_line(("HH", 0.15, -1, 0), *tail), 0.0) == []
@@ -869,8 +868,8 @@ def test_a_transcript_that_is_the_free_decode_s_own_path_has_no_finding(segments
     phone spanning one of the decode's), give the decode's checks nothing to say, however the
     words group them; and any line against any decode yields only lines of text."""
     from lipsync_core.speech.align import AlignedPhone
-    from lipsync_core.speech.checks import against_loop
     from lipsync_core.speech.phoneloop import LoopPhone
+    from lipsync_core.speech.transcript_checks import against_loop
 
     loop, phones, frame, word = [], [], 0, 0
     for name, frames, score in segments:
@@ -904,7 +903,7 @@ def test_the_phrases_roc_asks_every_kind_of_three_and_four_word_lines():
     from confidence import transcripts
     from sentences import SHORT, sentences
 
-    from lipsync_core.speech.checks import SHORT_LINE
+    from lipsync_core.speech.transcript_checks import SHORT_LINE
 
     lines = sentences(SHORT.with_name("phrases.txt"))
     assert len(lines) == 24 and all(3 <= len(t.split()) <= 4 for t in lines)
@@ -939,7 +938,7 @@ def test_a_short_line_is_judged_on_the_scale_of_every_senone():
     Pauses are not counted, and with no decode frames under the phones there is nothing to judge."""
     import math
 
-    from lipsync_core.speech.checks import GOP_SCALE, SHORT_LINE, short_line, short_line_limit
+    from lipsync_core.speech.transcript_checks import GOP_SCALE, SHORT_LINE, short_line, short_line_limit
 
     assert SHORT_LINE == (2, 2.0)
     assert short_line_limit() == pytest.approx(2 * GOP_SCALE * math.log(0.5))
@@ -1004,7 +1003,7 @@ def test_min_confidence_tightens_the_short_line_rule_too(tmp_path):
     audio, sr, _ = synthesize("Stop!", "slt")
     wav = tmp_path / "stop.wav"
     sf.write(wav, audio, sr)
-    exe = [sys.executable, "-m", "lipsync_core.cli", "align", str(wav)]
+    exe = [sys.executable, "-m", "lipsync_core", "align", str(wav)]
     ok = subprocess.run(exe + ["--text", "Come here.", "-o", str(tmp_path / "a.json")], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
     out = tmp_path / "b.json"

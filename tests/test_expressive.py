@@ -16,17 +16,17 @@ from hypothesis import strategies as st
 
 from conftest import tag_tracks_with_end
 from lipsync_core import rig
+from lipsync_core.articulation.emotion import emotion_names
 from lipsync_core.clip import parse_clip, read_clip
 from lipsync_core.curves import evaluate, sample_times
 from lipsync_core.errors import InputError
 from lipsync_core.expressive import animate_expressive, look_at_angles
-from lipsync_core.expressive.emotion import emotion_names
 from lipsync_core.expressive.prosody import analyse, nuclei
 from lipsync_core.expressive.style import get_style, style_names, with_effort
 from lipsync_core.methods import METHODS, SolverOptions, animate
 from lipsync_core.tags import TagTrack, build_track, parse_tags_json
 
-LIPSYNC = [sys.executable, "-m", "lipsync_core.command"]
+LIPSYNC = [sys.executable, "-m", "lipsync_core"]
 
 
 def _with(tags: TagTrack, **fields) -> TagTrack:
@@ -399,8 +399,8 @@ def clip_tags(example_path):
 def test_a_users_avatar_gets_the_face_around_the_lips(tmp_path, example_path, convention, shapes):
     """On a user's ARKit avatar the expressive clip drives the brow and blink shapes by name
     (export, study weights and render all read these); on a VRM its blink expression."""
-    from stimuli.avatar_weights import AvatarFace
-    from stimuli.sample_avatars import write_sample_avatar
+    from stimuli.avatars.face import AvatarFace
+    from stimuli.avatars.samples import write_sample_avatar
 
     path = tmp_path / f"{convention}.glb"
     write_sample_avatar(convention, path)

@@ -1,4 +1,4 @@
-"""lipsync_core.forked: a call in a forked child gives its result or raises its exception here,
+"""lipsync_core.speech.forked: a call in a forked child gives its result or raises its exception here,
 and a child that dies leaves the call to the parent (in a fresh, single-threaded process: a test
 runner's own threads rightly stop the fork)."""
 
@@ -9,7 +9,7 @@ import pytest
 
 _SCRIPT = """
 import os
-from lipsync_core.forked import call_forked, can_fork
+from lipsync_core.speech.forked import call_forked, can_fork
 
 parent = os.getpid()
 
@@ -44,7 +44,7 @@ def test_a_forked_call_returns_raises_and_survives_its_child():
 def test_no_fork_with_another_thread_running():
     import threading
 
-    from lipsync_core.forked import can_fork
+    from lipsync_core.speech.forked import can_fork
 
     stop = threading.Event()
     other = threading.Thread(target=stop.wait)

@@ -64,7 +64,7 @@ def test_a_bilabial_starts_at_its_closure_in_another_language():
 
 
 def test_unknown_voice_exits_2_with_the_list(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "lipsync_core.cli", "say", "Hallo", "--voice", "xx-nope",
+    r = subprocess.run([sys.executable, "-m", "lipsync_core", "say", "Hallo", "--voice", "xx-nope",
                         "-o", str(tmp_path / "a.wav")], capture_output=True, text=True)
     assert r.returncode == 2 and "--voice" in r.stderr and "fr" in r.stderr and "de" in r.stderr
     assert not (tmp_path / "a.wav").exists()
@@ -72,7 +72,7 @@ def test_unknown_voice_exits_2_with_the_list(tmp_path):
 
 def test_say_in_french_writes_tags_with_ipa(tmp_path):
     out, tags = tmp_path / "a.wav", tmp_path / "a.json"
-    r = subprocess.run([sys.executable, "-m", "lipsync_core.cli", "say", "Bonjour Pierre.", "--voice",
+    r = subprocess.run([sys.executable, "-m", "lipsync_core", "say", "Bonjour Pierre.", "--voice",
                         "fr", "-o", str(out), "--tags", str(tags)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     entries = json.loads(tags.read_text())["tags"]

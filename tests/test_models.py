@@ -13,7 +13,8 @@ import pandas as pd
 import pingouin as pg
 import pytest
 
-from analysis.models import _lmm_statsmodels, lmm, models, trial_points
+from analysis.lmm import _lmm_statsmodels, lmm, trial_points
+from analysis.models import models
 from analysis.ordinal import cumulative_logit, ordinal
 from analysis.simulate import METHODS, Model, responses, simulate
 

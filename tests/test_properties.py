@@ -1,18 +1,23 @@
 """Hypothesis properties of the methods over random tag sequences."""
 
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from conftest import tag_tracks, tag_tracks_with_end
+from conftest import ROOT, tag_tracks, tag_tracks_with_end
 from lipsync_core import rig
-from lipsync_core.checks import check_constraints
+from lipsync_core.constraint_checks import check_constraints
 from lipsync_core.curves import Curve, evaluate, segment_peak_speed
 from lipsync_core.intervals import held_constraints, held_interval
 from lipsync_core.methods import SolverOptions, animate
 from lipsync_core.metrics import contact_rates
 from lipsync_core.visemes import default_visemes
+
+# the contact program as a general solver states it: the oracle the chain DP is held to
+sys.path.append(str(ROOT / "benchmarks"))
 
 VS = default_visemes()
 
@@ -154,8 +159,9 @@ def test_the_chain_dp_finds_the_general_solvers_optimum(n, seed, vmax, share, un
     5e-3 of travel. (Values are known less well than the objective: with the quadratic's
     modulus 2, |v - v*|^2 <= f(v) - f*, and the excess's price makes f large, so Clarabel's 1e-9
     relative tolerances leave about 1e-3 in its values.)"""
+    from contact_qp_oracle import solve_general_qp
+
     from lipsync_core.methods.chain_dp import solve_chain_dp
-    from lipsync_core.methods.contact_qp import solve_general_qp
     from lipsync_core.methods.velocity import EXCESS_COST
 
     v, lo, hi, budget = random_contact_program(n, seed, vmax, share)

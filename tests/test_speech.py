@@ -15,7 +15,6 @@ from lipsync_core.speech.espeak import synthesize
 from lipsync_core.speech.normalize import normalize, number_words, ordinal_words, words_of
 from lipsync_core.speech.tts import STOPS, say
 
-# appended, not first: benchmarks/analysis.py would hide the analysis package from later tests
 sys.path.append(str(ROOT / "benchmarks"))
 from sentences import sentences  # noqa: E402  (the benchmarks' sentences, numbered as there)
 
@@ -203,7 +202,7 @@ def test_a_recording_at_44k_aligns_without_scipy_signal(tmp_path, secret):
     from lipsync_core.speech.audio import resample
 
     sf.write(tmp_path / "a.wav", resample(audio, 16000, 44100), 44100)
-    code = ("import sys; from lipsync_core.command import main\n"
+    code = ("import sys; from lipsync_core.entry import main\n"
             f"code = main(['align', {str(tmp_path / 'a.wav')!r}, '--text', {text!r}, "
             f"'-o', {str(tmp_path / 't.json')!r}])\n"
             f"code += main(['say', 'Hello there.', '-o', {str(tmp_path / 's.wav')!r}, "
@@ -264,7 +263,7 @@ def test_speech_parked_in_a_pause_is_aligned_again(tmp_path, monkeypatch, text, 
     import lipsync_core.speech.align as aligner
 
     wav, tags = tmp_path / "a.wav", tmp_path / "a.json"
-    subprocess.run([sys.executable, "-m", "lipsync_core.cli", "say", text, "-o", str(wav),
+    subprocess.run([sys.executable, "-m", "lipsync_core", "say", text, "-o", str(wav),
                     "--tags", str(tags)], check=True, capture_output=True)
     truth = [t for t in json.loads(tags.read_text())["tags"] if t.get("phoneme") not in (None, "SIL")]
     with monkeypatch.context() as m:
@@ -309,7 +308,7 @@ def test_the_cmu_lookup_finds_what_a_scan_finds():
 
 _SAME_CALL = """
 import hashlib
-from lipsync_core.forked import can_fork
+from lipsync_core.speech.forked import can_fork
 from lipsync_core.speech.espeak import EspeakError, synthesize, text_to_phonemes
 
 def key(s):

@@ -1,10 +1,11 @@
-"""The expressive layer: the face around the lips, over any method.
+"""The expressive layer: the face around the lips, over any method (a floor above the methods).
 
 `animate_expressive` runs a method on tags whose articulation effort comes from a speaking
-style and, given the audio, from each syllable's loudness and pitch (JALI's jaw and lip axes,
-kept inside every constraint: `effort`), then adds the expression channels of rig version 2:
-nods, brow raises and head motion from the voice's prosody, blinks and gaze, and the face of the
-emotions the tags name (`motion`, `emotion`). A neutral style leaves the mouth exactly as the
+style (`style`) and, given the audio, from each syllable's loudness and pitch (`prosody`; JALI's
+jaw and lip axes, kept inside every constraint by `lipsync_core.articulation`, below the
+methods), then adds the expression channels of rig version 2: nods, brow raises and head motion
+from the voice's prosody, blinks and gaze, and the face of the emotions the tags name
+(`motion`; `measures` scores them). A neutral style leaves the mouth exactly as the
 method makes it; the same seed gives the same clip.
 """
 

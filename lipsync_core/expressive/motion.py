@@ -18,8 +18,8 @@ from importlib import resources
 import numpy as np
 
 from lipsync_core import rig
+from lipsync_core.articulation.emotion import emotion_per_tag, emotions
 from lipsync_core.curves import Curve, evaluate
-from lipsync_core.expressive.emotion import emotion_per_tag, emotions
 from lipsync_core.expressive.prosody import Nucleus, phrases
 from lipsync_core.expressive.style import Style
 

@@ -1,5 +1,5 @@
 """Speaking styles (``data/styles.toml``) and the articulation effort they and the voice give each
-tag: JALI's jaw and lip axes, on our constraints (`lipsync_core.expressive.effort`)."""
+tag: JALI's jaw and lip axes, on our constraints (`lipsync_core.articulation.effort`)."""
 
 from __future__ import annotations
 

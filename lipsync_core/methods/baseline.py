@@ -19,9 +19,9 @@ from lipsync_core.visemes import VisemeSet, default_visemes
 def poses(tags: TagTrack, visemes: VisemeSet) -> dict[str, list[float]]:
     """The full pose of every tag: parameter -> one value per tag (fractions of full travel).
     Tags with expression (effort, emotion) pose their expressive constraints
-    (`lipsync_core.expressive.tagged`)."""
-    from lipsync_core.expressive.emotion import emotion_per_tag  # off start-up
-    from lipsync_core.expressive.tagged import has_expression, tag_constraints
+    (`lipsync_core.articulation.tagged`)."""
+    from lipsync_core.articulation.emotion import emotion_per_tag  # off start-up
+    from lipsync_core.articulation.tagged import has_expression, tag_constraints
 
     out: dict[str, list[float]] = {p: [] for p in rig.PARAMETERS}
     expressive = has_expression(tags)

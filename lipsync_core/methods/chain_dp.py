@@ -3,7 +3,7 @@
     minimize    sum_i (v_i - a_i)^2 + cost * sum_k max(0, |v[k+1] - v[k]| - b_k)   (linked k)
     subject to  lo_i <= v_i <= hi_i
 
-(the program of `lipsync_core.methods.contact_qp` with its slacks e_k = max(0, |dv| - b_k)
+(the program of `benchmarks/contact_qp_oracle.py` with its slacks e_k = max(0, |dv| - b_k)
 eliminated). Every term couples at most two neighbours, so the minimum over v_1..v_i as a
 function of v_i (the message M_i) is one convex function of one variable, passed forward:
 

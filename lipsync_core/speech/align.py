@@ -11,16 +11,21 @@ from __future__ import annotations
 
 import re
 from contextlib import suppress
-from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from lipsync_core.errors import InputError
+from lipsync_core.speech.alignment import AlignedPhone, Alignment
 from lipsync_core.speech.audio import read_audio, speech_band, to_int16
 from lipsync_core.speech.boundaries import refine_stops
-from lipsync_core.speech.checks import (
+from lipsync_core.speech.espeak import text_to_phonemes
+from lipsync_core.speech.normalize import Token, bare_word, normalize
+from lipsync_core.speech.phoneloop import PendingLoop, start_phone_loop
+from lipsync_core.speech.phonemes import espeak_to_arpabet
+from lipsync_core.speech.sphinx import FRAME, new_decoder
+from lipsync_core.speech.transcript_checks import (
     GOP_SCALE,
     MIN_CONFIDENCE,
     SHORT_LINE,
@@ -31,11 +36,6 @@ from lipsync_core.speech.checks import (
     rate_words,
     speech_level,
 )
-from lipsync_core.speech.espeak import text_to_phonemes
-from lipsync_core.speech.normalize import Token, bare_word, normalize
-from lipsync_core.speech.phoneloop import PendingLoop, start_phone_loop
-from lipsync_core.speech.phonemes import espeak_to_arpabet
-from lipsync_core.speech.sphinx import FRAME, new_decoder
 from lipsync_core.tags import MIN_GAP, TagTrack, build_track
 from lipsync_core.visemes import CMU_PHONEMES, VisemeSet, default_visemes
 
@@ -54,36 +54,6 @@ PAUSE_PROBS = ((0.005, 1e-8), (1e-6, 1e-8), (1e-10, 1e-10), (1e-20, 1e-20))
 RETRY_LOUD_RUN = 0.08
 #: A quiet pause at least this long (s) must survive a retry.
 KEEP_PAUSE = 0.25
-
-
-@dataclass(frozen=True)
-class AlignedPhone:
-    phoneme: str
-    start: float  # s
-    end: float    # s
-    word: str | None
-    confidence: float | None = None  # the word's (0-1)
-    gop: float | None = None         # this phone's (a pause's too)
-    word_index: int | None = None    # which word of the transcript
-
-
-@dataclass
-class Alignment:
-    """Phones with times (s), the tags built from them, the words with their times and
-    confidence (0-1), the words that needed a pronunciation from espeak-ng (``oov``: word ->
-    ARPAbet), and, with ``force``, what the checks would have refused (``flagged``)."""
-
-    phones: list[AlignedPhone]
-    tags: TagTrack
-    words: list[tuple[str, float, float]]
-    oov: dict[str, str] = field(default_factory=dict)
-    confidence: list[float] = field(default_factory=list)
-    flagged: list[str] = field(default_factory=list)
-    #: a short line's phones aligned again with every senone scored (`checks.SHORT_LINE`)
-    all_senones: list[AlignedPhone] | None = None
-    #: the highest ``--min-confidence`` the transcript passes (`checks.passes_up_to`): what a
-    #: known-good line tells `lipsync_core.speech.calibration`
-    passes_up_to: float = 1.0
 
 
 def parse_dictionary(text: str, source: str = "dictionary") -> dict[str, str]:

@@ -21,7 +21,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from lipsync_core.speech.checks import GOP_SCALE, MIN_CONFIDENCE
+from lipsync_core.speech.transcript_checks import GOP_SCALE, MIN_CONFIDENCE
 
 #: The share of a speaker's right lines the suggested setting should pass, and the confidence of
 #: that (a one-sided normal tolerance bound).

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lipsync_core.forked import call_forked, can_fork
+from lipsync_core.speech.forked import call_forked, can_fork
 
 _EVENT_WORD, _EVENT_SENTENCE, _EVENT_END, _EVENT_PHONEME = 1, 2, 5, 7
 _AUDIO_OUTPUT_SYNCHRONOUS = 2
@@ -140,7 +140,7 @@ def synthesize(text: str, voice: str = "en-us", rate: int = 160, pitch: int = 50
     from one utterance to the next (no call of its API resets it; restarting the library does
     not), which moved a phone's end by up to 1 ms and the length by a few samples from one call to
     the next, so each synthesis runs in a forked child of a process that has synthesized nothing
-    (~15 ms more here). Where this process cannot fork (`lipsync_core.forked.can_fork`: another thread
+    (~15 ms more here). Where this process cannot fork (`lipsync_core.speech.forked.can_fork`: another thread
     running, not Linux) it synthesizes here, and from then on depends on what came before.
     """
     e = engine()  # loaded and initialised here, once, so that each child starts from this state

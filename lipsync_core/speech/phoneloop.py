@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lipsync_core.forked import Forked, can_fork
 from lipsync_core.speech.audio import to_int16
+from lipsync_core.speech.forked import Forked, can_fork
 from lipsync_core.speech.sphinx import FRAME, new_decoder
 from lipsync_core.visemes import CMU_PHONEMES
 
@@ -97,7 +97,7 @@ class PendingLoop:
 
 
 def _can_fork() -> bool:
-    """Where a fork is safe (`lipsync_core.forked.can_fork`), with a second CPU this process may
+    """Where a fork is safe (`lipsync_core.speech.forked.can_fork`), with a second CPU this process may
     run on."""
     return can_fork() and len(os.sched_getaffinity(0)) > 1
 

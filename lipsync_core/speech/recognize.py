@@ -2,7 +2,7 @@
 phone language model), the way Rhubarb Lip Sync's phonetic recognizer works.
 
 Without a transcript nothing says which phones were meant, so each recognized phone carries its
-own confidence, exp(score / `lipsync_core.speech.checks.GOP_SCALE`), its acoustic score per
+own confidence, exp(score / `lipsync_core.speech.transcript_checks.GOP_SCALE`), its acoustic score per
 frame against the best senone the search computed for the frame (1 where the phone is the best
 account of its frames; the aligner's words are rated against this decode), and the tags have
 no words. Stops start at their closure as in the aligner (`lipsync_core.speech.boundaries`).

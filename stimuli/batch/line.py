@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lipsync_core.errors import InputError
-from lipsync_core.speech.checks import MIN_CONFIDENCE
+from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
 
 #: A line is flagged when more of its phones than this sit at the aligner's 30 ms minimum.
 SQUEEZED_SHARE = 0.15
@@ -76,7 +76,7 @@ def _synthesize(job: Job, tmp: Path) -> tuple[Path, Path]:
     wav, tags = tmp / f"{job.id}.wav", tmp / f"{job.id}.tags.json"
     voice = job.voice or ("slt" if job.engine == "festival" else "en-us" if english(job.language)
                           else job.language)
-    cmd = [sys.executable, "-m", "lipsync_core.cli", "say", job.text, "-o", str(wav), "--tags", str(tags),
+    cmd = [sys.executable, "-m", "lipsync_core", "say", job.text, "-o", str(wav), "--tags", str(tags),
            "--engine", job.engine, "--voice", voice]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
@@ -131,7 +131,7 @@ def _work(job: Job, tmp: Path) -> Result:
                 raise InputError(f"recordings align in English only (pocketsphinx en-us); language is "
                                  f"{job.language!r}: give hand-corrected tags instead")
             from lipsync_core.speech.align import align_file
-            from lipsync_core.speech.checks import mean_confidence
+            from lipsync_core.speech.transcript_checks import mean_confidence
 
             result = align_file(wav, job.text, job.pronunciations, visemes, job.min_confidence,
                                 job.keep_doubtful)
@@ -156,7 +156,7 @@ def _work(job: Job, tmp: Path) -> Result:
         from stimuli.arkit import livelink_csv
 
         (out / f"{job.id}.livelink.csv").write_text(livelink_csv(clip, job.fps), encoding="utf-8")
-    from stimuli.avatar_export import export_to_character, is_own_head
+    from stimuli.avatars.export import export_to_character, is_own_head
 
     # a user's avatar gets the retargeted weights, our head the exact keys (as `lipsync export`)
     avatar = job.character if job.character and not is_own_head(job.character) else None
@@ -165,8 +165,7 @@ def _work(job: Job, tmp: Path) -> Result:
         export_to_character([(clip.method, clip)], _character(job, tmp), out / f"{job.id}.glb",
                             audio=job.audio_name or f"{job.id}.wav")
     if "mp4" in job.exports:
-        from lipsync_core.cliargs import parse_size
-        from stimuli.video import render_video
+        from stimuli.video import parse_size, render_video
 
         render_video(clip, wav, out / f"{job.id}.mp4", parse_size(job.size), 30.0, avatar=avatar)
     summary, flags = _qa(metrics, clip)

@@ -33,8 +33,8 @@ from pathlib import Path
 
 from lipsync_core.errors import InputError
 from lipsync_core.methods import METHODS
-from lipsync_core.speech.checks import MIN_CONFIDENCE
-from lipsync_core.tomlkeys import ANY, check_keys
+from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
+from lipsync_core.toml_schema import ANY, check_keys
 
 EXPORTS = ("clip", "csv", "glb", "livelink", "mp4")
 COLUMNS = ("id", "text", "audio", "tags", "language", "method", "velocity", "character", "exports",

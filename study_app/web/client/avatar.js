@@ -1,5 +1,5 @@
 // A user's avatar as the stimulus set gives it (the study client and the editor's preview):
-// turned to face +z and placed by the face bounds the set measured (`stimuli.avatar_render.
+// turned to face +z and placed by the face bounds the set measured (`stimuli.avatars.render.
 // placement`), and driven by a stimulus's weights file (lipsync.avatar-weights: the avatar's
 // own morph target weights at a fixed rate, linear between samples, the numbers the set's
 // video shows). No retarget runs here: the set's build did it once, in Python.

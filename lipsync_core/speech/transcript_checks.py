@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import math
 import statistics
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lipsync_core.speech.alignment import AlignedPhone
 from lipsync_core.speech.phoneloop import (
     LoopPhone,
     frame_scores,
@@ -23,9 +23,6 @@ from lipsync_core.speech.phoneloop import (
     speech_spanned_each,
 )
 from lipsync_core.speech.sphinx import FRAME
-
-if TYPE_CHECKING:
-    from lipsync_core.speech.align import AlignedPhone
 
 #: Goodness of pronunciation (GOP) of a stretch of the alignment: its acoustic score per 10 ms
 #: frame (units: pocketsphinx's scaled log, base 1.0001 shifted 10 bits). pocketsphinx scores a

@@ -17,12 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from lipsync_core.errors import InputError
-from stimuli.avatar import (
-    accessor_data,
-    binary_of,
-    check_decodable,
-    read_avatar,
-)
+from stimuli.avatars.conventions import detect_conventions
+from stimuli.avatars.face import AvatarFace, morph_weights
+from stimuli.avatars.reading import accessor_data, binary_of, check_decodable, read_avatar, world_matrices
+from stimuli.avatars.retarget import Retarget, retarget_weights
 from stimuli.render import (
     AMBIENT,
     FOV_Y,
@@ -33,12 +31,13 @@ from stimuli.render import (
     look_at,
     perspective,
 )
-from stimuli.retarget import Retarget, retarget_weights
 
 #: The mouth (what the articulators' targets move: `face_bounds`) fills this share of the
 #: frame's height, the frame's centre this share of the mouth's extent above the mouth's
 #: centre: on our head, the framing of `stimuli/views.toml`'s face, mouth and 3/4 views.
 FACE_SHARE = {"face": 0.329, "mouth": 0.665, "three-quarter": 0.391}
+
+
 FACE_ABOVE_MOUTH = 0.266
 
 
@@ -57,7 +56,7 @@ def framing_note(extent: float, view: str) -> str | None:
 
 class MorphFrame(dict):
     """mesh index -> {morph target index: weight}: the avatar's own weights for one frame
-    (`stimuli.avatar_weights.weights_at`), drawn as they are, with no retarget."""
+    (`stimuli.avatars.weights.weights_at`), drawn as they are, with no retarget."""
 
 
 @dataclass
@@ -78,38 +77,6 @@ class _Item:
     vao: int = 0
     buffers: list = field(default_factory=list)
     texture: int = 0
-
-
-def _node_matrix(node) -> np.ndarray:
-    if node.matrix:
-        return np.array(node.matrix, float).reshape(4, 4).T  # glTF stores column-major
-    return trs_matrix(node.translation, node.rotation, node.scale)
-
-
-def trs_matrix(translation=None, rotation=None, scale=None) -> np.ndarray:
-    """A glTF node's local matrix from translation, rotation (quaternion x, y, z, w), scale."""
-    t = np.eye(4)
-    t[:3, 3] = translation or (0, 0, 0)
-    x, y, z, w = rotation or (0, 0, 0, 1)
-    r = np.eye(4)
-    r[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
-    s = np.diag([*(scale or (1, 1, 1)), 1.0])
-    return t @ r @ s
-
-
-def world_matrices(gltf) -> dict[int, np.ndarray]:
-    """Node index -> world matrix, for the nodes of the default scene."""
-    out: dict[int, np.ndarray] = {}
-    scene = gltf.scenes[gltf.scene or 0] if gltf.scenes else None
-    roots = list(scene.nodes) if scene else list(range(len(gltf.nodes)))
-    stack = [(n, np.eye(4)) for n in roots]
-    while stack:
-        k, parent = stack.pop()
-        out[k] = parent @ _node_matrix(gltf.nodes[k])
-        stack += [(c, out[k]) for c in gltf.nodes[k].children or []]
-    return out
 
 
 def _image(gltf, blob: bytes, material) -> np.ndarray | None:
@@ -241,7 +208,6 @@ def face_bounds(items: list[_Item], driven: dict[int, np.ndarray] | None = None
 def face_items(gltf, meshes) -> list[_Item]:
     """`load_items` with the meshes that carry the detected face set (all with morph targets
     when none is detected) as the face."""
-    from stimuli.avatar import detect_conventions
 
     names = {n for d in detect_conventions(gltf, meshes) for n in d["meshes"]}
     face = {m.index for m in meshes if m.name in names} or {m.index for m in meshes if m.targets}
@@ -265,7 +231,7 @@ def placement(face) -> dict:
 
 class AvatarRenderer(OffscreenRenderer):
     """Renders a user's avatar posed by our blendshape weights (name -> 0..1, as `FaceRenderer`
-    takes them) to RGB frames; ``retarget`` and ``kind`` as `stimuli.avatar_export` chooses them
+    takes them) to RGB frames; ``retarget`` and ``kind`` as `stimuli.avatars.face` chooses them
     (default: from the detected convention); ``view`` sets how much of the frame the face fills;
     ``colors`` replaces materials' base colours and textures by name (linear RGB), e.g. to mark
     the inside of the mouth in a frame."""
@@ -275,7 +241,6 @@ class AvatarRenderer(OffscreenRenderer):
                  colors: dict[str, tuple[float, float, float]] | None = None):
         from OpenGL import GL
 
-        from stimuli.avatar_weights import AvatarFace
 
         self.gl = GL
         self.width, self.height, self.msaa = int(width), int(height), 0
@@ -366,7 +331,6 @@ class AvatarRenderer(OffscreenRenderer):
 
     def morph_weights(self, weights: dict[str, float]) -> dict[int, np.ndarray]:
         """mesh index -> its morph target weights for our blendshape ``weights``."""
-        from stimuli.avatar_export import morph_weights
 
         ours = {k: np.array([float(v)]) for k, v in weights.items()}
         if not ours:
@@ -443,3 +407,4 @@ class AvatarRenderer(OffscreenRenderer):
         GL.glDeleteFramebuffers(1, [self._draw_fb])
         GL.glDeleteProgram(self.program)
         self.items = []
+

@@ -2,7 +2,7 @@
 the mixed and ordinal models alone (target: 30 participants in under 5 s), and power by
 simulation (target: 6 sizes x 500 studies in under 2 min, over the cores).
 
-    .venv/bin/python benchmarks/analysis.py [--no-power]
+    .venv/bin/python benchmarks/analysis_speed.py [--no-power]
 
 Times the whole `lipsync analyze` job in-process: reading and validating the export, every
 statistic (the models included), and writing stats.json, the tables and report.html.
@@ -16,14 +16,10 @@ from pathlib import Path
 
 from scratch import scratch_dir
 
-# Run as a script, this file's folder comes first on sys.path and its name would shadow the
-# `analysis` package.
-sys.path = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
-
-from analysis.load import load_export  # noqa: E402
-from analysis.report import write_outputs  # noqa: E402
-from analysis.run import analyze  # noqa: E402
-from analysis.simulate import simulate_export  # noqa: E402
+from analysis.load import load_export
+from analysis.report import write_outputs
+from analysis.run import analyze
+from analysis.simulate import simulate_export
 
 
 def models_and_power(tmp: Path, power: bool) -> None:
@@ -40,7 +36,7 @@ def models_and_power(tmp: Path, power: bool) -> None:
         out = models(data.ratings, methods)
         total = time.perf_counter() - t0
         fits = sum(1 for b in out.values() if "effects" in b["lmm"])
-        from analysis.models import lmm, trial_points
+        from analysis.lmm import lmm, trial_points
 
         t1 = time.perf_counter()
         trials, top = trial_points(data.ratings)

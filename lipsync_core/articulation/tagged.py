@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 
 from lipsync_core import rig
+from lipsync_core.articulation.effort import axis_effort, effective
+from lipsync_core.articulation.emotion import mouth_target
 from lipsync_core.constraints import Constraint
-from lipsync_core.expressive.effort import axis_effort, effective
-from lipsync_core.expressive.emotion import mouth_target
 from lipsync_core.visemes import VisemeSet
 
 #: Half-width of an emotion's soft mouth target (fractions of full travel): the solver keys the
@@ -49,7 +49,7 @@ def rest_given_way(tags, held) -> np.ndarray:
     """Rows of a plain `held_table` the expression legitimately replaces: a rest tag's
     absolute-rest constraint on a parameter the emotion in force targets (the face rests
     smiling). The checks leave these out; every other viseme constraint still holds."""
-    from lipsync_core.expressive.emotion import emotion_per_tag
+    from lipsync_core.articulation.emotion import emotion_per_tag
 
     moods = emotion_per_tag(tags)
     out = np.zeros(len(held), dtype=bool)

@@ -15,30 +15,21 @@ from pathlib import Path
 
 import numpy as np
 
-from lipsync_core import rig
 from lipsync_core.errors import InputError
-from lipsync_core.visemes import default_visemes
 from stimuli import arkit
-from stimuli.avatar import conventions
+from stimuli.avatars.conventions import conventions
+from stimuli.avatars.reading import trs_matrix
+from stimuli.avatars.retarget import viseme_pose
 from stimuli.character import MATERIALS, TARGETS, build_character, by_material
 from stimuli.export import _normal_delta
 from stimuli.gltf import GlbBuilder, Primitive
 
 CONVENTIONS = ("arkit", "oculus", "vrm1", "vrm0", "arkit+oculus")
+
+
 #: VRoid Studio's names for the vowel and blink shapes, which VRM files commonly carry.
 VROID_NAMES = {"aa": "Fcl_MTH_A", "ih": "Fcl_MTH_I", "ou": "Fcl_MTH_U", "E": "Fcl_MTH_E",
                "oh": "Fcl_MTH_O", "blink": "Fcl_EYE_Close"}
-
-
-def viseme_pose(name: str) -> dict[str, float]:
-    """Our blendshape weights (0..1) of viseme ``name``'s full pose."""
-    cons = default_visemes()[name].constraints
-    values = {}
-    for p in rig.PARAMETERS:
-        lo, hi = rig.value_range(p)
-        c = cons.get(p)
-        values[p] = np.array([min(max(c.pose_value(0.0), lo), hi) if c else 0.0])
-    return {b: float(w[0]) for b, w in rig.blendshape_weights(values).items()}
 
 
 def arkit_matrix() -> tuple[list[str], np.ndarray]:
@@ -127,6 +118,8 @@ def sample_avatar_builder(convention: str) -> GlbBuilder:
 #: The skinned variant's file space: centimetres, Z up (as a Blender export without its axis
 #: conversion), under an armature node that turns it back: a bind pose far from identity.
 _ZUP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # y-up -> z-up
+
+
 _CM = 100.0
 
 
@@ -212,7 +205,6 @@ def make_skinned(b: GlbBuilder) -> None:
     head_joint = {"name": "Head", "translation": [0.0, 0.0, 160.0]}
     doc["nodes"] += [armature, head_joint]
     doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 2)
-    from stimuli.avatar_render import trs_matrix
 
     joint_world = (trs_matrix(None, armature["rotation"], armature["scale"])
                    @ trs_matrix(head_joint["translation"]))
@@ -256,3 +248,4 @@ def write_sample_avatar(convention: str, path: str | Path, skinned: bool = False
     if torso:
         add_torso(b)
     b.write(path)
+

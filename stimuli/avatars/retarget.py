@@ -23,10 +23,14 @@ import numpy as np
 
 from lipsync_core import rig
 from lipsync_core.errors import InputError
+from lipsync_core.visemes import default_visemes
+from stimuli.avatars.conventions import conventions
 from stimuli.character import TARGETS
 
 #: Weight of each of our blendshapes in the viseme fit (the rest count 1): the contacts first.
 FIT_WEIGHTS = {"mouth_close": 4.0, "lower_lip_in": 3.0, "jaw_down": 2.0, "tongue_up": 1.5}
+
+
 #: Weight of the lip aperture (rig.toml's measure) as one more row of the fit: a set with no
 #: closing shape (VRM's vowels) then keeps the lips together where ours are sealed, rather
 #: than opening them to match the jaw.
@@ -110,9 +114,19 @@ def viseme_retarget(visemes: dict[str, str], source: str) -> Retarget:
     return Retarget("visemes", list(visemes), visemes=dict(visemes), source=source)
 
 
+def viseme_pose(name: str) -> dict[str, float]:
+    """Our blendshape weights (0..1) of viseme ``name``'s full pose."""
+    cons = default_visemes()[name].constraints
+    values = {}
+    for p in rig.PARAMETERS:
+        lo, hi = rig.value_range(p)
+        c = cons.get(p)
+        values[p] = np.array([min(max(c.pose_value(0.0), lo), hi) if c else 0.0])
+    return {b: float(w[0]) for b, w in rig.blendshape_weights(values).items()}
+
+
 def _viseme_matrix(visemes: list[str]) -> np.ndarray:
     """(visemes x our targets): each viseme's full pose as our blendshape weights."""
-    from stimuli.sample_avatars import viseme_pose
 
     out = np.zeros((len(visemes), len(TARGETS)))
     for i, v in enumerate(visemes):
@@ -206,3 +220,24 @@ def pose_residual(target: Retarget, pose: dict[str, float], present: set[str] | 
 def clip_blendshape_weights(clip, times: np.ndarray) -> dict[str, np.ndarray]:
     """Our blendshape weights of ``clip`` at ``times`` (s)."""
     return rig.blendshape_weights(clip.evaluate(np.asarray(times, dtype=float)))
+
+
+def convention_retarget(kind: str) -> Retarget:
+    """The retarget of convention ``kind`` (lipsync, arkit, oculus, vrm1, vrm0)."""
+    c = conventions()["conventions"]
+    if kind == "lipsync":
+        return own_retarget()
+    if kind == "arkit":
+        return arkit_retarget()
+    if kind == "oculus":
+        return viseme_retarget(c["oculus"]["targets"], "oculus")
+    return viseme_retarget(dict(c[kind]["expressions"]), kind)
+
+
+def capability_pose(name: str) -> dict[str, float]:
+    """Our blendshape weights of a capability (its first viseme's full pose; where it has none,
+    its blendshapes at full weight)."""
+
+    need = conventions()["capabilities"][name]
+    return viseme_pose(need["visemes"][0]) if need["visemes"] else {b: 1.0 for b in need["blendshapes"]}
+

@@ -1,0 +1,7 @@
+"""``python -m lipsync_core ARGS`` is ``lipsync ARGS`` (a worker's fresh process, an uninstalled tree)."""
+
+import sys
+
+from lipsync_core.entry import main
+
+sys.exit(main())
