@@ -20,7 +20,7 @@ async function measure(mode, token) {
   const context = await chromium.launchPersistentContext(join(dir, mode), launchOptions({ width: 1280, height: 720 }));
   if (mode === 'vr') await context.addInitScript({ path: emulator });
   const page = context.pages()[0] || await context.newPage();
-  await page.goto(`${base}/study/#token=${token}`);
+  await page.goto(`${base}/study/test.html#token=${token}`);
   await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
   if (mode === 'vr') {
     await page.click('#enter-vr');

@@ -40,8 +40,10 @@ from study_app.store import RETRY_AFTER, StorageError, Store, storage_fault
 Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 Id = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
 EVENT_DATA_MAX = 2048  # bytes of one event's data, as JSON
-#: The built bundle's files the participant's page loads (the editor's are not served here).
-CLIENT_FILES = ("index.html", "client.js", "client.js.map", "client.css")
+#: The built bundle's files the participant's page loads, and the tests' page (the same page with
+#: the bridge the browser tests read the client through); the editor's are not served here.
+CLIENT_FILES = ("index.html", "client.js", "client.js.map", "client.css", "test.html", "bridge.js",
+                "bridge.js.map")
 FRAMES_DOC = ("little-endian float32 frames, one row per frame at the layout's fps, one column per "
               "channel of /api/character/info's frames layout; every stimulus of a phrase the same size")
 

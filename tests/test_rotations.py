@@ -217,7 +217,7 @@ def test_the_client_aims_the_gaze_at_the_participant():
     rig = client_rig()
     eyes, viewer = [-0.42, 1.628, -1.084], [-0.28, 1.55, -0.26]  # the desktop view's camera
     script = (
-        "import { aimGaze, seenFrom } from './study_app/web/client/turns.js';"
+        "import { aimGaze, seenFrom } from './study_app/web/shared/turns.js';"
         f"const rig = {json.dumps(rig)};"
         f"const e = {json.dumps(eyes)}, v = {json.dumps(viewer)};"
         "const seen = seenFrom({x: e[0], y: e[1], z: e[2]}, {x: v[0], y: v[1], z: v[2]});"

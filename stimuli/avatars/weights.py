@@ -77,7 +77,7 @@ def check_document(doc: dict, source: str = "weights") -> dict:
 
 def weights_at(doc: dict, t: float) -> dict[int, dict[int, float]]:
     """mesh index -> {morph target index: weight} at ``t`` (s): linear between the samples,
-    held outside them (the study client's rule, `study_app/web/client/avatar.js`)."""
+    held outside them (the study client's rule, `study_app/web/shared/avatar.js`)."""
     fps, frames = float(doc["fps"]), int(doc["frames"])
     x = min(max(t * fps, 0.0), frames - 1.0)
     k = min(int(np.floor(x)), frames - 1)

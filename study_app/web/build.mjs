@@ -10,10 +10,12 @@ const here = dirname(fileURLToPath(import.meta.url));
 const tmp = join(here, 'dist.tmp');
 rmSync(tmp, { recursive: true, force: true });
 mkdirSync(tmp);
-// The study client and the tagging editor (`lipsync edit`), each one bundle.
-for (const [dir, out] of [['client', 'client.js'], ['editor', 'editor.js']]) {
+// The study client, the tests' bridge onto it, and the tagging editor (`lipsync edit`), each
+// one bundle.
+for (const [entry, out] of [['client/main.js', 'client.js'], ['client/bridge.js', 'bridge.js'],
+  ['editor/main.js', 'editor.js']]) {
   await build({
-    entryPoints: [join(here, dir, 'main.js')],
+    entryPoints: [join(here, entry)],
     bundle: true,
     format: 'esm',
     minify: true,
@@ -26,6 +28,11 @@ for (const [dir, out] of [['client', 'client.js'], ['editor', 'editor.js']]) {
 for (const f of ['client/index.html', 'client/client.css', 'editor/editor.html', 'editor/editor.css']) {
   copyFileSync(join(here, f), join(tmp, f.split('/')[1]));
 }
+// The tests' page: the participant's, with the bridge (`window.__study`) loaded before the client.
+const page = readFileSync(join(here, 'client', 'index.html'), 'utf8');
+const clientTag = '<script type="module" src="client.js"></script>';
+if (!page.includes(clientTag)) throw new Error('client/index.html: no client.js script tag for the test page');
+writeFileSync(join(tmp, 'test.html'), page.replace(clientTag, `<script type="module" src="bridge.js"></script>\n${clientTag}`));
 // What went into the bundles, for `lipsync --version`.
 const version = (pkg) => JSON.parse(readFileSync(join(here, '..', '..', 'node_modules', pkg, 'package.json'))).version;
 writeFileSync(join(tmp, 'versions.json'),

@@ -28,7 +28,7 @@ for (const arg of process.argv.slice(2)) {
   const r = { errors: [], samples: [] };
   page.on('pageerror', (e) => r.errors.push(String(e)));
   try {
-    await page.goto(`${base}/study/#token=${token}`);
+    await page.goto(`${base}/study/test.html#token=${token}`);
     await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 90000 });
     if (vr) {
       await page.click('#enter-vr');

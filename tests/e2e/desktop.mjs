@@ -61,13 +61,13 @@ out.dashboard.head = await page.$$eval('thead th', (ths) => ths.map((th) => th.t
 out.dashboard.rows = await page.$$eval('#rows tr', (trs) => trs.map((tr) => [...tr.children].map((td) => td.textContent)));
 
 // A wrong link: a plain message on the page, no canvas, no page error.
-await page.goto(`${base}/study/#token=${badToken}`);
+await page.goto(`${base}/study/test.html#token=${badToken}`);
 await page.waitForSelector('#notice:not([hidden])', { timeout: 30000 });
 out.badLink = { notice: await page.textContent('#notice'), canvases: await page.locator('canvas:visible').count() };
 
 for (const token of tokens) {
   await page.goto('about:blank'); // a new hash alone would not load the page again
-  await page.goto(`${base}/study/#token=${token}`);
+  await page.goto(`${base}/study/test.html#token=${token}`);
   await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
   await frames(3);
   const st = await state();
@@ -132,7 +132,7 @@ for (const token of tokens) {
 // A narrower window (5:4): the view steps back so the panel still fits.
 await page.goto('about:blank');
 await page.setViewportSize({ width: 1000, height: 800 });
-await page.goto(`${base}/study/#token=${tokens[0]}`);
+await page.goto(`${base}/study/test.html#token=${tokens[0]}`);
 await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
 await frames(3);
 out.narrow = { face: await study(() => window.__study.box('face')), panel: await study(() => window.__study.box('panel')) };

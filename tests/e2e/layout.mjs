@@ -23,7 +23,7 @@ for (const mode of ['desktop', 'vr']) {
   for (const entry of named) {
     const [name, token] = entry.split('=');
     await page.goto('about:blank');
-    await page.goto(`${base}/study/#token=${token}`);
+    await page.goto(`${base}/study/test.html#token=${token}`);
     await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
     if (mode === 'vr') {
       await page.click('#enter-vr');

@@ -40,7 +40,7 @@ async function waitState(page, pred, what, seconds = 90) { // a wait, not a spee
 let page = await open();
 let eventsTried = 0;
 await page.route('**/api/session/events', (route) => { eventsTried += 1; return route.abort(); });
-await page.goto(`${base}/study/#token=${token}`);
+await page.goto(`${base}/study/test.html#token=${token}`);
 await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
 const first = await state(page);
 out.unit = first.unit;
@@ -61,7 +61,7 @@ await page.route('**/api/session/submit', (route) => {
     body: JSON.stringify({ detail: 'the study is paused: the disk refused the write (disk full)', reason: 'disk full', paused: true }),
   });
 });
-await page.goto(`${base}/study/#token=${token}`);
+await page.goto(`${base}/study/test.html#token=${token}`);
 await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
 const again = await state(page);
 out.reopened = { unit: again.unit, plays: again.plays };

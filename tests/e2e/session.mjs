@@ -43,7 +43,7 @@ const state = () => page.evaluate(() => window.__study.state());
 const frames = (n) => page.evaluate((k) => window.__study.frames(k), n);
 
 async function open() {
-  await page.goto(`${base}/study/#token=${token}`);
+  await page.goto(`${base}/study/test.html#token=${token}`);
   await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
   if (mode === 'vr') {
     await page.click('#enter-vr');

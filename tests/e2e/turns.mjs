@@ -8,8 +8,8 @@ import { readFileSync } from 'node:fs';
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 
-import { clipSampler } from '../../study_app/web/client/clip.js';
-import { nodeTurner } from '../../study_app/web/client/turns.js';
+import { clipSampler } from '../../study_app/web/shared/clip.js';
+import { nodeTurner } from '../../study_app/web/shared/turns.js';
 
 const [glbPath, clipPath, rigPath, timesArg] = process.argv.slice(2);
 const data = readFileSync(glbPath);

@@ -1,7 +1,17 @@
 // Pointing and moving: the mouse (desktop) and controller rays (VR) hit the panel, the play
 // button or the floor; a select on the floor teleports. WASD + drag-to-look on the desktop,
 // snap turn on a thumbstick in VR.
-import * as THREE from 'three';
+import {
+  BoxGeometry,
+  BufferGeometry,
+  Line,
+  LineBasicMaterial,
+  Mesh,
+  MeshLambertMaterial,
+  Raycaster,
+  Vector2,
+  Vector3,
+} from 'three';
 
 import { CLOSE_UP_DISTANCE, DESKTOP_ASPECT, DESKTOP_DEPTH, ROOM } from './stage.js';
 
@@ -12,7 +22,7 @@ const SNAP_TURN = Math.PI / 6;
 export class Input {
   constructor({ renderer, scene, camera, rig, floor, play, panel }, onAction) {
     Object.assign(this, { renderer, scene, camera, rig, floor, play, panel, onAction });
-    this.raycaster = new THREE.Raycaster();
+    this.raycaster = new Raycaster();
     this.keys = new Set();
     this.yaw = 0;
     this.pitch = 0;
@@ -43,7 +53,7 @@ export class Input {
   }
 
   closeUp(face) {
-    const spot = new THREE.Vector3(face.x, 0, face.z + CLOSE_UP_DISTANCE);
+    const spot = new Vector3(face.x, 0, face.z + CLOSE_UP_DISTANCE);
     if (this.rig.position.distanceTo(spot) < 0.05) { this.home(this.homeView); return; }
     this.rig.position.copy(spot);
     this.camera.position.set(0, face.y, 0);
@@ -69,7 +79,7 @@ export class Input {
   // --- desktop ----------------------------------------------------------------------------
   setupMouse() {
     const el = this.renderer.domElement;
-    const ndc = new THREE.Vector2();
+    const ndc = new Vector2();
     const castMouse = (e) => {
       const r = el.getBoundingClientRect();
       ndc.set(((e.clientX - r.left) / r.width) * 2 - 1, -((e.clientY - r.top) / r.height) * 2 + 1);
@@ -107,12 +117,12 @@ export class Input {
 
   // --- VR ----------------------------------------------------------------------------------
   setupControllers() {
-    const lineGeo = new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(0, 0, 0), new THREE.Vector3(0, 0, -1)]);
-    const gripGeo = new THREE.BoxGeometry(0.03, 0.025, 0.1);
-    const gripMat = new THREE.MeshLambertMaterial({ color: '#333' });
+    const lineGeo = new BufferGeometry().setFromPoints([new Vector3(0, 0, 0), new Vector3(0, 0, -1)]);
+    const gripGeo = new BoxGeometry(0.03, 0.025, 0.1);
+    const gripMat = new MeshLambertMaterial({ color: '#333' });
     for (let i = 0; i < 2; i++) {
       const c = this.renderer.xr.getController(i);
-      const line = new THREE.Line(lineGeo, new THREE.LineBasicMaterial({ color: '#1f6feb' }));
+      const line = new Line(lineGeo, new LineBasicMaterial({ color: '#1f6feb' }));
       line.name = 'ray';
       line.scale.z = 3;
       c.add(line);
@@ -123,15 +133,15 @@ export class Input {
       this.rig.add(c);
       this.controllers.push(c);
       const g = this.renderer.xr.getControllerGrip(i);
-      g.add(new THREE.Mesh(gripGeo, gripMat)); // a simple model of our own, nothing from a CDN
+      g.add(new Mesh(gripGeo, gripMat)); // a simple model of our own, nothing from a CDN
       this.rig.add(g);
       this.grips.push(g);
     }
   }
 
   rayOf(c) {
-    const origin = new THREE.Vector3().setFromMatrixPosition(c.matrixWorld);
-    const direction = new THREE.Vector3(0, 0, -1).transformDirection(c.matrixWorld);
+    const origin = new Vector3().setFromMatrixPosition(c.matrixWorld);
+    const direction = new Vector3(0, 0, -1).transformDirection(c.matrixWorld);
     return [origin, direction];
   }
 
@@ -143,7 +153,7 @@ export class Input {
 
   // Moves the rig so the viewer's head lands over `point` (room-scale offset kept).
   teleport(point) {
-    const head = new THREE.Vector3();
+    const head = new Vector3();
     this.camera.getWorldPosition(head); // three keeps the user camera on the XR pose
     const lim = (v, half) => Math.max(-half + 0.3, Math.min(half - 0.3, v));
     this.rig.position.x += lim(point.x, ROOM.width / 2) - head.x;
@@ -185,11 +195,11 @@ export class Input {
     const x = axes[2];
     if (Math.abs(x) > 0.7 && !c.userData.turned) {
       c.userData.turned = true;
-      const head = new THREE.Vector3();
+      const head = new Vector3();
       this.camera.getWorldPosition(head); // three keeps the user camera on the XR pose
       const a = x > 0 ? -SNAP_TURN : SNAP_TURN;
       // Turn about the head, not the rig origin, so the world does not swing past.
-      this.rig.position.sub(head).applyAxisAngle(new THREE.Vector3(0, 1, 0), a).add(head);
+      this.rig.position.sub(head).applyAxisAngle(new Vector3(0, 1, 0), a).add(head);
       this.rig.rotation.y += a;
     } else if (Math.abs(x) < 0.3) c.userData.turned = false;
   }

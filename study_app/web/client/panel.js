@@ -1,7 +1,7 @@
 // A world-space panel: a canvas drawn by the current view, shown as a textured plane. Views
 // draw with the small immediate-mode `Ui` below; the widgets it records are what a controller
 // ray or the mouse can hit (by texture coordinate), so VR and desktop share one code path.
-import * as THREE from 'three';
+import { CanvasTexture, Mesh, MeshBasicMaterial, PlaneGeometry, SRGBColorSpace, Vector3 } from 'three';
 
 const COLORS = {
   focus: 'rgba(31,111,235,0.08)', bg: '#f4f1ea', ink: '#1d1d1f', faint: '#6b6b70', line: '#c9c4b8', accent: '#1f6feb',
@@ -13,8 +13,8 @@ const COLORS = {
 const PATCH_MARGIN = 8;
 
 function panelTexture(canvas) {
-  const t = new THREE.CanvasTexture(canvas);
-  t.colorSpace = THREE.SRGBColorSpace;
+  const t = new CanvasTexture(canvas);
+  t.colorSpace = SRGBColorSpace;
   t.anisotropy = 4;
   return t;
 }
@@ -27,9 +27,9 @@ export class Panel {
     this.canvas.height = Math.round(height * px);
     this.ctx = this.canvas.getContext('2d');
     this.texture = panelTexture(this.canvas);
-    this.mesh = new THREE.Mesh(
-      new THREE.PlaneGeometry(width, height),
-      new THREE.MeshBasicMaterial({ map: this.texture, toneMapped: false }),
+    this.mesh = new Mesh(
+      new PlaneGeometry(width, height),
+      new MeshBasicMaterial({ map: this.texture, toneMapped: false }),
     );
     this.mesh.name = 'panel';
     // The hovered widget is a patch over the panel, not a redraw of it: a ray sweeping the
@@ -38,7 +38,7 @@ export class Panel {
     this.hoverCanvas = document.createElement('canvas');
     this.hoverCanvas.width = this.canvas.width;
     this.hoverCanvas.height = this.canvas.height;
-    this.patch = new THREE.Mesh(new THREE.PlaneGeometry(1, 1), new THREE.MeshBasicMaterial({ toneMapped: false }));
+    this.patch = new Mesh(new PlaneGeometry(1, 1), new MeshBasicMaterial({ toneMapped: false }));
     this.patch.name = 'hover';
     this.patch.position.z = 0.0005; // m in front of the panel: far above the depth buffer's step there
     this.patch.visible = false;
@@ -115,7 +115,7 @@ export class Panel {
     return this.widgets.filter((w) => w.enabled).map((w) => {
       const u = (w.x + w.w / 2) / this.canvas.width;
       const v = (w.y + w.h / 2) / this.canvas.height;
-      const p = new THREE.Vector3((u - 0.5) * width, (0.5 - v) * height, 0.001).applyMatrix4(this.mesh.matrixWorld);
+      const p = new Vector3((u - 0.5) * width, (0.5 - v) * height, 0.001).applyMatrix4(this.mesh.matrixWorld);
       return { id: w.id, position: p.toArray() };
     });
   }

@@ -1,23 +1,44 @@
 // The scene: a plain room, the character at standing eye height, the play button on a stand,
 // the panel, and the participant's rig (camera and controllers move together on teleport).
-import * as THREE from 'three';
-import { mergeGeometries } from 'three/examples/jsm/utils/BufferGeometryUtils.js';
+import {
+  BackSide,
+  BoxGeometry,
+  CanvasTexture,
+  CircleGeometry,
+  Color,
+  CylinderGeometry,
+  DirectionalLight,
+  Float32BufferAttribute,
+  Group,
+  HemisphereLight,
+  Mesh,
+  MeshBasicMaterial,
+  MeshLambertMaterial,
+  PerspectiveCamera,
+  PlaneGeometry,
+  RepeatWrapping,
+  SRGBColorSpace,
+  Scene,
+  Vector3,
+  WebGLRenderer,
+} from 'three';
+import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 
-import { placeAvatar } from './avatar.js';
-import { morphSwitch } from './stillness.js';
-import { nodeTurner } from './turns.js';
+import { placeAvatar } from '../shared/avatar.js';
+import { morphSwitch } from '../shared/stillness.js';
+import { nodeTurner } from '../shared/turns.js';
 
 export const EYE_HEIGHT = 1.6; // m, the character's eye line
 export const ROOM = { width: 6, depth: 6, height: 3 }; // m
-export const CHARACTER_AT = new THREE.Vector3(-0.42, 0, -1.15); // feet; faces +z, the participant
-export const PANEL_AT = new THREE.Vector3(0.32, 1.45, -1.05);
+export const CHARACTER_AT = new Vector3(-0.42, 0, -1.15); // feet; faces +z, the participant
+export const PANEL_AT = new Vector3(0.32, 1.45, -1.05);
 export const PANEL_SIZE = 0.85; // m, square
-export const PLAY_AT = new THREE.Vector3(-0.26, 1.25, -0.9); // the Play disc's centre
+export const PLAY_AT = new Vector3(-0.26, 1.25, -0.9); // the Play disc's centre
 // Where the desktop camera stands and looks: the face and the panel both in view, the face as
 // large as that allows (about 260 px tall in a 1280x800 window, the statements about 17 px;
 // measured by tests/e2e/desktop.mjs), the Play button below between them. Turned 20 degrees
 // towards the panel.
-export const DESKTOP_VIEW = { at: new THREE.Vector3(-0.28, 1.55, -0.26), yaw: -0.349, pitch: -0.07 };
+export const DESKTOP_VIEW = { at: new Vector3(-0.28, 1.55, -0.26), yaw: -0.349, pitch: -0.07 };
 export const DESKTOP_ASPECT = 1.6; // the window shape DESKTOP_VIEW is framed for (1280x800)
 export const DESKTOP_DEPTH = 0.9; // m from the desktop camera to the face and panel, roughly
 // The face close-up (key F): near enough that the panel beside the character is out of frame.
@@ -32,10 +53,10 @@ function floorTexture() {
   g.strokeStyle = '#7a7368';
   g.lineWidth = 4;
   g.strokeRect(0, 0, 256, 256);
-  const t = new THREE.CanvasTexture(c);
-  t.wrapS = t.wrapT = THREE.RepeatWrapping;
+  const t = new CanvasTexture(c);
+  t.wrapS = t.wrapT = RepeatWrapping;
   t.repeat.set(ROOM.width * 2, ROOM.depth * 2);
-  t.colorSpace = THREE.SRGBColorSpace;
+  t.colorSpace = SRGBColorSpace;
   return t;
 }
 
@@ -60,63 +81,63 @@ function playButtonTexture(label, playing = false) {
   g.font = '600 30px system-ui, "DejaVu Sans", sans-serif';
   g.textAlign = 'center';
   g.fillText(label, 128, 236);
-  const t = new THREE.CanvasTexture(c);
-  t.colorSpace = THREE.SRGBColorSpace;
+  const t = new CanvasTexture(c);
+  t.colorSpace = SRGBColorSpace;
   return t;
 }
 
 export function buildStage(canvasParent) {
-  const renderer = new THREE.WebGLRenderer({ antialias: true });
+  const renderer = new WebGLRenderer({ antialias: true });
   renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
   renderer.setSize(window.innerWidth, window.innerHeight);
-  renderer.outputColorSpace = THREE.SRGBColorSpace;
+  renderer.outputColorSpace = SRGBColorSpace;
   renderer.xr.enabled = true;
   renderer.xr.setReferenceSpaceType('local-floor');
   canvasParent.appendChild(renderer.domElement);
 
-  const scene = new THREE.Scene();
-  scene.background = new THREE.Color('#cfd6dc');
+  const scene = new Scene();
+  scene.background = new Color('#cfd6dc');
 
   // Room: floor, and walls/ceiling as one inward-facing box (one draw call).
-  const floor = new THREE.Mesh(
-    new THREE.PlaneGeometry(ROOM.width, ROOM.depth),
-    new THREE.MeshLambertMaterial({ map: floorTexture() }),
+  const floor = new Mesh(
+    new PlaneGeometry(ROOM.width, ROOM.depth),
+    new MeshLambertMaterial({ map: floorTexture() }),
   );
   floor.rotation.x = -Math.PI / 2;
   floor.name = 'floor';
   scene.add(floor);
-  const walls = new THREE.Mesh(
-    new THREE.BoxGeometry(ROOM.width, ROOM.height, ROOM.depth),
-    new THREE.MeshLambertMaterial({ color: '#e8e2d6', side: THREE.BackSide }),
+  const walls = new Mesh(
+    new BoxGeometry(ROOM.width, ROOM.height, ROOM.depth),
+    new MeshLambertMaterial({ color: '#e8e2d6', side: BackSide }),
   );
   walls.position.y = ROOM.height / 2 + 0.001;
   scene.add(walls);
 
   // Three-point lighting on the face: key from front left, fill from front right, rim behind.
-  scene.add(new THREE.HemisphereLight('#ffffff', '#8a8276', 0.9));
-  const key = new THREE.DirectionalLight('#fff4e8', 2.0);
+  scene.add(new HemisphereLight('#ffffff', '#8a8276', 0.9));
+  const key = new DirectionalLight('#fff4e8', 2.0);
   key.position.set(-1.5, 2.6, 1.0);
   key.target.position.copy(CHARACTER_AT).setY(EYE_HEIGHT);
-  const fill = new THREE.DirectionalLight('#e8f0ff', 0.8);
+  const fill = new DirectionalLight('#e8f0ff', 0.8);
   fill.position.set(1.8, 1.8, 0.8);
   fill.target.position.copy(key.target.position);
-  const rim = new THREE.DirectionalLight('#ffffff', 1.2);
+  const rim = new DirectionalLight('#ffffff', 1.2);
   rim.position.set(0.3, 2.4, -3.0);
   rim.target.position.copy(key.target.position);
   scene.add(key, key.target, fill, fill.target, rim, rim.target);
 
   // A simple body under the head, so the character stands in the room: torso and neck in one
   // geometry with vertex colours (one draw call).
-  const torso = new THREE.CylinderGeometry(0.17, 0.13, 0.62, 24).scale(1, 1, 0.6).translate(0, EYE_HEIGHT - 0.48, 0);
-  const neck = new THREE.CylinderGeometry(0.045, 0.05, 0.14, 16).translate(0, EYE_HEIGHT - 0.16, 0);
+  const torso = new CylinderGeometry(0.17, 0.13, 0.62, 24).scale(1, 1, 0.6).translate(0, EYE_HEIGHT - 0.48, 0);
+  const neck = new CylinderGeometry(0.045, 0.05, 0.14, 16).translate(0, EYE_HEIGHT - 0.16, 0);
   const paint = (g, hex) => {
-    const c = new THREE.Color(hex);
-    g.setAttribute('color', new THREE.Float32BufferAttribute(Array.from({ length: g.attributes.position.count }, () => [c.r, c.g, c.b]).flat(), 3));
+    const c = new Color(hex);
+    g.setAttribute('color', new Float32BufferAttribute(Array.from({ length: g.attributes.position.count }, () => [c.r, c.g, c.b]).flat(), 3));
     return g;
   };
-  const body = new THREE.Mesh(
+  const body = new Mesh(
     mergeGeometries([paint(torso, '#4a5a6a'), paint(neck, '#c99a82')]),
-    new THREE.MeshLambertMaterial({ vertexColors: true }),
+    new MeshLambertMaterial({ vertexColors: true }),
   );
   body.position.copy(CHARACTER_AT);
   scene.add(body);
@@ -124,21 +145,21 @@ export function buildStage(canvasParent) {
   // The play button, on a stand in front of the gap between the character and the panel (not
   // in front of the body), at chest height; far enough left that, seen from the desktop view or
   // a standing participant, it covers no corner of the panel (tests/e2e/layout.mjs measures it).
-  const stand = new THREE.Mesh(new THREE.CylinderGeometry(0.02, 0.05, 1.2, 12), new THREE.MeshLambertMaterial({ color: '#555' }));
+  const stand = new Mesh(new CylinderGeometry(0.02, 0.05, 1.2, 12), new MeshLambertMaterial({ color: '#555' }));
   stand.position.set(PLAY_AT.x, 0.6, PLAY_AT.z - 0.02);
   scene.add(stand);
   const looks = { idle: playButtonTexture('Play'), playing: playButtonTexture('Playing', true) };
-  const play = new THREE.Mesh(
-    new THREE.CircleGeometry(0.065, 40),
-    new THREE.MeshBasicMaterial({ map: looks.idle, transparent: true, toneMapped: false }),
+  const play = new Mesh(
+    new CircleGeometry(0.065, 40),
+    new MeshBasicMaterial({ map: looks.idle, transparent: true, toneMapped: false }),
   );
   play.name = 'play';
   play.position.copy(PLAY_AT);
-  play.lookAt(new THREE.Vector3(0, 1.5, 0));
+  play.lookAt(new Vector3(0, 1.5, 0));
   scene.add(play);
 
-  const camera = new THREE.PerspectiveCamera(55, window.innerWidth / window.innerHeight, 0.05, 50);
-  const rig = new THREE.Group();
+  const camera = new PerspectiveCamera(55, window.innerWidth / window.innerHeight, 0.05, 50);
+  const rig = new Group();
   rig.name = 'rig';
   rig.add(camera);
   scene.add(rig);
@@ -162,7 +183,7 @@ export function buildStage(canvasParent) {
 // Places the panel beside the character, turned towards where the participant stands.
 export function placePanel(scene, panel) {
   panel.mesh.position.copy(PANEL_AT);
-  panel.mesh.lookAt(new THREE.Vector3(0, PANEL_AT.y, 0.1));
+  panel.mesh.lookAt(new Vector3(0, PANEL_AT.y, 0.1));
   scene.add(panel.mesh);
 }
 
@@ -187,7 +208,7 @@ export function placeCharacter(scene, gltf, rig) {
     }
     turn(weights);
   };
-  const eyes = root.position.clone().add(new THREE.Vector3().fromArray(rig.eyes || [0, 0.028, 0.066]));
+  const eyes = root.position.clone().add(new Vector3().fromArray(rig.eyes || [0, 0.028, 0.066]));
   const rest = () => { pose({}); faces.still(); };
   return { root, meshes, faceCenter: CHARACTER_AT.clone().setY(EYE_HEIGHT), eyes, pose, rest, faces };
 }

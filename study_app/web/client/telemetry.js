@@ -4,7 +4,7 @@
 // it, so a retry after a crash or a dropped answer is stored once. A batch that reports a
 // playback is also kept in localStorage until the server has it: if the page closes before it
 // is delivered, the reopened link sends it again (the server needs it to take the ratings).
-import * as THREE from 'three';
+import { Quaternion, Vector3 } from 'three';
 
 import { ApiError, newId } from './api.js';
 
@@ -15,9 +15,9 @@ const PENDING = 'lipsync-playback:'; // + the session token: playback batches no
 const PLAYBACK = new Set(['play', 'replay']);
 
 function poseOf(obj) {
-  const p = new THREE.Vector3();
-  const q = new THREE.Quaternion();
-  obj.matrixWorld.decompose(p, q, new THREE.Vector3());
+  const p = new Vector3();
+  const q = new Quaternion();
+  obj.matrixWorld.decompose(p, q, new Vector3());
   return [...p.toArray(), q.x, q.y, q.z, q.w].map((v) => Math.round(v * 1e4) / 1e4);
 }
 

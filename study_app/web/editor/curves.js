@@ -1,7 +1,7 @@
 // Every parameter's curve in its own strip under the lane, time-aligned with the waveform: the
 // A method solid, B dashed; constraint violations as red rings, velocity-limited spans shaded.
 
-import { curveValue } from '../client/clip.js';
+import { curveValue } from '../shared/clip.js';
 
 const STRIP = 46;
 

@@ -2,8 +2,8 @@
 // curves redrawn, a 3D preview in sync with the audio, undo/redo, save and export.
 import WaveSurfer from 'wavesurfer.js';
 
-import { weightsSampler } from '../client/avatar.js';
-import { clipSampler } from '../client/clip.js';
+import { weightsSampler } from '../shared/avatar.js';
+import { clipSampler } from '../shared/clip.js';
 import { drawCurves, solvedValue } from './curves.js';
 import { History } from './history.js';
 import { Lane } from './lane.js';

@@ -3,7 +3,7 @@
 // placement`), and driven by a stimulus's weights file (lipsync.avatar-weights: the avatar's
 // own morph target weights at a fixed rate, linear between samples, the numbers the set's
 // video shows). No retarget runs here: the set's build did it once, in Python.
-import * as THREE from 'three';
+import { Vector3 } from 'three';
 
 import { morphSwitch } from './stillness.js';
 
@@ -22,8 +22,8 @@ const BODY_BELOW_FACE = 0.3;
 export function faceFrame(placement) {
   const [fx, , fz] = placement.front;
   const yaw = -Math.atan2(fx, fz);
-  const c = new THREE.Vector3().fromArray(placement.mouth_min).add(new THREE.Vector3().fromArray(placement.mouth_max)).multiplyScalar(0.5);
-  c.applyAxisAngle(new THREE.Vector3(0, 1, 0), yaw);
+  const c = new Vector3().fromArray(placement.mouth_min).add(new Vector3().fromArray(placement.mouth_max)).multiplyScalar(0.5);
+  c.applyAxisAngle(new Vector3(0, 1, 0), yaw);
   return { yaw, center: c, lowest: placement.min[1], hasBody: c.y - placement.min[1] > BODY_BELOW_FACE };
 }
 
@@ -88,7 +88,7 @@ export function placeAvatar(scene, gltf, info, at, eyeHeight, { floor = true } =
   rest();
   return {
     root, meshes, byMesh, hasBody: f.hasBody, faces,
-    faceCenter: new THREE.Vector3(at.x, y + f.center.y + MOUTH_BELOW_EYES, at.z), // at eye level, as ours
+    faceCenter: new Vector3(at.x, y + f.center.y + MOUTH_BELOW_EYES, at.z), // at eye level, as ours
     pose(frame) {
       faces.live();
       for (const tr of frame) {

@@ -3,7 +3,7 @@
 // character's left, + pitch down, + roll top to its left). The same rotation as
 // lipsync_core/rotations.py: yaw about +y, then pitch about x, then roll about z, which three.js
 // calls the Euler order 'YXZ'.
-import * as THREE from 'three';
+import { Euler } from 'three';
 
 const DEG = Math.PI / 180;
 
@@ -14,7 +14,7 @@ export function nodeTurner(root, rig) {
   const nodes = { head: [root.getObjectByName('head')], eyes: [root.getObjectByName('eye_l'), root.getObjectByName('eye_r')] };
   const driven = Object.entries(parts).map(([part, [yaw, pitch, roll]]) => [
     (nodes[part] || []).filter(Boolean), yaw, pitch, roll]).filter(([objs]) => objs.length);
-  const e = new THREE.Euler(0, 0, 0, 'YXZ');
+  const e = new Euler(0, 0, 0, 'YXZ');
   return (sample) => {
     for (const [objs, yaw, pitch, roll] of driven) {
       e.set((sample[pitch] || 0) * DEG, (sample[yaw] || 0) * DEG, -(roll ? sample[roll] || 0 : 0) * DEG, 'YXZ');
