@@ -25,6 +25,7 @@ from scipy import stats
 from analysis.compare import wilcoxon
 from analysis.lmm import Z95, lmm_balanced
 from analysis.simulate import METHODS, Model, responses, reversed_mask
+from lipsync_core.errors import InputError
 
 TESTS = ("t_test", "wilcoxon", "lmm")
 CHUNK = 25  # simulated studies per task sent to a worker
@@ -114,8 +115,6 @@ def power_curve(sizes: list[int], effect: float, phrases: int = 3, icc: float | 
 
 def parse_sizes(text: str) -> list[int]:
     """``N1..N2`` (six sizes from N1 to N2), ``N1..N2:STEP``, or ``N1,N2,...``."""
-    from lipsync_core.errors import InputError
-
     try:
         if ".." in text:
             lo_s, _, rest = text.partition("..")

@@ -16,7 +16,10 @@ from pathlib import Path
 
 from scratch import scratch_dir
 
+from analysis.lmm import lmm, trial_points
 from analysis.load import load_export
+from analysis.models import models
+from analysis.power import power_curve
 from analysis.report import write_outputs
 from analysis.run import analyze
 from analysis.simulate import simulate_export
@@ -24,9 +27,6 @@ from analysis.simulate import simulate_export
 
 def models_and_power(tmp: Path, power: bool) -> None:
     import os
-
-    from analysis.models import models
-    from analysis.power import power_curve
 
     print(f"\n{'participants':>12} {'models s':>9} {'of which mixed s':>16} {'ordinal s':>9}")
     for n in (30, 1000, 10000):
@@ -36,7 +36,6 @@ def models_and_power(tmp: Path, power: bool) -> None:
         out = models(data.ratings, methods)
         total = time.perf_counter() - t0
         fits = sum(1 for b in out.values() if "effects" in b["lmm"])
-        from analysis.lmm import lmm, trial_points
 
         t1 = time.perf_counter()
         trials, top = trial_points(data.ratings)

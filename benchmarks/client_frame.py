@@ -20,13 +20,12 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from study_driver import answer_for  # noqa: E402
 from study_server import TOKEN, Server  # noqa: E402
 
+from stimuli.build import build_set, default_spec_path  # noqa: E402
 from study_app.sessions import Unit  # noqa: E402
 
 
 def spec_with(avatar: Path, folder: Path) -> Path:
     """The paper's spec with ``character`` set to ``avatar``."""
-    from stimuli.build import default_spec_path
-
     lines = default_spec_path().read_text().splitlines()
     at = next(i for i, line in enumerate(lines) if line.startswith("version"))
     lines.insert(at + 1, f'character = "{avatar.resolve()}"')
@@ -36,8 +35,6 @@ def spec_with(avatar: Path, folder: Path) -> Path:
 
 
 def measure(spec: Path | None, folder: Path, seconds: str) -> int:
-    from stimuli.build import build_set
-
     build_set(spec, folder / "stimuli", render=False)
     server = Server(folder / "stimuli", folder / "data").start()
     try:

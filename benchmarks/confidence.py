@@ -27,6 +27,16 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from lipsync_core.errors import InputError
+from lipsync_core.speech.accuracy import add_noise
+from lipsync_core.speech.align import align
+from lipsync_core.speech.audio import speech_band, to_mono
+from lipsync_core.speech.festival import synthesize
+from lipsync_core.speech.normalize import bare_word
+from lipsync_core.speech.phoneloop import frame_scores, llr, phone_loop, speech_spanned
+from lipsync_core.speech.transcript_checks import all_senone_fit, findings, loud_silence, setting_limit
+from lipsync_core.speech.tts import say
+
 KINDS = ("right", "wrong", "truncated", "extra", "substituted", "omitted")
 CONDITIONS = ("clean", "snr30", "snr20", "snr10", "reverb", "vorbis")
 #: Conditions the benchmarks offer beyond the ROC's default six (``--conditions``): ``tel``, a
@@ -40,8 +50,6 @@ ESPEAK_VARIANTS = {"espeak": {}, "espeak 120wpm": {"rate": 120}, "espeak 220wpm"
 
 def degrade(x: np.ndarray, sr: int, condition: str, seed: int) -> np.ndarray:
     """``x`` (float, mono) under ``condition`` (one of `CONDITIONS`)."""
-    from lipsync_core.speech.accuracy import add_noise
-
     if condition.startswith("snr"):
         return add_noise(x, float(condition[3:]), seed)
     if condition == "reverb":
@@ -71,8 +79,6 @@ def telephone(x: np.ndarray, sr: int) -> np.ndarray:
     import soundfile as sf
     from scipy.signal import butter, resample_poly, sosfiltfilt
 
-    from lipsync_core.speech.audio import to_mono
-
     y = sosfiltfilt(butter(4, [300, 3400], btype="band", fs=8000, output="sos"), to_mono(x, sr, 8000))
     buf = io.BytesIO()
     sf.write(buf, y / max(1e-9, np.abs(y).max()) * 0.9, 8000, format="WAV", subtype="ULAW")
@@ -95,8 +101,6 @@ def transcripts(text: str, other: str) -> dict[str, str]:
 
 def _inner_word(words: list[str]) -> int:
     """The longest word that neither starts nor ends the line (ties: the one nearest the middle)."""
-    from lipsync_core.speech.normalize import bare_word
-
     return max(range(1, len(words) - 1),
                key=lambda i: (len(bare_word(words[i])), -abs(i - (len(words) - 1) / 2)))
 
@@ -106,8 +110,6 @@ def substituted(text: str, other: str) -> str | None:
     longest word that neither starts nor ends the line (ties: the one nearest the middle), for
     the alphabetic word of ``other`` closest in letters that ``text`` lacks (ties: the first).
     None for a line under three words or when ``other`` has no such word."""
-    from lipsync_core.speech.normalize import bare_word
-
     words = text.split()
     if len(words) < 3:
         return None
@@ -135,15 +137,11 @@ def voices(texts: list[str], natural: bool = True, first: int = 0,
     its sentence's in the whole list, ``texts`` being that list from ``first`` on) and, with
     ``natural``, every natural one the checks were tuned on (voice "natural"; its index among the
     natural recordings), with ``held_out`` the others too ("natural held out")."""
-    from lipsync_core.speech.tts import say
-
     for label, kw in ESPEAK_VARIANTS.items():
         for i, text in enumerate(texts, first):
             sp = say(text, **kw)
             yield label, i, sp.audio / 32768.0, sp.sample_rate, text
     if shutil.which("festival"):
-        from lipsync_core.speech.festival import synthesize
-
         for name in ("slt", "kal"):
             for i, text in enumerate(texts, first):
                 audio, sr, _ = synthesize(text, name)
@@ -164,12 +162,6 @@ def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] 
     (``failed``; the lowest word confidence; the threshold-free findings). ``texts``: the
     benchmark's sentences from number ``first`` on; ``seed``: the noise's realization
     (`case_seed`); ``natural``, ``held_out``: as `voices`."""
-    from lipsync_core.errors import InputError
-    from lipsync_core.speech.align import align
-    from lipsync_core.speech.audio import speech_band
-    from lipsync_core.speech.phoneloop import frame_scores, phone_loop
-    from lipsync_core.speech.transcript_checks import all_senone_fit, findings, loud_silence
-
     rows = []
     by_voice: dict[str, list] = {}
     for v in voices(texts, natural, first, held_out):
@@ -209,8 +201,6 @@ def measure(texts: list[str], natural: bool = True, conditions: tuple[str, ...] 
 
 def loop_fit(p, scores, loop) -> tuple[float | None, int]:
     """A phone's LLR per frame against the free decode and how many of its speech phones it spans."""
-    from lipsync_core.speech.phoneloop import llr, speech_spanned
-
     if p.phoneme == "SIL" or p.gop is None:
         return None, 0
     d = llr(p.gop, p.start, p.end, scores)
@@ -220,8 +210,6 @@ def loop_fit(p, scores, loop) -> tuple[float | None, int]:
 def passes_up_to(row: dict) -> float:
     """`checks.passes_up_to` of a row: the highest ``--min-confidence`` its words' mean confidence
     and, for a short line, its ``all_senone_fit`` pass (0 where ``other`` refuses it anyway)."""
-    from lipsync_core.speech.transcript_checks import setting_limit
-
     if row["failed"] or row["other"]:
         return 0.0
     conf = row["confidence"]

@@ -31,6 +31,8 @@ import numpy as np
 
 from lipsync_core.errors import InputError
 from lipsync_core.speech.accuracy import add_noise, match_phones
+from lipsync_core.speech.align import align
+from lipsync_core.speech.audio import to_mono
 from lipsync_core.speech.dtw import align_dtw
 from lipsync_core.speech.tts import say
 
@@ -88,8 +90,6 @@ def languages(telephone: bool = False) -> list[tuple]:
 
 
 def english() -> list[tuple]:
-    from lipsync_core.speech.align import align
-
     sentences = [s for s in (HERE / "sentences.txt").read_text().splitlines() if s.strip()][:10]
     rows = []
     for voice in ("slt", "kal"):
@@ -110,9 +110,6 @@ def english() -> list[tuple]:
 
 def natural() -> tuple | None:
     from natural_speech import librivox
-
-    from lipsync_core.speech.align import align
-    from lipsync_core.speech.audio import to_mono
 
     files = librivox()
     if not files:

@@ -15,8 +15,11 @@ import sys
 import numpy as np
 from scratch import scratch_dir
 
-from lipsync_core.speech.accuracy import match_phones, viseme_intervals
+from lipsync_core.errors import InputError
+from lipsync_core.speech.accuracy import bilabial_hits, match_phones, viseme_intervals
+from lipsync_core.speech.align import align
 from lipsync_core.speech.audio import write_wav
+from lipsync_core.speech.tts import Phone
 
 
 def timing_rows(conditions: tuple[str, ...], rhubarb=None) -> list[dict]:
@@ -24,11 +27,6 @@ def timing_rows(conditions: tuple[str, ...], rhubarb=None) -> list[dict]:
     our PP tags and (``rhubarb``: a callable (wav, text, tmp) -> closed intervals) in Rhubarb's A."""
     from confidence import case_seed, degrade
     from natural_speech import clips, reference_phones
-
-    from lipsync_core.errors import InputError
-    from lipsync_core.speech.accuracy import bilabial_hits
-    from lipsync_core.speech.align import align
-    from lipsync_core.speech.tts import Phone
 
     tmp = scratch_dir("lipsync-natural-")
     rows = []

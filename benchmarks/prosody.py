@@ -35,10 +35,13 @@ from scipy.signal import lfilter  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from solver import best_time, synthetic_phones, to_tags  # noqa: E402
 
+from lipsync_core import jit  # noqa: E402
 from lipsync_core.expressive import animate_expressive  # noqa: E402
 from lipsync_core.expressive.measures import expression_metrics  # noqa: E402
 from lipsync_core.expressive.prosody import analyse, nuclei  # noqa: E402
 from lipsync_core.methods import SolverOptions, animate  # noqa: E402
+from lipsync_core.speech.align import align_file, tags_from_phones  # noqa: E402
+from lipsync_core.speech.audio import to_mono  # noqa: E402
 
 SR = 16000
 
@@ -131,7 +134,6 @@ def layer_table(lengths) -> None:
     print("\n| speech | tags | constraint off (ms) | + layer (ms) | ratio | contact 5/s (ms) | "
           "+ layer (ms) | ratio |")
     print("|---|---|---|---|---|---|---|---|")
-    from lipsync_core import jit
 
     jit.preload()
     for label, seconds in lengths:
@@ -171,9 +173,6 @@ def speech_table(limit: int) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from quality import speak
     from sentences import sentences
-
-    from lipsync_core.speech.align import align_file, tags_from_phones
-    from lipsync_core.speech.audio import to_mono
 
     print("\n| voice | sentences | speech (s) | analysis RTF | blinks/min | blink s | head pitch "
           "range (deg) | nod vs accent r | jaw vs loudness r | layer's jaw vs loudness r |")

@@ -46,6 +46,8 @@ from lipsync_core.metrics import interval_rates
 from lipsync_core.speech.accuracy import match_phones
 from lipsync_core.speech.align import align, tags_from_phones
 from lipsync_core.speech.audio import to_mono, write_wav
+from lipsync_core.speech.festival import synthesize
+from lipsync_core.speech.tts import say
 from lipsync_core.visemes import default_visemes
 
 HERE = Path(__file__).resolve().parent
@@ -94,11 +96,8 @@ class Row:
 def speak(text: str, voice: str):
     """(float audio at 16 kHz, truth phones) for ``voice``: espeak, slt or kal."""
     if voice == "espeak":
-        from lipsync_core.speech.tts import say
-
         sp = say(text)
         return sp.audio / 32768.0, list(sp.phones)
-    from lipsync_core.speech.festival import synthesize
 
     audio, sr, segs = synthesize(text, voice)
     return to_mono(audio, sr, 16000), segs

@@ -24,8 +24,8 @@ import numpy as np
 from lipsync_core.methods import animate
 from lipsync_core.speech.audio import write_wav
 from lipsync_core.speech.tts import say
-from stimuli.character import build_character, pose_vertices, vertex_normals
-from stimuli.render import FaceRenderer, look_at
+from stimuli.character import MATERIALS, build_character, pose_vertices, vertex_normals
+from stimuli.render import AMBIENT, BACKGROUND, FOV_Y, LIGHTS, FaceRenderer, look_at
 from stimuli.video import frame_weights, render_video
 
 PHRASE = "I can't believe I let you talk me into this!"  # the paper's longest phrase
@@ -39,9 +39,6 @@ class PyrenderPeer:
     def __init__(self, character, width, height, distance=0.42, target=(0.0, -0.005, 0.03)):
         import pyrender
         from OpenGL import GL
-
-        from stimuli.character import MATERIALS
-        from stimuli.render import AMBIENT, BACKGROUND, FOV_Y, LIGHTS
 
         self.GL = GL
         self.scene = pyrender.Scene(bg_color=[*BACKGROUND, 1.0], ambient_light=list(AMBIENT))

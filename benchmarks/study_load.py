@@ -28,6 +28,8 @@ from scratch import scratch_dir
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from study_driver import answer_for  # noqa: E402
 
+from stimuli.build import build_set
+
 TOKEN = "bench"
 THINK = 1.0  # s between a paced participant's steps
 
@@ -47,8 +49,6 @@ def call(port, method, path, token=None, body=None):
 
 
 def main() -> int:
-    from stimuli.build import build_set
-
     tmp = scratch_dir("lipsync-load-")
     build_set(None, tmp / "stimuli", render=False)
     exe = Path(sys.executable).with_name("lipsync")

@@ -13,9 +13,15 @@ from pathlib import Path
 from lipsync_core.cliargs import add_solver_options, solver_options
 from lipsync_core.clip import read_clip, write_clip
 from lipsync_core.errors import InputError
+from lipsync_core.expressive import animate_expressive, look_at_angles, style_names
 from lipsync_core.fileio import write_atomic, write_json
+from lipsync_core.importers import FORMATS, import_file
 from lipsync_core.methods import METHODS, SolverOptions, animate
-from lipsync_core.tags import read_tags
+from lipsync_core.metrics import clip_metrics
+from lipsync_core.speech.dtw import MAX_RATIO, align_dtw
+from lipsync_core.speech.espeak import EspeakError, voices
+from lipsync_core.speech.espeak import version as espeak_version
+from lipsync_core.tags import read_tags, write_tags
 from lipsync_core.visemes import load_visemes
 
 TITLE = "core (lipsync_core): tags, clips, speech, metrics"
@@ -30,7 +36,6 @@ def versions() -> dict[str, str | None]:
     """The speech engines the core runs."""
     from importlib import metadata
 
-    from lipsync_core.speech.espeak import version as espeak_version
     from lipsync_core.speech.festival import version as festival_version
 
     try:
@@ -46,8 +51,6 @@ def versions() -> dict[str, str | None]:
 
 def _expressive_clip(args, tags, visemes):
     """`lipsync animate --expressive`: the expressive layer over the method."""
-    from lipsync_core.expressive import animate_expressive, look_at_angles, style_names
-
     if args.style is not None and args.style not in style_names():
         raise InputError(f"unknown style {args.style!r} (expected one of {', '.join(style_names())})",
                          "--style")
@@ -151,8 +154,6 @@ def _metrics_table(m: dict) -> str:
 
 
 def cmd_metrics(args) -> int:
-    from lipsync_core.metrics import clip_metrics
-
     visemes = load_visemes(args.visemes)
     tags = read_tags(args.tags, visemes)
     clip = read_clip(args.clip)
@@ -202,7 +203,6 @@ def cmd_visemes(args) -> int:
 
 def cmd_demo(args) -> int:
     """Animate the bundled example phrase with every method; write clips, metrics and a plot."""
-    from lipsync_core.metrics import clip_metrics
     from lipsync_core.plot import figure_png, plot_curves
 
     out = Path(args.output)
@@ -230,9 +230,7 @@ def cmd_demo(args) -> int:
 
 def cmd_say(args) -> int:
     from lipsync_core.speech.audio import write_wav
-    from lipsync_core.speech.espeak import EspeakError
     from lipsync_core.speech.tts import say
-    from lipsync_core.tags import write_tags
 
     if args.engine == "festival":
         for flag, value in (("--speed", args.speed), ("--pitch", args.pitch)):
@@ -246,8 +244,6 @@ def cmd_say(args) -> int:
                      pitch=50 if args.pitch is None else args.pitch, sample_rate=args.rate,
                      visemes=load_visemes(args.visemes), engine=args.engine)
     except EspeakError as e:
-        from lipsync_core.speech.espeak import voices
-
         listed = f" (espeak-ng's voices: {', '.join(voices())})" if "unknown" in str(e) else ""
         raise InputError(f"{e}{listed}", "--voice" if listed else "espeak-ng") from None
     if speech.unknown:
@@ -260,8 +256,6 @@ def cmd_say(args) -> int:
 
 
 def cmd_align(args) -> int:
-    from lipsync_core.tags import write_tags
-
     if not 0.0 <= args.min_confidence <= 1.0:
         raise InputError(f"must be from 0 to 1, got {args.min_confidence:g}", "--min-confidence")
     if args.text is None and args.text_file is None:
@@ -319,9 +313,6 @@ def cmd_align(args) -> int:
 def _align_other_language(args, text: str) -> int:
     """`align --lang` for a language other than English: DTW against espeak-ng's rendering."""
     from lipsync_core.speech.audio import read_audio, to_mono
-    from lipsync_core.speech.dtw import MAX_RATIO, align_dtw
-    from lipsync_core.speech.espeak import EspeakError, voices
-    from lipsync_core.tags import write_tags
 
     if args.dict:
         raise InputError("pronunciations apply to English (pocketsphinx) only", "--dict")
@@ -340,9 +331,6 @@ def _align_other_language(args, text: str) -> int:
 
 
 def cmd_import(args) -> int:
-    from lipsync_core.importers import import_file
-    from lipsync_core.tags import write_tags
-
     tags = import_file(args.file, args.format, load_visemes(args.visemes), args.tier)
     write_tags(args.output, tags)
     return 0
@@ -426,8 +414,6 @@ def register(commands) -> None:
                         "no better than this share of backwards (default 0.95)")
     p.add_argument("--visemes")
     p.add_argument("-o", "--output", required=True)
-
-    from lipsync_core.importers import FORMATS
 
     p = commands.add("import", "TextGrid / Rhubarb / Audacity / CSV timing -> tags", cmd_import)
     p.add_argument("file")

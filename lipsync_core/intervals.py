@@ -14,6 +14,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from lipsync_core.articulation.emotion import emotion_per_tag
+from lipsync_core.articulation.tagged import tag_constraints
 from lipsync_core.constraints import Constraint
 from lipsync_core.tags import MIN_GAP, TagTrack
 from lipsync_core.visemes import VisemeSet
@@ -141,9 +143,6 @@ def held_table(tags: TagTrack, visemes: VisemeSet, spans: bool = True,
 def _expressive_table(tags: TagTrack, visemes: VisemeSet, a: np.ndarray, b: np.ndarray,
                       names: np.ndarray) -> HeldTable:
     """`held_table` rows from each tag's expressive constraints, tag by tag."""
-    from lipsync_core.articulation.emotion import emotion_per_tag
-    from lipsync_core.articulation.tagged import tag_constraints
-
     rows: list[tuple] = []
     for i, (tag, emo) in enumerate(zip(tags.tags, emotion_per_tag(tags), strict=True)):
         requires = visemes[tag.viseme].requires

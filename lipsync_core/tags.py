@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from lipsync_core.articulation.emotion import emotion_names
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import check_header, read_json, write_atomic, write_json
 from lipsync_core.visemes import VisemeSet, default_visemes
@@ -103,12 +104,9 @@ def _expression(e: dict, source: str, where: str
             vals.append(float(v))
         art = (vals[0], vals[1])
     emotion = e.get("emotion")
-    if emotion is not None:
-        from lipsync_core.articulation.emotion import emotion_names
-
-        if not isinstance(emotion, str) or emotion not in emotion_names():
-            raise InputError(f"unknown emotion {emotion!r} (expected one of "
-                             f"{', '.join(emotion_names())})", source, f"{where}.emotion")
+    if emotion is not None and (not isinstance(emotion, str) or emotion not in emotion_names()):
+        raise InputError(f"unknown emotion {emotion!r} (expected one of "
+                         f"{', '.join(emotion_names())})", source, f"{where}.emotion")
     intensity = e.get("intensity")
     if intensity is not None:
         if (isinstance(intensity, bool) or not isinstance(intensity, int | float)

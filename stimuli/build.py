@@ -25,10 +25,18 @@ from pathlib import Path
 
 from lipsync_core import __version__
 from lipsync_core.errors import InputError
+from lipsync_core.expressive import animate_expressive
+from lipsync_core.expressive.style import style_names
 from lipsync_core.fileio import write_atomic, write_json
+from lipsync_core.methods import METHODS, animate
 from lipsync_core.methods.options import SolverOptions
+from lipsync_core.metrics import interval_rates
+from lipsync_core.speech.audio import pad_wav
+from lipsync_core.tags import read_tags, shifted, write_tags
 from lipsync_core.toml_schema import ANY, check_keys
+from lipsync_core.visemes import default_visemes
 from stimuli import voice
+from stimuli.set_character import check_character, manifest_entry, retarget_of
 
 FORMAT = "lipsync.stimuli"
 SPEC_FORMAT = "lipsync.stimuli-spec"
@@ -87,8 +95,6 @@ def method_options(spec: dict, method_id: str, src: str = "spec") -> tuple[str, 
     """The solver and options of one of the spec's methods: ``[solver]``'s keys, overridden by
     those of its own ``[solver.ID]`` table. An id that is not a method's name (a variant, e.g.
     ``constraint_contact``) names its method there: ``method = "constraint"``."""
-    from lipsync_core.methods import METHODS
-
     solver = spec.get("solver", {})
     own = solver.get(method_id, {})
     where = f"solver.{method_id}"
@@ -122,8 +128,6 @@ def method_options(spec: dict, method_id: str, src: str = "spec") -> tuple[str, 
 def expressive_options(spec: dict, method_id: str, src: str = "spec") -> dict | None:
     """The expressive layer's settings of one of the spec's methods (``expressive = true`` in
     ``[solver]`` or ``[solver.ID]``, with ``style`` and ``seed``), or None where it is off."""
-    from lipsync_core.expressive.style import style_names
-
     solver = spec.get("solver", {})
     own = solver.get(method_id, {}) if isinstance(solver.get(method_id, {}), dict) else {}
     shared = {k: v for k, v in solver.items() if not isinstance(v, dict)}
@@ -196,7 +200,6 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
             raise InputError(f"expected seconds from 0 to 5, got {v!r}", src, f"silence.{k}")
     spec.setdefault("voice", {})
     voice.check(spec["voice"], src)
-    from stimuli.set_character import check_character
 
     check_character(spec, path.parent, src)
     spec.setdefault("render", {})
@@ -272,13 +275,8 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
     import soundfile as sf
 
     from lipsync_core.clip import read_clip, write_clip
-    from lipsync_core.methods import animate
-    from lipsync_core.metrics import interval_rates
     from lipsync_core.plot import figure_png, plot_curves
     from lipsync_core.speech.align import align_file
-    from lipsync_core.speech.audio import pad_wav
-    from lipsync_core.tags import read_tags, shifted, write_tags
-    from lipsync_core.visemes import default_visemes
     from stimuli.export import export_clips, write_character
 
     spec, base = load_spec(spec_path)
@@ -309,7 +307,6 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
     face = character = None
     if "character" in spec:  # the user's avatar, copied as it is; each stimulus gets its weights
         from stimuli.avatars.face import AvatarFace
-        from stimuli.set_character import manifest_entry, retarget_of
 
         retarget = retarget_of(spec, base)
         src_avatar = base / spec["character"]
@@ -381,7 +378,6 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
                 if x is None:
                     write_clip(p, animate(t, s, visemes, o))
                     return
-                from lipsync_core.expressive import animate_expressive
 
                 audio, sr = sf.read(str(out / w), dtype="float64", always_2d=True)
                 write_clip(p, animate_expressive(t, s, visemes, o, audio.mean(axis=1), sr,

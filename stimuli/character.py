@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lipsync_core import rig
+from lipsync_core import rig, rotations
 from stimuli.gltf import Material
 
 #: The face around the lips the kit's head can show: each expression channel (rig version 2)
@@ -603,8 +603,6 @@ def client_rig() -> dict:
     blendshapes, each face channel's targets (`FACE_CHANNELS`), which channels turn which
     node (``head``; ``eyes``: ``eye_l`` and ``eye_r``, the axis conventions of
     `lipsync_core.rotations`) and their ranges (degrees), and where the eyes are."""
-    from lipsync_core import rotations
-
     return {"parameters": rig.blendshape_table(),
             "face": {c: {"positive": p, "negative": n} for c, (p, n) in FACE_CHANNELS.items()},
             "rotations": {part: list(names) for part, names in rotations.PARTS.items()},

@@ -14,6 +14,7 @@ from lipsync_core.clip import read_clip
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
 from lipsync_core.visemes import load_visemes
+from stimuli.arkit import livelink_csv
 
 TITLE = "stimuli: the character, glTF and Live Link export, video, the stimulus set"
 ORDER = 20
@@ -74,8 +75,6 @@ def cmd_visemes_sheet(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from stimuli.arkit import livelink_csv
-
     clips = [read_clip(p) for p in args.clips]
     if args.output.lower().endswith(".csv"):
         if len(clips) != 1:

@@ -15,12 +15,15 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from lipsync_core import rig
+from lipsync_core import rig, rotations
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import usual_mode
+from lipsync_core.methods.baseline import poses
+from lipsync_core.tags import build_track
 from lipsync_core.visemes import VisemeSet, default_visemes
-from stimuli.character import Character, build_character
+from stimuli.avatars.weights import weights_at
+from stimuli.character import Character, build_character, expression_target_weights
 
 
 def parse_size(text: str, source: str = "--size") -> tuple[int, int]:
@@ -36,9 +39,6 @@ def frame_weights(clip: Clip, t: float) -> dict[str, float]:
     """Our head's pose for ``clip`` at time ``t`` (s): frame k shows the curves at k / fps.
     Blendshape weights by target name, an expressive clip's face channels as the head's targets
     (`stimuli.character.FACE_CHANNELS`), and its rotation channels (degrees) by rig name."""
-    from lipsync_core import rotations
-    from stimuli.character import expression_target_weights
-
     at = np.array([t])
     out = {k: float(v[0]) for k, v in rig.blendshape_weights(clip.evaluate(at)).items()}
     out.update({k: float(v[0]) for k, v in expression_target_weights(clip, at).items()})
@@ -211,7 +211,6 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
             if avatar is None or compare is not None:
                 raise ValueError("morphs plays one clip on an avatar")
             from stimuli.avatars.render import MorphFrame
-            from stimuli.avatars.weights import weights_at
 
             weights = (MorphFrame(weights_at(morphs, k / fps)) for k in range(n))
         else:
@@ -250,9 +249,6 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
 
 def viseme_weights(name: str, visemes: VisemeSet | None = None) -> dict[str, float]:
     """Target weights (0..1) of viseme ``name``'s baseline (full) pose."""
-    from lipsync_core.methods.baseline import poses
-    from lipsync_core.tags import build_track
-
     visemes = visemes or default_visemes()
     tags = build_track([{"time": 0.0, "viseme": name}], 0.0, visemes)
     pose = {p: np.array([v[0]]) for p, v in poses(tags, visemes).items()}

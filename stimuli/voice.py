@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from lipsync_core.errors import InputError
+from lipsync_core.speech import festival
 
 ENGINES = ("espeak", "festival")
 #: Settings each engine takes, with their defaults (rate, Hz, applies to both).
@@ -73,7 +74,6 @@ def _unavailable(engine: str, name: str) -> tuple[str, str] | None:
         except Exception as e:  # noqa: BLE001 - any failure to load the library is "unavailable"
             return f"espeak-ng cannot be loaded ({e})", "engine"
         return None
-    from lipsync_core.speech import festival
 
     if festival.version() is None:
         return "Festival is not installed (Debian: festival festvox-us-slt-hts festvox-kallpc16k)", "engine"
@@ -95,7 +95,6 @@ def _versions(engine: str, name: str) -> dict:
         from lipsync_core.speech.espeak import version
 
         return {"espeak-ng": version()}
-    from lipsync_core.speech import festival
 
     return {"festival": festival.version(), "voice": festival.voice_version(name)}
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from lipsync_core.errors import InputError
 from stimuli.cli import CONVENTION_HELP, CONVENTION_NAMES
+from study_app.tls import self_signed
 
 TITLE = "study (study_app): the study server, its export, the tagging editor"
 ORDER = 30
@@ -77,8 +78,6 @@ def cmd_study_serve(args) -> int:
     app = create_app(args.data, args.stimuli, args.protocol, args.experimenter_token, allowed_hosts=hosts)
     tls = {}
     if args.tls:
-        from study_app.tls import self_signed
-
         names = [args.host, "localhost", "127.0.0.1", *(args.tls_name or [])]
         cert, key = self_signed(args.data, names)
         tls = {"ssl_certfile": str(cert), "ssl_keyfile": str(key)}

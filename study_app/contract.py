@@ -10,6 +10,8 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
+from lipsync_core.fileio import write_atomic
+
 
 @lru_cache(maxsize=1)
 def contract() -> dict:
@@ -36,8 +38,6 @@ def vrux_components() -> list[str]:
 def write_tables(tables: dict, folder: str | Path, manifest: dict) -> None:
     """Write DataFrames as the export's CSV files (contract column order, booleans as
     true/false; each file atomically) and its manifest.json."""
-    from lipsync_core.fileio import write_atomic
-
     folder = Path(folder)
     for name, df in tables.items():
         spec = contract()["tables"][name]

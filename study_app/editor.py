@@ -24,8 +24,9 @@ from lipsync_core.clip import write_clip
 from lipsync_core.constraint_checks import check_constraints
 from lipsync_core.curves import segment_peak_speed
 from lipsync_core.errors import InputError
-from lipsync_core.expressive import style_names
+from lipsync_core.expressive import animate_expressive, style_names
 from lipsync_core.methods import METHODS, SolverOptions, animate
+from lipsync_core.speech.audio import read_audio, to_mono
 from lipsync_core.tags import parse_tags_json, read_tags, write_tags
 from lipsync_core.visemes import VisemeSet, load_visemes
 from study_app.bundle import serve_bundle
@@ -84,7 +85,6 @@ def layered_clip(track, method: str, visemes: VisemeSet, opts: SolverOptions, la
         raise InputError(f"unknown method {method!r} (one of {', '.join(METHODS)})", "methods")
     if not layer.expressive:
         return animate(track, method, visemes, opts)
-    from lipsync_core.expressive import animate_expressive, style_names
 
     if layer.style is not None and layer.style not in style_names():
         raise InputError(f"unknown style {layer.style!r} (one of {', '.join(style_names())})", "style")
@@ -147,11 +147,9 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     if not audio.is_file():
         raise InputError("no such audio file", str(audio))
     visemes = load_visemes(visemes_path)
-    from lipsync_core.speech.audio import read_audio
 
     samples, sr = read_audio(audio)
     duration = len(samples) / sr
-    from lipsync_core.speech.audio import to_mono
 
     @functools.cache
     def voice() -> tuple[np.ndarray, int]:

@@ -29,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator
 
 from lipsync_core.errors import InputError
 from study_app.bundle import serve_bundle
+from study_app.design import trial_order
 from study_app.folder import check_folder, fix_study
 from study_app.gate import Gate, paused_body
 from study_app.protocol import load_protocol
@@ -160,8 +161,6 @@ def create_app(
     protocol = load_protocol(protocol_path)
     conditions, manifest, stimuli_sha = load_stimuli(stimuli)
     try:  # a set the protocol cannot order is refused now, not as a 500 at the first enrolment
-        from study_app.design import trial_order
-
         trial_order(conditions, protocol.scheme, 0, 0)
     except ValueError as e:
         raise InputError(f"{e} ({len(conditions)} trials over {len({p for p, _ in conditions})} "

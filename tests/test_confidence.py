@@ -226,7 +226,8 @@ def test_a_phone_held_longer_than_its_manner_allows_is_refused_anywhere():
     """Duration plausibility: a stop held 0.5 s, fitting only loosely, mid-line, has absorbed
     words (the truncations the old last-word rule missed); the same stop fitting well, a vowel
     of 0.7 s (phrase-final lengthening) and a drawn-out vowel that fits pass."""
-    from lipsync_core.speech.transcript_checks import HELD_PHONE, implausible
+    from lipsync_core.speech.transcript_checks import implausible
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
     tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
@@ -236,14 +237,15 @@ def test_a_phone_held_longer_than_its_manner_allows_is_refused_anywhere():
     assert implausible(_line(*ok, ("T", 0.5, -12, 1), ("AH", 0.12, -9, 1), *tail), 0.0) == []
     assert implausible(_line(*ok, ("AH", 0.7, -40, 1), ("M", 0.1, -9, 1), *tail), 0.0) == []
     assert implausible(_line(*ok, ("OW", 1.5, -8, 1), *tail), 0.0) == []
-    assert implausible(_line(*ok, ("N", HELD_PHONE["sonorant"] + 0.05, -35, 1), *tail), 0.0)
+    assert implausible(_line(*ok, ("N", LIMIT["held_sonorant"] + 0.05, -35, 1), *tail), 0.0)
 
 
 def test_a_held_phone_the_free_decode_hears_as_silence_or_one_phone_is_a_long_closure():
     """With the free decode at hand, the stop held 0.5 s has absorbed words only where the decode
     hears speech phones in it (two or more: "AH N" of missing words); a decode that hears the
     closure as silence, or as one phone (a release in noise), says it is a stop held long."""
-    from lipsync_core.speech.transcript_checks import HELD_HEARD, implausible
+    from lipsync_core.speech.transcript_checks import implausible
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     ok = [("SIL", 0.2, -5, None), ("K", 0.08, -10, 0), ("AE", 0.15, -8, 0), ("T", 0.09, -12, 0)]
     tail = [("S", 0.1, -10, 2), ("IY", 0.15, -9, 2), ("SIL", 0.3, -5, None)]
@@ -254,7 +256,7 @@ def test_a_held_phone_the_free_decode_hears_as_silence_or_one_phone_is_a_long_cl
     def heard(*inside):
         return implausible(line, 0.0, _loop(*head, *inside, *rest))
 
-    assert HELD_HEARD == 2
+    assert LIMIT["held_heard"] == 2
     found = heard(("T", 10, -20), ("AH", 15, -20), ("N", 25, -20))
     assert len(found) == 1 and "T of 'w1' at 0.52-1.02 s" in found[0] and "held 0.50 s" in found[0]
     assert heard(("SIL", 40, -20), ("T", 10, -20)) == []
@@ -266,7 +268,8 @@ def test_a_pause_as_loud_as_the_words_is_speech_the_transcript_lacks():
     """Under noise the silence model takes missing words at a good fit; their loudness still
     shows: a pause holding 0.4 s as loud as the words is refused, 0.2 s (a breath, a click)
     is not, nor is a quiet pause."""
-    from lipsync_core.speech.transcript_checks import SPEECH_IN_PAUSE, speech_in_pauses
+    from lipsync_core.speech.transcript_checks import speech_in_pauses
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     rng = np.random.default_rng(0)
     phones = _line(("SIL", 0.3, -5, None), ("K", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("T", 0.1, -12, 0),
@@ -285,7 +288,7 @@ def test_a_pause_as_loud_as_the_words_is_speech_the_transcript_lacks():
 
     assert speech_in_pauses(phones, x) == []
     assert speech_in_pauses(phones, with_burst(0.2)) == []
-    found = speech_in_pauses(phones, with_burst(SPEECH_IN_PAUSE + 0.1))
+    found = speech_in_pauses(phones, with_burst(LIMIT["speech_in_pause"] + 0.1))
     assert len(found) == 1 and "speech at 0.70-1.70 s" in found[0]
 
 
@@ -330,19 +333,20 @@ def test_the_free_phone_decode_finds_a_phone_that_absorbed_words():
     decode does not fit the audio."""
     from dataclasses import replace
 
-    from lipsync_core.speech.transcript_checks import ABSORBED, LOOP_FIT, against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     absorbed = _line(("SIL", 0.2, -5, None), ("K", 0.1, -20, 0), ("AE", 0.2, -15, 0), ("OW", 0.6, -60, 1))
     head = [("SIL", 20, -5), ("K", 10, -12), ("AE", 20, -10)]
     tail = [(ph, 10, -8) for ph in ("OW", "L", "AH", "V", "S", "UW")]
     found = against_loop(absorbed, _loop(*head, *tail))
-    assert min(spans for spans, _, _ in ABSORBED) <= 6
+    assert min(spans for spans, _, _ in LIMIT["absorbed"]) <= 6
     assert len(found) == 1 and "OW of 'w1' at 0.50-1.10 s" in found[0] and "holds 6 phones" in found[0]
     fits = [replace(p, gop=-15.0) for p in absorbed]
     assert against_loop(fits, _loop(*head, *tail)) == []
     pauses = [("SIL", 10, -8), ("+NSN+", 10, -8)] * 3
     assert against_loop(absorbed, _loop(*head, *pauses)) == []
-    bad = [replace(p, gop=LOOP_FIT - 15) for p in absorbed[:3]]
+    bad = [replace(p, gop=LIMIT["loop_fit"] - 15) for p in absorbed[:3]]
     found = against_loop(bad, _loop(*head))
     assert len(found) == 1 and "does not fit the audio" in found[0]
     assert against_loop(absorbed, []) == []
@@ -386,7 +390,8 @@ def test_a_phone_heard_as_eight_or_more_has_absorbed_words_however_near_it_fits(
     """A truncated line's D of 'buried', 0.38 s at 220 wpm, held the missing words as 8 of the
     decode's phones, 18 per frame under them: too short for the tiers of long phones, refused by
     the span alone; seven phones under it, or eight that fit it about as well, pass."""
-    from lipsync_core.speech.transcript_checks import ABSORBED, against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     def line(gop: float):
         return _line(("SIL", 0.2, -5, None), ("D", 0.4, gop, 0), ("Y", 0.2, -10, 1))
@@ -396,7 +401,7 @@ def test_a_phone_heard_as_eight_or_more_has_absorbed_words_however_near_it_fits(
                                          40 // n + (k < 40 % n), -10) for k in range(n)],
                      ("Y", 20, -10))
 
-    assert max(spans for spans, _, _ in ABSORBED) <= 8
+    assert max(spans for spans, _, _ in LIMIT["absorbed"]) <= 8
     found = against_loop(line(-28), heard(8))
     assert len(found) == 1 and "D of 'w0' at 0.20-0.60 s" in found[0] and "holds 8 phones" in found[0]
     assert against_loop(line(-28), heard(7)) == []
@@ -409,7 +414,8 @@ def test_a_transcript_stretched_evenly_over_a_longer_line_is_refused():
     holds enough for the per-phone rules, the line does. Two of them drawn out, all of them
     fitting about as well (a slow speaker), or all of them in one stretch (one span the decode
     chatters over, for the per-phone and last-word rules to judge), pass."""
-    from lipsync_core.speech.transcript_checks import STRETCHED, against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     phones = ("K", "AE", "N", "Y", "UW", "K", "IY", "P")
     words = (0, 0, 0, 1, 1, 2, 2, 2)
@@ -424,7 +430,7 @@ def test_a_transcript_stretched_evenly_over_a_longer_line_is_refused():
             [(ph, 6, -8), ("AH", 6, -8)] if k in drawn else [(ph, 6, -8)])])
 
     drawn = [k for k in range(8) if k != 5]
-    assert STRETCHED[0] > -32 and STRETCHED[1] <= 7 / 8
+    assert LIMIT["stretched_fit"] > -32 and LIMIT["stretched_share"] <= 7 / 8
     found = against_loop(line(-40, drawn), heard(drawn))
     assert len(found) == 1 and "stretched over the audio: 2 stretches" in found[0]
     assert "hold 7 phones of a free decode beyond their own 8" in found[0]
@@ -438,7 +444,8 @@ def test_a_last_word_that_holds_the_decode_s_phones_of_missing_words_is_refused(
     words' phones, a few under each of its own, the decode hearing four more than it has and
     fitting them 30 per frame better: refused; three more (the decode splitting a long vowel or a
     release), or four that fit about as well, pass, as does the same word before others."""
-    from lipsync_core.speech.transcript_checks import ENDING_ABSORBED, against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     def line(gop: float, after: bool = False):
         return _line(("SIL", 0.2, -5, None), ("K", 0.1, -12, 0), ("AE", 0.2, -10, 0),
@@ -450,7 +457,7 @@ def test_a_last_word_that_holds_the_decode_s_phones_of_missing_words_is_refused(
     def heard(n: int):
         return [(ph, 60 // n, -8) for ph in ("OW", "N", "AA", "N", "S", "AH", "N", "D", "EY")[:n]]
 
-    assert ENDING_ABSORBED[0] <= 4
+    assert LIMIT["ending_extra"] <= 4
     found = against_loop(line(-38), _loop(*head, *heard(8)))
     assert len(found) == 1 and "last word 'w1' at 0.50-1.10 s holds 4 phones" in found[0]
     assert against_loop(line(-38), _loop(*head, *heard(7))) == []
@@ -466,7 +473,8 @@ def test_last_words_squeezed_into_the_shortest_phones_are_not_in_the_audio():
     wrong transcript's words squeezed into a shorter one's) refuse as well."""
     from dataclasses import replace
 
-    from lipsync_core.speech.transcript_checks import CRAMMED_EDGE, against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     def line(gop: float, first: int = 1):
         return _line(("SIL", 0.2, -5, None), ("M", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("P", 0.1, -10, 0),
@@ -474,7 +482,7 @@ def test_last_words_squeezed_into_the_shortest_phones_are_not_in_the_audio():
                      ("EY", 0.05, -10, 2))
 
     loop = _loop(("SIL", 20, -5), ("M", 10, -10), ("AE", 20, -8), ("P", 26, -10))
-    assert CRAMMED_EDGE[1] <= 2
+    assert LIMIT["crammed_phones"] <= 2
     found = against_loop(line(-128), loop)
     assert len(found) == 1 and "last words (0.60-0.76 s) are not in the audio" in found[0]
     assert "R of 'w1'" in found[0] and "T of 'w2'" in found[0]
@@ -500,7 +508,8 @@ def test_a_sibilant_squeezed_in_a_telephone_band_is_not_counted_as_crammed():
     """Through a telephone line (a band ending at 3.4-3.8 kHz) the aligner cannot find an S, whose
     frication lies above 4 kHz, and squeezes it: a final S beside one other squeezed phone does
     not refuse the line there; in a full band it does, and two other phones refuse in either."""
-    from lipsync_core.speech.transcript_checks import OUT_OF_BAND, against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     def line(first: str):
         return _line(("SIL", 0.2, -5, None), ("M", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("P", 0.1, -10, 0),
@@ -508,7 +517,7 @@ def test_a_sibilant_squeezed_in_a_telephone_band_is_not_counted_as_crammed():
                      ("EY", 0.05, -10, 2))
 
     loop = _loop(("SIL", 20, -5), ("M", 10, -10), ("AE", 20, -8), ("P", 26, -10))
-    assert OUT_OF_BAND[0] > 3800 and "S" in OUT_OF_BAND[1]
+    assert LIMIT["out_of_band"] > 3800 and "S" in LIMIT["out_of_band_phones"]
     assert against_loop(line("S"), loop, band=3700.0) == []
     assert len(against_loop(line("S"), loop)) == 1
     assert len(against_loop(line("S"), loop, band=5000.0)) == 1
@@ -521,13 +530,14 @@ def test_a_pause_where_the_free_decode_hears_phones_holds_missing_words():
     the pause: three or more refuse; two (a breath, a release) or a pause that fits do not."""
     from dataclasses import replace
 
-    from lipsync_core.speech.transcript_checks import HEARD_IN_PAUSE, against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     line = _line(("K", 0.1, -10, 0), ("AE", 0.2, -8, 0), ("T", 0.1, -12, 0), ("SIL", 0.5, -30, None))
     head = [("K", 10, -10), ("AE", 20, -8), ("T", 10, -12)]
     heard = [("S", 10, -12), ("IY", 20, -10), ("Z", 10, -12), ("SIL", 10, -30)]
     found = against_loop(line, _loop(*head, *heard))
-    assert HEARD_IN_PAUSE[0] <= 3
+    assert LIMIT["heard_in_pause"] <= 3
     assert len(found) == 1 and "speech at 0.40-0.90 s" in found[0] and "hears 3 phones" in found[0]
     two = [("S", 10, -12), ("IY", 20, -10), ("SIL", 20, -30)]
     assert against_loop(line, _loop(*head, *two)) == []
@@ -595,10 +605,11 @@ def test_a_word_fitting_far_worse_than_the_rest_of_the_line_was_not_said():
     fits 100 per frame worse than a free decode while the line's other words fit within 5;
     refused, the word named. One or two phones as bad (a slip, or a voice the model fits poorly
     on one vowel), or the word only 60 worse, pass."""
-    from lipsync_core.speech.transcript_checks import SUBSTITUTED, against_loop
+    from lipsync_core.speech.transcript_checks import against_loop
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     ok = (0.1, -5, -5, -5)
-    assert SUBSTITUTED == (40.0, 3, 800.0)
+    assert (LIMIT["substituted_fit"], LIMIT["substituted_run"], LIMIT["substituted_total"]) == (40.0, 3, 800.0)
     found = against_loop(*_said([ok, ok, ok, (0.1, -100, -100, -100), ok, ok]))
     assert len(found) == 1 and found[0].startswith("'w3' at 0.90-1.20 s does not match what was said")
     assert "3 phones fitting 95 per frame worse" in found[0]
@@ -720,11 +731,12 @@ def test_lipsync_align_judges_a_telephone_recording_by_its_band(tmp_path):
 def test_a_one_phone_word_squeezed_far_under_the_rest_is_not_refused():
     """The word-drop rule leaves words of one phone alone ('a' squeezed to 30 ms at 220 wpm
     cannot be told from one said in passing); a word of two phones as far under is refused."""
-    from lipsync_core.speech.transcript_checks import WORD_DROP, implausible
+    from lipsync_core.speech.transcript_checks import implausible
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     words = [(("K", 0.08, -10), ("AE", 0.15, -8)), (("S", 0.1, -10), ("IY", 0.15, -9)),
              (("M", 0.1, -10), ("AY", 0.2, -9)), (("T", 0.1, -12), ("UW", 0.15, -9))]
-    far = -10 - WORD_DROP[0] - 30
+    far = -10 - LIMIT["word_drop"] - 30
 
     def line(odd):
         parts = [(ph, d, g, w) for w, ps in enumerate(words[:2]) for ph, d, g in ps]
@@ -740,11 +752,12 @@ def test_a_one_phone_word_squeezed_far_under_the_rest_is_not_refused():
 def test_a_long_aspiration_is_refused_even_when_it_fits():
     """HH's model fits any breathy frame: a wrong transcript's first HH took 0.6 s of other words
     at a GOP of -1, which the fit-gated duration rule let through."""
-    from lipsync_core.speech.transcript_checks import HELD_PHONE, implausible
+    from lipsync_core.speech.transcript_checks import implausible
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     tail = [("EH", 0.12, -9, 0), ("L", 0.08, -10, 0), ("OW", 0.2, -9, 0), ("SIL", 0.3, -5, None)]
     assert implausible(_line(("HH", 0.15, -1, 0), *tail), 0.0) == []
-    held = implausible(_line(("HH", HELD_PHONE["aspiration"] + 0.2, -1, 0), *tail), 0.0)
+    held = implausible(_line(("HH", LIMIT["held_aspiration"] + 0.2, -1, 0), *tail), 0.0)
     assert len(held) == 1 and "HH of 'w0' at 0.00-0.60 s" in held[0] and "held 0.60 s" in held[0]
 
 
@@ -903,7 +916,7 @@ def test_the_phrases_roc_asks_every_kind_of_three_and_four_word_lines():
     from confidence import transcripts
     from sentences import SHORT, sentences
 
-    from lipsync_core.speech.transcript_checks import SHORT_LINE
+    from lipsync_core.speech.transcript_rules import LIMIT
 
     lines = sentences(SHORT.with_name("phrases.txt"))
     assert len(lines) == 24 and all(3 <= len(t.split()) <= 4 for t in lines)
@@ -911,7 +924,7 @@ def test_the_phrases_roc_asks_every_kind_of_three_and_four_word_lines():
     four = next(t for t in lines if len(t.split()) == 4)
     kinds = transcripts(four, lines[0])
     assert set(kinds) == {"right", "wrong", "extra", "substituted", "truncated", "omitted"}
-    assert len(kinds["truncated"].split()) <= SHORT_LINE[0]
+    assert len(kinds["truncated"].split()) <= LIMIT["short_line_words"]
 
 
 def test_a_roc_case_has_the_same_noise_whichever_set_it_is_run_in(monkeypatch):
@@ -938,9 +951,10 @@ def test_a_short_line_is_judged_on_the_scale_of_every_senone():
     Pauses are not counted, and with no decode frames under the phones there is nothing to judge."""
     import math
 
-    from lipsync_core.speech.transcript_checks import GOP_SCALE, SHORT_LINE, short_line, short_line_limit
+    from lipsync_core.speech.transcript_checks import GOP_SCALE, short_line, short_line_limit
+    from lipsync_core.speech.transcript_rules import LIMIT
 
-    assert SHORT_LINE == (2, 2.0)
+    assert (LIMIT["short_line_words"], LIMIT["short_line_power"]) == (2, 2.0)
     assert short_line_limit() == pytest.approx(2 * GOP_SCALE * math.log(0.5))
     assert math.exp(short_line_limit(0.6) / GOP_SCALE) == pytest.approx(0.36)
     loop = _loop(("SIL", 20, -5), ("Y", 10, -10), ("EH", 20, -10), ("S", 15, -10), ("SIL", 30, -5))

@@ -9,7 +9,7 @@ import numpy as np
 
 from lipsync_core import rig
 from lipsync_core.articulation.effort import axis_effort, effective
-from lipsync_core.articulation.emotion import mouth_target
+from lipsync_core.articulation.emotion import emotion_per_tag, mouth_target
 from lipsync_core.constraints import Constraint
 from lipsync_core.visemes import VisemeSet
 
@@ -49,8 +49,6 @@ def rest_given_way(tags, held) -> np.ndarray:
     """Rows of a plain `held_table` the expression legitimately replaces: a rest tag's
     absolute-rest constraint on a parameter the emotion in force targets (the face rests
     smiling). The checks leave these out; every other viseme constraint still holds."""
-    from lipsync_core.articulation.emotion import emotion_per_tag
-
     moods = emotion_per_tag(tags)
     out = np.zeros(len(held), dtype=bool)
     for k in np.flatnonzero(held.viseme == REST_VISEME):

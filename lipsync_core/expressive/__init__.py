@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from lipsync_core.clip import Clip
+from lipsync_core.expressive.prosody import analyse, nuclei
 from lipsync_core.expressive.style import get_style, style_names, with_effort
 
 __all__ = ["animate_expressive", "look_at_angles", "style_names"]
@@ -39,7 +40,6 @@ def animate_expressive(tags, method: str = "constraint", visemes=None, options=N
     ``listener``: gaze target (yaw, pitch degrees; `look_at_angles`). The clip's
     ``meta.expressive`` says what the layer did."""
     from lipsync_core.expressive.motion import expression_curves
-    from lipsync_core.expressive.prosody import analyse, nuclei
     from lipsync_core.methods import animate
 
     st = get_style(style)

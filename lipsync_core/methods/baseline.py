@@ -9,6 +9,8 @@ constraint method, and no velocity pass.
 from __future__ import annotations
 
 from lipsync_core import rig
+from lipsync_core.articulation.emotion import emotion_per_tag
+from lipsync_core.articulation.tagged import has_expression, tag_constraints
 from lipsync_core.clip import Clip
 from lipsync_core.curves import Curve
 from lipsync_core.methods.options import SolverOptions, start_end_keys
@@ -20,9 +22,6 @@ def poses(tags: TagTrack, visemes: VisemeSet) -> dict[str, list[float]]:
     """The full pose of every tag: parameter -> one value per tag (fractions of full travel).
     Tags with expression (effort, emotion) pose their expressive constraints
     (`lipsync_core.articulation.tagged`)."""
-    from lipsync_core.articulation.emotion import emotion_per_tag  # off start-up
-    from lipsync_core.articulation.tagged import has_expression, tag_constraints
-
     out: dict[str, list[float]] = {p: [] for p in rig.PARAMETERS}
     expressive = has_expression(tags)
     moods = emotion_per_tag(tags) if expressive else None

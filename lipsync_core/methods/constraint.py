@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lipsync_core import rig
+from lipsync_core.articulation.tagged import has_expression, rest_given_way
 from lipsync_core.clip import Clip
 from lipsync_core.constraint_checks import check_constraints
 from lipsync_core.constraints import BOUND_KINDS, TOLERANCE, Constraint
@@ -319,7 +320,6 @@ def solve_constraint(tags: TagTrack, visemes: VisemeSet | None = None,
     opts = options or SolverOptions()
     velocities = opts.velocities()
     curves, reports = {}, {}
-    from lipsync_core.articulation.tagged import has_expression, rest_given_way  # off start-up
 
     held = held_table(tags, visemes, opts.spans)
     # tags with expression aim inside their visemes' bounds; the checks hold the visemes' own

@@ -28,7 +28,6 @@ from lipsync_core.speech.sphinx import FRAME, new_decoder
 from lipsync_core.speech.transcript_checks import (
     GOP_SCALE,
     MIN_CONFIDENCE,
-    SHORT_LINE,
     findings,
     loud_run,
     loud_silence,
@@ -36,6 +35,7 @@ from lipsync_core.speech.transcript_checks import (
     rate_words,
     speech_level,
 )
+from lipsync_core.speech.transcript_rules import LIMIT
 from lipsync_core.tags import MIN_GAP, TagTrack, build_track
 from lipsync_core.visemes import CMU_PHONEMES, VisemeSet, default_visemes
 
@@ -259,7 +259,7 @@ def _aligned(pcm: bytes, x: np.ndarray, words: list[str], owner: list[Token],
             phones, word_times = again
             used = probs
     all_senones = None
-    if len(words) <= SHORT_LINE[0]:
+    if len(words) <= LIMIT["short_line_words"]:
         with suppress(InputError):  # the other checks judge it; this one needs the alignment
             all_senones = _phones(_align_words(pcm, words, dictionary, used, source, duration,
                                                all_senones=True)[0], owner)[0]

@@ -32,7 +32,7 @@ class Alignment:
     oov: dict[str, str] = field(default_factory=dict)
     confidence: list[float] = field(default_factory=list)
     flagged: list[str] = field(default_factory=list)
-    #: a short line's phones aligned again with every senone scored (`transcript_checks.SHORT_LINE`)
+    #: a short line's phones aligned again with every senone scored (rule `short_line_words`)
     all_senones: list[AlignedPhone] | None = None
     #: the highest ``--min-confidence`` the transcript passes (`transcript_checks.passes_up_to`): what a
     #: known-good line tells `lipsync_core.speech.calibration`

@@ -75,7 +75,7 @@ def to_mono(data: np.ndarray, sr: int, target: int = 16000) -> np.ndarray:
 #: noise FILL_LEVEL under the recording's level (-40 dB). Through a telephone line
 #: (`benchmarks/alignment.py --roc --conditions tel`, docs/speech.md) right lines at 220 wpm or
 #: pitch 30/70 fit 36-41 per frame worse than the free decode unfilled and were refused: 7 of
-#: 137 before, 3 after (a final S squeezed to 30 ms, which `checks.OUT_OF_BAND` then spares),
+#: 137 before, 3 after (a final S squeezed to 30 ms, which rule `out_of_band` then spares),
 #: with every wrong, truncated and extra-word line refused (2 let through before); the
 #: recognizer finds labiodentals again (slt's F/V 0.25 -> 0.86).
 #: A band that empties only above 5.5 kHz is left as it is: every resampling empties the top of

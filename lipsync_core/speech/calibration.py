@@ -1,6 +1,6 @@
 """A speaker's own ``--min-confidence``, from lines known to be right.
 
-The default (`checks.MIN_CONFIDENCE`) had to pass every right line of the synthetic voices under
+The default (`transcript_checks.MIN_CONFIDENCE`) had to pass every right line of the synthetic voices under
 noise, reverberation and a codec, which the acoustic model fits loosely; a studio actor's right
 lines fit it far better, so the default lets more of that actor's wrong transcripts through than
 a setting made for them would. Someone who has listened to some of a speaker's lines and knows

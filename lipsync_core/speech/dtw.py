@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lipsync_core.tags import TagTrack
+from lipsync_core.errors import InputError
+from lipsync_core.tags import MIN_GAP, TagTrack, build_track
 from lipsync_core.visemes import VisemeSet
 
 HOP = 0.01  # s between cepstral frames
@@ -145,10 +146,8 @@ def align_dtw(samples: np.ndarray, sample_rate: int, text: str, voice: str,
     ``voice``'s language (see the module). A ``ratio`` over ``max_ratio``, or a rival language
     that fits better, raises InputError (the transcript, or its language, does not fit the
     recording) unless ``force``."""
-    from lipsync_core.errors import InputError
     from lipsync_core.speech.audio import empty_above
     from lipsync_core.speech.tts import say
-    from lipsync_core.tags import MIN_GAP, build_track
 
     speech = say(text, voice=voice, sample_rate=sample_rate, visemes=visemes)
     top = min(TOP_HZ, empty_above(samples, sample_rate) or TOP_HZ)

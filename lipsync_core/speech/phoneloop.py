@@ -8,7 +8,7 @@ the audio as well as any phones do, far under it where they do not. Both decoder
 against the best senone they computed for it, on one scale (pocketsphinx's log base 1.0001, per
 10 ms frame: a right transcript's phones score within a few units of the decode's), and a noisy
 room, which lowers both, cancels out. The aligner computes only its own states' senones, which
-is why its score alone (`checks.GOP_SCALE`) tells a wrong transcript from a poor recording less well.
+is why its score alone (rule `gop_scale`) tells a wrong transcript from a poor recording less well.
 """
 
 from __future__ import annotations

@@ -17,9 +17,10 @@ import numpy as np
 
 from lipsync_core.errors import InputError
 from lipsync_core.speech import festival
+from lipsync_core.speech.audio import resample
 from lipsync_core.speech.espeak import synthesize
 from lipsync_core.speech.normalize import bare_word
-from lipsync_core.speech.phonemes import espeak_split, espeak_to_arpabet
+from lipsync_core.speech.phonemes import espeak_split, espeak_to_arpabet, ipa_visemes
 from lipsync_core.tags import MIN_GAP, TagTrack, build_track
 from lipsync_core.visemes import VisemeSet, default_visemes
 
@@ -120,8 +121,6 @@ def say(text: str, voice: str | None = None, rate: int = 160, pitch: int = 50,
         entries.append(e)
     tags = build_track(entries, duration, visemes, source=source)
     if sample_rate != sr:
-        from lipsync_core.speech.audio import resample
-
         audio = np.clip(np.round(resample(audio, sr, sample_rate)), -32768, 32767).astype(np.int16)
     return Speech(audio, sample_rate, phones, tags, unknown)
 
@@ -156,8 +155,6 @@ def _espeak_ipa_phones(text: str, voice: str, rate: int, pitch: int
     """espeak-ng's audio for a voice of any language, its phonemes in IPA as phones with their
     visemes (`ipa_visemes`: a diphthong takes its first part's), stops from their closures as in
     English, and the IPA it produced that the table does not know (spoken as "aa")."""
-    from lipsync_core.speech.phonemes import ipa_visemes
-
     syn = synthesize(text, voice, rate, pitch, ipa=True)
     closure = _ClosureFinder(syn.audio, syn.sample_rate)
     word_at = _word_finder(text, syn.words)

@@ -7,6 +7,7 @@ import tomllib
 from functools import lru_cache
 from importlib import resources
 
+from lipsync_core import rig
 from stimuli import arkit
 from stimuli.avatars.reading import AvatarMesh, avatar_meshes
 
@@ -30,8 +31,6 @@ def _capabilities(blendshapes: set[str], visemes: set[str]) -> tuple[list[str], 
 
 
 def _own(meshes: list[AvatarMesh]) -> dict | None:
-    from lipsync_core import rig
-
     c = conventions()["conventions"]["lipsync"]
     ours = _lower(rig.BLENDSHAPES)
     on = [m for m in meshes if len(_lower(m.targets) & ours) >= c["detect_min"]]

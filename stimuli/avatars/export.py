@@ -19,6 +19,7 @@ from stimuli.avatars.face import AvatarFace
 from stimuli.avatars.reading import check_decodable, read_avatar
 from stimuli.avatars.retarget import Retarget
 from stimuli.avatars.weights import sample_times
+from stimuli.export import export_clips
 
 _FLOAT = 5126
 
@@ -125,8 +126,6 @@ def export_to_character(clips: list[tuple[str, Clip]], character: str | Path, ou
     ``audio`` named in the animations), any other avatar (or any table) the retargeted weights
     (`export_to_avatar`, whose summary is returned)."""
     if retarget is None and is_own_head(character):
-        from stimuli.export import export_clips
-
         export_clips([c for _, c in clips], character, out, audio=audio)
         return None
     return export_to_avatar(clips, character, out, retarget=retarget, fps=fps)

@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from lipsync_core import rig
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
+from stimuli.arkit import expression_arkit
 from stimuli.avatars.conventions import conventions, detect_conventions, vrm_expressions
 from stimuli.avatars.reading import avatar_meshes, read_avatar
 from stimuli.avatars.retarget import (
@@ -21,6 +23,7 @@ from stimuli.avatars.retarget import (
     pose_residual,
     retarget_weights,
 )
+from stimuli.character import expression_target_weights
 
 #: The poses the default convention is chosen by (capabilities in conventions.toml): the
 #: contacts a viewer reads speech by, and which faces most often lose.
@@ -137,8 +140,6 @@ class AvatarFace:
     def driven(self) -> dict[int, np.ndarray]:
         """mesh index -> the morph target indices the rig's articulators drive through the
         retarget (a table's ``blink`` row is not an articulator)."""
-        from lipsync_core import rig
-
         r = self.retarget
         ours = {s for p in rig.blendshape_table().values() for s in p.values() if s}
         names = (set(r.visemes) if r.kind == "visemes"
@@ -170,12 +171,9 @@ def expression_weights(clip: Clip, times: np.ndarray, kind: str) -> dict[str, np
         return {}
     t = np.asarray(times, dtype=float)
     if kind == "lipsync":
-        from stimuli.character import expression_target_weights
-
         return expression_target_weights(clip, t)
     if kind in ("vrm1", "vrm0"):
         return {"blink": np.clip(clip.curves["blink"](t), 0.0, 1.0)} if "blink" in clip.curves else {}
-    from stimuli.arkit import expression_arkit
 
     return expression_arkit(clip, t)
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from stimuli.avatars.conventions import detect_conventions
 from stimuli.avatars.face import measured, speech_score
 from stimuli.avatars.reading import CONVERT_HINT, UNDECODABLE, avatar_meshes, read_avatar
+from stimuli.validate import validate_gltf
 
 
 def inspect_avatar(path: str | Path, validate: bool = True) -> dict:
@@ -34,8 +35,6 @@ def inspect_avatar(path: str | Path, validate: bool = True) -> dict:
         "usable": bool(found),
     }
     if validate:
-        from stimuli.validate import validate_gltf
-
         try:
             issues = validate_gltf(path)["issues"]
             report["validator"] = {"errors": issues["numErrors"], "warnings": issues["numWarnings"],

@@ -53,8 +53,6 @@ def load_table(path: str | Path) -> Retarget:
     """A ``lipsync.retarget`` TOML table (format, version 1, ``targets`` or ``arkit``: the
     avatar's names, ``[map]``: our blendshape -> {target = factor}, optional ``unmapped``), or
     a viseme table (``[visemes]``: target -> our viseme). Errors name the file and the key."""
-    from lipsync_core.visemes import default_visemes
-
     where = str(path)
     try:
         doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))

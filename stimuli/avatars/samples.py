@@ -20,9 +20,9 @@ from stimuli import arkit
 from stimuli.avatars.conventions import conventions
 from stimuli.avatars.reading import trs_matrix
 from stimuli.avatars.retarget import viseme_pose
-from stimuli.character import MATERIALS, TARGETS, build_character, by_material
+from stimuli.character import MATERIALS, TARGETS, _ellipsoid, build_character, by_material, vertex_normals
 from stimuli.export import _normal_delta
-from stimuli.gltf import GlbBuilder, Primitive
+from stimuli.gltf import _ARRAY_BUFFER, GlbBuilder, Material, Primitive
 
 CONVENTIONS = ("arkit", "oculus", "vrm1", "vrm0", "arkit+oculus")
 
@@ -142,8 +142,6 @@ def make_skinned(b: GlbBuilder) -> None:
     """Turn a sample into a skinned, textured avatar that shows the same head: vertices in
     centimetres with Z up, one joint whose world matrix times its inverse bind matrix maps them
     back, TEXCOORD_0 from a projection of the head, and a base-colour texture on the skin."""
-    from stimuli.gltf import _ARRAY_BUFFER
-
     doc = b.doc
     bin_ = b.bin
     accessors = doc["accessors"]
@@ -229,9 +227,6 @@ def add_torso(b: GlbBuilder) -> np.ndarray:
     """A torso under the head (an ellipsoid of 8k triangles from the neck down to 0.75 m below
     the eyes): a bust, which a viewer must not mistake for a full body to stand on the floor.
     Returns its vertices (m)."""
-    from stimuli.character import _ellipsoid, vertex_normals
-    from stimuli.gltf import Material, Primitive
-
     v, f = _ellipsoid((0.0, -0.45, 0.0), (0.2, 0.3, 0.12), rows=64, cols=64)
     torso = Material("torso", (0.3, 0.35, 0.5, 1.0))
     b.mesh("torso", [Primitive(v, vertex_normals(v, f), f.astype(np.uint32), "torso")], {"torso": torso}, [])

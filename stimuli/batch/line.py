@@ -21,8 +21,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lipsync_core.clip import write_clip
 from lipsync_core.errors import InputError
-from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
+from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE, mean_confidence
+from lipsync_core.tags import read_tags, write_tags
+from lipsync_core.visemes import default_visemes
+from stimuli.arkit import livelink_csv
 
 #: A line is flagged when more of its phones than this sit at the aligner's 30 ms minimum.
 SQUEEZED_SHARE = 0.15
@@ -102,12 +106,9 @@ def _character(job: Job, tmp: Path) -> Path:
 
 
 def _work(job: Job, tmp: Path) -> Result:
-    from lipsync_core.clip import write_clip
     from lipsync_core.methods import SolverOptions, animate
     from lipsync_core.metrics import clip_metrics
     from lipsync_core.plot import figure_png, plot_curves
-    from lipsync_core.tags import read_tags, write_tags
-    from lipsync_core.visemes import default_visemes
 
     visemes = default_visemes()
     out = tmp / "out"
@@ -131,7 +132,6 @@ def _work(job: Job, tmp: Path) -> Result:
                 raise InputError(f"recordings align in English only (pocketsphinx en-us); language is "
                                  f"{job.language!r}: give hand-corrected tags instead")
             from lipsync_core.speech.align import align_file
-            from lipsync_core.speech.transcript_checks import mean_confidence
 
             result = align_file(wav, job.text, job.pronunciations, visemes, job.min_confidence,
                                 job.keep_doubtful)
@@ -153,8 +153,6 @@ def _work(job: Job, tmp: Path) -> Result:
     if "csv" in job.exports:
         write_clip(out / f"{job.id}.csv", clip, job.fps, weights=True)
     if "livelink" in job.exports:
-        from stimuli.arkit import livelink_csv
-
         (out / f"{job.id}.livelink.csv").write_text(livelink_csv(clip, job.fps), encoding="utf-8")
     from stimuli.avatars.export import export_to_character, is_own_head
 

@@ -23,7 +23,8 @@ from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
 from stimuli.batch.line import Job, Result, process
 from stimuli.batch.manifest import Line, read_manifest
-from stimuli.build import sha256_file
+from stimuli.batch.report import write_report
+from stimuli.build import code_sha, sha256_file
 
 RESULT = "result.json"
 FORMAT = "lipsync.batch-line"
@@ -258,9 +259,6 @@ def run_batch(manifest: str | Path, out: str | Path, jobs: int | None = None, sc
               force: bool = False, progress: Callable[..., None] | None = None) -> list[Outcome]:
     """Bring ``out`` up to date with ``manifest``: every line's outputs, then report.csv and
     report.html. Returns one `Outcome` per line, in manifest order."""
-    from stimuli.batch.report import write_report
-    from stimuli.build import code_sha
-
     lines, defaults, _ = read_manifest(manifest)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
