@@ -23,12 +23,14 @@ from collections.abc import Callable
 from importlib import metadata, resources
 from pathlib import Path
 
+import soundfile as sf
+
 from lipsync_core import __version__
+from lipsync_core.clip import read_clip, write_clip
 from lipsync_core.errors import InputError
-from lipsync_core.expressive import animate_expressive
 from lipsync_core.expressive.style import style_names
 from lipsync_core.fileio import write_atomic, write_json
-from lipsync_core.methods import METHODS, animate
+from lipsync_core.methods import METHODS
 from lipsync_core.methods.options import SolverOptions
 from lipsync_core.metrics import interval_rates
 from lipsync_core.speech.audio import pad_wav
@@ -36,6 +38,10 @@ from lipsync_core.tags import read_tags, shifted, write_tags
 from lipsync_core.toml_schema import ANY, check_keys
 from lipsync_core.visemes import default_visemes
 from stimuli import voice
+from stimuli.avatars.face import AvatarFace
+from stimuli.avatars.weights import FPS
+from stimuli.export import write_character
+from stimuli.pipeline import align, export, inputs_sha256, solve, speak, step_key
 from stimuli.set_character import check_character, manifest_entry, retarget_of
 
 FORMAT = "lipsync.stimuli"
@@ -55,10 +61,6 @@ def sha256_file(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
-
-
-def _hash(*parts) -> str:
-    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
 
 
 def code_sha() -> str:
@@ -211,6 +213,10 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
 
 
 class _Builder:
+    """One build of a set: what the old manifest says was made from what, what this build has
+    made, and the steps of `stimuli.pipeline` per phrase and method, each skipped where its
+    file is intact and its key (`step_key`) unchanged."""
+
     def __init__(self, spec: dict, base: Path, out: Path, force: bool, render: bool,
                  size: str | None, progress):
         self.spec, self.base, self.out, self.force, self.render = spec, base, out, force, render
@@ -223,6 +229,17 @@ class _Builder:
         self.files: dict[str, dict] = {}
         self.code = code_sha()
         self.built = self.skipped = 0
+        self.visemes = default_visemes()
+        self.warnings: list[str] = []
+        self.done = 0
+        phrases, methods = spec["phrases"], spec["methods"]
+        self.steps = 1 + len(phrases) * (2 + len(methods) * (3 + (1 if render else 0)))
+        self.face = self.character = self.avatar_key = None
+        self.char_sha = ""
+
+    def tick(self, label: str) -> None:
+        self.done += 1
+        self.progress(self.done, self.steps, label)
 
     def fresh(self, rel: str, key: str) -> bool:
         """True when ``rel`` exists, matches the old manifest, and was made from ``key``."""
@@ -249,6 +266,167 @@ class _Builder:
         self.built += 1
         return self.record(rel, kind, key)
 
+    def sha(self, rel: str) -> str:
+        return self.files[rel]["sha256"]
+
+    # --- the set's character ---------------------------------------------------------------
+
+    def make_character(self) -> None:
+        """The character every stimulus plays on: our head, or the user's avatar copied as it
+        is (each stimulus then gets its weights)."""
+        spec, base = self.spec, self.base
+        if "character" in spec:
+            retarget = retarget_of(spec, base)
+            src_avatar = base / spec["character"]
+            self.avatar_key = step_key("avatar", sha256_file(src_avatar),
+                                       sha256_file(base / spec["retarget"]) if "retarget" in spec else None)
+            self.char_sha = self.make("character.glb", "character", self.avatar_key,
+                                      lambda p: write_atomic(p, src_avatar.read_bytes()))
+            self.face = AvatarFace.open(self.out / "character.glb", retarget)
+            self.character = manifest_entry(spec, base, self.out / "character.glb", self.face, sha256_file)
+        else:
+            self.char_sha = self.make("character.glb", "character", step_key("character", self.code),
+                                      lambda p: write_character(p))
+        self.tick("character")
+
+    # --- per phrase: audio and tags ---------------------------------------------------------
+
+    def recorded(self, ph: dict, wav_rel: str, tags_rel: str) -> tuple[str, str]:
+        """A phrase with a recording: its audio padded with the set's silences, and its tags
+        (hand-corrected, or aligned on the recording as given), moved by the lead-in."""
+        lead, tail = self.spec["silence"]["lead_in"], self.spec["silence"]["tail"]
+        pid, visemes = ph["id"], self.visemes
+        src_audio = self.base / ph["audio"]
+        wav_sha = self.make(wav_rel, "wav", step_key("audio", sha256_file(src_audio), lead, tail),
+                            lambda p: pad_wav(src_audio, p, lead, tail))
+        self.tick(f"{pid}: audio")
+        rate = sf.info(str(src_audio)).samplerate
+        offset = round(lead * rate) / rate  # whole samples, as pad_wav adds them
+        if "tags" in ph:
+            src_tags = self.base / ph["tags"]
+            key = step_key("hand tags", sha256_file(src_tags), wav_sha)
+
+            def make_tags(p):
+                write_tags(p, shifted(read_tags(src_tags, visemes), offset, tail))
+        else:
+            key = step_key("align", wav_sha, ph["text"], self.code)
+
+            def make_tags(p):
+                write_tags(p, shifted(align(src_audio, ph["text"], visemes).tags, offset, tail))
+        return wav_sha, self.make(tags_rel, "tags", key, make_tags)
+
+    def spoken(self, ph: dict, speaker: dict, wav_rel: str, tags_rel: str) -> tuple[str, str]:
+        """A phrase without a recording: spoken by the set's voice, with the synthesizer's own
+        tags, padded and moved by the lead-in; both files from one key."""
+        lead, tail = self.spec["silence"]["lead_in"], self.spec["silence"]["tail"]
+        out = self.out
+        if speaker["fallback_reason"] and not any(w.startswith("voice:") for w in self.warnings):
+            self.warnings.append(f"voice: {speaker['fallback_reason']}; phrases spoken by "
+                                 f"{speaker['engine']} ({speaker['name']}) instead")
+        key = step_key("say", ph["text"], speaker, lead, tail, self.code)
+        if self.fresh(wav_rel, key) and self.fresh(tags_rel, key):
+            self.files[wav_rel], self.files[tags_rel] = dict(self.old[wav_rel]), dict(self.old[tags_rel])
+            self.skipped += 2
+        else:
+            (out / ph["id"]).mkdir(parents=True, exist_ok=True)
+            speak(ph["text"], out / wav_rel, out / tags_rel, speaker["engine"], speaker["name"],
+                  speaker["rate"], speaker.get("speed"), speaker.get("pitch"), where="voice")
+            offset = pad_wav(out / wav_rel, out / wav_rel, lead, tail)
+            write_tags(out / tags_rel, shifted(read_tags(out / tags_rel, self.visemes), offset, tail))
+            self.built += 2
+            self.record(wav_rel, "wav", key)
+            self.record(tags_rel, "tags", key)
+        self.tick(f"{ph['id']}: audio")
+        return self.sha(wav_rel), self.sha(tags_rel)
+
+    # --- per phrase and method: the clip and its exports ------------------------------------
+
+    def method_files(self, pid: str, m: str, tags, shas: tuple[str, str], frame_size) -> dict:
+        """A phrase's clip for method ``m`` and its exports: a glb of our head or the weights
+        of the user's avatar, the curves plot and, when rendering, the video."""
+        out, visemes = self.out, self.visemes
+        wav_sha, tags_sha = shas
+        wav_rel = f"{pid}/{pid}.wav"
+        clip_rel = f"{pid}/{m}.clip.json"
+        solver, options = method_options(self.spec, m)
+        layer = expressive_options(self.spec, m)
+        clip_key = step_key("clip", tags_sha, solver, options.to_meta(), visemes.sha256, self.code,
+                            layer, wav_sha if layer else None)
+        clip_sha = self.make(clip_rel, "clip", clip_key, lambda p: write_clip(
+            p, solve(tags, solver, visemes, options, layer, out / wav_rel)))
+        self.tick(f"{pid}: {m} clip")
+        clip = read_clip(out / clip_rel)
+        rates = interval_rates(clip, tags)
+        self.warnings += [f"{pid}/{m}: {w}" for w in rate_warnings(rates)]
+        if self.face is None:
+            glb_rel = f"{pid}/{m}.glb"
+            self.make(glb_rel, "glb", step_key("glb", self.char_sha, clip_sha, wav_rel),
+                      lambda p: export("glb", clip, p, character=out / "character.glb",
+                                       audio_name=Path(wav_rel).name))
+            self.tick(f"{pid}: {m} glb")
+            files = {"clip": clip_rel, "glb": glb_rel}
+        else:
+            # Not a copy of the user's avatar per stimulus (`lipsync export --character` makes
+            # one): the weights the client plays and the video shows. The avatar's file, its
+            # table or convention, and the one driven: a changed choice re-makes the weights
+            # though the file is the same.
+            weights_rel = f"{pid}/{m}.weights.json"
+            self.make(weights_rel, "weights", step_key("weights", self.char_sha, self.avatar_key,
+                                                       self.face.kind, clip_sha, FPS, self.code),
+                      lambda p: export("weights", clip, p, face=self.face))
+            self.tick(f"{pid}: {m} weights")
+            files = {"clip": clip_rel, "weights": weights_rel}
+        plot_rel = f"{pid}/{m}.curves.png"
+        self.make(plot_rel, "plot", step_key("plot", clip_sha, tags_sha, self.code),
+                  lambda p: export("plot", clip, p, tags=tags, visemes=visemes))
+        self.tick(f"{pid}: {m} plot")
+        files |= {"plot": plot_rel, "solver": solver, "options": options.to_meta(), "rates": rates,
+                  "expressive": layer}
+        if self.render:
+            files["video"] = self.video(pid, m, clip, files, wav_sha, clip_sha, frame_size)
+        return files
+
+    def video(self, pid: str, m: str, clip, files: dict, wav_sha: str, clip_sha: str, frame_size) -> str:
+        """The stimulus's mp4: our head playing the clip, or the avatar playing the weights file
+        the client plays."""
+        out = self.out
+        mp4_rel, wav = f"{pid}/{m}.mp4", out / f"{pid}/{pid}.wav"
+        context = {"wav": wav, "size": frame_size, "video_fps": self.fps}
+        if self.face is None:
+            key = step_key("mp4", clip_sha, wav_sha, self.size, self.fps, self.msaa, self.code)
+            context["msaa"] = self.msaa
+        else:
+            weights_sha = self.sha(files["weights"])
+            key = step_key("mp4", weights_sha, self.char_sha, wav_sha, self.size, self.fps, self.code)
+            context["avatar"] = out / "character.glb"
+
+        def action(p: Path) -> None:
+            if self.face is not None:  # the weights the client plays, as the file has them
+                context["morphs"] = json.loads((out / files["weights"]).read_text())
+            export("mp4", clip, p, **context)
+
+        self.make(mp4_rel, "video", key, action)
+        self.tick(f"{pid}: {m} video")
+        return mp4_rel
+
+    def manifest(self, speaker: dict | None, entries: list[dict]) -> dict:
+        spec = self.spec
+        versions = {}
+        for name in _PACKAGES:
+            try:
+                versions[name] = metadata.version(name)
+            except metadata.PackageNotFoundError:
+                versions[name] = None
+        return {
+            "format": FORMAT, "version": 1, "seed": spec["seed"], "spec": spec,
+            "spec_sha256": inputs_sha256(spec), "visemes_sha256": self.visemes.sha256,
+            "code_sha256": self.code, "lipsync_version": __version__,
+            "python": platform.python_version(), "packages": versions, "voice": speaker,
+            "character": self.character, "methods": spec["methods"], "phrases": entries,
+            "render": {"size": self.size, "fps": self.fps, "msaa": self.msaa} if self.render else None,
+            "bit_stable": sorted(BIT_STABLE), "files": dict(sorted(self.files.items())),
+        }
+
 
 def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False, render: bool = True,
               size: str | None = None, progress=None) -> dict:
@@ -272,13 +450,6 @@ def build_set(spec_path: str | Path | None, out: str | Path, force: bool = False
 
 def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: bool, size: str | None,
                progress) -> dict:
-    import soundfile as sf
-
-    from lipsync_core.clip import read_clip, write_clip
-    from lipsync_core.plot import figure_png, plot_curves
-    from lipsync_core.speech.align import align_file
-    from stimuli.export import export_clips, write_character
-
     spec, base = load_spec(spec_path)
     # The voice is resolved before any work, where a phrase needs one: a voice that cannot speak
     # fails the build with nothing made (a set of recordings needs no engine at all).
@@ -286,171 +457,28 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
         if any("audio" not in ph for ph in spec["phrases"]) else None
     out.mkdir(parents=True, exist_ok=True)
     b = _Builder(spec, base, out, force, render, size, progress)
+    frame_size = None
     if render:
-        from stimuli.video import parse_size
+        from stimuli.video import parse_size  # off start-up: 45 ms (the renderer)
 
         frame_size = parse_size(b.size, "render.size")  # checked once, before any work
-    visemes = default_visemes()
-    methods = spec["methods"]
-    solvers = {m: method_options(spec, m) for m in methods}
-    expressive = {m: expressive_options(spec, m) for m in methods}
-    warnings = []
-    phrases = spec["phrases"]
-    steps = 1 + len(phrases) * (2 + len(methods) * (3 + (1 if render else 0)))
-    done = 0
-
-    def tick(label: str) -> None:
-        nonlocal done
-        done += 1
-        b.progress(done, steps, label)
-
-    face = character = None
-    if "character" in spec:  # the user's avatar, copied as it is; each stimulus gets its weights
-        from stimuli.avatars.face import AvatarFace
-
-        retarget = retarget_of(spec, base)
-        src_avatar = base / spec["character"]
-        avatar_key = _hash("avatar", sha256_file(src_avatar),
-                           sha256_file(base / spec["retarget"]) if "retarget" in spec else None)
-        char_sha = b.make("character.glb", "character", avatar_key,
-                          lambda p: write_atomic(p, src_avatar.read_bytes()))
-        face = AvatarFace.open(out / "character.glb", retarget)
-        character = manifest_entry(spec, base, out / "character.glb", face, sha256_file)
-    else:
-        char_sha = b.make("character.glb", "character", _hash("character", b.code),
-                          lambda p: write_character(p))
-    tick("character")
+    b.make_character()
     entries = []
-    lead, tail = spec["silence"]["lead_in"], spec["silence"]["tail"]
-    for ph in phrases:
+    for ph in spec["phrases"]:
         pid = ph["id"]
         wav_rel, tags_rel = f"{pid}/{pid}.wav", f"{pid}/{pid}.tags.json"
-        if "audio" in ph:
-            src_audio = base / ph["audio"]
-            audio_key = _hash("audio", sha256_file(src_audio), lead, tail)
-            wav_sha = b.make(wav_rel, "wav", audio_key, lambda p, s=src_audio: pad_wav(s, p, lead, tail))
-            tick(f"{pid}: audio")
-            rate = sf.info(str(src_audio)).samplerate
-            offset = round(lead * rate) / rate  # whole samples, as pad_wav adds them
-            if "tags" in ph:
-                src_tags = base / ph["tags"]
-                tags_key = _hash("hand tags", sha256_file(src_tags), wav_sha)
-
-                def copy_tags(p, s=src_tags, o=offset):
-                    write_tags(p, shifted(read_tags(s, visemes), o, tail))
-            else:
-                tags_key = _hash("align", wav_sha, ph["text"], b.code)
-
-                def copy_tags(p, a=src_audio, text=ph["text"], o=offset):
-                    # aligned on the recording as given, then moved by its lead-in
-                    write_tags(p, shifted(align_file(a, text, None, visemes).tags, o, tail))
-            tags_sha = b.make(tags_rel, "tags", tags_key, copy_tags)
-        else:
-            if speaker["fallback_reason"] and not any(w.startswith("voice:") for w in warnings):
-                warnings.append(f"voice: {speaker['fallback_reason']}; phrases spoken by "
-                                f"{speaker['engine']} ({speaker['name']}) instead")
-            key = _hash("say", ph["text"], speaker, lead, tail, b.code)
-            if b.fresh(wav_rel, key) and b.fresh(tags_rel, key):
-                b.files[wav_rel], b.files[tags_rel] = dict(b.old[wav_rel]), dict(b.old[tags_rel])
-                b.skipped += 2
-            else:
-                (out / pid).mkdir(parents=True, exist_ok=True)
-                voice.say_fresh_process(ph["text"], speaker, out / wav_rel, out / tags_rel)
-                offset = pad_wav(out / wav_rel, out / wav_rel, lead, tail)
-                write_tags(out / tags_rel, shifted(read_tags(out / tags_rel, visemes), offset, tail))
-                b.built += 2
-                b.record(wav_rel, "wav", key)
-                b.record(tags_rel, "tags", key)
-            wav_sha, tags_sha = b.files[wav_rel]["sha256"], b.files[tags_rel]["sha256"]
-            tick(f"{pid}: audio")
-        tick(f"{pid}: tags")
-        tags = read_tags(out / tags_rel, visemes)
+        shas = (b.recorded(ph, wav_rel, tags_rel) if "audio" in ph
+                else b.spoken(ph, speaker, wav_rel, tags_rel))
+        b.tick(f"{pid}: tags")
+        tags = read_tags(out / tags_rel, b.visemes)
         entry = {"id": pid, "text": ph["text"], "practice": bool(ph.get("practice", False)),
                  "audio": wav_rel, "tags": tags_rel, "duration": tags.duration, "methods": {}}
-        for m in methods:
-            clip_rel = f"{pid}/{m}.clip.json"
-            solver, options = solvers[m]
-            layer = expressive[m]
-            clip_key = _hash("clip", tags_sha, solver, options.to_meta(), visemes.sha256, b.code,
-                             layer, wav_sha if layer else None)
-
-            def make_clip(p, s=solver, o=options, t=tags, x=layer, w=wav_rel):
-                if x is None:
-                    write_clip(p, animate(t, s, visemes, o))
-                    return
-
-                audio, sr = sf.read(str(out / w), dtype="float64", always_2d=True)
-                write_clip(p, animate_expressive(t, s, visemes, o, audio.mean(axis=1), sr,
-                                                 x["style"], x["seed"]))
-
-            clip_sha = b.make(clip_rel, "clip", clip_key, make_clip)
-            tick(f"{pid}: {m} clip")
-            clip = read_clip(out / clip_rel)
-            rates = interval_rates(clip, tags)
-            warnings += [f"{pid}/{m}: {w}" for w in rate_warnings(rates)]
-            if face is None:
-                glb_rel = f"{pid}/{m}.glb"
-                b.make(glb_rel, "glb", _hash("glb", char_sha, clip_sha, wav_rel),
-                       lambda p, c=clip, w=wav_rel: export_clips([c], out / "character.glb", p,
-                                                                audio=Path(w).name))
-                tick(f"{pid}: {m} glb")
-                files = {"clip": clip_rel, "glb": glb_rel}
-            else:
-                # Not a copy of the user's avatar per stimulus (`lipsync export --character`
-                # makes one): the weights the client plays and the video shows.
-                from stimuli.avatars.weights import FPS, weights_document
-
-                weights_rel = f"{pid}/{m}.weights.json"
-                # the avatar's file, its table or convention, and the one driven: a changed choice
-                # re-makes the weights though the file is the same
-                b.make(weights_rel, "weights", _hash("weights", char_sha, avatar_key, face.kind, clip_sha,
-                                                     FPS, b.code),
-                       lambda p, c=clip: write_json(p, weights_document(c, face)))
-                tick(f"{pid}: {m} weights")
-                files = {"clip": clip_rel, "weights": weights_rel}
-            plot_rel = f"{pid}/{m}.curves.png"
-            b.make(plot_rel, "plot", _hash("plot", clip_sha, tags_sha, b.code),
-                   lambda p, c=clip, t=tags: write_atomic(p, figure_png(plot_curves([c], t, visemes))))
-            tick(f"{pid}: {m} plot")
-            files |= {"plot": plot_rel, "solver": solver, "options": options.to_meta(), "rates": rates,
-                      "expressive": layer}
-            if render:
-                from stimuli.video import render_video
-
-                mp4_rel = f"{pid}/{m}.mp4"
-                if face is None:
-                    video_key = _hash("mp4", clip_sha, wav_sha, b.size, b.fps, b.msaa, b.code)
-
-                    def video(p, c=clip, w=wav_rel):
-                        render_video(c, out / w, p, frame_size, b.fps, msaa=b.msaa)
-                else:  # the avatar plays the weights file the client plays
-                    weights_sha = b.files[files["weights"]]["sha256"]
-                    video_key = _hash("mp4", weights_sha, char_sha, wav_sha, b.size, b.fps, b.code)
-
-                    def video(p, c=clip, w=wav_rel, doc=files["weights"]):
-                        render_video(c, out / w, p, frame_size, b.fps, avatar=out / "character.glb",
-                                     morphs=json.loads((out / doc).read_text()))
-                b.make(mp4_rel, "video", video_key, video)
-                tick(f"{pid}: {m} video")
-                files["video"] = mp4_rel
-            entry["methods"][m] = files
+        for m in spec["methods"]:
+            entry["methods"][m] = b.method_files(pid, m, tags, shas, frame_size)
         entries.append(entry)
-    versions = {}
-    for name in _PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
-    manifest = {
-        "format": FORMAT, "version": 1, "seed": spec["seed"], "spec": spec,
-        "spec_sha256": _hash(spec), "visemes_sha256": visemes.sha256, "code_sha256": b.code,
-        "lipsync_version": __version__, "python": platform.python_version(), "packages": versions,
-        "voice": speaker, "character": character, "methods": methods, "phrases": entries,
-        "render": {"size": b.size, "fps": b.fps, "msaa": b.msaa} if render else None,
-        "bit_stable": sorted(BIT_STABLE), "files": dict(sorted(b.files.items())),
-    }
+    manifest = b.manifest(speaker, entries)
     write_json(out / "manifest.json", manifest)
-    manifest["_built"], manifest["_skipped"], manifest["_warnings"] = b.built, b.skipped, warnings
+    manifest["_built"], manifest["_skipped"], manifest["_warnings"] = b.built, b.skipped, b.warnings
     return manifest
 
 

@@ -10,10 +10,6 @@ of every synthesized phrase's input hash, so a change of voice or engine rebuild
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 from lipsync_core.errors import InputError
 from lipsync_core.speech import festival
 
@@ -119,16 +115,3 @@ def resolve(voice: dict, src: str = "spec") -> dict:
     return {"engine": chosen, **own, "rate": voice.get("rate", RATE), "requested": engine,
             "fallback_reason": reason, "versions": _versions(chosen, own["name"])}
 
-
-def say_fresh_process(text: str, voice: dict, wav: Path, tags: Path) -> None:
-    """`lipsync say` with a `resolve`d voice, in a new process: espeak-ng carries state from one
-    utterance to the next, and `lipsync_core.speech.espeak.synthesize` undoes that only where
-    its process may fork (the build's video encoder runs a thread), so a new process keeps every
-    phrase reproducible to the sample (Festival runs as its own process anyway)."""
-    cmd = [sys.executable, "-m", "lipsync_core", "say", text, "-o", str(wav), "--tags", str(tags),
-           "--engine", voice["engine"], "--voice", voice["name"], "--rate", str(voice["rate"])]
-    if voice["engine"] == "espeak":
-        cmd += ["--speed", str(voice["speed"]), "--pitch", str(voice["pitch"])]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise InputError(f"speech synthesis failed: {r.stderr.strip()[:300]}", "voice")

@@ -14,19 +14,19 @@ import atexit
 import json
 import resource
 import shutil
-import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lipsync_core.clip import write_clip
 from lipsync_core.errors import InputError
-from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE, mean_confidence
+from lipsync_core.methods import SolverOptions
+from lipsync_core.metrics import clip_metrics
+from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
 from lipsync_core.tags import read_tags, write_tags
 from lipsync_core.visemes import default_visemes
-from stimuli.arkit import livelink_csv
+from stimuli.avatars.export import is_own_head
+from stimuli.pipeline import EXPORTS, align, alignment_summary, export, solve, speak
 
 #: A line is flagged when more of its phones than this sit at the aligner's 30 ms minimum.
 SQUEEZED_SHARE = 0.15
@@ -80,12 +80,7 @@ def _synthesize(job: Job, tmp: Path) -> tuple[Path, Path]:
     wav, tags = tmp / f"{job.id}.wav", tmp / f"{job.id}.tags.json"
     voice = job.voice or ("slt" if job.engine == "festival" else "en-us" if english(job.language)
                           else job.language)
-    cmd = [sys.executable, "-m", "lipsync_core", "say", job.text, "-o", str(wav), "--tags", str(tags),
-           "--engine", job.engine, "--voice", voice]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        last = r.stderr.strip().splitlines()[-1] if r.stderr.strip() else f"exit code {r.returncode}"
-        raise InputError(f"synthesis failed: {last}")
+    speak(job.text, wav, tags, job.engine, voice)
     return wav, tags
 
 
@@ -105,71 +100,49 @@ def _character(job: Job, tmp: Path) -> Path:
     return _CHARACTER["path"]
 
 
-def _work(job: Job, tmp: Path) -> Result:
-    from lipsync_core.methods import SolverOptions, animate
-    from lipsync_core.metrics import clip_metrics
-    from lipsync_core.plot import figure_png, plot_curves
+def _line_tags(job: Job, tmp: Path, visemes, out: Path) -> tuple[Path, object, dict]:
+    """The pipeline's audio and tags steps for a job: (the recording, its tags, how they were
+    made). A synthesized line's recording is one of its outputs."""
+    if job.audio is None:
+        wav, tags_path = _synthesize(job, tmp)
+        (out / wav.name).write_bytes(wav.read_bytes())
+        return wav, read_tags(tags_path, visemes), {"source": f"synthesized ({job.engine})"}
+    wav = tmp / (job.audio_name or f"input{job.audio_suffix}")
+    wav.write_bytes(job.audio)
+    if job.tags is not None:
+        src = tmp / f"tags{job.tags_suffix}"
+        src.write_bytes(job.tags)
+        return wav, read_tags(src, visemes), {"source": "hand-corrected tags"}
+    if not english(job.language):
+        raise InputError(f"recordings align in English only (pocketsphinx en-us); language is "
+                         f"{job.language!r}: give hand-corrected tags instead")
+    result = align(wav, job.text, visemes, job.pronunciations, job.min_confidence, job.keep_doubtful)
+    return wav, result.tags, alignment_summary(result, job.min_confidence)
 
+
+def _work(job: Job, tmp: Path) -> Result:
     visemes = default_visemes()
     out = tmp / "out"
     out.mkdir()
-    alignment: dict = {}
-    if job.audio is None:
-        wav, tags_path = _synthesize(job, tmp)
-        tags = read_tags(tags_path, visemes)
-        (out / wav.name).write_bytes(wav.read_bytes())
-        alignment = {"source": f"synthesized ({job.engine})"}
-    else:
-        wav = tmp / (job.audio_name or f"input{job.audio_suffix}")
-        wav.write_bytes(job.audio)
-        if job.tags is not None:
-            src = tmp / f"tags{job.tags_suffix}"
-            src.write_bytes(job.tags)
-            tags = read_tags(src, visemes)
-            alignment = {"source": "hand-corrected tags"}
-        else:
-            if not english(job.language):
-                raise InputError(f"recordings align in English only (pocketsphinx en-us); language is "
-                                 f"{job.language!r}: give hand-corrected tags instead")
-            from lipsync_core.speech.align import align_file
-
-            result = align_file(wav, job.text, job.pronunciations, visemes, job.min_confidence,
-                                job.keep_doubtful)
-            tags = result.tags
-            speech = [p for p in result.phones if p.phoneme != "SIL"]
-            squeezed = sum(1 for p in speech if p.end - p.start <= 0.030 + 1e-9) / max(len(speech), 1)
-            alignment = {"source": "aligned (pocketsphinx)", "oov": dict(result.oov),
-                         "squeezed_share": round(squeezed, 4), "words": len(result.words),
-                         "confidence": round(mean_confidence(result.phones), 4),
-                         "passes_up_to": round(result.passes_up_to, 4),
-                         "min_confidence": job.min_confidence, "doubtful": list(result.flagged)}
+    wav, tags, alignment = _line_tags(job, tmp, visemes, out)
     write_tags(out / f"{job.id}.tags.json", tags)
-    opts = SolverOptions(max_velocity=job.velocity, velocity_mode=job.velocity_mode)
-    clip = animate(tags, job.method, visemes, opts)
+    clip = solve(tags, job.method, visemes,
+                 SolverOptions(max_velocity=job.velocity, velocity_mode=job.velocity_mode))
     metrics = clip_metrics(clip, tags, visemes)
     metrics["alignment"] = alignment
-    if "clip" in job.exports:
-        write_clip(out / f"{job.id}.clip.json", clip)
-    if "csv" in job.exports:
-        write_clip(out / f"{job.id}.csv", clip, job.fps, weights=True)
-    if "livelink" in job.exports:
-        (out / f"{job.id}.livelink.csv").write_text(livelink_csv(clip, job.fps), encoding="utf-8")
-    from stimuli.avatars.export import export_to_character, is_own_head
-
-    # a user's avatar gets the retargeted weights, our head the exact keys (as `lipsync export`)
+    # a user's avatar gets the retargeted weights, our head the exact keys (as `lipsync export`);
+    # a glb's animation names the recording it plays with (a synthesized line's is beside it)
     avatar = job.character if job.character and not is_own_head(job.character) else None
-    if "glb" in job.exports:
-        # the animation names the recording it plays with (a synthesized line's is beside it)
-        export_to_character([(clip.method, clip)], _character(job, tmp), out / f"{job.id}.glb",
-                            audio=job.audio_name or f"{job.id}.wav")
-    if "mp4" in job.exports:
-        from stimuli.video import parse_size, render_video
-
-        render_video(clip, wav, out / f"{job.id}.mp4", parse_size(job.size), 30.0, avatar=avatar)
+    context = {"fps": job.fps, "character": _character(job, tmp) if "glb" in job.exports else None,
+               "audio_name": job.audio_name or f"{job.id}.wav", "wav": wav, "size": job.size,
+               "avatar": avatar, "tags": tags, "visemes": visemes}
+    for name in ("clip", "csv", "livelink", "glb", "mp4"):
+        if name in job.exports:
+            export(name, clip, out / f"{job.id}{EXPORTS[name].suffix}", **context)
     summary, flags = _qa(metrics, clip)
     if job.plots == "all" or (job.plots == "flagged" and flags):
         # the plot costs more than the rest of the line (0.35 s against 0.15): [batch] plots
-        (out / f"{job.id}.curves.png").write_bytes(figure_png(plot_curves([clip], tags, visemes), dpi=80))
+        export("plot", clip, out / f"{job.id}.curves.png", **context, dpi=80)
     (out / f"{job.id}.metrics.json").write_text(json.dumps(metrics, indent=1, sort_keys=True) + "\n",
                                                  encoding="utf-8")
     files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
@@ -214,11 +187,9 @@ def _qa(metrics: dict, clip) -> tuple[dict, list[str]]:
 def _calibrate(job: Job, tmp: Path) -> Result:
     """A known-good recording's alignment at every setting: its summary holds `passes_up_to` (the
     highest min_confidence it passes) and ``refused_by``, what refuses it whatever the setting."""
-    from lipsync_core.speech.align import align_file
-
     wav = tmp / (job.audio_name or f"input{job.audio_suffix}")
     wav.write_bytes(job.audio)
-    result = align_file(wav, job.text, job.pronunciations, None, min_confidence=0.0, force=True)
+    result = align(wav, job.text, default_visemes(), job.pronunciations, 0.0, keep_doubtful=True)
     return Result(job.id, "ok", summary={"passes_up_to": round(result.passes_up_to, 4),
                                          "refused_by": list(result.flagged)})
 
