@@ -161,8 +161,9 @@ def main() -> int:
     args = ap.parse_args()
     if args.worker:
         return _worker()
+    # lazy: the older commits that --against runs lack these modules
     from lipsync_core import jit
-    from lipsync_core.expressive import animate_expressive  # not in older commits: not at the top
+    from lipsync_core.expressive import animate_expressive
 
     jit.preload()
     against = _extract(args.against) if args.against else None

@@ -36,7 +36,7 @@ def versions() -> dict[str, str | None]:
     """The speech engines the core runs."""
     from importlib import metadata
 
-    from lipsync_core.speech.festival import version as festival_version
+    from lipsync_core.speech.festival import version as festival_version  # off start-up: 12 ms
 
     try:
         sphinx = metadata.version("pocketsphinx")
@@ -56,7 +56,7 @@ def _expressive_clip(args, tags, visemes):
                          "--style")
     audio = sr = None
     if args.audio:
-        from lipsync_core.speech.audio import read_audio, to_mono
+        from lipsync_core.speech.audio import read_audio, to_mono  # off start-up: 13 ms
 
         data, rate = read_audio(args.audio)
         audio, sr = to_mono(data, rate, 16000), 16000
@@ -160,11 +160,11 @@ def cmd_metrics(args) -> int:
     m = clip_metrics(clip, tags, visemes)
     m["clip_file"] = str(args.clip)
     if clip.expression_channels:
-        from lipsync_core.expressive.measures import expression_metrics
+        from lipsync_core.expressive.measures import expression_metrics  # off start-up: 39 ms
 
         nuc = None
         if args.audio:
-            from lipsync_core.expressive.prosody import analyse, nuclei
+            from lipsync_core.expressive.prosody import analyse, nuclei  # off start-up: 19 ms
             from lipsync_core.speech.audio import read_audio, to_mono
 
             data, rate = read_audio(args.audio)
@@ -180,7 +180,7 @@ def cmd_metrics(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from lipsync_core.plot import figure_png, plot_curves
+    from lipsync_core.plot import figure_png, plot_curves  # off start-up: 547 ms
 
     visemes = load_visemes(args.visemes)
     tags = read_tags(args.tags, visemes) if args.tags else None
@@ -203,7 +203,7 @@ def cmd_visemes(args) -> int:
 
 def cmd_demo(args) -> int:
     """Animate the bundled example phrase with every method; write clips, metrics and a plot."""
-    from lipsync_core.plot import figure_png, plot_curves
+    from lipsync_core.plot import figure_png, plot_curves  # off start-up: 600 ms
 
     out = Path(args.output)
     src = resources.files("lipsync_core").joinpath(EXAMPLE_TAGS)
@@ -229,7 +229,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_say(args) -> int:
-    from lipsync_core.speech.audio import write_wav
+    from lipsync_core.speech.audio import write_wav  # off start-up: 30 ms
     from lipsync_core.speech.tts import say
 
     if args.engine == "festival":
@@ -259,7 +259,7 @@ def cmd_align(args) -> int:
     if not 0.0 <= args.min_confidence <= 1.0:
         raise InputError(f"must be from 0 to 1, got {args.min_confidence:g}", "--min-confidence")
     if args.text is None and args.text_file is None:
-        from lipsync_core.speech.recognize import recognize_file
+        from lipsync_core.speech.recognize import recognize_file  # off start-up: 46 ms
 
         result = recognize_file(args.audio, load_visemes(args.visemes))
         write_tags(args.output, result.tags)
@@ -278,13 +278,13 @@ def cmd_align(args) -> int:
                          "pocketsphinx (--min-confidence)", "--max-ratio")
     dictionary = None
     if args.dict:
-        from lipsync_core.speech.align import parse_dictionary
+        from lipsync_core.speech.align import parse_dictionary  # off start-up: 72 ms
 
         try:
             dictionary = parse_dictionary(Path(args.dict).read_text(encoding="utf-8"), args.dict)
         except OSError as e:
             raise InputError(f"cannot read dictionary ({e.strerror})", args.dict) from None
-    from lipsync_core.speech.audio import read_audio, speech_input
+    from lipsync_core.speech.audio import read_audio, speech_input  # off start-up: 25 ms
     from lipsync_core.speech.phoneloop import start_phone_loop
 
     samples, sr = read_audio(args.audio)
@@ -293,7 +293,7 @@ def cmd_align(args) -> int:
     # imported, it runs beside the imports and the set-up as well as the search.
     loop = start_phone_loop(x)
     try:
-        from lipsync_core.speech.align import align
+        from lipsync_core.speech.align import align  # off start-up: 72 ms
 
         # the recording itself, not x: the checks ask where its band ended before the fill
         result = align(samples, sr, text, dictionary, load_visemes(args.visemes), source=args.audio,
@@ -312,7 +312,7 @@ def cmd_align(args) -> int:
 
 def _align_other_language(args, text: str) -> int:
     """`align --lang` for a language other than English: DTW against espeak-ng's rendering."""
-    from lipsync_core.speech.audio import read_audio, to_mono
+    from lipsync_core.speech.audio import read_audio, to_mono  # off start-up: 16 ms
 
     if args.dict:
         raise InputError("pronunciations apply to English (pocketsphinx) only", "--dict")
@@ -398,7 +398,7 @@ def register(commands) -> None:
     src.add_argument("--text", help="the transcript (without it: phone recognition)")
     src.add_argument("--text-file")
     p.add_argument("--dict", help="extra pronunciations, CMU format: WORD PH PH ...")
-    from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
+    from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE  # off start-up: 40 ms
 
     p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help="refuse a transcript whose words' mean confidence is under this, 0-1 "

@@ -206,7 +206,7 @@ def load_spec(path: str | Path | None = None) -> tuple[dict, Path]:
     check_character(spec, path.parent, src)
     spec.setdefault("render", {})
     if "msaa" in spec["render"]:
-        from stimuli.video import check_msaa
+        from stimuli.video import check_msaa  # off start-up: 51 ms
 
         check_msaa(spec["render"]["msaa"], src, "render.msaa")
     return spec, path.parent
@@ -459,7 +459,7 @@ def _build_set(spec_path: str | Path | None, out: Path, force: bool, render: boo
     b = _Builder(spec, base, out, force, render, size, progress)
     frame_size = None
     if render:
-        from stimuli.video import parse_size  # off start-up: 45 ms (the renderer)
+        from stimuli.video import parse_size  # off start-up: 56 ms
 
         frame_size = parse_size(b.size, "render.size")  # checked once, before any work
     b.make_character()

@@ -14,7 +14,6 @@ from lipsync_core.clip import read_clip
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
 from lipsync_core.visemes import load_visemes
-from stimuli.arkit import livelink_csv
 
 TITLE = "stimuli: the character, glTF and Live Link export, video, the stimulus set"
 ORDER = 20
@@ -34,14 +33,14 @@ def avatar_retarget(args):
         raise InputError("--convention needs --character (the avatar whose face set it picks)",
                          "--convention")
     if args.retarget:
-        from stimuli.avatars.retarget import load_table
+        from stimuli.avatars.retarget import load_table  # off start-up: 31 ms
 
         return load_table(args.retarget)
     return args.convention
 
 
 def cmd_character(args) -> int:
-    from stimuli.export import write_character
+    from stimuli.export import write_character  # off start-up: 19 ms
 
     write_character(args.output)
     return 0
@@ -50,6 +49,7 @@ def cmd_character(args) -> int:
 def cmd_character_inspect(args) -> int:
     import json
 
+    # off start-up: 54 ms
     from stimuli.avatars.inspection import format_report, inspect_avatar, measure_speech
 
     report = measure_speech(inspect_avatar(args.avatar, validate=not args.no_validate), args.avatar)
@@ -61,35 +61,36 @@ def cmd_character_inspect(args) -> int:
 
 
 def cmd_character_sample(args) -> int:
-    from stimuli.avatars.samples import write_sample_avatar
+    from stimuli.avatars.samples import write_sample_avatar  # off start-up: 52 ms
 
     write_sample_avatar(args.convention, args.output, skinned=args.skinned, torso=args.torso)
     return 0
 
 
 def cmd_visemes_sheet(args) -> int:
-    from stimuli.video import png_bytes, visemes_sheet
+    from stimuli.video import png_bytes, visemes_sheet  # off start-up: 103 ms
 
     write_atomic(args.output, png_bytes(visemes_sheet(load_visemes(args.visemes), side=args.side)))
     return 0
 
 
 def cmd_export(args) -> int:
+    from stimuli.pipeline import export  # off start-up: 91 ms (the aligner, the avatar chain)
+
     clips = [read_clip(p) for p in args.clips]
     if args.output.lower().endswith(".csv"):
         if len(clips) != 1:
             raise InputError("a Live Link CSV holds one clip; give one", "-o")
-        write_atomic(args.output, livelink_csv(clips[0], args.fps))
+        export("livelink", clips[0], args.output, fps=args.fps)
         return 0
     if not args.character:
         raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`, "
                          "or give your avatar)", "--character")
-    from stimuli.avatars.export import export_to_character
-
     retarget = avatar_retarget(args)
     names = [Path(p).name.split(".")[0] for p in args.clips]
-    summary = export_to_character(list(zip(names, clips, strict=True)), args.character, args.output,
-                                  retarget=retarget, fps=args.fps, audio=args.audio)
+    summary = export("glb", clips[0], args.output, clips=list(zip(names, clips, strict=True)),
+                     character=args.character, retarget=retarget, fps=args.fps,
+                     audio_name=args.audio)["summary"]
     for c in (summary or {}).get("clips", []):
         print(f"{c['name']}: {c['frames']} frames into nodes {summary['nodes']} ({summary['convention']}, "
               f"{summary['retarget']}); residual median {c['residual_median']:.3f}, "
@@ -98,7 +99,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from stimuli.video import EncodeError, parse_size, render_video
+    from stimuli.video import EncodeError, parse_size, render_video  # off start-up: 92 ms
 
     clip = read_clip(args.clip)
     other = read_clip(args.compare) if args.compare else None
@@ -121,7 +122,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_stimuli_build(args) -> int:
-    from stimuli.build import build_set
+    from stimuli.build import build_set  # off start-up: 82 ms
 
     with progress("stimuli") as bar:
         m = build_set(args.spec, args.output, force=args.force, render=not args.no_video, size=args.size,
@@ -134,7 +135,7 @@ def cmd_stimuli_build(args) -> int:
 
 
 def cmd_stimuli_check(args) -> int:
-    from stimuli.build import check_set
+    from stimuli.build import check_set  # off start-up: 70 ms
 
     problems = check_set(args.folder)
     if problems:
@@ -146,7 +147,7 @@ def cmd_stimuli_check(args) -> int:
 
 
 def cmd_batch(args) -> int:
-    from stimuli.batch.run import run_batch
+    from stimuli.batch.run import run_batch  # off start-up: 136 ms
 
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"expected at least 1 job, got {args.jobs}", "--jobs")
@@ -195,7 +196,7 @@ def stopped_by_signals():
 
 def _calibrate(args) -> int:
     """`lipsync batch --calibrate`: the speakers' suggested min_confidence, printed and written."""
-    from lipsync_core.speech.calibration import hundredths
+    from lipsync_core.speech.calibration import hundredths  # off start-up: 130 ms
     from stimuli.batch.calibrate import calibrate, write_calibration
 
     try:

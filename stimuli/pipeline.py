@@ -32,6 +32,7 @@ from lipsync_core.tags import TagTrack
 from lipsync_core.visemes import VisemeSet
 from stimuli.arkit import livelink_csv
 from stimuli.avatars.export import export_to_character
+from stimuli.avatars.weights import weights_document
 
 #: The steps, in order.
 STEPS = ("audio", "tags", "clip", "exports")
@@ -127,21 +128,21 @@ def _write_livelink(clip: Clip, path: Path, ctx: dict) -> None:
 
 
 def _write_glb(clip: Clip, path: Path, ctx: dict) -> None:
-    # our head gets the exact keys, a user's avatar the retargeted weights (as `lipsync export`)
-    summary = export_to_character([(ctx.get("name", clip.method), clip)], ctx["character"], path,
+    # our head gets the exact keys, a user's avatar the retargeted weights; ``clips``: several
+    # (name, clip) animations in one file, as `lipsync export` writes them
+    clips = ctx.get("clips") or [(ctx.get("name", clip.method), clip)]
+    summary = export_to_character(clips, ctx["character"], path,
                                   retarget=ctx.get("retarget"), fps=ctx.get("fps", 60.0),
                                   audio=ctx.get("audio_name"))
     ctx["summary"] = summary
 
 
 def _write_weights(clip: Clip, path: Path, ctx: dict) -> None:
-    from stimuli.avatars.weights import weights_document  # off start-up: 290 ms (pyrender's GL)
-
     write_json(path, weights_document(clip, ctx["face"]))
 
 
 def _write_mp4(clip: Clip, path: Path, ctx: dict) -> None:
-    from stimuli.video import parse_size, render_video  # off start-up: 45 ms (the renderer)
+    from stimuli.video import parse_size, render_video  # off start-up: 46 ms
 
     size = parse_size(ctx["size"]) if isinstance(ctx["size"], str) else ctx["size"]
     render_video(clip, ctx["wav"], path, size, ctx.get("video_fps", 30.0), msaa=ctx.get("msaa", 0),
@@ -149,7 +150,7 @@ def _write_mp4(clip: Clip, path: Path, ctx: dict) -> None:
 
 
 def _write_plot(clip: Clip, path: Path, ctx: dict) -> None:
-    from lipsync_core.plot import figure_png, plot_curves  # off start-up: 750 ms (matplotlib)
+    from lipsync_core.plot import figure_png, plot_curves  # off start-up: 578 ms (matplotlib)
 
     write_atomic(path, figure_png(plot_curves([clip], ctx["tags"], ctx["visemes"]), **(
         {"dpi": ctx["dpi"]} if "dpi" in ctx else {})))

@@ -16,7 +16,7 @@ SUFFIXES = (".glb", ".vrm")
 def check_character(spec: dict, base: Path, src: str) -> None:
     """Raise InputError (naming the spec and its key) unless the spec's character and retarget,
     if given, are an avatar the set can play and render, and a table that drives it."""
-    from stimuli.avatars.face import choose_retarget
+    from stimuli.avatars.face import choose_retarget  # off start-up: 154 ms
     from stimuli.avatars.reading import avatar_meshes, check_decodable, read_avatar
 
     for key in ("retarget", "convention"):
@@ -43,7 +43,7 @@ def check_character(spec: dict, base: Path, src: str) -> None:
             table = spec["retarget"]
             if not isinstance(table, str) or not (base / table).is_file():
                 raise InputError(f"retarget table not found: {table!r}", src, "retarget")
-            from stimuli.avatars.retarget import load_table
+            from stimuli.avatars.retarget import load_table  # off start-up: 222 ms
 
             load_table(base / table)
         else:
@@ -58,14 +58,14 @@ def check_character(spec: dict, base: Path, src: str) -> None:
 
 def retarget_of(spec: dict, base: Path):
     """The spec's retarget table, or its ``convention``'s name, or None (the avatar's best)."""
-    from stimuli.avatars.retarget import load_table
+    from stimuli.avatars.retarget import load_table  # off start-up: 218 ms
 
     return load_table(base / spec["retarget"]) if "retarget" in spec else spec.get("convention")
 
 
 def manifest_entry(spec: dict, base: Path, copied: Path, face, sha256_file) -> dict:
     """The manifest's ``character``: source file and hash, convention, retarget, placement."""
-    from stimuli.avatars.render import placement
+    from stimuli.avatars.render import placement  # off start-up: 219 ms
     from stimuli.avatars.weights import FPS
 
     table = spec.get("retarget")

@@ -24,6 +24,7 @@ from lipsync_core.tags import build_track
 from lipsync_core.visemes import VisemeSet, default_visemes
 from stimuli.avatars.weights import weights_at
 from stimuli.character import Character, build_character, expression_target_weights
+from stimuli.render import FaceRenderer, camera
 
 
 def parse_size(text: str, source: str = "--size") -> tuple[int, int]:
@@ -173,8 +174,6 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     file, then rename)."""
     import imageio_ffmpeg
 
-    from stimuli.render import FaceRenderer, camera
-
     try:
         cam = camera(view)
     except KeyError as e:
@@ -187,7 +186,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     character = character or build_character()
     tile_w = width // 2 if compare is not None else width
     if avatar is not None:
-        from stimuli.avatars.render import AvatarRenderer, framing_note
+        from stimuli.avatars.render import AvatarRenderer, framing_note  # off start-up: 16 ms
 
         r = AvatarRenderer(avatar, tile_w, height, retarget=retarget, view=view)
         if notes is not None and (note := framing_note(r.mouth_extent, view)):
@@ -210,7 +209,7 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
         if morphs is not None:
             if avatar is None or compare is not None:
                 raise ValueError("morphs plays one clip on an avatar")
-            from stimuli.avatars.render import MorphFrame
+            from stimuli.avatars.render import MorphFrame  # off start-up: 16 ms
 
             weights = (MorphFrame(weights_at(morphs, k / fps)) for k in range(n))
         else:
@@ -260,8 +259,6 @@ def visemes_sheet(visemes: VisemeSet | None = None, tile: tuple[int, int] = (320
     """A labelled contact sheet of every viseme's baseline (full) pose, as an RGB array; with
     ``side`` each front view has a three-quarter close-up of the mouth beside it (protrusion,
     the lower lip under the teeth, the tongue)."""
-    from stimuli.render import FaceRenderer, camera
-
     visemes = visemes or default_visemes()
     character = character or build_character()
     views = [FaceRenderer(character, tile[0], tile[1], **camera("mouth"))]

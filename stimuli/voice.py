@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from lipsync_core.errors import InputError
 from lipsync_core.speech import festival
+from lipsync_core.speech.espeak import version
 
 ENGINES = ("espeak", "festival")
 #: Settings each engine takes, with their defaults (rate, Hz, applies to both).
@@ -63,8 +64,6 @@ def _unavailable(engine: str, name: str) -> tuple[str, str] | None:
     """Why ``engine`` cannot speak with voice ``name`` here, and the spec key at fault
     (``engine`` when the engine is missing, ``ENGINE.name`` when the voice is), or None."""
     if engine == "espeak":
-        from lipsync_core.speech.espeak import version
-
         try:
             version()
         except Exception as e:  # noqa: BLE001 - any failure to load the library is "unavailable"
@@ -88,8 +87,6 @@ def _unavailable(engine: str, name: str) -> tuple[str, str] | None:
 
 def _versions(engine: str, name: str) -> dict:
     if engine == "espeak":
-        from lipsync_core.speech.espeak import version
-
         return {"espeak-ng": version()}
 
     return {"festival": festival.version(), "voice": festival.voice_version(name)}

@@ -111,7 +111,7 @@ def solve_payload(track, visemes: VisemeSet, methods: list[str], max_velocity: f
             "limited": velocity_limited(clip, max_velocity) if max_velocity else [],
         }
         if face is not None:
-            from stimuli.avatars.weights import weights_document
+            from stimuli.avatars.weights import weights_document  # off start-up: 56 ms
 
             out[m]["weights"] = weights_document(clip, face)
     return {"methods": out}
@@ -129,7 +129,7 @@ def _avatar(character, retarget, convention=None) -> tuple[object, dict]:
         if convention is not None:
             raise InputError("--convention needs --character (the avatar it drives)", "--convention")
         return None, {"kind": "head"}
-    from stimuli.avatars.face import AvatarFace
+    from stimuli.avatars.face import AvatarFace  # off start-up: 49 ms
     from stimuli.avatars.render import placement
     from stimuli.avatars.retarget import load_table
 
@@ -190,7 +190,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
     def rig_table() -> dict:
         """How a clip drives our head: the blendshapes each signed rig parameter drives (the
         client splits curves), the face channels' targets, the channels that turn nodes."""
-        from stimuli.character import client_rig
+        from stimuli.character import client_rig  # off start-up: 28 ms
 
         return client_rig()
 
@@ -198,7 +198,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
         """--character, or `lipsync character`'s head, made once into the cache folder."""
         path = Path(character) if character else cache / "character.glb"
         if not path.exists():
-            from stimuli.export import write_character
+            from stimuli.export import write_character  # off start-up: 27 ms
 
             write_character(path)
         return path
@@ -235,7 +235,7 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
 
     @app.post("/api/edit/autotag")
     def autotag(a: AutoTag) -> dict:
-        from lipsync_core.speech.align import align_file
+        from lipsync_core.speech.align import align_file  # off start-up: 40 ms
 
         result = align_file(audio, a.text, None, visemes)
         return {"tags": result.tags.to_json(), "oov": result.oov}
@@ -251,19 +251,19 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
         if e.kind == "clip":
             write_clip(out, clip)
         elif e.kind == "glb" and face is not None:  # the user's file with the clip added
-            from stimuli.avatars.export import export_to_avatar
+            from stimuli.avatars.export import export_to_avatar  # off start-up: 39 ms
 
             export_to_avatar([(e.method, clip)], character, out, face.retarget)
         elif e.kind == "glb":
-            from stimuli.export import export_clips
+            from stimuli.export import export_clips  # off start-up: 22 ms
 
             export_clips([clip], character_glb(), out, audio=audio.name)
         elif face is not None:
-            from stimuli.video import render_video
+            from stimuli.video import render_video  # off start-up: 62 ms
 
             render_video(clip, audio, out, avatar=character, retarget=face.retarget)
         else:
-            from stimuli.video import render_video
+            from stimuli.video import render_video  # off start-up: 62 ms
 
             render_video(clip, audio, out)
         return {"written": str(out)}

@@ -131,7 +131,7 @@ def paused(e: StorageError) -> JSONResponse:
 
 def load_stimuli(folder: Path) -> tuple[list[tuple[str, str]], dict, str]:
     """Conditions, the manifest and its hash, after checking every file against the manifest."""
-    from stimuli.build import check_set
+    from stimuli.build import check_set  # off start-up: 58 ms
 
     problems = check_set(folder)
     if problems:
@@ -277,7 +277,7 @@ def create_app(
     def rig_table() -> dict:
         """How a clip drives our head: the blendshapes each signed rig parameter drives (the
         client splits curves), the face channels' targets, the channels that turn nodes."""
-        from stimuli.character import client_rig
+        from stimuli.character import client_rig  # off start-up: 16 ms
 
         return client_rig()
 
@@ -314,7 +314,7 @@ def create_app(
     def export() -> Response:
         import tempfile
 
-        from study_app.export import write_export
+        from study_app.export import write_export  # off start-up: 209 ms
 
         with tempfile.TemporaryDirectory() as tmp:
             write_export(study, tmp)

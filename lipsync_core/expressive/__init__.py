@@ -39,7 +39,7 @@ def animate_expressive(tags, method: str = "constraint", visemes=None, options=N
     (and, with ``audio`` at ``sample_rate``, from the voice), then the expression channels.
     ``listener``: gaze target (yaw, pitch degrees; `look_at_angles`). The clip's
     ``meta.expressive`` says what the layer did."""
-    from lipsync_core.expressive.motion import expression_curves
+    from lipsync_core.expressive.motion import expression_curves  # off start-up: 44 ms
     from lipsync_core.methods import animate
 
     st = get_style(style)

@@ -88,7 +88,7 @@ def _lerp(pair, x: float) -> float:
 
 
 def _contact_spans(tags) -> list[tuple[float, float]]:
-    from lipsync_core.intervals import sound_interval
+    from lipsync_core.intervals import sound_interval  # off start-up: 36 ms
 
     return [sound_interval(tags, i) for i, t in enumerate(tags.tags) if t.viseme in CONTACT_VISEMES]
 

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lipsync_core.visemes import default_visemes, phoneme_classes
+
 #: Analysis step and loudness window (s).
 STEP = 0.01
 WINDOW = 0.03
@@ -119,8 +121,6 @@ def phrases(tags, rest: str = "sil") -> list[tuple[float, float]]:
 
 def nuclei(tags, prosody: Prosody, visemes=None) -> list[Nucleus]:
     """Every vowel tag's nucleus with its loudness and pitch, phrase and accent."""
-    from lipsync_core.visemes import default_visemes, phoneme_classes
-
     visemes = visemes or default_visemes()
     vowels = set(phoneme_classes()["vowel"])
     vowel_visemes = {v for v, vis in visemes.visemes.items()

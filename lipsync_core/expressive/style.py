@@ -63,7 +63,7 @@ def with_effort(tags, style: Style, nuclei=None):
     when ``nuclei`` (from `prosody.nuclei`) are given, from its syllable's loudness (the jaw)
     and loudness and pitch (the lips): a consonant takes the effort of the nearest nucleus. A
     style whose every effort comes out 0 leaves the tags as they are (neutral: today's clip)."""
-    from lipsync_core.tags import TagTrack
+    from lipsync_core.tags import TagTrack  # off start-up: 26 ms
 
     n = len(tags.tags)
     jaw = np.full(n, style.jaw)

@@ -24,7 +24,7 @@ METHODS = ("constraint", "baseline", "dominance")
 def _solvers() -> dict:
     # imported when a clip is solved, not when a command starts (~30 ms of a one-line command
     # that solves nothing, e.g. `lipsync align`)
-    from lipsync_core.methods.baseline import solve_baseline
+    from lipsync_core.methods.baseline import solve_baseline  # off start-up: 40 ms
     from lipsync_core.methods.constraint import solve_constraint
     from lipsync_core.methods.dominance import solve_dominance
 

@@ -146,7 +146,7 @@ def align_dtw(samples: np.ndarray, sample_rate: int, text: str, voice: str,
     ``voice``'s language (see the module). A ``ratio`` over ``max_ratio``, or a rival language
     that fits better, raises InputError (the transcript, or its language, does not fit the
     recording) unless ``force``."""
-    from lipsync_core.speech.audio import empty_above
+    from lipsync_core.speech.audio import empty_above  # off start-up: 35 ms
     from lipsync_core.speech.tts import say
 
     speech = say(text, voice=voice, sample_rate=sample_rate, visemes=visemes)

@@ -88,7 +88,7 @@ def _character(job: Job, tmp: Path) -> Path:
     if job.character:
         return Path(job.character)
     if "path" not in _CHARACTER:
-        from stimuli.export import write_character
+        from stimuli.export import write_character  # off start-up: 21 ms
 
         folder = tempfile.mkdtemp(prefix="lipsync-batch-character-")
         # 4 MB per worker and batch run, left in the temp folder until the machine is wiped

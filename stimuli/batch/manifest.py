@@ -120,7 +120,7 @@ def _pronunciations(value, defaults: Path) -> dict[str, str] | None:
     """``[batch] dict``'s pronunciations (a CMU-format file, relative to the defaults file)."""
     if value is None:
         return None
-    from lipsync_core.speech.align import parse_dictionary
+    from lipsync_core.speech.align import parse_dictionary  # off start-up: 20 ms
 
     if not isinstance(value, str) or not value.strip():
         raise InputError(f"expected the path of a pronunciations file, got {value!r}", str(defaults),
