@@ -25,6 +25,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+from confidence import CONDITIONS, ESPEAK_VARIANTS, MORE_CONDITIONS, degrade, measure, print_roc
+from natural_timing import print_timing, timing_rows
 from scratch import scratch_dir
 from sentences import SHORT, TEXT, sentences
 
@@ -72,8 +74,6 @@ def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: 
     """No transcript: our phone recognizer against Rhubarb's phonetic one on the same audio,
     each voice (and, with ``variants``, espeak-ng's other speeds and pitches) under each of
     ``conditions`` (`confidence.CONDITIONS`, `confidence.MORE_CONDITIONS`)."""
-    from confidence import ESPEAK_VARIANTS
-
     speakers = [(label, {"voice": name, "engine": engine}) for label, engine, name in voices]
     if variants:
         speakers += [(label, kw) for label, kw in ESPEAK_VARIANTS.items() if kw]
@@ -96,8 +96,6 @@ def phonetic(texts: list[str], voices: list[tuple[str, str, str | None]], peer: 
 def _phonetic_rates(spoken: list, condition: str, peer: bool, tmp: Path, label: str):
     """`cue_rates` of ours and (with ``peer``) Rhubarb's over the ``spoken`` lines under
     ``condition``, and our real-time factor."""
-    from confidence import degrade
-
     ours, theirs, secs, audio_s = ([], [], []), ([], [], []), 0.0, 0.0
     for i, sp in enumerate(spoken):
         x = degrade(sp.audio / 32768.0, sp.sample_rate, condition, i)
@@ -174,8 +172,6 @@ def main() -> int:
         command_time()
         return 0
     if args.roc:
-        from confidence import CONDITIONS, measure, print_roc
-
         conditions = _conditions(ap, args.conditions or ",".join(CONDITIONS))
         lines = Path(args.lines) if args.lines else SHORT if args.short else None
         limit = args.limit or (None if lines else 12)  # the short lines are few
@@ -190,8 +186,6 @@ def main() -> int:
     texts = sentences()[: args.limit]
     peer = not args.no_peer and RHUBARB.exists()
     if args.natural:
-        from confidence import CONDITIONS
-        from natural_timing import print_timing, timing_rows
 
         print_timing(timing_rows(_conditions(ap, args.conditions or ",".join(CONDITIONS)),
                                  (lambda w, t, d: run_rhubarb(w, t, d)[0]) if peer else None))
@@ -229,8 +223,6 @@ def main() -> int:
 
 def _conditions(ap: argparse.ArgumentParser, spec: str) -> tuple[str, ...]:
     """``--conditions``' list, each one `confidence.degrade` knows (else a usage error)."""
-    from confidence import CONDITIONS, MORE_CONDITIONS
-
     conditions = tuple(spec.split(","))
     if unknown := [c for c in conditions if c not in CONDITIONS + MORE_CONDITIONS]:
         ap.error(f"--conditions: unknown {', '.join(unknown)} (expected some of "

@@ -17,6 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
+from avatar import big_avatar  # noqa: E402
 from study_driver import answer_for  # noqa: E402
 from study_server import TOKEN, Server  # noqa: E402
 
@@ -66,8 +67,6 @@ def main() -> int:
         if args.avatar:
             avatar = Path(args.avatar)
             if args.avatar == "big":
-                from avatar import big_avatar
-
                 avatar = tmp / "avatar.glb"
                 big_avatar(avatar)
             print(f"\nthe avatar {avatar.name} ({avatar.stat().st_size / 1e6:.1f} MB):", flush=True)

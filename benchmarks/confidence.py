@@ -26,6 +26,7 @@ import sys
 from collections.abc import Iterator
 
 import numpy as np
+from natural_speech import clips
 
 from lipsync_core.errors import InputError
 from lipsync_core.speech.accuracy import add_noise
@@ -149,7 +150,6 @@ def voices(texts: list[str], natural: bool = True, first: int = 0,
     if not natural:
         return
     try:
-        from natural_speech import clips
         for i, c in enumerate(clips(held_out=None if held_out else False)):
             yield "natural held out" if c.held_out else "natural", i, c.samples, c.rate, c.text
     except OSError as e:

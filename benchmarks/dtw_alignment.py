@@ -28,6 +28,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+from natural_speech import librivox
 
 from lipsync_core.errors import InputError
 from lipsync_core.speech.accuracy import add_noise, match_phones
@@ -72,9 +73,7 @@ def languages(telephone: bool = False) -> list[tuple]:
                 rec = say(text, voice=lang + variant, rate=rate)
                 audio = add_noise(rec.audio / 32768.0, 30.0)
                 if telephone:
-                    from confidence import telephone as line
-
-                    audio = line(audio, rec.sample_rate)
+                    audio = telephone(audio, rec.sample_rate)
                 a = align_dtw(audio, rec.sample_rate, text, lang, force=True)
                 speech += len(audio) / rec.sample_rate
                 errs.append(onset_errors(rec.tags, a.tags))
@@ -109,8 +108,6 @@ def english() -> list[tuple]:
 
 
 def natural() -> tuple | None:
-    from natural_speech import librivox
-
     files = librivox()
     if not files:
         return None

@@ -13,6 +13,8 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+from confidence import case_seed, degrade
+from natural_speech import clips, reference_phones
 from scratch import scratch_dir
 
 from lipsync_core.errors import InputError
@@ -25,8 +27,6 @@ from lipsync_core.speech.tts import Phone
 def timing_rows(conditions: tuple[str, ...], rhubarb=None) -> list[dict]:
     """One row per (recording, condition): phones matched, onset errors (s), P/B/M midpoints in
     our PP tags and (``rhubarb``: a callable (wav, text, tmp) -> closed intervals) in Rhubarb's A."""
-    from confidence import case_seed, degrade
-    from natural_speech import clips, reference_phones
 
     tmp = scratch_dir("lipsync-natural-")
     rows = []

@@ -33,6 +33,9 @@ import numpy as np  # noqa: E402
 from scipy.signal import lfilter  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from natural_speech import librivox  # noqa: E402
+from quality import speak  # noqa: E402
+from sentences import sentences  # noqa: E402
 from solver import best_time, synthetic_phones, to_tags  # noqa: E402
 
 from lipsync_core import jit  # noqa: E402
@@ -170,10 +173,6 @@ def speech_table(limit: int) -> None:
     """The layer (natural style) on synthetic voices, tags from each synthesizer's own times,
     and on the natural recordings `make natural-speech` fetches (LibriVox, read English; tags
     from our forced alignment), one row each."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from quality import speak
-    from sentences import sentences
-
     print("\n| voice | sentences | speech (s) | analysis RTF | blinks/min | blink s | head pitch "
           "range (deg) | nod vs accent r | jaw vs loudness r | layer's jaw vs loudness r |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -186,8 +185,6 @@ def speech_table(limit: int) -> None:
             continue
         tags = tags_from_phones(truth, max(len(audio) / SR, truth[-1].end))
         print(_speech_row(voice, limit, audio, tags))
-    from natural_speech import librivox
-
     for c in librivox():
         tags = align_file(c.path, c.text, None, None, force=True).tags
         print(_speech_row(f"natural {c.name[-4:]}", 1, to_mono(c.samples, c.rate, SR), tags))

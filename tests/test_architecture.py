@@ -220,3 +220,145 @@ def test_render_progress_shows_rate_and_eta_on_a_terminal_and_nothing_in_a_pipe(
                        timeout=300)
     assert r.returncode == 0, r.stderr
     assert re.fullmatch(r"p\.mp4: \d+ frames at 10 fps", r.stderr.strip()), r.stderr  # no bar in a log
+
+
+# --- the import graph between files ------------------------------------------------------------
+
+PACKAGES = PARTS
+SCRIPT_FOLDERS = ("benchmarks", "tests")  # run with their own folder on sys.path: modules by name
+LAZY = re.compile(r"#\s*(off start-up: \d+(\.\d+)? ms|lazy: \S)")
+
+
+def project_modules(root: Path = ROOT) -> dict[str, Path]:
+    """Every project module by its import name: the parts' packages, and the benchmarks' and the
+    tests' scripts by their file names (each folder runs with itself on sys.path)."""
+    found = {}
+    for part in PACKAGES:
+        for p in sorted((root / part).rglob("*.py")):
+            parts = list(p.relative_to(root).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            found[".".join(parts)] = p
+    for folder in SCRIPT_FOLDERS:
+        for p in sorted((root / folder).glob("*.py")):
+            found.setdefault(p.stem, p)
+    return found
+
+
+def import_edges(modules: dict[str, Path]) -> dict[str, dict[str, list[tuple[int, bool]]]]:
+    """module -> the project modules it imports, each with (line, inside a function) per import
+    statement: module-level and function-level imports alike, relative ones resolved."""
+    edges: dict[str, dict[str, list[tuple[int, bool]]]] = {}
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        out: dict[str, list[tuple[int, bool]]] = {}
+
+        def visit(node, in_function: bool, out=out, package=package, name=name):
+            for child in ast.iter_child_nodes(node):
+                inside = in_function or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef)
+                targets = []
+                if isinstance(child, ast.Import):
+                    targets = [a.name for a in child.names]
+                elif isinstance(child, ast.ImportFrom):
+                    base = child.module or ""
+                    if child.level:
+                        up = package.split(".")[:len(package.split(".")) - (child.level - 1)]
+                        base = ".".join(up + ([child.module] if child.module else []))
+                    targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                               for a in child.names]
+                for t in targets:
+                    while t and t not in modules:
+                        t = t.rpartition(".")[0]
+                    if t and t != name:
+                        out.setdefault(t, []).append((child.lineno, in_function))
+                visit(child, inside)
+
+        visit(tree, False)
+        edges[name] = out
+    return edges
+
+
+def import_loops(edges: dict[str, dict]) -> list[list[str]]:
+    """The strongly connected groups of more than one module (Tarjan's algorithm, iterative)."""
+    index, low, on, stack, loops, counter = {}, {}, set(), [], [], [0]
+    for start in edges:
+        if start in index:
+            continue
+        work = [(start, iter(edges[start]))]
+        index[start] = low[start] = counter[0]
+        counter[0] += 1
+        stack.append(start)
+        on.add(start)
+        while work:
+            v, it = work[-1]
+            for w in it:
+                if w not in index:
+                    index[w] = low[w] = counter[0]
+                    counter[0] += 1
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(edges.get(w, {}))))
+                    break
+                if w in on:
+                    low[v] = min(low[v], index[w])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
+                if low[v] == index[v]:
+                    group = []
+                    while True:
+                        w = stack.pop()
+                        on.discard(w)
+                        group.append(w)
+                        if w == v:
+                            break
+                    if len(group) > 1:
+                        loops.append(sorted(group))
+    return loops
+
+
+def test_no_import_loop_between_files():
+    loops = import_loops(import_edges(project_modules()))
+    assert not loops, "files that import each other (at module or function level): " + "; ".join(
+        " <-> ".join(group) for group in loops)
+
+
+def test_the_loop_finder_sees_a_loop_hidden_in_a_function(tmp_path):
+    pkg = tmp_path / "lipsync_core"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from lipsync_core.b import f\n")
+    (pkg / "b.py").write_text("def f():\n    from . import a\n    return a\n")
+    (pkg / "c.py").write_text("import lipsync_core.a\n")
+    for part in PACKAGES[1:]:
+        (tmp_path / part).mkdir()
+    modules = project_modules(tmp_path)
+    edges = import_edges(modules)
+    assert edges["lipsync_core.b"] == {"lipsync_core.a": [(2, True)]}
+    assert import_loops(edges) == [["lipsync_core.a", "lipsync_core.b"]]
+
+
+def test_a_function_level_import_names_its_measured_cost():
+    """Imports sit at the top of their module; one of a project module inside a function says
+    why on its line or just above its group of imports: ``# off start-up: N ms`` (what importing
+    it there would add to its module's import, measured) or ``# lazy: REASON``."""
+    modules = project_modules()
+    offences = []
+    for name, targets in import_edges(modules).items():
+        path = modules[name]
+        if path.parent.name == "tests":
+            continue  # a test imports what it tests where it tests it
+        lines = path.read_text(encoding="utf-8").splitlines()
+        for line_no in sorted({n for uses in targets.values() for n, inside in uses if inside}):
+            i = line_no - 1
+            while i >= 0 and not LAZY.search(lines[i]):
+                above = lines[i - 1].strip() if i else ""
+                if not (above.startswith(("from ", "import ")) or above.endswith((",", "(")) or LAZY.search(above)):
+                    i = -1
+                    break
+                i -= 1
+            if i < 0:
+                offences.append(f"{path.relative_to(ROOT)}:{line_no}")
+    assert not offences, offences
