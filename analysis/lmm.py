@@ -1,6 +1,6 @@
-"""Models a reviewer asks for beside the paired tests: a linear mixed model with participants and
-phrases as crossed random effects (here), and an ordinal (cumulative logit) model of the raw
-responses (`analysis.ordinal`).
+"""The linear mixed model a reviewer asks for beside the paired tests, with participants and
+phrases as crossed random effects (the ordinal model of the raw responses is `analysis.ordinal`;
+`analysis.models` runs both per aspect).
 
 Linear mixed model, per aspect and for the overall rating, on the trial-level ratings in scale
 points (0 .. scale_points - 1; the overall rating is the trial's mean of the seven aspects with

@@ -362,3 +362,53 @@ def test_a_function_level_import_names_its_measured_cost():
             if i < 0:
                 offences.append(f"{path.relative_to(ROOT)}:{line_no}")
     assert not offences, offences
+
+
+# --- the map (docs/architecture.md) ------------------------------------------------------------
+
+ARCHITECTURE = ROOT / "docs" / "architecture.md"
+SUFFIXES = (".py", ".toml", ".js", ".mjs", ".md", ".html")
+
+
+def _map_paragraphs() -> dict[str, list[str]]:
+    """The map's paragraphs by the folder they open with (``**`folder/`**``): the names each
+    lists in backticks."""
+    text = ARCHITECTURE.read_text(encoding="utf-8")
+    section = text[text.index("## The map"):text.index("## Conventions")]
+    out: dict[str, list[str]] = {}
+    for para in section.split("\n\n"):
+        for m in re.finditer(r"\*\*`([\w/]+/)`\*\*", para):
+            names = re.findall(r"`([^`\s]+)`", para[m.end():].split("**`")[0])
+            out[m.group(1)] = names
+    return out
+
+
+def test_every_path_the_architecture_page_names_exists():
+    text = ARCHITECTURE.read_text(encoding="utf-8")
+    missing = []
+    for token in set(re.findall(r"`([\w./-]+)`", text)):
+        rooted = "/" in token and token.split("/")[0] in (*PARTS, "benchmarks", "tests", "docs")
+        if rooted and not (ROOT / token.rstrip("/")).exists():
+            missing.append(token)
+    for folder, names in _map_paragraphs().items():
+        for name in names:
+            plain = name.endswith(SUFFIXES + ("/",)) and "/" not in name.rstrip("/")
+            if plain and not any((ROOT / folder).rglob(name.rstrip("/"))):
+                missing.append(f"{folder}{name}")
+    assert not missing, missing
+
+
+def test_the_map_names_every_package_folder_and_module():
+    paragraphs = _map_paragraphs()
+    folders = {p.parent.relative_to(ROOT).as_posix() + "/" for part in PARTS
+               for p in (ROOT / part).rglob("__init__.py")}
+    assert folders - set(paragraphs) == set(), "package folders missing from the map"
+    unnamed = [f"{folder}{p.name}" for folder in folders for p in sorted((ROOT / folder).glob("*.py"))
+               if p.name != "__init__.py" and p.name not in paragraphs[folder]]
+    assert not unnamed, unnamed
+    web = ROOT / "study_app" / "web"
+    listed = " ".join(paragraphs["study_app/web/"])
+    for sub in ("client", "editor", "shared"):
+        assert f"{sub}/" in listed, sub
+    for p in sorted((web / "shared").glob("*.js")):
+        assert p.name in listed, p.name
