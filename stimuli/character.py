@@ -190,8 +190,18 @@ def _mouth_patch(n_a: int = 96, n_r: int = 14) -> Part:
 
 def build_parts(resolution: int = 1) -> list[Part]:
     """All parts of the character at rest (``resolution`` scales the head grid)."""
+    parts = [*_skin(resolution), *_neck(), *_lips(), *_cavity(), *_teeth(), *_tongue(), *_eyes(), *_nose(),
+             *_ears(), *_hair()]
+    for part in parts:
+        _compact(part)
+        _orient(part)
+    return parts
+
+
+def _skin(resolution: int) -> list[Part]:
+    """The skin: a lat-long sphere shaped by the head's radius, the mouth's opening cut out and
+    filled by the mouth patch that follows the lips."""
     parts = []
-    # Skin: a lat-long sphere shaped by _head_radius, with the mouth opening cut out.
     rows, cols = 96 * resolution, 128 * resolution
     th = np.linspace(0.02, np.pi - 0.35, rows)
     ph = np.linspace(-np.pi, np.pi, cols, endpoint=False)
@@ -215,16 +225,24 @@ def build_parts(resolution: int = 1) -> list[Part]:
     )
     parts.append(Part("skin", v, f[~(hole | patch_hole)], "skin"))
     parts.append(_mouth_patch())
+    return parts
 
-    # Neck.
+
+def _neck() -> list[Part]:
+    """The neck: a tapered tube under the head."""
+    parts = []
     a = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     ys = np.linspace(-0.07, -0.16, 8)
     yy, aa = np.meshgrid(ys, a, indexing="ij")
     rn = 0.043 + 0.004 * (yy + 0.07) / -0.09
     nv = np.stack([rn * np.sin(aa), yy, rn * np.cos(aa) - 0.012], -1).reshape(-1, 3)
     parts.append(Part("neck", nv, _grid_faces(len(ys), len(a))[:, ::-1], "skin", role="fixed"))
+    return parts
 
-    # Lips: a tube around the mouth opening following the face surface.
+
+def _lips() -> list[Part]:
+    """The lips: a tube around the mouth opening following the face surface."""
+    parts = []
     n_a, n_c = 96, 16
     al = np.linspace(0, 2 * np.pi, n_a, endpoint=False)
     off, thick = _lip_shape(al)
@@ -244,12 +262,20 @@ def build_parts(resolution: int = 1) -> list[Part]:
     ).reshape(-1, 3)
     share = _smoothstep(0.12, -0.12, np.sin(al))[A].reshape(-1)
     parts.append(Part("lips", lv, _grid_faces(n_a, n_c)[:, ::-1], "lips", role="lips", lower_share=share))
+    return parts
 
-    # Mouth cavity: the inside of an ellipsoid behind the lips.
+
+def _cavity() -> list[Part]:
+    """The mouth cavity: the inside of an ellipsoid behind the lips."""
+    parts = []
     cv, cf = _ellipsoid((0, MOUTH_Y - 0.006, 0.046), (0.033, 0.021, 0.031), 24, 32, inside=True)
     parts.append(Part("cavity", cv, cf, "cavity"))
+    return parts
 
-    # Teeth: curved slabs along the dental arch.
+
+def _teeth() -> list[Part]:
+    """The upper and lower teeth: curved slabs along the dental arch."""
+    parts = []
     for name, y0, y1, role in (
         ("upper_teeth", MOUTH_Y + 0.007, MOUTH_Y - 0.0025, "upper_teeth"),
         ("lower_teeth", MOUTH_Y - 0.0035, MOUTH_Y - 0.0115, "lower_teeth"),
@@ -264,12 +290,20 @@ def build_parts(resolution: int = 1) -> list[Part]:
         tv = np.stack(ring, axis=1).reshape(-1, 3)  # 28 x 4
         tf = _grid_faces(len(b), 4)[:, ::-1]
         parts.append(Part(name, tv, tf, "teeth", role=role))
+    return parts
 
-    # Tongue.
+
+def _tongue() -> list[Part]:
+    """The tongue: an ellipsoid behind the lower teeth."""
+    parts = []
     tv, tf = _ellipsoid((0, MOUTH_Y - 0.0105, TONGUE_TIP_Z - 0.022), (0.016, 0.0055, 0.022), 16, 24)
     parts.append(Part("tongue", tv, tf, "tongue", role="tongue"))
+    return parts
 
-    # Eyes, lids, brows.
+
+def _eyes() -> list[Part]:
+    """Each eye (sclera and iris), its upper lid and its brow."""
+    parts = []
     for s, c in zip((1, -1), EYES, strict=True):
         # The grid's pole looks forward, so the iris's edge runs along a ring of the grid: a
         # circle, not a staircase of faces.
@@ -318,29 +352,38 @@ def build_parts(resolution: int = 1) -> list[Part]:
                 role="fixed",
             )
         )
+    return parts
 
-    # Nose: an elongated ellipsoid set into the face.
+
+def _nose() -> list[Part]:
+    """The nose: an elongated ellipsoid set into the face."""
+    parts = []
     nz = _face_z(0, -0.002)
     nv, nf = _ellipsoid((0, -0.004, nz - 0.004), (0.0105, 0.021, 0.016), 20, 28)
     tipw = np.exp(-(((nv[:, 1] + 0.016) / 0.012) ** 2))
     nv[:, 2] += 0.005 * tipw
     nv[:, 0] *= 1 + 0.35 * tipw
     parts.append(Part("nose", nv, nf, "skin", role="fixed"))
+    return parts
 
-    # Ears.
+
+def _ears() -> list[Part]:
+    """The ears."""
+    parts = []
     for s in (1, -1):
         ev, ef = _ellipsoid((s * 0.073, 0.005, -0.005), (0.006, 0.022, 0.013), 14, 20)
         parts.append(Part(f"ear_{'l' if s > 0 else 'r'}", ev, ef, "skin", role="fixed"))
+    return parts
 
-    # Hair: a cap over the top and back.
+
+def _hair() -> list[Part]:
+    """The hair: a cap over the top and back."""
+    parts = []
     hv, hf = _ellipsoid((0, 0.006, -0.006), (0.079, 0.105, 0.094), 30, 48)
     keep = (hv[hf].mean(axis=1)[:, 1] > 0.066) | (
         (hv[hf].mean(axis=1)[:, 2] < -0.02) & (hv[hf].mean(axis=1)[:, 1] > -0.03)
     )
     parts.append(Part("hair", hv, hf[keep], "hair", role="fixed"))
-    for part in parts:
-        _compact(part)
-        _orient(part)
     return parts
 
 
@@ -430,6 +473,22 @@ def target_deltas(part: Part) -> dict[str, np.ndarray]:
     w = _weights(v, part.role, part.lower_share)
     zero = np.zeros_like(v)
     d = {name: zero.copy() for name in TARGETS}
+    _mouth_deltas(d, part, w)
+    if part.role == "tongue":
+        _tongue_deltas(d, v)
+    if part.role == "lid":
+        c = EYES[0] if part.side > 0 else EYES[1]
+        d["blink"] = (v - c) @ _rot_x(BLINK_ANGLE).T + c - v
+    if part.role == "face":
+        _cheek_deltas(d, v)
+    if part.name.startswith("brow_"):
+        _brow_deltas(d, v)
+    return d
+
+
+def _mouth_deltas(d: dict[str, np.ndarray], part: Part, w: dict[str, np.ndarray]) -> None:
+    """The jaw's and the lips' targets of a part, into ``d``, by its vertices' weights ``w``."""
+    v = part.vertices
     sx = np.sign(v[:, 0])
     jaw_open = _jaw_rotation(v, JAW_ANGLE) * w["jaw"][:, None]
     d["jaw_down"] = jaw_open
@@ -474,44 +533,48 @@ def target_deltas(part: Part) -> dict[str, np.ndarray]:
     d["upper_lip_in"][:, 2] = -0.005 * upper_lip
     d["upper_lip_out"][:, 1] = 0.001 * upper_lip
     d["upper_lip_out"][:, 2] = 0.006 * upper_lip
-    if part.role == "tongue":
-        # The front third curls up and forward, the tip most: at the dentals' and alveolars'
-        # weights (0.55-0.7) with their slight jaw drop, the tip rises into the gap between the
-        # teeth, at the upper incisors' edge, where it shows through parted lips.
-        tip = _smoothstep(TONGUE_TIP_Z - 0.024, TONGUE_TIP_Z, v[:, 2]) ** 1.5
-        d["tongue_up"][:, 1] = 0.016 * tip
-        d["tongue_up"][:, 2] = 0.006 * tip
-        d["tongue_up"][:, 0] = -0.3 * v[:, 0] * tip  # a narrower, pointed tip
-        d["tongue_down"][:, 1] = -0.004 * (0.4 + 0.6 * tip)
-    if part.role == "lid":
-        c = EYES[0] if part.side > 0 else EYES[1]
-        d["blink"] = (v - c) @ _rot_x(BLINK_ANGLE).T + c - v
-    if part.role == "face":
-        # The cheeks: a squint lifts the skin under the eyes (a felt smile), a puff pushes the
-        # cheeks out beside the mouth. Both keep off the lips and the lids.
-        ax = np.abs(v[:, 0])
-        front = _smoothstep(0.0, 0.05, v[:, 2])
-        squint = np.exp(-(((ax - 0.036) / 0.015) ** 2) - ((v[:, 1] + 0.004) / 0.013) ** 2) * front
-        d["cheek_squint"][:, 1] = 0.005 * squint
-        d["cheek_squint"][:, 2] = 0.002 * squint
-        # (held off the lip corners: moving the skin there would open a gap beside the lips)
-        puff = (np.exp(-(((ax - 0.048) / 0.016) ** 2) - ((v[:, 1] - MOUTH_Y - 0.008) / 0.02) ** 2)
-                * front * _smoothstep(0.026, 0.04, ax))
-        d["cheek_puff"][:, 0] = 0.006 * puff * sx
-        d["cheek_puff"][:, 2] = 0.003 * puff
-    if part.name.startswith("brow_"):
-        # along the brow from its inner end (nearest the midline) to its outer end
-        ax = np.abs(v[:, 0])
-        outer = (ax - ax.min()) / max(float(np.ptp(ax)), 1e-9)
-        inner = 1.0 - outer
-        for name, dy, dx in (("brow_inner_up", 0.0045 * (0.25 + 0.75 * inner), 0.0),
-                             ("brow_outer_up", 0.0045 * (0.25 + 0.75 * outer), 0.0),
-                             ("brow_down", -0.0035 * np.ones(len(v)), -0.0025 * inner * sx)):
-            d[name][:, 1] = dy
-            d[name][:, 0] = dx
-            # stay on the forehead: follow the face's depth at the new place
-            d[name][:, 2] = _face_z(v[:, 0] + dx, v[:, 1] + dy) - _face_z(v[:, 0], v[:, 1])
-    return d
+
+
+def _tongue_deltas(d: dict[str, np.ndarray], v: np.ndarray) -> None:
+    # The front third curls up and forward, the tip most: at the dentals' and alveolars'
+    # weights (0.55-0.7) with their slight jaw drop, the tip rises into the gap between the
+    # teeth, at the upper incisors' edge, where it shows through parted lips.
+    tip = _smoothstep(TONGUE_TIP_Z - 0.024, TONGUE_TIP_Z, v[:, 2]) ** 1.5
+    d["tongue_up"][:, 1] = 0.016 * tip
+    d["tongue_up"][:, 2] = 0.006 * tip
+    d["tongue_up"][:, 0] = -0.3 * v[:, 0] * tip  # a narrower, pointed tip
+    d["tongue_down"][:, 1] = -0.004 * (0.4 + 0.6 * tip)
+
+
+def _cheek_deltas(d: dict[str, np.ndarray], v: np.ndarray) -> None:
+    sx = np.sign(v[:, 0])
+    # The cheeks: a squint lifts the skin under the eyes (a felt smile), a puff pushes the
+    # cheeks out beside the mouth. Both keep off the lips and the lids.
+    ax = np.abs(v[:, 0])
+    front = _smoothstep(0.0, 0.05, v[:, 2])
+    squint = np.exp(-(((ax - 0.036) / 0.015) ** 2) - ((v[:, 1] + 0.004) / 0.013) ** 2) * front
+    d["cheek_squint"][:, 1] = 0.005 * squint
+    d["cheek_squint"][:, 2] = 0.002 * squint
+    # (held off the lip corners: moving the skin there would open a gap beside the lips)
+    puff = (np.exp(-(((ax - 0.048) / 0.016) ** 2) - ((v[:, 1] - MOUTH_Y - 0.008) / 0.02) ** 2)
+            * front * _smoothstep(0.026, 0.04, ax))
+    d["cheek_puff"][:, 0] = 0.006 * puff * sx
+    d["cheek_puff"][:, 2] = 0.003 * puff
+
+
+def _brow_deltas(d: dict[str, np.ndarray], v: np.ndarray) -> None:
+    sx = np.sign(v[:, 0])
+    # along the brow from its inner end (nearest the midline) to its outer end
+    ax = np.abs(v[:, 0])
+    outer = (ax - ax.min()) / max(float(np.ptp(ax)), 1e-9)
+    inner = 1.0 - outer
+    for name, dy, dx in (("brow_inner_up", 0.0045 * (0.25 + 0.75 * inner), 0.0),
+                         ("brow_outer_up", 0.0045 * (0.25 + 0.75 * outer), 0.0),
+                         ("brow_down", -0.0035 * np.ones(len(v)), -0.0025 * inner * sx)):
+        d[name][:, 1] = dy
+        d[name][:, 0] = dx
+        # stay on the forehead: follow the face's depth at the new place
+        d[name][:, 2] = _face_z(v[:, 0] + dx, v[:, 1] + dy) - _face_z(v[:, 0], v[:, 1])
 
 
 def normal_sums(v: np.ndarray, f: np.ndarray) -> np.ndarray:

@@ -146,7 +146,7 @@ def _write_mp4(clip: Clip, path: Path, ctx: dict) -> None:
 
     size = parse_size(ctx["size"]) if isinstance(ctx["size"], str) else ctx["size"]
     render_video(clip, ctx["wav"], path, size, ctx.get("video_fps", 30.0), msaa=ctx.get("msaa", 0),
-                 avatar=ctx.get("avatar"), morphs=ctx.get("morphs"))
+                 avatar=ctx.get("avatar"), retarget=ctx.get("retarget"), morphs=ctx.get("morphs"))
 
 
 def _write_plot(clip: Clip, path: Path, ctx: dict) -> None:

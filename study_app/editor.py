@@ -20,7 +20,6 @@ from fastapi import FastAPI, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
-from lipsync_core.clip import write_clip
 from lipsync_core.constraint_checks import check_constraints
 from lipsync_core.curves import segment_peak_speed
 from lipsync_core.errors import InputError
@@ -139,52 +138,111 @@ def _avatar(character, retarget, convention=None) -> tuple[object, dict]:
     return face, {"kind": "avatar", "convention": face.kind, "placement": placement(face)}
 
 
+class EditSession:
+    """One `lipsync edit` session: the recording, the tags file it edits, the viseme set, and
+    the character the preview shows (our head, or the user's avatar as ``face``)."""
+
+    def __init__(self, audio: Path, tags_path: Path, text: str | None, visemes: VisemeSet,
+                 character: str | Path | None, cache: Path, face, face_info: dict):
+        self.audio, self.tags_path, self.text, self.visemes = audio, tags_path, text, visemes
+        self.character, self.cache, self.face, self.face_info = character, cache, face, face_info
+        self.samples, self.sr = read_audio(audio)
+        self.duration = len(self.samples) / self.sr
+
+    @functools.cached_property
+    def voice(self) -> tuple[np.ndarray, int]:
+        """The recording as the expressive layer reads it (loudness and pitch), made on its first
+        use: resampling other rates imports scipy.signal (~1 s), which no plain edit needs."""
+        return to_mono(self.samples, self.sr, 16000), 16000
+
+    def state(self) -> dict:
+        state = {"audio": self.audio.name, "duration": self.duration, "tags_path": str(self.tags_path),
+                 "text": self.text or "", "visemes": list(self.visemes.visemes), "methods": list(METHODS),
+                 "tags": None, "error": None, "styles": list(style_names())}
+        if self.tags_path.exists():
+            try:
+                state["tags"] = read_tags(self.tags_path, self.visemes).to_json()
+            except InputError as e:  # shown on the page, not a blank one
+                state["error"] = str(e)
+        return state
+
+    def character_glb(self) -> Path:
+        """--character, or `lipsync character`'s head, made once into the cache folder."""
+        path = Path(self.character) if self.character else self.cache / "character.glb"
+        if not path.exists():
+            from stimuli.export import write_character  # off start-up: 27 ms
+
+            write_character(path)
+        return path
+
+    def parse(self, doc: dict):
+        return parse_tags_json(doc, "the edited tags", self.visemes)
+
+    def save(self, doc: dict) -> dict:
+        track = self.parse(doc)
+        tags_path = self.tags_path
+        backup = tags_path.with_name(tags_path.name.removesuffix(".json") + ".bak.json")
+        if tags_path.exists():
+            shutil.copy2(tags_path, backup)
+        write_tags(tags_path, track)
+        return {"saved": str(tags_path), "backup": str(backup) if backup.exists() else None,
+                "tags": len(track.tags)}
+
+    def export(self, e: Export) -> Path:
+        """The edited line's clip, glb or video beside its tags file (`stimuli.pipeline`'s
+        exports, as `lipsync animate`, `export` and `render` write them)."""
+        from stimuli.pipeline import EXPORTS, export  # off start-up: 91 ms
+
+        track = self.parse(e.tags)
+        opts = SolverOptions(max_velocity=e.max_velocity or math.inf, velocity_mode=e.velocity_mode)
+        clip = layered_clip(track, e.method, self.visemes, opts, e, self.voice if e.expressive else None)
+        stem = self.tags_path.name.removesuffix(".json").removesuffix(".tags")
+        out = self.tags_path.with_name(f"{stem}.{e.method}{EXPORTS[e.kind].suffix}")
+        retarget = self.face.retarget if self.face is not None else None
+        # a user's file with the clip added, or our head with the recording named
+        character = self.character if self.face is not None else (
+            self.character_glb() if e.kind == "glb" else None)
+        export(e.kind, clip, out, name=e.method, character=character, retarget=retarget,
+               audio_name=self.audio.name, wav=self.audio, size=(1280, 720),
+               avatar=self.character if self.face is not None else None)
+        return out
+
+
 def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None = None,
                       visemes_path: str | Path | None = None, character: str | Path | None = None,
                       cache: str | Path | None = None, retarget: str | Path | None = None,
                       convention: str | None = None) -> FastAPI:
+    """`lipsync edit`'s app for the recording ``audio`` and the tags file it edits."""
     audio, tags_path = Path(audio), Path(tags_path)
     if not audio.is_file():
         raise InputError("no such audio file", str(audio))
     visemes = load_visemes(visemes_path)
-
-    samples, sr = read_audio(audio)
-    duration = len(samples) / sr
-
-    @functools.cache
-    def voice() -> tuple[np.ndarray, int]:
-        """The recording as the expressive layer reads it (loudness and pitch), made on its first
-        use: resampling other rates imports scipy.signal (~1 s), which no plain edit needs."""
-        return to_mono(samples, sr, 16000), 16000
-    cache = Path(cache) if cache else tags_path.parent / ".lipsync-edit"
     face, face_info = _avatar(character, retarget, convention)
+    ed = EditSession(audio, tags_path, text, visemes, character,
+                     Path(cache) if cache else tags_path.parent / ".lipsync-edit", face, face_info)
     app = FastAPI(title="lipsync edit", version="1")
 
     @app.exception_handler(InputError)
     async def input_error(_: Request, e: InputError):
         return JSONResponse({"detail": str(e)}, status_code=422)
 
-    def load_state() -> dict:
-        state = {"audio": audio.name, "duration": duration, "tags_path": str(tags_path), "text": text or "",
-                 "visemes": list(visemes.visemes), "methods": list(METHODS), "tags": None, "error": None,
-                 "styles": list(style_names())}
-        if tags_path.exists():
-            try:
-                state["tags"] = read_tags(tags_path, visemes).to_json()
-            except InputError as e:  # shown on the page, not a blank one
-                state["error"] = str(e)
-        return state
-
     serve_bundle(app, "edit", "editor.html", "the editor",
                  ("editor.html", "editor.js", "editor.js.map", "editor.css"))
+    add_file_routes(app, ed)
+    add_edit_routes(app, ed)
+    return app
+
+
+def add_file_routes(app: FastAPI, ed: EditSession) -> None:
+    """What the page loads: the session's state, the recording, the rig, the character."""
 
     @app.get("/api/edit/state")
     def state() -> dict:
-        return load_state()
+        return ed.state()
 
     @app.get("/api/edit/audio")
     def audio_file() -> Response:
-        return FileResponse(audio)
+        return FileResponse(ed.audio)
 
     @app.get("/api/rig")
     def rig_table() -> dict:
@@ -194,78 +252,38 @@ def create_editor_app(audio: str | Path, tags_path: str | Path, text: str | None
 
         return client_rig()
 
-    def character_glb() -> Path:
-        """--character, or `lipsync character`'s head, made once into the cache folder."""
-        path = Path(character) if character else cache / "character.glb"
-        if not path.exists():
-            from stimuli.export import write_character  # off start-up: 27 ms
-
-            write_character(path)
-        return path
-
     @app.get("/api/edit/character")
     def character_file() -> Response:
-        return FileResponse(character_glb(), media_type="model/gltf-binary")
+        return FileResponse(ed.character_glb(), media_type="model/gltf-binary")
 
     @app.get("/api/edit/character/info")
     def character_info() -> dict:
-        return face_info
+        return ed.face_info
 
-    def parse(doc: dict):
-        return parse_tags_json(doc, "the edited tags", visemes)
+
+def add_edit_routes(app: FastAPI, ed: EditSession) -> None:
+    """What the page asks of an edit: solve it, save it, tag it from the transcript, export it."""
 
     @app.post("/api/edit/solve")
     async def solve(s: Solve) -> Response:  # on the loop: a thread hop costs more than the solve
         t0 = time.perf_counter()
-        out = solve_payload(parse(s.tags), visemes, s.methods, s.max_velocity, s.velocity_mode, face,
-                            s, voice() if s.expressive else None)
+        out = solve_payload(ed.parse(s.tags), ed.visemes, s.methods, s.max_velocity, s.velocity_mode,
+                            ed.face, s, ed.voice if s.expressive else None)
         out["solve_ms"] = (time.perf_counter() - t0) * 1000
         # Serialized here: FastAPI's encoder walks every float of the curves (~10 ms a line).
         return Response(json.dumps(out, separators=(",", ":")), media_type="application/json")
 
     @app.post("/api/edit/save")
     def save(s: Save) -> dict:
-        track = parse(s.tags)
-        backup = tags_path.with_name(tags_path.name.removesuffix(".json") + ".bak.json")
-        if tags_path.exists():
-            shutil.copy2(tags_path, backup)
-        write_tags(tags_path, track)
-        return {"saved": str(tags_path), "backup": str(backup) if backup.exists() else None,
-                "tags": len(track.tags)}
+        return ed.save(s.tags)
 
     @app.post("/api/edit/autotag")
     def autotag(a: AutoTag) -> dict:
         from lipsync_core.speech.align import align_file  # off start-up: 40 ms
 
-        result = align_file(audio, a.text, None, visemes)
+        result = align_file(ed.audio, a.text, None, ed.visemes)
         return {"tags": result.tags.to_json(), "oov": result.oov}
 
     @app.post("/api/edit/export")
     def export(e: Export) -> dict:
-        track = parse(e.tags)
-        opts = SolverOptions(max_velocity=e.max_velocity or math.inf, velocity_mode=e.velocity_mode)
-        clip = layered_clip(track, e.method, visemes, opts, e, voice() if e.expressive else None)
-        stem = tags_path.name.removesuffix(".json").removesuffix(".tags")
-        suffix = {"clip": "clip.json", "glb": "glb", "mp4": "mp4"}[e.kind]
-        out = tags_path.with_name(f"{stem}.{e.method}.{suffix}")
-        if e.kind == "clip":
-            write_clip(out, clip)
-        elif e.kind == "glb" and face is not None:  # the user's file with the clip added
-            from stimuli.avatars.export import export_to_avatar  # off start-up: 39 ms
-
-            export_to_avatar([(e.method, clip)], character, out, face.retarget)
-        elif e.kind == "glb":
-            from stimuli.export import export_clips  # off start-up: 22 ms
-
-            export_clips([clip], character_glb(), out, audio=audio.name)
-        elif face is not None:
-            from stimuli.video import render_video  # off start-up: 62 ms
-
-            render_video(clip, audio, out, avatar=character, retarget=face.retarget)
-        else:
-            from stimuli.video import render_video  # off start-up: 62 ms
-
-            render_video(clip, audio, out)
-        return {"written": str(out)}
-
-    return app
+        return {"written": str(ed.export(e))}

@@ -158,6 +158,33 @@ def create_app(
     written) for the set ``stimuli``. ``allowed_hosts``: the Host names answered (None: any,
     for in-process clients); the caller holds the folder's lock (`study_app.folder`)."""
     data, stimuli = Path(data), Path(stimuli)
+    study, store, manifest = open_study_store(data, stimuli, protocol_path)
+    token = experimenter_token or secrets.token_urlsafe(18)
+    app = FastAPI(title="lipsync study", version="1",
+                  description="The A/B study's participant and experimenter calls (docs/study.md).")
+    app.state.study, app.state.experimenter_token = study, token
+    # Authenticate and bound each request before its body is read, answer the methods a path
+    # takes, and put the security headers on every answer (study_app/gate.py).
+    dashboard_html = (Path(__file__).parent / "web" / "dashboard.html").read_text(encoding="utf-8")
+    app.add_middleware(Gate, study=study, experimenter_token=token, router=app.router,
+                       allowed_hosts=allowed_hosts, script_hashes=inline_script_hashes(dashboard_html))
+    add_error_answers(app)
+    add_participant_routes(app, study, Served(stimuli, manifest), stimuli, manifest)
+    add_experimenter_routes(app, study, store, experimenter_check(token))
+
+    @app.get("/dashboard", response_class=HTMLResponse, responses=problems(400))
+    def dashboard() -> str:
+        return dashboard_html
+
+    # the participant's page, and only its files: the editor is served where the editor runs
+    serve_bundle(app, "study", "index.html", "the study client", CLIENT_FILES)
+    return app
+
+
+def open_study_store(data: Path, stimuli: Path, protocol_path: str | Path | None
+                     ) -> tuple[Study, Store, dict]:
+    """The study on its folder: the protocol and the set checked against each other and against
+    what the folder recorded at its first start (`study_app.folder.fix_study`)."""
     protocol = load_protocol(protocol_path)
     conditions, manifest, stimuli_sha = load_stimuli(stimuli)
     try:  # a set the protocol cannot order is refused now, not as a 500 at the first enrolment
@@ -173,18 +200,11 @@ def create_app(
         raise InputError(f"cannot open the study's store ({fault or e})",
                          str(data / "study.sqlite")) from None
     fix_study(store, data, protocol, stimuli, stimuli_sha, conditions)
-    study = Study(protocol, store, conditions, stimuli_sha)
-    token = experimenter_token or secrets.token_urlsafe(18)
-    served = Served(stimuli, manifest)
+    return Study(protocol, store, conditions, stimuli_sha), store, manifest
 
-    app = FastAPI(title="lipsync study", version="1",
-                  description="The A/B study's participant and experimenter calls (docs/study.md).")
-    app.state.study, app.state.experimenter_token = study, token
-    # Authenticate and bound each request before its body is read, answer the methods a path
-    # takes, and put the security headers on every answer (study_app/gate.py).
-    dashboard_html = (Path(__file__).parent / "web" / "dashboard.html").read_text(encoding="utf-8")
-    app.add_middleware(Gate, study=study, experimenter_token=token, router=app.router,
-                       allowed_hosts=allowed_hosts, script_hashes=inline_script_hashes(dashboard_html))
+
+def add_error_answers(app: FastAPI) -> None:
+    """A study's refusals, a storage fault (503, paused) and invalid input (422) as JSON."""
 
     @app.exception_handler(StudyError)
     async def study_error(_: Request, e: StudyError):
@@ -201,15 +221,28 @@ def create_app(
         detail = "; ".join(f"{'.'.join(str(x) for x in err['loc'])}: {err['msg']}" for err in e.errors()[:5])
         return JSONResponse({"detail": detail}, status_code=422)
 
-    async def participant_token(authorization: str | None = Header(default=None)) -> str:
-        if not authorization or not authorization.startswith("Bearer "):
-            raise HTTPException(401, "missing session token")
-        return authorization[7:]
+
+async def participant_token(authorization: str | None = Header(default=None)) -> str:
+    """The session token of a participant's call (``Authorization: Bearer TOKEN``)."""
+    if not authorization or not authorization.startswith("Bearer "):
+        raise HTTPException(401, "missing session token")
+    return authorization[7:]
+
+
+def experimenter_check(token: str):
+    """The dependency that admits the experimenter's calls only."""
 
     async def experimenter(authorization: str | None = Header(default=None)) -> None:
         if authorization != f"Bearer {token}":
             raise HTTPException(403, "experimenter token required")
 
+    return experimenter
+
+
+def add_participant_routes(app: FastAPI, study: Study, served: Served, stimuli: Path,
+                           manifest: dict) -> None:
+    """A participant's calls: the session (next unit, submit, telemetry) and what the page
+    plays (stimuli by opaque id, the character, its layout, the rig)."""
     # The session calls are async on purpose: each is a short SQLite transaction, and running
     # them on the event loop instead of a thread pool doubles throughput.
     @app.get("/api/session/next", responses=problems(400, 401, 503))
@@ -281,6 +314,10 @@ def create_app(
 
         return client_rig()
 
+
+def add_experimenter_routes(app: FastAPI, study: Study, store: Store, experimenter) -> None:
+    """The experimenter's calls: enrolment, new links, the store's health, progress, the export."""
+
     @app.post("/api/participants", dependencies=[Depends(experimenter)],
               responses=problems(400, 403, 409, 413, 422, 503))
     async def enrol(e: Enrolment | None = None) -> dict:  # on the loop: no thread-pool queue
@@ -327,12 +364,3 @@ def create_app(
             media_type="application/zip",
             headers={"Content-Disposition": "attachment; filename=study-export.zip"},
         )
-
-    @app.get("/dashboard", response_class=HTMLResponse, responses=problems(400))
-    def dashboard() -> str:
-        return dashboard_html
-
-    # the participant's page, and only its files: the editor is served where the editor runs
-    serve_bundle(app, "study", "index.html", "the study client", CLIENT_FILES)
-
-    return app
