@@ -165,7 +165,9 @@ def expression_curves(tags, nuclei: list[Nucleus] | None, style: Style, seed: in
     voice's prosody) nods, brow raises and pitch-following on accents; always blinks, gaze
     toward ``listener`` (yaw, pitch in degrees, seen from the character; + left, + down) with
     aversions and microsaccades, a drifting head that settles at pauses, and the face of the
-    emotions the tags name. Returns the curves and a summary (counts, for the clip's meta)."""
+    emotions the tags name. Returns the curves and a summary (counts, for the clip's meta).
+    The random parts draw from one generator in a fixed order (drift, accents, gaze, blinks),
+    so a seed gives the same clip."""
     cfg = config()
     rng = np.random.default_rng(seed)
     duration = float(tags.duration)
@@ -173,9 +175,28 @@ def expression_curves(tags, nuclei: list[Nucleus] | None, style: Style, seed: in
     ch = {name: _Channel() for name in rig.EXPRESSION}
     motion = style.motion
     summary: dict = {"seed": seed, "style": style.name}
+    _head_drift(ch, spans, duration, rng, cfg["head"], motion)
+    nods, raises = _accents(ch, nuclei, rng, cfg["head"], cfg["brows"], motion)
+    summary.update(nods=nods, brow_raises=raises)
+    _emotion_faces(ch, tags, duration)
+    head, eye_pitch, grid, shifts = _gaze(ch, spans, duration, rng, cfg["gaze"], listener, motion)
+    summary["gaze_shifts"] = shifts
+    bl = cfg["blinks"]
+    onsets = _blinks(tags, duration, spans, rng, bl)
+    for t in onsets:
+        _bump(ch["blink"], t, t + bl["close"], t + bl["close"] + bl["closed"],
+              t + bl["close"] + bl["closed"] + bl["open"], 1.0)
+    # the lids follow the eyes down
+    ch["blink"].add(grid, np.maximum(eye_pitch, 0.0) * cfg["gaze"]["lid_per_degree_down"])
+    summary.update(blinks=len(onsets),
+                   blink_seconds=bl["close"] + bl["closed"] + bl["open"])
+    out = {name: head[name] if name in head else ch[name].curve(name, duration)
+           for name in rig.EXPRESSION}
+    return out, summary
 
-    # head: drift, settles at pauses, nods and pitch-following on accents
-    h = cfg["head"]
+
+def _head_drift(ch: dict, spans, duration: float, rng, h: dict, motion: float) -> None:
+    """The head's slow drift (less in pauses), settling at each pause of 0.3 s or more."""
     span_starts = np.array([a for a, _ in spans])
     for name, size in h["drift"].items():
         t, keys, vals = 0.0, [], []
@@ -192,8 +213,13 @@ def expression_curves(tags, nuclei: list[Nucleus] | None, style: Style, seed: in
         if nxt - end >= 0.3:
             _bump(ch["head_pitch"], end, end + 0.15, max(end + 0.15, nxt - 0.2), nxt,
                   h["settle_degrees"] * motion)
+
+
+def _accents(ch: dict, nuclei: list[Nucleus] | None, rng, h: dict, b: dict,
+             motion: float) -> tuple[int, int]:
+    """Nods and brow raises on the voice's accents, the head following its pitch, and the brows
+    up on a phrase's final rise; returns (nods, brow raises)."""
     nods = raises = 0
-    b = cfg["brows"]
     for n in nuclei or []:
         if not n.accent:
             continue
@@ -220,9 +246,11 @@ def expression_curves(tags, nuclei: list[Nucleus] | None, style: Style, seed: in
                     _bump(ch[name], last.start - b["lead"], last.start, last.end,
                           last.end + b["release"], b["question_raise"] * motion)
                 raises += 1
-    summary.update(nods=nods, brow_raises=raises)
+    return nods, raises
 
-    # the emotions' face and posture, eased in and out where they change
+
+def _emotion_faces(ch: dict, tags, duration: float) -> None:
+    """The emotions' face and posture, eased in and out where they change."""
     levels = emotion_per_tag(tags)
     table = emotions()
     changes = [(tags.tags[i].time, *lv) for i, lv in enumerate(levels)
@@ -241,8 +269,12 @@ def expression_curves(tags, nuclei: list[Nucleus] | None, style: Style, seed: in
             vals.append(prev)
             ch[name].add(keys, vals)
 
-    # gaze: eye-in-head = the gaze direction minus the head's turn (the eyes keep the target)
-    g = cfg["gaze"]
+
+def _gaze(ch: dict, spans, duration: float, rng, g: dict, listener: tuple[float, float],
+          motion: float) -> tuple[dict[str, Curve], np.ndarray, np.ndarray, int]:
+    """The eyes' channels: eye-in-head is the gaze direction less the head's turn (the eyes keep
+    their target while the head moves), saccades between targets. Returns the head's curves,
+    the eyes' pitch on ``grid`` (s), the grid, and the number of gaze shifts."""
     head = {name: ch[name].curve(name, duration) for name in ("head_yaw", "head_pitch")}
     targets = _gaze_targets(spans, duration, rng, g, listener, motion)
     gt, gy, gp = [0.0], [targets[0][1]], [targets[0][2]]
@@ -262,17 +294,4 @@ def expression_curves(tags, nuclei: list[Nucleus] | None, style: Style, seed: in
     ch["eye_yaw"].add(grid, evaluate(yaw_c, grid) - evaluate(head["head_yaw"], grid))
     eye_pitch = evaluate(pitch_c, grid) - evaluate(head["head_pitch"], grid)
     ch["eye_pitch"].add(grid, eye_pitch)
-    summary["gaze_shifts"] = sum(1 for t in targets if t[0] > 0)
-
-    # blinks, and the lids following the eyes down
-    bl = cfg["blinks"]
-    onsets = _blinks(tags, duration, spans, rng, bl)
-    for t in onsets:
-        _bump(ch["blink"], t, t + bl["close"], t + bl["close"] + bl["closed"],
-              t + bl["close"] + bl["closed"] + bl["open"], 1.0)
-    ch["blink"].add(grid, np.maximum(eye_pitch, 0.0) * g["lid_per_degree_down"])
-    summary.update(blinks=len(onsets),
-                   blink_seconds=bl["close"] + bl["closed"] + bl["open"])
-    out = {name: head[name] if name in head else ch[name].curve(name, duration)
-           for name in rig.EXPRESSION}
-    return out, summary
+    return head, eye_pitch, grid, sum(1 for t in targets if t[0] > 0)
