@@ -21,6 +21,7 @@ from lipsync_core.metrics import clip_metrics
 from lipsync_core.speech.dtw import MAX_RATIO, align_dtw
 from lipsync_core.speech.espeak import EspeakError, voices
 from lipsync_core.speech.espeak import version as espeak_version
+from lipsync_core.speech.transcript_rules import LIMIT
 from lipsync_core.tags import read_tags, write_tags
 from lipsync_core.visemes import load_visemes
 
@@ -337,6 +338,18 @@ def cmd_import(args) -> int:
 
 
 def register(commands) -> None:
+    """Add this part's commands, each with its options (one function per command)."""
+    _register_animate(commands)
+    _register_metrics(commands)
+    _register_plot(commands)
+    _register_visemes(commands)
+    _register_say(commands)
+    _register_align(commands)
+    _register_import(commands)
+    _register_demo(commands)
+
+
+def _register_animate(commands) -> None:
     p = commands.add("animate", "tags -> clip (JSON curves or sampled CSV)", cmd_animate)
     p.add_argument("tags", help="lipsync.tags JSON or time,viseme CSV")
     p.add_argument("--method", choices=METHODS, default="constraint")
@@ -359,6 +372,8 @@ def register(commands) -> None:
     p.add_argument("-q", "--quiet", action="store_true")
     p.add_argument("-o", "--output", required=True, help="OUT.json (curves) or OUT.csv (sampled)")
 
+
+def _register_metrics(commands) -> None:
     p = commands.add("metrics", "objective metrics of a clip against its tags", cmd_metrics)
     p.add_argument("clip")
     p.add_argument("--tags", required=True)
@@ -367,15 +382,21 @@ def register(commands) -> None:
                                    "against loudness")
     p.add_argument("-o", "--output", help="JSON path (default CLIP.metrics.json)")
 
+
+def _register_plot(commands) -> None:
     p = commands.add("plot", "plot clips' curves with the tags marked", cmd_plot)
     p.add_argument("clips", nargs="+")
     p.add_argument("--tags")
     p.add_argument("--visemes")
     p.add_argument("-o", "--output", required=True, help="PNG path")
 
+
+def _register_visemes(commands) -> None:
     p = commands.add("visemes", "validate and list viseme definitions", cmd_visemes)
     p.add_argument("file", nargs="?", help="visemes TOML (default: the bundled one)")
 
+
+def _register_say(commands) -> None:
     p = commands.add("say", "text -> speech WAV (espeak-ng or Festival) and its exact tags", cmd_say)
     p.add_argument("text")
     p.add_argument("-o", "--output", required=True, help="WAV path (16-bit mono)")
@@ -391,6 +412,8 @@ def register(commands) -> None:
     p.add_argument("--rate", type=int, default=16000, help="sample rate, Hz (default %(default)s)")
     p.add_argument("--visemes")
 
+
+def _register_align(commands) -> None:
     p = commands.add("align", "audio [+ transcript] -> tags (pocketsphinx forced alignment, or "
                      "phone recognition without a transcript)", cmd_align)
     p.add_argument("audio", help="WAV, FLAC or OGG, any rate and channel count")
@@ -398,9 +421,7 @@ def register(commands) -> None:
     src.add_argument("--text", help="the transcript (without it: phone recognition)")
     src.add_argument("--text-file")
     p.add_argument("--dict", help="extra pronunciations, CMU format: WORD PH PH ...")
-    from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE  # off start-up: 40 ms
-
-    p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
+    p.add_argument("--min-confidence", type=float, default=LIMIT["min_confidence"],
                    help="refuse a transcript whose words' mean confidence is under this, 0-1 "
                         "(default %(default)s), and a line of one or two words whose fit scored "
                         "against every senone is under its square")
@@ -415,6 +436,8 @@ def register(commands) -> None:
     p.add_argument("--visemes")
     p.add_argument("-o", "--output", required=True)
 
+
+def _register_import(commands) -> None:
     p = commands.add("import", "TextGrid / Rhubarb / Audacity / CSV timing -> tags", cmd_import)
     p.add_argument("file")
     p.add_argument("--format", choices=FORMATS, required=True)
@@ -422,6 +445,8 @@ def register(commands) -> None:
     p.add_argument("--visemes")
     p.add_argument("-o", "--output", required=True)
 
+
+def _register_demo(commands) -> None:
     p = commands.add("demo", "animate the bundled example with every method", cmd_demo)
     p.add_argument("-o", "--output", default="demo-out")
     p.add_argument("--max-velocity", type=float, default=5.0)

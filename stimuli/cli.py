@@ -235,13 +235,31 @@ def _calibrate(args) -> int:
 
 
 def register(commands) -> None:
+    """Add this part's commands, each with its options (one function per command)."""
+    _register_character(commands)
+    _register_character_inspect(commands)
+    _register_character_sample(commands)
+    _register_visemes_sheet(commands)
+    _register_export(commands)
+    _register_render(commands)
+    _register_batch(commands)
+    _register_stimuli(commands)
+
+
+def _register_character(commands) -> None:
     p = commands.add("character", "write the character (glTF 2.0 binary with morph targets)", cmd_character)
     p.add_argument("-o", "--output", required=True, help="head.glb")
+
+
+def _register_character_inspect(commands) -> None:
     p = commands.add_verb(("character", "inspect"), "an avatar (glTF/GLB/VRM): meshes, morph targets, "
                           "face conventions and what each can show; exit 2 if none", cmd_character_inspect)
     p.add_argument("avatar", help="AVATAR.glb, .vrm or .gltf")
     p.add_argument("--json", action="store_true", help="the report as JSON")
     p.add_argument("--no-validate", action="store_true", help="skip the Khronos glTF-Validator")
+
+
+def _register_character_sample(commands) -> None:
     p = commands.add_verb(("character", "sample"), "our head as an avatar in one convention (arkit, "
                           "oculus, vrm1, vrm0, or arkit+oculus as Ready Player Me carries both), to try "
                           "a pipeline on", cmd_character_sample)
@@ -251,11 +269,15 @@ def register(commands) -> None:
     p.add_argument("--torso", action="store_true", help="with a torso under the head (a bust)")
     p.add_argument("-o", "--output", required=True, help="AVATAR.glb or .vrm")
 
+
+def _register_visemes_sheet(commands) -> None:
     p = commands.add("visemes-sheet", "contact sheet of every viseme's full pose", cmd_visemes_sheet)
     p.add_argument("--visemes")
     p.add_argument("--side", action="store_true", help="add a three-quarter close-up beside each front view")
     p.add_argument("-o", "--output", required=True, help="PNG path")
 
+
+def _register_export(commands) -> None:
     p = commands.add("export", "clips -> character glb with one animation per clip, or a "
                                "Live Link Face CSV (-o x.csv)", cmd_export)
     p.add_argument("clips", nargs="+")
@@ -269,6 +291,8 @@ def register(commands) -> None:
                                                           "keys in an avatar")
     p.add_argument("-o", "--output", required=True, help="anim.glb or livelink.csv")
 
+
+def _register_render(commands) -> None:
     p = commands.add("render", "clip + audio -> mp4 (H.264 + AAC)", cmd_render)
     p.add_argument("clip")
     p.add_argument("--audio", required=True)
@@ -288,6 +312,8 @@ def register(commands) -> None:
                    help="H.264 constant quality, lower is better (default 18, visually lossless)")
     p.add_argument("-o", "--output", required=True)
 
+
+def _register_batch(commands) -> None:
     p = commands.add("batch", "a manifest of dialogue lines -> tags, clips, exports and a QA report "
                               "for each (resumable; every core, or a Dask cluster)", cmd_batch)
     p.add_argument("manifest", help="CSV or JSON lines (id,text,audio,tags,language,method,velocity,"
@@ -302,6 +328,8 @@ def register(commands) -> None:
                         "each speaker's min_confidence (OUT/calibration.toml)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
+
+def _register_stimuli(commands) -> None:
     p = commands.add("stimuli", "build or check the study's stimulus set")
     ssub = p.add_subparsers(dest="stimuli_command", required=True)
     q = ssub.add_parser("build", help="build the set (incremental; --force rebuilds)")

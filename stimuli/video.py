@@ -172,8 +172,6 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     client plays). The audio
     is muxed in a second ffmpeg pass as AAC, and the file appears only when complete (temp
     file, then rename)."""
-    import imageio_ffmpeg
-
     try:
         cam = camera(view)
     except KeyError as e:
@@ -183,16 +181,8 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
     if width % 2 or height % 2 or width < 64 or height < 64:
         raise InputError(f"size {width}x{height}: width and height must be even and >= 64", "--size")
     msaa = check_msaa(msaa)
-    character = character or build_character()
     tile_w = width // 2 if compare is not None else width
-    if avatar is not None:
-        from stimuli.avatars.render import AvatarRenderer, framing_note  # off start-up: 16 ms
-
-        r = AvatarRenderer(avatar, tile_w, height, retarget=retarget, view=view)
-        if notes is not None and (note := framing_note(r.mouth_extent, view)):
-            notes.append(note)
-    else:
-        r = FaceRenderer(character, tile_w, height, msaa=msaa, **cam)
+    r = _renderer(character or build_character(), avatar, retarget, view, cam, tile_w, height, msaa, notes)
     n = max(1, int(round(duration * fps)))
     clips = [clip] if compare is None else [clip, compare]
     names = (labels or (clip.method, compare.method)) if compare is not None else ()
@@ -214,26 +204,10 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
             weights = (MorphFrame(weights_at(morphs, k / fps)) for k in range(n))
         else:
             weights = (frame_weights(c, k / fps) for k in range(n) for c in clips)
-        tiles: list[np.ndarray] = []
-        done = 0
-        for tile in r.frames(weights):
-            tiles.append(paste_band(tile, bands[len(tiles)]) if bands else tile)
-            if len(tiles) < len(clips):
-                continue
-            encoder.send(tiles[0] if len(tiles) == 1 else np.hstack(tiles))
-            tiles = []
-            done += 1
-            if progress:
-                progress(done, n)
+        _encode(r.frames(weights), encoder, bands, len(clips), n, progress)
         encoder.close()
         encoder = None
-        ffmpeg = imageio_ffmpeg.get_ffmpeg_exe()
-        # A second pass adds the audio; -shortest would cut the last frame, so none is given.
-        cmd = [ffmpeg, "-y", "-loglevel", "error", "-i", silent, "-i", str(audio), "-map", "0:v:0",
-               "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-b:a", "160k", final]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise InputError(f"ffmpeg could not add the audio: {res.stderr.strip()[:300]}", str(audio))
+        _add_audio(silent, audio, final)
         usual_mode(final)
         os.replace(final, out)
     finally:
@@ -244,6 +218,47 @@ def render_video(clip: Clip, audio: str | Path, out: str | Path, size: tuple[int
             if os.path.exists(p):
                 os.unlink(p)
     return n
+
+
+def _renderer(character: Character, avatar, retarget, view: str, cam: dict, width: int, height: int,
+              msaa: int, notes: list[str] | None):
+    """The renderer of one tile: a user's ``avatar`` (framed by ``view``; a note when it frames
+    the face wide) or our ``character`` from camera ``cam``."""
+    if avatar is None:
+        return FaceRenderer(character, width, height, msaa=msaa, **cam)
+    from stimuli.avatars.render import AvatarRenderer, framing_note  # off start-up: 16 ms
+
+    r = AvatarRenderer(avatar, width, height, retarget=retarget, view=view)
+    if notes is not None and (note := framing_note(r.mouth_extent, view)):
+        notes.append(note)
+    return r
+
+
+def _encode(tiles_in, encoder, bands: list, per_frame: int, n: int, progress) -> None:
+    """Each frame's tiles (labelled when compared side by side) into the encoder."""
+    tiles: list[np.ndarray] = []
+    done = 0
+    for tile in tiles_in:
+        tiles.append(paste_band(tile, bands[len(tiles)]) if bands else tile)
+        if len(tiles) < per_frame:
+            continue
+        encoder.send(tiles[0] if len(tiles) == 1 else np.hstack(tiles))
+        tiles = []
+        done += 1
+        if progress:
+            progress(done, n)
+
+
+def _add_audio(silent: str, audio: str | Path, final: str) -> None:
+    """The silent video with ``audio`` as AAC, in a second ffmpeg pass (-shortest would cut the
+    last frame, so none is given)."""
+    import imageio_ffmpeg
+
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-i", silent, "-i", str(audio),
+           "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-b:a", "160k", final]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise InputError(f"ffmpeg could not add the audio: {res.stderr.strip()[:300]}", str(audio))
 
 
 def viseme_weights(name: str, visemes: VisemeSet | None = None) -> dict[str, float]:
