@@ -167,11 +167,11 @@ EXPORTS = {e.name: e for e in (
 )}
 
 
-def export(name: str, clip: Clip, path: str | Path, **context) -> dict:
-    """Write ``clip`` as export ``name`` (one of `EXPORTS`) to ``path``; returns the context,
+def export(fmt: str, clip: Clip, path: str | Path, **context) -> dict:
+    """Write ``clip`` as export ``fmt`` (one of `EXPORTS`) to ``path``; returns the context,
     with what the export reports (a retargeted glb's ``summary``)."""
-    if name not in EXPORTS:
-        raise InputError(f"unknown export {name!r} (expected one of {', '.join(EXPORTS)})", "exports")
-    EXPORTS[name].write(clip, Path(path), context)
+    if fmt not in EXPORTS:
+        raise InputError(f"unknown export {fmt!r} (expected one of {', '.join(EXPORTS)})", "exports")
+    EXPORTS[fmt].write(clip, Path(path), context)
     return context
 
