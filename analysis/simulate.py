@@ -92,6 +92,21 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
     names = ("practice", *phrases)
     resp = responses(rng, standard, presence, len(names), methods, model, top)
 
+    participants, ratings = _trial_rows(rng, pids, resp, names, methods, phrases, scale_points)
+    questionnaire = _vrux_rows(rng, pids, {"presence": presence, "emotion": emotion})
+    tlx, pairs = _tlx_rows(rng, pids)
+    comments = [{"participant_id": pids[0], "field": "lipsync", "text": "The second voice looked smoother."}]
+    return {
+        "participants": pd.DataFrame(participants), "ratings": pd.DataFrame(ratings),
+        "questionnaire": pd.DataFrame(questionnaire), "tlx": pd.DataFrame(tlx),
+        "tlx_pairs": pd.DataFrame(pairs), "comments": pd.DataFrame(comments),
+    }
+
+
+def _trial_rows(rng, pids: list[str], resp: np.ndarray, names: tuple, methods, phrases,
+                scale_points: int) -> tuple[list[dict], list[dict]]:
+    """participants.csv's rows and every trial's ratings, in each participant's random order."""
+    top = scale_points - 1
     participants, ratings = [], []
     for k, pid in enumerate(pids):
         order_seed = int(rng.integers(0, 2**31))
@@ -115,8 +130,13 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
                     "percent": r / top * 100, "touched": True,
                     "replays": int(rng.poisson(1.2)), "trial_seconds": round(float(rng.uniform(15, 70)), 2),
                     "practice": ph == "practice", "mode": "vr"})
+    return participants, ratings
 
-    trait = {"presence": presence, "emotion": emotion}
+
+def _vrux_rows(rng, pids: list[str], trait: dict[str, np.ndarray]) -> list[dict]:
+    """The VR UX items: each component's level per participant (presence and emotion as drawn
+    for the ratings, the others fresh), reverse-keyed last items."""
+    n = len(pids)
     questionnaire = []
     for k, pid in enumerate(pids):
         for comp in vrux_components():
@@ -128,7 +148,11 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
                     "participant_id": pid, "instrument": "vrux", "component": comp,
                     "item_id": f"{comp}_{j + 1}", "response": 8 - x if reverse else x,
                     "scale_min": 1, "scale_max": 7, "reverse_keyed": reverse})
+    return questionnaire
 
+
+def _tlx_rows(rng, pids: list[str]) -> tuple[list[dict], list[dict]]:
+    """NASA-TLX ratings and the 15 pairwise choices, from each dimension's importance."""
     dims = tlx_dimensions()
     importance = {"mental": 4.0, "physical": 0.7, "temporal": 1.9, "performance": 2.9,
                   "effort": 4.0, "frustration": 1.4}
@@ -150,13 +174,7 @@ def simulate(n: int = 30, seed: int = 0, effect: float = 0.8, methods=METHODS,
         for d in dims:
             r = int(np.clip(np.round(level[d] + rng.normal(0, 2.5)), 0, 20))
             tlx.append({"participant_id": pid, "dimension": d, "rating": r, "weight": counts[d]})
-
-    comments = [{"participant_id": pids[0], "field": "lipsync", "text": "The second voice looked smoother."}]
-    return {
-        "participants": pd.DataFrame(participants), "ratings": pd.DataFrame(ratings),
-        "questionnaire": pd.DataFrame(questionnaire), "tlx": pd.DataFrame(tlx),
-        "tlx_pairs": pd.DataFrame(pairs), "comments": pd.DataFrame(comments),
-    }
+    return tlx, pairs
 
 
 def simulate_export(folder: str | Path, n: int = 30, seed: int = 0, effect: float = 0.8) -> None:

@@ -339,14 +339,15 @@ def cmd_import(args) -> int:
 
 def register(commands) -> None:
     """Add this part's commands, each with its options (one function per command)."""
-    _register_animate(commands)
-    _register_metrics(commands)
-    _register_plot(commands)
-    _register_visemes(commands)
-    _register_say(commands)
-    _register_align(commands)
-    _register_import(commands)
-    _register_demo(commands)
+    for add in (_register_animate,
+                _register_metrics,
+                _register_plot,
+                _register_visemes,
+                _register_say,
+                _register_align,
+                _register_import,
+                _register_demo):
+        add(commands)
 
 
 def _register_animate(commands) -> None:

@@ -236,14 +236,15 @@ def _calibrate(args) -> int:
 
 def register(commands) -> None:
     """Add this part's commands, each with its options (one function per command)."""
-    _register_character(commands)
-    _register_character_inspect(commands)
-    _register_character_sample(commands)
-    _register_visemes_sheet(commands)
-    _register_export(commands)
-    _register_render(commands)
-    _register_batch(commands)
-    _register_stimuli(commands)
+    for add in (_register_character,
+                _register_character_inspect,
+                _register_character_sample,
+                _register_visemes_sheet,
+                _register_export,
+                _register_render,
+                _register_batch,
+                _register_stimuli):
+        add(commands)
 
 
 def _register_character(commands) -> None:

@@ -142,37 +142,66 @@ def make_skinned(b: GlbBuilder) -> None:
     """Turn a sample into a skinned, textured avatar that shows the same head: vertices in
     centimetres with Z up, one joint whose world matrix times its inverse bind matrix maps them
     back, TEXCOORD_0 from a projection of the head, and a base-colour texture on the skin."""
-    doc = b.doc
-    bin_ = b.bin
-    accessors = doc["accessors"]
+    _to_centimetres_z_up(b)
+    _add_armature(b)
+    _add_skin_texture(b)
 
-    def rows(i):
-        acc = accessors[i]
-        view = doc["bufferViews"][acc["bufferView"]]
-        data = np.frombuffer(bytes(bin_), np.float32, acc["count"] * 3, view.get("byteOffset", 0))
+
+class _Floats:
+    """A GLB builder's float32 VEC3 accessors, read and rewritten in place (same sizes)."""
+
+    def __init__(self, b: GlbBuilder):
+        self.doc, self.bin = b.doc, b.bin
+        self.accessors = b.doc["accessors"]
+
+    def rows(self, i: int) -> np.ndarray:
+        acc = self.accessors[i]
+        view = self.doc["bufferViews"][acc["bufferView"]]
+        data = np.frombuffer(bytes(self.bin), np.float32, acc["count"] * 3, view.get("byteOffset", 0))
         return data.reshape(-1, 3)
 
-    def put(view_index: int, values: np.ndarray) -> None:  # same size, in place
-        start = doc["bufferViews"][view_index].get("byteOffset", 0)
+    def put(self, view_index: int, values: np.ndarray) -> None:
+        start = self.doc["bufferViews"][view_index].get("byteOffset", 0)
         data = np.ascontiguousarray(values, np.float32).tobytes()
-        bin_[start:start + len(data)] = data
+        self.bin[start:start + len(data)] = data
 
-    def rewrite(i, f):  # accessor i's rows through f, in place (bounds updated)
-        out = f(rows(i).astype(float))
-        put(accessors[i]["bufferView"], out)
-        if "min" in accessors[i]:
-            accessors[i]["min"] = [float(x) for x in out.astype(np.float32).min(axis=0)]
-            accessors[i]["max"] = [float(x) for x in out.astype(np.float32).max(axis=0)]
+    def rewrite(self, i: int, f) -> int:
+        """Accessor ``i``'s rows through ``f``, in place, its bounds updated."""
+        acc = self.accessors[i]
+        out = f(self.rows(i).astype(float))
+        self.put(acc["bufferView"], out)
+        if "min" in acc:
+            acc["min"] = [float(x) for x in out.astype(np.float32).min(axis=0)]
+            acc["max"] = [float(x) for x in out.astype(np.float32).max(axis=0)]
         return i
 
-    skin = next(i for i, m in enumerate(doc["materials"]) if m.get("name") == "skin")
-    for prim in doc["meshes"][0]["primitives"]:
+    def rewrite_sparse(self, acc: dict, scale: float, bounds: bool) -> None:
+        """A morph target's sparse values through the same change (scaled, Z up)."""
+        sp = acc["sparse"]
+        vview = self.doc["bufferViews"][sp["values"]["bufferView"]]
+        vals = np.frombuffer(bytes(self.bin), np.float32, sp["count"] * 3,
+                             vview.get("byteOffset", 0)).reshape(-1, 3).astype(float)
+        vals = scale * vals @ _ZUP.T
+        self.put(sp["values"]["bufferView"], vals)
+        if bounds:
+            full = np.vstack([vals, np.zeros((1, 3))]) if sp["count"] < acc["count"] else vals
+            acc["min"] = [float(x) for x in full.min(axis=0)]
+            acc["max"] = [float(x) for x in full.max(axis=0)]
+
+
+def _to_centimetres_z_up(b: GlbBuilder) -> None:
+    """Every primitive's positions, normals and morph targets in centimetres with Z up, one
+    joint's weights on every vertex, and the skin's texture coordinates."""
+    f = _Floats(b)
+    accessors = f.accessors
+    skin = next(i for i, m in enumerate(b.doc["materials"]) if m.get("name") == "skin")
+    for prim in b.doc["meshes"][0]["primitives"]:
         at = prim["attributes"]
-        p = rows(at["POSITION"]).astype(float)
+        p = f.rows(at["POSITION"]).astype(float)
         uv = np.column_stack([0.5 + np.arctan2(p[:, 0], p[:, 2] + 1e-9) / (2 * np.pi),
                               0.5 - p[:, 1] / 0.4])
-        at["POSITION"] = rewrite(at["POSITION"], lambda v: _CM * v @ _ZUP.T)
-        at["NORMAL"] = rewrite(at["NORMAL"], lambda v: v @ _ZUP.T)
+        at["POSITION"] = f.rewrite(at["POSITION"], lambda v: _CM * v @ _ZUP.T)
+        at["NORMAL"] = f.rewrite(at["NORMAL"], lambda v: v @ _ZUP.T)
         if prim["material"] == skin:
             at["TEXCOORD_0"] = b.accessor(uv.astype(np.float32), "VEC2", _ARRAY_BUFFER)
         n = len(p)
@@ -187,23 +216,18 @@ def make_skinned(b: GlbBuilder) -> None:
             for key in ("POSITION", "NORMAL"):
                 acc = accessors[t[key]]
                 if "sparse" in acc:
-                    sp = acc["sparse"]
-                    vview = doc["bufferViews"][sp["values"]["bufferView"]]
-                    vals = np.frombuffer(bytes(bin_), np.float32, sp["count"] * 3,
-                                         vview.get("byteOffset", 0)).reshape(-1, 3).astype(float)
-                    vals = (_CM if key == "POSITION" else 1.0) * vals @ _ZUP.T
-                    put(sp["values"]["bufferView"], vals)
-                    if key == "POSITION":
-                        full = np.vstack([vals, np.zeros((1, 3))]) if sp["count"] < acc["count"] else vals
-                        acc["min"] = [float(x) for x in full.min(axis=0)]
-                        acc["max"] = [float(x) for x in full.max(axis=0)]
-    # armature: a root that turns Z-up into Y-up and scales centimetres to metres, a head joint
+                    f.rewrite_sparse(acc, _CM if key == "POSITION" else 1.0, bounds=key == "POSITION")
+
+
+def _add_armature(b: GlbBuilder) -> None:
+    """A root that turns Z-up into Y-up and scales centimetres to metres, a head joint, and the
+    skin whose inverse bind matrix maps the file's vertices back onto our head."""
+    doc = b.doc
     armature = {"name": "Armature", "rotation": [-0.7071067811865476, 0.0, 0.0, 0.7071067811865476],
                 "scale": [0.01, 0.01, 0.01], "children": [len(doc["nodes"]) + 1]}
     head_joint = {"name": "Head", "translation": [0.0, 0.0, 160.0]}
     doc["nodes"] += [armature, head_joint]
     doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 2)
-
     joint_world = (trs_matrix(None, armature["rotation"], armature["scale"])
                    @ trs_matrix(head_joint["translation"]))
     to_world = np.eye(4)
@@ -213,6 +237,11 @@ def make_skinned(b: GlbBuilder) -> None:
                      "inverseBindMatrices": b.accessor(ibm.T.reshape(1, 16).astype(np.float32), "MAT4"),
                      "skeleton": len(doc["nodes"]) - 2}]
     doc["nodes"][0]["skin"] = 0
+
+
+def _add_skin_texture(b: GlbBuilder) -> None:
+    """A base-colour texture on the skin material."""
+    doc = b.doc
     png = b._view(_texture_png())
     doc["images"] = [{"bufferView": png, "mimeType": "image/png"}]
     doc["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]
