@@ -31,7 +31,7 @@ $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	touch $(STAMP)
 
 # The participant's client: three.js and our modules bundled by esbuild (no CDN at run time).
-$(CLIENT): $(STAMP) $(wildcard study_app/web/client/* study_app/web/editor/*) study_app/web/build.mjs
+$(CLIENT): $(STAMP) $(wildcard study_app/web/client/* study_app/web/editor/* study_app/web/shared/*) study_app/web/build.mjs
 	npm run --silent build
 
 demo: $(STAMP) $(CLIENT)
