@@ -10,7 +10,14 @@ phones, with lip_aperture = mouth_open + jaw_down and the thresholds of rig.toml
 
 - P/B/M sealed: the lips seal at some instant of the true phone;
 - F/V tucked: the lower lip is tucked under the teeth, lips close, at some instant of it;
-- vowels sealed: the lips are sealed at the true vowel's midpoint (lower is better).
+- vowels sealed: the lips are sealed at the true vowel's midpoint (lower is better);
+- P/B/M shut: the median share of each true P/B/M the lips are shut, and the share of P/B/M
+  shut over at least half of their sound (a seal must be seen: at 60 frames a second a 10 ms
+  seal is not on screen at all); F/V held likewise.
+
+Two parts: the tuning sentences (benchmarks/sentences.txt) and a held-out part
+(benchmarks/sentences_heldout.txt, 30 sentences written before the stop-release and pause rules
+were measured on them and not tuned on since); `--part` picks one.
 
 Rows: ours end to end (pocketsphinx alignment -> constraint solver, velocity off and at the
 stimulus limit 5/s in each velocity mode; the baseline; dominance; alignment without the stop
@@ -31,7 +38,7 @@ import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +49,8 @@ from lipsync_core import rig
 from lipsync_core.errors import InputError
 from lipsync_core.importers import parse_rhubarb
 from lipsync_core.methods import SolverOptions, animate
-from lipsync_core.metrics import interval_rates
+from lipsync_core.methods.auto_velocity import lowest_keeping_limit
+from lipsync_core.metrics import contact_shares
 from lipsync_core.speech.accuracy import match_phones
 from lipsync_core.speech.align import align, tags_from_phones
 from lipsync_core.speech.audio import to_mono, write_wav
@@ -65,32 +73,57 @@ OURS = {  # row -> (method, options)
                                                                            velocity_mode="strict")),
     "ours: align -> paper's method (instants, paper 5/s)": (
         "constraint", SolverOptions(max_velocity=LIMIT, velocity_mode="paper", spans=False)),
+    "ours: align -> paper's method at its auto limit (instants, paper)": (
+        "constraint", SolverOptions(velocity_mode="paper", spans=False)),
     "ours: align -> baseline": ("baseline", SolverOptions()),
     "ours: align -> dominance": ("dominance", SolverOptions()),
 }
 EXACT = {
     "ours: exact timing -> constraint, velocity off": ("constraint", SolverOptions()),
     "ours: exact timing -> constraint, contact 5/s": ("constraint", SolverOptions(max_velocity=LIMIT)),
+    "ours: exact timing -> paper's method at its auto limit": (
+        "constraint", SolverOptions(velocity_mode="paper", spans=False)),
 }
+#: Rows whose limit is each sentence's own (`lipsync_core.methods.auto_velocity`).
+AUTO_ROWS = {name for name in (*OURS, *EXACT) if "auto limit" in name}
 
 
 @dataclass
 class Row:
-    sealed: list = field(default_factory=lambda: [0, 0])
-    tucked: list = field(default_factory=lambda: [0, 0])
-    vowel: list = field(default_factory=lambda: [0, 0])
+    shut: list = field(default_factory=list)     # per true P/B/M: share of its sound shut
+    tuck: list = field(default_factory=list)     # per true F/V: share tucked
+    vowel: list = field(default_factory=list)    # per true vowel: sealed at its midpoint
     onset: list = field(default_factory=list)
+    limits: list = field(default_factory=list)   # auto rows: each sentence's limit
     seconds: float = 0.0
     audio: float = 0.0
     over_limit: int = 0       # contact mode: spans where a requirement beat the limit
 
-    def add(self, rates: dict, seconds: float, audio: float) -> None:
-        for mine, key in ((self.sealed, "bilabial_sealed"), (self.tucked, "labiodental_tucked"),
-                          (self.vowel, "vowel_sealed_midpoint")):
-            mine[0] += rates[key]["hits"]
-            mine[1] += rates[key]["tags"]
+    def add(self, shares: dict, seconds: float, audio: float) -> None:
+        self.shut += shares["bilabial"]
+        self.tuck += shares["labiodental"]
+        self.vowel += shares["vowel_mid_sealed"]
         self.seconds += seconds
         self.audio += audio
+
+    def merge(self, other: Row) -> None:
+        for name in ("shut", "tuck", "vowel", "onset", "limits"):
+            getattr(self, name).extend(getattr(other, name))
+        self.seconds += other.seconds
+        self.audio += other.audio
+        self.over_limit += other.over_limit
+
+    def columns(self) -> dict:
+        """The rates: P/B/M sealed, F/V tucked, vowels sealed; P/B/M shut (median share, share
+        shut over half); F/V held likewise."""
+        shut, tuck = np.array(self.shut), np.array(self.tuck)
+
+        def frac(x):
+            return float(np.mean(x)) if len(x) else float("nan")
+        return {"sealed": frac(shut > 0), "tucked": frac(tuck > 0), "vowel_sealed": frac(self.vowel),
+                "shut_median": float(np.median(shut)) if shut.size else float("nan"),
+                "shut_half": frac(shut >= 0.5), "tuck_median": float(np.median(tuck)) if tuck.size
+                else float("nan"), "tuck_half": frac(tuck >= 0.5)}
 
 
 def speak(text: str, voice: str):
@@ -168,6 +201,16 @@ def onset_errors(truth, phones) -> list[float]:
                                                                   [p.phoneme for p in h])]
 
 
+def _animate(row: Row, name: str, tags, method: str, opts: SolverOptions):
+    """A row's clip; an auto row's at the sentence's own limit (the lowest that keeps every
+    requirement, as the stimulus set's `max_velocity = "auto"` picks it)."""
+    if name in AUTO_ROWS:
+        limit = lowest_keeping_limit(tags, method, options=opts)
+        row.limits.append(limit)
+        opts = replace(opts, max_velocity=limit if limit is not None else rig.PHYSICAL_MAX_VELOCITY)
+    return animate(tags, method, options=opts)
+
+
 def run_sentence(text: str, voice: str, idx: int, rows: dict, peer: bool, tmp: Path, pool) -> None:
     audio, truth = speak(text, voice)
     dur = len(audio) / 16000
@@ -192,8 +235,8 @@ def run_sentence(text: str, voice: str, idx: int, rows: dict, peer: bool, tmp: P
         errs = onset_errors(truth, result.phones)
         for name, (method, opts) in OURS.items():
             t0 = time.perf_counter()
-            clip = animate(result.tags, method, options=opts)
-            rows[name].add(interval_rates(clip, truth_tags), align_s + time.perf_counter() - t0, dur)
+            clip = _animate(rows[name], name, result.tags, method, opts)
+            rows[name].add(contact_shares(clip, truth_tags), align_s + time.perf_counter() - t0, dur)
             rows[name].onset += errs
             rows[name].over_limit += len(clip.meta.get("velocity", {}).get("exceeded", []))
         raw, raw_s = aligned[False]
@@ -201,42 +244,45 @@ def run_sentence(text: str, voice: str, idx: int, rows: dict, peer: bool, tmp: P
             name = "ours: align without stop refinement -> constraint, contact 5/s"
             t0 = time.perf_counter()
             clip = animate(raw.tags, "constraint", options=SolverOptions(max_velocity=LIMIT))
-            rows[name].add(interval_rates(clip, truth_tags), raw_s + time.perf_counter() - t0, dur)
+            rows[name].add(contact_shares(clip, truth_tags), raw_s + time.perf_counter() - t0, dur)
             rows[name].onset += onset_errors(truth, raw.phones)
             rows[name].over_limit += len(clip.meta["velocity"]["exceeded"])
         fx, fx_s = openfacefx(result.phones)
-        rows["OpenFaceFX 0.24 from our alignment"].add(interval_rates(fx, truth_tags), align_s + fx_s, dur)
+        rows["OpenFaceFX 0.24 from our alignment"].add(contact_shares(fx, truth_tags), align_s + fx_s, dur)
         rows["OpenFaceFX 0.24 from our alignment"].onset += errs
     for name, (method, opts) in EXACT.items():
         t0 = time.perf_counter()
-        clip = animate(truth_tags, method, options=opts)
-        rows[name].add(interval_rates(clip, truth_tags), time.perf_counter() - t0, dur)
+        clip = _animate(rows[name], name, truth_tags, method, opts)
+        rows[name].add(contact_shares(clip, truth_tags), time.perf_counter() - t0, dur)
         rows[name].over_limit += len(clip.meta.get("velocity", {}).get("exceeded", []))
     fx, fx_s = openfacefx(truth)
-    rows["OpenFaceFX 0.24 from exact timing"].add(interval_rates(fx, truth_tags), fx_s, dur)
+    rows["OpenFaceFX 0.24 from exact timing"].add(contact_shares(fx, truth_tags), fx_s, dur)
     for rec, fut in futures.items():
         fn, secs = fut.result()
         rows[f"Rhubarb 1.13 ({'dialog text' if rec == 'pocketSphinx' else 'phonetic'})"].add(
-            interval_rates(fn, truth_tags), secs, dur)
-
-
-def rate(pair) -> str:
-    return f"{pair[0] / pair[1]:.3f}" if pair[1] else "n/a"
+            contact_shares(fn, truth_tags), secs, dur)
 
 
 def print_table(rows: dict, title: str) -> None:
     print(f"\n{title}")
     print(f"{'row':66} {'P/B/M sealed':>12} {'F/V tucked':>10} {'vowels sealed':>13} "
+          f"{'P/B/M shut':>10} {'shut >= 1/2':>11} {'F/V held':>8} {'held >= 1/2':>11} "
           f"{'onset ms':>8} {'RTF':>7} {'over limit':>10}")
     for name, r in rows.items():
         if not r.audio:
             continue
+        c = r.columns()
         onset = f"{np.mean(r.onset) * 1000:.1f}" if r.onset else "-"
-        print(f"{name:66} {rate(r.sealed):>12} {rate(r.tucked):>10} {rate(r.vowel):>13} {onset:>8} "
-              f"{r.seconds / r.audio:7.3f} {r.over_limit:>10}")
-    print(f"{'(counts)':66} {'/' + str(next(iter(rows.values())).sealed[1]):>12} "
-          f"{'/' + str(next(iter(rows.values())).tucked[1]):>10} "
-          f"{'/' + str(next(iter(rows.values())).vowel[1]):>13}")
+        print(f"{name:66} {c['sealed']:12.3f} {c['tucked']:10.3f} {c['vowel_sealed']:13.3f} "
+              f"{c['shut_median']:10.2f} {c['shut_half']:11.3f} {c['tuck_median']:8.2f} "
+              f"{c['tuck_half']:11.3f} {onset:>8} {r.seconds / r.audio:7.3f} {r.over_limit:>10}")
+        if r.limits:
+            found = [x for x in r.limits if x is not None]
+            print(f"{'':66}   its limits: median {np.median(found):.2f}/s, {min(found):.2f}-"
+                  f"{max(found):.2f}/s; none found for {len(r.limits) - len(found)} sentences")
+    first = next(iter(rows.values()))
+    print(f"{'(counts)':66} {'/' + str(len(first.shut)):>12} {'/' + str(len(first.tuck)):>10} "
+          f"{'/' + str(len(first.vowel)):>13}")
 
 
 def new_rows(peer: bool) -> dict:
@@ -247,10 +293,30 @@ def new_rows(peer: bool) -> dict:
     return {n: Row() for n in names}
 
 
+HELDOUT = HERE / "sentences_heldout.txt"
+
+
+def run_part(texts: list[str], voices: list[str], peer: bool, tmp: Path, label: str) -> dict:
+    """Every row over ``texts`` for each voice: {voice: rows, "all": rows}."""
+    per_voice, total = {}, new_rows(peer)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        for voice in voices:
+            rows = new_rows(peer)
+            for i, text in enumerate(texts):
+                run_sentence(text, voice, i, rows, peer, tmp, pool)
+                print(f"  {label} {voice} {i + 1}/{len(texts)}", file=sys.stderr)
+            per_voice[voice] = rows
+            for name, r in rows.items():
+                total[name].merge(r)
+    return {**per_voice, "all": total}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--limit", type=int, help="only the first N sentences")
+    ap.add_argument("--limit", type=int, help="only the first N sentences of each part")
     ap.add_argument("--voices", default="espeak,slt,kal", help="comma-separated: espeak, slt, kal")
+    ap.add_argument("--part", choices=("tuning", "heldout", "both"), default="both",
+                    help="the tuning sentences, the held-out ones, or both (default)")
     ap.add_argument("--no-peer", action="store_true", help="skip Rhubarb")
     ap.add_argument("--json", help="also write the tables as JSON here")
     args = ap.parse_args()
@@ -258,36 +324,24 @@ def main() -> int:
     if not args.no_peer and not RHUBARB.exists():
         print(f"Rhubarb not found at {RHUBARB} (`make bench-align` installs it): its rows left out",
               file=sys.stderr)
-    texts = sentences()[: args.limit]
     voices = [v.strip() for v in args.voices.split(",") if v.strip()]
     tmp = scratch_dir("lipsync-quality-")
-    per_voice, total = {}, new_rows(peer)
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        for voice in voices:
-            rows = new_rows(peer)
-            for i, text in enumerate(texts):
-                run_sentence(text, voice, i, rows, peer, tmp, pool)
-                print(f"  {voice} {i + 1}/{len(texts)}", file=sys.stderr)
-            per_voice[voice] = rows
-            for name, r in rows.items():
-                t = total[name]
-                for a, b in ((t.sealed, r.sealed), (t.tucked, r.tucked), (t.vowel, r.vowel)):
-                    a[0] += b[0]
-                    a[1] += b[1]
-                t.onset += r.onset
-                t.seconds += r.seconds
-                t.audio += r.audio
-                t.over_limit += r.over_limit
-    print(f"\nArticulation quality on {len(texts)} sentences per voice "
-          f"(rates over the true phones; RTF = processing / audio time)")
-    for voice, rows in per_voice.items():
-        print_table(rows, f"voice: {voice}")
-    if len(per_voice) > 1:
-        print_table(total, f"all voices ({', '.join(per_voice)})")
+    parts = {"tuning": sentences(), "heldout": sentences(HELDOUT)}
+    chosen = ("tuning", "heldout") if args.part == "both" else (args.part,)
+    results = {}
+    for part in chosen:
+        texts = parts[part][: args.limit]
+        results[part] = run_part(texts, voices, peer, tmp, part)
+        print(f"\nArticulation quality, {part} part: {len(texts)} sentences per voice (rates over "
+              f"the true phones; RTF = processing / audio time)")
+        for voice, rows in results[part].items():
+            if voice != "all" or len(voices) > 1:
+                print_table(rows, f"{part}, voice: {voice}" if voice != "all"
+                            else f"{part}, all voices ({', '.join(voices)})")
     if args.json:
         Path(args.json).write_text(json.dumps(
-            {v: {n: vars(r) for n, r in rows.items()} for v, rows in {**per_voice, "all": total}.items()},
-            indent=1), encoding="utf-8")
+            {part: {v: {n: {**vars(r), **r.columns()} for n, r in rows.items()} for v, rows in res.items()}
+             for part, res in results.items()}, indent=1, default=str), encoding="utf-8")
     return 0
 
 

@@ -17,7 +17,7 @@ from lipsync_core.expressive import animate_expressive, look_at_angles, style_na
 from lipsync_core.fileio import write_atomic, write_json
 from lipsync_core.importers import FORMATS, import_file
 from lipsync_core.methods import METHODS, SolverOptions, animate
-from lipsync_core.metrics import clip_metrics
+from lipsync_core.metrics import clip_metrics, limit_words
 from lipsync_core.speech.dtw import MAX_RATIO, align_dtw
 from lipsync_core.speech.espeak import EspeakError, voices
 from lipsync_core.speech.espeak import version as espeak_version
@@ -98,10 +98,14 @@ def cmd_animate(args) -> int:
     write_clip(args.output, clip, fps=args.fps, weights=args.weights)
     cons = clip.meta.get("constraints")
     if cons and not args.quiet:
+        req, others = cons["requirements"], cons["others"]
+        limited = clip.meta.get("velocity", {}).get("mode", "off") != "off"
         state = "all met" if cons["all_met"] else (
-            f"{cons['violated']} not met (where the --max-velocity limit kept the curve from reaching a "
-            f"viseme in time; the first ten, with viseme, parameter and time, are in the clip's "
-            f"meta.constraints.violations)")
+            f"requirements (seals, contacts, openings) {req['met']}/{req['checked']} met, other "
+            f"constraints {others['met']}/{others['checked']} ("
+            + ("traded by the --max-velocity limit" if limited else "not met")
+            + "; the first ten, with viseme, parameter and time, are in the clip's "
+            "meta.constraints.violations)")
         print(f"{args.output}: {args.method}, {clip.key_count} keys, "
               f"{cons['checked']} viseme constraints checked, {state}, "
               f"velocity pass moved {clip.meta['velocity']['keys_moved']} keys"
@@ -125,22 +129,33 @@ def _expression_lines(e: dict | None) -> list[str]:
     return lines
 
 
+def _share(r: dict) -> str:
+    """A contact's rate and how long it was held: 'hits/tags (rate), shut a median s of each
+    sound, h held over half'."""
+    if r["rate"] is None:
+        return "n/a"
+    return (f"{r['hits']}/{r['tags']} ({r['rate']:.0%}), held a median {r['median_share']:.0%} of "
+            f"each sound, {r['held_half']['hits']}/{r['tags']} over half")
+
+
 def _metrics_table(m: dict) -> str:
-    c, onset = m["constraints"], m["constraints_at_onset"]
+    c, iv, onset = m["constraints"], m["contacts"], m["at_onset"]
     rate = lambda r: "n/a" if r["rate"] is None else f"{r['hits']}/{r['tags']} ({r['rate']:.0%})"  # noqa: E731
+    req, oth = c["requirements"], c["others"]
     lines = [
         f"method               {m['method']}",
-        f"constraints met      {c['met']}/{c['checked']} over their spans (max violation "
-        f"{c['max_violation']:.4f}); {onset['met']}/{onset['checked']} at the tags' onsets",
-        f"bilabial closure     {rate(m['bilabial_closure'])} at onset",
-        f"labiodental contact  {rate(m['labiodental_contact'])} at onset",
+        f"requirements met     {req['met']}/{req['checked']} (seals, lip-teeth contacts, openings, over "
+        f"their spans; {limit_words(c)})",
+        f"other constraints    {oth['met']}/{oth['checked']} over their spans (max violation "
+        f"{c['max_violation']:.4f}; a velocity limit may trade these)",
+        f"P/B/M sealed         {_share(iv['bilabial_sealed'])}",
+        f"F/V tucked           {_share(iv['labiodental_tucked'])}",
+        f"vowels               sealed at midpoint {rate(iv['vowel_sealed_midpoint'])}, open over the "
+        f"nucleus {rate(iv['vowel_open_nucleus'])}",
+        f"at the tags' onsets  constraints {onset['constraints']['met']}/{onset['constraints']['checked']}, "
+        f"bilabial closure {rate(onset['bilabial_closure'])}, labiodental contact "
+        f"{rate(onset['labiodental_contact'])} (the paper's instants)",
     ]
-    if m.get("intervals"):
-        iv = m["intervals"]
-        lines += [f"within each sound    P/B/M sealed {rate(iv['bilabial_sealed'])}, F/V tucked "
-                  f"{rate(iv['labiodental_tucked'])}, vowels sealed at midpoint "
-                  f"{rate(iv['vowel_sealed_midpoint'])}, open over the nucleus "
-                  f"{rate(iv['vowel_open_nucleus'])}"]
     lines += [
         *_expression_lines(m.get("expression")),
         f"keys                 {m['key_count']}",
@@ -212,7 +227,7 @@ def cmd_demo(args) -> int:
     write_atomic(tags_path, src.read_text(encoding="utf-8"))
     tags = read_tags(tags_path)
     opts = SolverOptions(max_velocity=args.max_velocity)
-    clips = []
+    clips, first = [], None
     for method in METHODS:
         clip = animate(tags, method, options=opts)
         write_clip(out / f"nice_job.{method}.json", clip)
@@ -220,11 +235,16 @@ def cmd_demo(args) -> int:
         m = clip_metrics(clip, tags)
         write_json(out / f"nice_job.{method}.metrics.json", m)
         clips.append(clip)
-        print(f"{method:10} keys {m['key_count']:4d}  constraints met "
-              f"{m['constraints']['met']:3d}/{m['constraints']['checked']}  bilabial closure "
-              f"{m['bilabial_closure']['hits']}/{m['bilabial_closure']['tags']}  peak velocity "
-              f"{m['peak_velocity']:5.2f}/s  C1 {'yes' if m['c1'] else 'no'}")
+        c, bil = m["constraints"], m["contacts"]["bilabial_sealed"]
+        first = first or c
+        print(f"{method:10} keys {m['key_count']:4d}  requirements met {c['requirements']['met']}/"
+              f"{c['requirements']['checked']}  other constraints {c['others']['met']:2d}/"
+              f"{c['others']['checked']}  P/B/M sealed {bil['hits']}/{bil['tags']} (held "
+              f"{bil['median_share']:.0%})  peak velocity {m['peak_velocity']:5.2f}/s  "
+              f"C1 {'yes' if m['c1'] else 'no'}")
     write_atomic(out / "nice_job.curves.png", figure_png(plot_curves(clips, tags)))
+    print(f"(P/B/M sealed: within each sound, held: the median share of it; the constraint method "
+          f"trades other constraints, never requirements, in its {limit_words(first)})")
     print(f"wrote clips, CSVs, metrics and nice_job.curves.png to {out}/")
     return 0
 

@@ -60,6 +60,9 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
                    metavar="S", help="gap (s) that returns a track to neutral (default %(default)s)")
     p.add_argument("--ramp", type=float, default=SolverOptions.ramp, metavar="S",
                    help="time (s) a motion starts before its first constraint (default %(default)s)")
+    p.add_argument("--instants", action="store_true",
+                   help="the paper's reading: each constraint at its tag's onset instant, not over its "
+                        "viseme's span of the sound (with --velocity-mode paper: the paper's method)")
 
 
 def solver_options(args: argparse.Namespace) -> SolverOptions:
@@ -67,7 +70,8 @@ def solver_options(args: argparse.Namespace) -> SolverOptions:
     try:
         return SolverOptions(pause_threshold=args.pause_threshold, ramp=args.ramp,
                              max_velocity=parse_velocity(args.max_velocity),
-                             velocity_mode=args.velocity_mode)
+                             velocity_mode=args.velocity_mode,
+                             spans=not getattr(args, "instants", False))
     except ValueError as e:
         if isinstance(e, InputError):
             raise

@@ -36,11 +36,16 @@ class ConstraintCheck:
         return self.violation > TOLERANCE
 
     def summary(self, limit: int = 10) -> dict:
-        """JSON-ready counts, the largest violation and the first ``limit`` violations."""
+        """JSON-ready counts, the requirements (seals, lip-teeth contacts, openings: the
+        visemes' ``requires``) apart from the other constraints (which a velocity limit may
+        trade), the largest violation and the first ``limit`` violations."""
         bad = np.flatnonzero(self.violated)
+        req, ok = self.required, ~self.violated
         return {
             "checked": self.checked,
             "met": int(self.checked - bad.size),
+            "requirements": {"checked": int(req.sum()), "met": int((req & ok).sum())},
+            "others": {"checked": int((~req).sum()), "met": int((~req & ok).sum())},
             "violated": int(bad.size),
             "max_violation": float(self.violation.max()) if self.checked else 0.0,
             "all_met": bool(bad.size == 0),

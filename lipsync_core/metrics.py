@@ -60,28 +60,49 @@ def contact_rates(clip: Clip, tags: TagTrack, visemes: VisemeSet) -> dict:
 INTERVAL_STEP = 1e-3
 
 
-def interval_rates(clip: Clip | Callable[[np.ndarray], Mapping[str, np.ndarray]], tags: TagTrack
-                   ) -> dict:
-    """Per phonetic class (``data/phoneme_classes.toml``), over each tagged phoneme's sound
-    (its time to its end, or to the next tag):
-
-    - ``bilabial_sealed``: P/B/M whose lips seal at some instant of the sound;
-    - ``labiodental_tucked``: F/V whose lower lip is tucked, lips close, at some instant;
-    - ``vowel_sealed_midpoint``: vowels whose lips are sealed at the sound's midpoint (lower is
-      better); ``vowel_open_nucleus``: vowels open over the whole middle half.
-
-    ``clip`` may also be any function of times (s) -> parameter -> values, to score animation
-    made elsewhere on the same rig. Tags without a phoneme are left out. The sound is sampled
-    every `INTERVAL_STEP`."""
-    evaluate = clip.evaluate if isinstance(clip, Clip) else clip
+def _classes_of(tags: TagTrack, visemes: VisemeSet) -> list[str | None]:
+    """Each tag's phonetic class (bilabial, labiodental, vowel or None): its phoneme's, or for a
+    tag without one its viseme's where all the viseme's phonemes share a class (PP, FF, vowels)."""
     classes = phoneme_classes()
+    by_viseme = {}
+    for name, vis in visemes.visemes.items():
+        found = {c for c, members in classes.items() for p in vis.phonemes if p in members}
+        by_viseme[name] = found.pop() if len(found) == 1 and all(
+            any(p in m for m in classes.values()) for p in vis.phonemes) else None
+    out = []
+    for tag in tags.tags:
+        ph = normalize_phoneme(tag.phoneme) if tag.phoneme else None
+        if ph is not None:
+            out.append(next((c for c, members in classes.items() if ph in members), None))
+        else:
+            out.append(by_viseme.get(tag.viseme))
+    return out
+
+
+def _held_rate(shares: list[float]) -> dict:
+    """A contact's rate (held at some instant) and how long it was held: the median share of the
+    sound, and how many sounds held it over at least half of it."""
+    s = np.array(shares, dtype=float)
+    out = _rate(s > 0)
+    half = s >= 0.5 - 1e-9
+    out["median_share"] = float(np.median(s)) if s.size else None
+    out["held_half"] = {"hits": int(half.sum()), "rate": float(half.mean()) if s.size else None}
+    return out
+
+
+def contact_shares(clip: Clip | Callable[[np.ndarray], Mapping[str, np.ndarray]], tags: TagTrack,
+                   visemes: VisemeSet | None = None) -> dict[str, list]:
+    """Per sound of each class, over its interval (`intervals.sound_interval`, sampled every
+    `INTERVAL_STEP`): ``bilabial``, the share of each P/B/M's sound with the lips shut (0-1);
+    ``labiodental``, of each F/V's with the lower lip tucked; ``vowel_mid_sealed``, whether each
+    vowel's lips are shut at its midpoint; ``vowel_nucleus_open``, whether it is open over its
+    middle half. ``clip`` may be any function of times (s) -> parameter -> values."""
+    evaluate = clip.evaluate if isinstance(clip, Clip) else clip
     c = rig.CONTACTS
     groups: dict[str, list[tuple[float, float]]] = {"bilabial": [], "labiodental": [], "vowel": []}
-    for i, tag in enumerate(tags.tags):
-        ph = normalize_phoneme(tag.phoneme) if tag.phoneme else None
-        for name, members in groups.items():
-            if ph in classes[name]:
-                members.append(sound_interval(tags, i))
+    for i, cls in enumerate(_classes_of(tags, visemes or default_visemes())):
+        if cls in groups:
+            groups[cls].append(sound_interval(tags, i))
 
     def aperture_and_tuck(s: float, e: float):
         x = np.arange(s, max(e, s) + 1e-12, INTERVAL_STEP)
@@ -90,18 +111,36 @@ def interval_rates(clip: Clip | Callable[[np.ndarray], Mapping[str, np.ndarray]]
         tuck = v["lower_lip_in"] >= c["labiodental_min_lower_lip_in"]
         return ap, tuck & (ap <= c["labiodental_max_aperture"])
 
-    sealed = [bool((aperture_and_tuck(s, e)[0] <= c["seal_max_aperture"]).any())
-              for s, e in groups["bilabial"]]
-    tucked = [bool(aperture_and_tuck(s, e)[1].any()) for s, e in groups["labiodental"]]
     mids = np.array([(s + e) / 2 for s, e in groups["vowel"]])
-    mid_sealed = (rig.measure("lip_aperture", evaluate(mids)) <= c["seal_max_aperture"]
-                  if mids.size else np.zeros(0, bool))
-    nucleus_open = [bool((aperture_and_tuck(s + 0.25 * (e - s), s + 0.75 * (e - s))[0]
-                          > c["seal_max_aperture"]).all()) for s, e in groups["vowel"]]
-    return {"bilabial_sealed": _rate(np.array(sealed, bool)),
-            "labiodental_tucked": _rate(np.array(tucked, bool)),
-            "vowel_sealed_midpoint": _rate(np.asarray(mid_sealed, bool)),
-            "vowel_open_nucleus": _rate(np.array(nucleus_open, bool))}
+    return {
+        "bilabial": [float((aperture_and_tuck(s, e)[0] <= c["seal_max_aperture"]).mean())
+                     for s, e in groups["bilabial"]],
+        "labiodental": [float(aperture_and_tuck(s, e)[1].mean()) for s, e in groups["labiodental"]],
+        "vowel_mid_sealed": (rig.measure("lip_aperture", evaluate(mids)) <= c["seal_max_aperture"]).tolist()
+        if mids.size else [],
+        "vowel_nucleus_open": [bool((aperture_and_tuck(s + 0.25 * (e - s), s + 0.75 * (e - s))[0]
+                                     > c["seal_max_aperture"]).all()) for s, e in groups["vowel"]],
+    }
+
+
+def interval_rates(clip: Clip | Callable[[np.ndarray], Mapping[str, np.ndarray]], tags: TagTrack,
+                   visemes: VisemeSet | None = None) -> dict:
+    """Per phonetic class (``data/phoneme_classes.toml``; a tag without a phoneme by its
+    viseme's), over each tag's sound (`intervals.sound_interval`: to its end, or to the next tag,
+    or into a pause no further than `intervals.OPEN_SOUND`), from `contact_shares`:
+
+    - ``bilabial_sealed``: P/B/M whose lips seal at some instant of the sound, with
+      ``median_share`` (the median share of each sound the lips are shut, 0-1) and ``held_half``
+      (the sounds shut over at least half of it): a seal must be seen, not only reached;
+    - ``labiodental_tucked``: F/V whose lower lip is tucked, lips close, at some instant (and
+      for how long, as above);
+    - ``vowel_sealed_midpoint``: vowels whose lips are sealed at the sound's midpoint (lower is
+      better); ``vowel_open_nucleus``: vowels open over the whole middle half."""
+    s = contact_shares(clip, tags, visemes)
+    return {"bilabial_sealed": _held_rate(s["bilabial"]),
+            "labiodental_tucked": _held_rate(s["labiodental"]),
+            "vowel_sealed_midpoint": _rate(np.array(s["vowel_mid_sealed"], bool)),
+            "vowel_open_nucleus": _rate(np.array(s["vowel_nucleus_open"], bool))}
 
 
 def curve_dynamics(curve: Curve, duration: float) -> dict:
@@ -128,10 +167,34 @@ def curve_dynamics(curve: Curve, duration: float) -> dict:
     }
 
 
+def constraint_report(check, clip: Clip) -> dict:
+    """`ConstraintCheck.summary` with the requirements (seals, lip-teeth contacts, openings:
+    the visemes' ``requires``) counted apart from the other constraints, which a velocity limit
+    may trade by design, and the limit named (travel/s per parameter, its mode; None: off)."""
+    out = check.summary()
+    opts = (clip.meta.get("options") or {}) if isinstance(clip.meta, dict) else {}
+    limits = {p: v for p, v in (opts.get("max_velocity") or {}).items() if v != "inf"}
+    out["velocity_limit"] = ({"per_parameter": limits, "mode": opts.get("velocity_mode")}
+                             if limits else None)
+    return out
+
+
+def limit_words(c: dict) -> str:
+    """The velocity limit a `constraint_report` names, in words ('contact mode at 5/s')."""
+    lim = c.get("velocity_limit")
+    if not lim:
+        return "no velocity limit"
+    values = sorted(set(lim["per_parameter"].values()))
+    shown = f"{values[0]:g}/s" if len(values) == 1 else "per parameter"
+    return f"{lim['mode']} mode at {shown}"
+
+
 def clip_metrics(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None) -> dict:
-    """All objective metrics of ``clip`` against ``tags`` (a JSON-ready dict): constraints over
-    their visemes' spans and at the tags' onsets, contact rates at onsets and (when tags carry
-    ``end``) per class over each sound, and the curves' dynamics."""
+    """All objective metrics of ``clip`` against ``tags`` (a JSON-ready dict, ``lipsync.metrics``
+    version 2): the constraints over their visemes' spans, requirements apart (`constraint_report`);
+    the contact rates and how long each was held over each sound (`interval_rates`); the same at
+    the tags' onset instants, labelled so (``at_onset``: the paper's reading); the curves'
+    dynamics."""
     visemes = visemes or default_visemes()
     check = check_constraints(clip.curves, tags, visemes)
     by_kind = {}
@@ -139,18 +202,19 @@ def clip_metrics(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None) -
         sel = check.kind == kind
         by_kind[kind] = {"checked": int(sel.sum()), "violated": int(check.violated[sel].sum())}
     params = {p: curve_dynamics(clip.curves[p], clip.duration) for p in rig.PARAMETERS}
-    summary = check.summary()
+    summary = constraint_report(check, clip)
     summary["by_kind"] = by_kind
     return {
         "format": "lipsync.metrics",
-        "version": 1,
+        "version": 2,
         "method": clip.method,
         "duration": clip.duration,
         "constraints": summary,
-        "constraints_at_onset": check_constraints(clip.curves, tags, visemes, spans=False).summary(0),
-        **contact_rates(clip, tags, visemes),
-        "intervals": interval_rates(clip, tags) if any(t.end is not None for t in tags.tags)
-        else None,
+        "contacts": interval_rates(clip, tags, visemes),
+        "at_onset": {
+            "constraints": check_constraints(clip.curves, tags, visemes, spans=False).summary(0),
+            **contact_rates(clip, tags, visemes),
+        },
         "key_count": clip.key_count,
         "c1": all(m["c1"] for m in params.values()),
         "peak_velocity": max(m["peak_velocity"] for m in params.values()),
@@ -158,4 +222,3 @@ def clip_metrics(clip: Clip, tags: TagTrack, visemes: VisemeSet | None = None) -
         "rms_jerk": float(np.sqrt(np.mean([m["rms_jerk"] ** 2 for m in params.values()]))),
         "parameters": params,
     }
-

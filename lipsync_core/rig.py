@@ -45,7 +45,7 @@ class Channel:
 
 
 def _load() -> tuple[dict[str, Parameter], dict[str, Channel], dict[str, dict[str, float]],
-                     dict[str, float], dict]:
+                     dict[str, float], dict, dict[str, float]]:
     raw = tomllib.loads(resources.files("lipsync_core").joinpath("data/rig.toml").read_text())
     params = {
         name: Parameter(name, float(p["range"][0]), float(p["range"][1]), p["positive"],
@@ -58,10 +58,12 @@ def _load() -> tuple[dict[str, Parameter], dict[str, Channel], dict[str, dict[st
                       tuple(c.get("livelink", ())), c.get("doc", ""))
         for name, c in raw.get("expression", {}).items()
     }
-    return params, channels, raw["measures"], raw["contacts"], raw.get("effort", {})
+    return params, channels, raw["measures"], raw["contacts"], raw.get("effort", {}), raw["limits"]
 
 
-_PARAMS, _CHANNELS, MEASURES, CONTACTS, _EFFORT = _load()
+_PARAMS, _CHANNELS, MEASURES, CONTACTS, _EFFORT, _LIMITS = _load()
+#: The fastest any articulator of the rig moves (travel/s, ``[limits]`` of rig.toml).
+PHYSICAL_MAX_VELOCITY = float(_LIMITS["max_velocity"])
 
 #: Articulation effort: how far into a bound's room effort 1 reaches (fraction of its width),
 #: and which axis (0 jaw, 1 lip) each parameter follows (parameters on neither stay as they are).

@@ -34,7 +34,11 @@ class Tag:
     jaw and the lips, (jaw, lip) each in [-1, 1] (0 neutral, -1 the least travel the constraints
     allow, +1 the most the expressive layer reaches for); ``emotion`` names an emotion of
     ``data/emotions.toml`` that holds from this tag until a tag names another, at ``intensity``
-    (0-1, default 1)."""
+    (0-1, default 1).
+
+    ``release`` (s, optional): where a stop's closure opens (its burst), found in the audio by
+    the aligner or known to the synthesizer; a viseme with ``hold = "release"`` holds its
+    constraints until then (else until the end of its sound)."""
 
     time: float
     viseme: str
@@ -45,6 +49,7 @@ class Tag:
     articulation: tuple[float, float] | None = None
     emotion: str | None = None
     intensity: float | None = None
+    release: float | None = None
 
 
 @dataclass(frozen=True)
@@ -62,7 +67,7 @@ class TagTrack:
         out = []
         for t in self.tags:
             d = {"time": t.time, "viseme": t.viseme}
-            for k in ("phoneme", "word", "end", "confidence", "emotion", "intensity"):
+            for k in ("phoneme", "word", "end", "release", "confidence", "emotion", "intensity"):
                 if getattr(t, k) is not None:
                     d[k] = getattr(t, k)
             if t.articulation is not None:
@@ -77,7 +82,9 @@ def shifted(track: TagTrack, offset: float, tail: float = 0.0) -> TagTrack:
     import dataclasses
 
     tags = tuple(dataclasses.replace(t, time=t.time + offset,
-                                     end=None if t.end is None else t.end + offset) for t in track.tags)
+                                     end=None if t.end is None else t.end + offset,
+                                     release=None if t.release is None else t.release + offset)
+                 for t in track.tags)
     return TagTrack(track.duration + offset + tail, tags)
 
 
@@ -142,6 +149,9 @@ def build_track(entries: list[dict], duration: float | None, visemes: VisemeSet 
         if tags and t - tags[-1].time < MIN_GAP:
             raise InputError(f"duplicate time {t}: {label(i - 1)} is at {tags[-1].time} "
                              f"(tags must be at least {MIN_GAP * 1000:g} ms apart)", source, where)
+        if tags and tags[-1].release is not None and tags[-1].release > t:
+            raise InputError(f"{label(i - 1)}'s release {tags[-1].release} is after this tag at {t}",
+                             source, label(i - 1))
         phoneme = e.get("phoneme") or None
         viseme = e.get("viseme") or None
         if phoneme is not None and not isinstance(phoneme, str):
@@ -164,6 +174,13 @@ def build_track(entries: list[dict], duration: float | None, visemes: VisemeSet 
             end = _number(end, source, where, "end")
             if end < t:
                 raise InputError(f"end {end} is before time {t}", source, where)
+        release = e.get("release")
+        if release is not None:
+            release = _number(release, source, where, "release")
+            if not t <= release <= (end if end is not None else math.inf):
+                raise InputError(f"release {release} is outside the tag's sound ({t} to "
+                                 f"{'its end ' + str(end) if end is not None else 'the next tag'})",
+                                 source, where)
         confidence = e.get("confidence")
         if confidence is not None:
             if (isinstance(confidence, bool) or not isinstance(confidence, int | float)
@@ -172,7 +189,7 @@ def build_track(entries: list[dict], duration: float | None, visemes: VisemeSet 
                                  source, where)
             confidence = float(confidence)
         tags.append(Tag(t, viseme, phoneme, word, end, confidence,
-                        *_expression(e, source, where)))
+                        *_expression(e, source, where), release=release))
     if not tags:
         raise InputError("no tags", source, "tags")
     last = max(tags[-1].time, tags[-1].end or 0.0)

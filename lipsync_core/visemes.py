@@ -29,6 +29,10 @@ STANDARD_VISEMES = ("sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR",
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
+#: How long a viseme's constraints hold (its ``hold``): over its span, or until the release.
+HOLDS = ("span", "release")
+
+
 @dataclass(frozen=True)
 class Viseme:
     """A viseme: the phonemes it covers and its constraints, one per constrained parameter."""
@@ -42,6 +46,9 @@ class Viseme:
     span: tuple[float, float] = (0.0, 0.0)
     #: parameters whose constraints the contact velocity mode keeps whatever the speed limit
     requires: tuple[str, ...] = ()
+    #: "span": the constraints hold over ``span``; "release": from the span's start until the
+    #: stop's release (the tag's ``release``, else the end of its sound)
+    hold: str = "span"
 
 
 @dataclass(frozen=True)
@@ -170,10 +177,10 @@ def parse_visemes(text: str, source: str = "visemes.toml", require_cmu: bool = T
             err(f"viseme name {name!r} must be an identifier (letters, digits, _)")
         if not isinstance(body, dict):
             err("expected a table with phonemes, rationale and constraints")
-        unknown = set(body) - {"phonemes", "rationale", "constraints", "span", "requires"}
+        unknown = set(body) - {"phonemes", "rationale", "constraints", "span", "requires", "hold"}
         if unknown:
             err(f"unknown field(s) {sorted(unknown)} (expected phonemes, rationale, constraints, "
-                f"span, requires)", sorted(unknown)[0])
+                f"span, requires, hold)", sorted(unknown)[0])
         phonemes = body.get("phonemes", [])
         if not isinstance(phonemes, list) or not all(isinstance(p, str) and p for p in phonemes):
             err("phonemes must be a list of ARPAbet symbols", "phonemes")
@@ -198,13 +205,16 @@ def parse_visemes(text: str, source: str = "visemes.toml", require_cmu: bool = T
             if c is None or c.kind == "relative":
                 err(f"requires {r!r}, but the viseme has no absolute/min/max/range constraint on it "
                     f"(constrained: {', '.join(constraints) or 'nothing'})", "requires")
+        hold = body.get("hold", "span")
+        if hold not in HOLDS:
+            err(f"hold must be one of {', '.join(repr(h) for h in HOLDS)}, got {hold!r}", "hold")
         for p in phonemes:
             key = normalize_phoneme(p)
             if key in phoneme_map:
                 err(f"phoneme {key} is already mapped to viseme {phoneme_map[key]}", "phonemes")
             phoneme_map[key] = name
         visemes[name] = Viseme(name, tuple(normalize_phoneme(p) for p in phonemes),
-                               rationale.strip(), constraints, span, tuple(requires))
+                               rationale.strip(), constraints, span, tuple(requires), hold)
 
     if "sil" not in visemes:
         raise InputError("a 'sil' viseme (rest pose) is required", source, "visemes")

@@ -20,6 +20,7 @@ import platform
 import shutil
 import tomllib
 from collections.abc import Callable
+from dataclasses import replace
 from importlib import metadata, resources
 from pathlib import Path
 
@@ -31,8 +32,11 @@ from lipsync_core.errors import InputError
 from lipsync_core.expressive.style import style_names
 from lipsync_core.fileio import write_atomic, write_json
 from lipsync_core.methods import METHODS
+from lipsync_core.methods.auto_velocity import STEP as AUTO_STEP
+from lipsync_core.methods.auto_velocity import WITH_PASS, lowest_keeping_limit
 from lipsync_core.methods.options import SolverOptions
 from lipsync_core.metrics import interval_rates
+from lipsync_core.rig import PHYSICAL_MAX_VELOCITY
 from lipsync_core.speech.audio import pad_wav
 from lipsync_core.tags import read_tags, shifted, write_tags
 from lipsync_core.toml_schema import ANY, check_keys
@@ -45,6 +49,8 @@ from stimuli.pipeline import align, export, inputs_sha256, solve, speak, step_ke
 from stimuli.set_character import check_character, manifest_entry, retarget_of
 
 FORMAT = "lipsync.stimuli"
+#: ``max_velocity = "auto"``: each phrase's own limit, per method.
+AUTO = "auto"
 SPEC_FORMAT = "lipsync.stimuli-spec"
 BIT_STABLE = {"wav", "tags", "clip", "glb", "character", "weights"}
 _PACKAGES = ("numpy", "scipy", "pyrender", "imageio-ffmpeg", "espeakng-loader", "pocketsphinx",
@@ -115,6 +121,8 @@ def method_options(spec: dict, method_id: str, src: str = "spec") -> tuple[str, 
                          f"names its method in [solver.{method_id}] method = \"...\"", src, "methods")
     merged = {**shared, **{k: v for k, v in own.items() if k != "method"}}
     merged = {k: v for k, v in merged.items() if k not in _EXPRESSIVE_KEYS}
+    if merged.get("max_velocity") == AUTO:  # chosen per phrase by the build (`auto_velocity`)
+        merged["max_velocity"] = float("inf")
     try:
         opts = SolverOptions(max_velocity=float(merged.get("max_velocity", float("inf"))),
                              velocity_mode=merged.get("velocity_mode", "contact"),
@@ -125,6 +133,15 @@ def method_options(spec: dict, method_id: str, src: str = "spec") -> tuple[str, 
     except (TypeError, ValueError) as e:
         raise InputError(str(e), src, where if own else "solver") from None
     return method, opts
+
+
+def auto_velocity(spec: dict, method_id: str) -> bool:
+    """Whether the spec asks for method ``method_id``'s limit per phrase (``max_velocity =
+    "auto"`` in ``[solver]`` or its own table): the lowest that keeps the phrase's requirements
+    (`lipsync_core.methods.auto_velocity`)."""
+    solver = spec.get("solver", {})
+    own = solver.get(method_id, {}) if isinstance(solver.get(method_id, {}), dict) else {}
+    return own.get("max_velocity", solver.get("max_velocity")) == AUTO
 
 
 def expressive_options(spec: dict, method_id: str, src: str = "spec") -> dict | None:
@@ -350,6 +367,10 @@ class _Builder:
         clip_rel = f"{pid}/{m}.clip.json"
         solver, options = method_options(self.spec, m)
         layer = expressive_options(self.spec, m)
+        chosen, auto = None, auto_velocity(self.spec, m) and solver in WITH_PASS
+        if auto:
+            chosen = self.auto_limit(pid, m, tags, solver, options)
+            options = replace(options, max_velocity=chosen if chosen is not None else PHYSICAL_MAX_VELOCITY)
         clip_key = step_key("clip", tags_sha, solver, options.to_meta(), visemes.sha256, self.code,
                             layer, wav_sha if layer else None)
         clip_sha = self.make(clip_rel, "clip", clip_key, lambda p: write_clip(
@@ -382,9 +403,21 @@ class _Builder:
         self.tick(f"{pid}: {m} plot")
         files |= {"plot": plot_rel, "solver": solver, "options": options.to_meta(), "rates": rates,
                   "expressive": layer}
+        if auto:
+            files["auto_velocity"] = {"max_velocity": chosen, "step": AUTO_STEP,
+                                      "most": PHYSICAL_MAX_VELOCITY}
         if self.render:
             files["video"] = self.video(pid, m, clip, files, wav_sha, clip_sha, frame_size)
         return files
+
+    def auto_limit(self, pid: str, m: str, tags, solver: str, options) -> float | None:
+        """Phrase ``pid``'s own limit for method ``m``: the lowest that keeps every requirement
+        (None, with a warning, where none up to the rig's physical maximum does)."""
+        chosen = lowest_keeping_limit(tags, solver, self.visemes, options)
+        if chosen is None:
+            self.warnings.append(f"{pid}/{m}: no velocity limit up to the rig's physical maximum "
+                                 f"({PHYSICAL_MAX_VELOCITY:g}/s) keeps every requirement; built at it")
+        return chosen
 
     def video(self, pid: str, m: str, clip, files: dict, wav_sha: str, clip_sha: str, frame_size) -> str:
         """The stimulus's mp4: our head playing the clip, or the avatar playing the weights file

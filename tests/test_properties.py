@@ -73,7 +73,7 @@ def test_bilabial_closure_kept(tags):
     clip = animate(tags, "constraint")
     for i, tag in enumerate(tags.tags):
         if tag.viseme == "PP":
-            a, b = held_interval(tags, i, VS["PP"].span)
+            a, b = held_interval(tags, i, VS["PP"].span, VS["PP"].hold)
             ap = rig.measure("lip_aperture", clip.evaluate(np.linspace(a, b, 32)))
             assert (ap <= rig.CONTACTS["seal_max_aperture"]).all(), (a, b, ap.max())
     at_onsets = animate(tags, "constraint", options=SolverOptions(spans=False))

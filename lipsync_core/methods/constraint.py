@@ -68,8 +68,12 @@ def _value_at(kt: list[float], kv: list[float], t: float) -> float:
 
 
 def _absolute_keys(times: list[float], cons: list[Constraint], duration: float,
-                   opts: SolverOptions) -> tuple[list[float], list[float], int]:
-    """Step 1: neutral keys (start, end, pauses) and absolute keys, in time order."""
+                   opts: SolverOptions, inside: list[bool] | None = None
+                   ) -> tuple[list[float], list[float], int]:
+    """Step 1: neutral keys (start, end, pauses) and absolute keys, in time order. A pause is a
+    gap between two keyframes longer than the pause threshold that no held interval spans
+    (``inside``: the keyframe closes the interval its predecessor opened): a long sound's own
+    constraint is never interrupted by rest keys."""
     kt: list[float] = []
     kv: list[float] = []
     start, end = start_end_keys(times[0], times[-1], duration, opts.ramp)
@@ -79,8 +83,8 @@ def _absolute_keys(times: list[float], cons: list[Constraint], duration: float,
         kv.append(0.0)
         neutral += 1
     prev = None
-    for t, c in zip(times, cons, strict=True):
-        if prev is not None and t - prev > opts.pause_threshold:
+    for k, (t, c) in enumerate(zip(times, cons, strict=True)):
+        if prev is not None and t - prev > opts.pause_threshold and not (inside and inside[k]):
             kt += [prev + opts.ramp, t - opts.ramp]
             kv += [0.0, 0.0]
             neutral += 2
@@ -221,8 +225,8 @@ def solve_track(keyframes: list[tuple[float, Constraint]], duration: float, para
     """Solve one parameter track: ``keyframes`` are (time s, constraint) in time order;
     ``required`` flags the ones the contact velocity mode keeps (default: none)."""
     times = [t for t, _ in keyframes]
-    return _solve_all({param: (times, [c for _, c in keyframes], required or [False] * len(times))},
-                      duration, opts, {param: max_velocity})[param]
+    return _solve_all({param: (times, [c for _, c in keyframes], required or [False] * len(times),
+                               [False] * len(times))}, duration, opts, {param: max_velocity})[param]
 
 
 #: A contact-mode track waiting for the joint velocity pass: keys, limit, key bounds, report.
@@ -230,13 +234,13 @@ _Contact = tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, TrackRep
 
 
 def _track_keys(times: list[float], cons: list[Constraint], duration: float, param: str,
-                opts: SolverOptions, max_velocity: float, required: list[bool]
+                opts: SolverOptions, max_velocity: float, required: list[bool], inside: list[bool]
                 ) -> tuple[np.ndarray, np.ndarray, TrackReport, _Contact | None]:
     """One track's keys through the bound passes and, in paper or strict mode, the velocity
     pass; in contact mode the track is returned for `contact_pass_many` instead."""
     rep = TrackReport(keyframes=len(times))
     lo_p, hi_p = rig.value_range(param)
-    kt, kv, rep.neutral_keys = _absolute_keys(times, cons, duration, opts)
+    kt, kv, rep.neutral_keys = _absolute_keys(times, cons, duration, opts, inside)
     kt, kv, rep.bound_keys = _bound_pass(kt, kv, times, cons)
 
     bound = np.array([c.is_bound for c in cons], dtype=bool)
@@ -283,16 +287,18 @@ def _final_curve(ta: np.ndarray, va: np.ndarray, times: list[float], param: str,
     return Curve.from_keys(ta, va), rep
 
 
-def _solve_all(tracks: dict[str, tuple[list[float], list[Constraint], list[bool]]], duration: float,
+def _solve_all(tracks: dict[str, tuple[list[float], list[Constraint], list[bool], list[bool]]],
+               duration: float,
                opts: SolverOptions, velocities: dict[str, float]
                ) -> dict[str, tuple[Curve, TrackReport]]:
     """Every track's curve and report; contact-mode tracks share one velocity program."""
     keys, contact = {}, {}
-    for param, (times, cons, required) in tracks.items():
+    for param, (times, cons, required, inside) in tracks.items():
         if not times:
             keys[param] = None
             continue
-        ta, va, rep, job = _track_keys(times, cons, duration, param, opts, velocities[param], required)
+        ta, va, rep, job = _track_keys(times, cons, duration, param, opts, velocities[param], required,
+                                       inside)
         keys[param] = (ta, va, rep)
         if job is not None:
             contact[param] = job

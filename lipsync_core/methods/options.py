@@ -10,7 +10,7 @@ import numpy as np
 
 from lipsync_core import rig
 from lipsync_core.constraints import Constraint
-from lipsync_core.intervals import HeldTable, held_table
+from lipsync_core.intervals import PAUSE_GAP, HeldTable, held_table
 from lipsync_core.tags import MIN_GAP, TagTrack
 from lipsync_core.visemes import VisemeSet
 
@@ -38,7 +38,7 @@ class SolverOptions:
     dominance: parameters of the dominance model (see `lipsync_core.methods.dominance`).
     """
 
-    pause_threshold: float = 0.45
+    pause_threshold: float = PAUSE_GAP
     ramp: float = 0.2
     max_velocity: float | Mapping[str, float] = math.inf
     velocity_mode: str = "contact"
@@ -77,12 +77,14 @@ class SolverOptions:
 
 def split_tracks(tags: TagTrack, visemes: VisemeSet, spans: bool = True,
                  held: HeldTable | None = None
-                 ) -> dict[str, tuple[list[float], list[Constraint], list[bool]]]:
+                 ) -> dict[str, tuple[list[float], list[Constraint], list[bool], list[bool]]]:
     """The paper's first step: one keyframe track per parameter, holding only the tags whose
-    viseme constrains that parameter, as parallel lists (times in s, constraints, required) in
-    time order. A constraint held over an interval (its viseme's ``span``) is a keyframe at each
-    end: the tangent rule's segments are monotone, so a bound met at both ends, with no key
-    between, holds all the way. ``held``: `held_table` of the tags, if already made."""
+    viseme constrains that parameter, as parallel lists (times in s, constraints, required, and
+    whether the keyframe closes an interval the one before it opened) in time order. A
+    constraint held over an interval (its viseme's ``span``) is a keyframe at each end: the
+    tangent rule's segments are monotone, so a bound met at both ends, with no key between,
+    holds all the way (a pause's rest keys never go between them). ``held``: `held_table` of the
+    tags, if already made."""
     h = held if held is not None else held_table(tags, visemes, spans)
     tracks = {}
     for p in rig.PARAMETERS:
@@ -93,7 +95,8 @@ def split_tracks(tags: TagTrack, visemes: VisemeSet, spans: bool = True,
         first = np.ones(len(rows), dtype=bool)
         first[1:] = rows[1:] != rows[:-1]
         times = np.where(first, h.start[rows], h.end[rows])
-        tracks[p] = (times.tolist(), h.constraint[rows].tolist(), h.required[rows].tolist())
+        tracks[p] = (times.tolist(), h.constraint[rows].tolist(), h.required[rows].tolist(),
+                     (~first).tolist())
     return tracks
 
 

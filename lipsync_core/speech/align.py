@@ -344,6 +344,9 @@ def tags_from_phones(phones: list, duration: float, visemes: VisemeSet | None = 
         if entries and t - entries[-1]["time"] < MIN_GAP:
             continue
         e = {"time": t, "phoneme": p.phoneme, "end": round(p.end, 6)}
+        release = getattr(p, "release", None)
+        if release is not None and t <= round(release, 6) <= e["end"]:
+            e["release"] = round(release, 6)
         if p.phoneme == "SIL":
             e["viseme"] = "sil"
         if p.word:

@@ -18,6 +18,7 @@ class AlignedPhone:
     confidence: float | None = None  # the word's (0-1)
     gop: float | None = None         # this phone's (a pause's too)
     word_index: int | None = None    # which word of the transcript
+    release: float | None = None     # a stop's burst (s), where the audio shows one
 
 
 @dataclass

@@ -71,10 +71,24 @@ def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
+def release_after(quiet: np.ndarray, start: float, end: float) -> float | None:
+    """The burst (s) of a stop whose closure begins at or after ``start``: the first loud frame
+    after the first quiet one, if it comes before ``end``; None where the sound shows no
+    closure."""
+    i, j = int(start / FRAME), min(int(end / FRAME), len(quiet))
+    seg = quiet[i:j]
+    q = np.flatnonzero(seg)
+    if not q.size:
+        return None
+    loud = np.flatnonzero(~seg[q[0]:])
+    return (i + q[0] + loud[0]) * FRAME if loud.size else None
+
+
 def refine_stops(phones: list, x: np.ndarray, sample_rate: int = 16000) -> list:
     """``phones`` (objects with phoneme, start, end; in order, silences included as "SIL") with
     every stop's onset moved to its closure's start where the audio shows one; the phone before
-    it ends there. Returns new phone objects; the input is not changed."""
+    it ends there. Phones with a ``release`` field get the burst that ends the closure
+    (`release_after`). Returns new phone objects; the input is not changed."""
     energy = frame_energy(np.asarray(x, dtype=np.float64), sample_rate)
     if not energy.size:
         return list(phones)
@@ -114,4 +128,7 @@ def refine_stops(phones: list, x: np.ndarray, sample_rate: int = 16000) -> list:
             continue
         out[k - 1] = replace(prev, end=start)
         out[k] = replace(p, start=start)
+    if out and hasattr(out[0], "release"):
+        out = [replace(p, release=release_after(quiet, p.start, p.end)) if p.phoneme in STOPS else p
+               for p in out]
     return out

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from lipsync_core.errors import InputError
 from lipsync_core.methods import SolverOptions
-from lipsync_core.metrics import clip_metrics
+from lipsync_core.metrics import clip_metrics, limit_words
 from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
 from lipsync_core.tags import read_tags, write_tags
 from lipsync_core.visemes import default_visemes
@@ -151,26 +151,31 @@ def _work(job: Job, tmp: Path) -> Result:
 
 def _qa(metrics: dict, clip) -> tuple[dict, list[str]]:
     """The report's columns for a line and its QA flags."""
-    rates = metrics.get("intervals") or {}
+    rates = metrics["contacts"]
     cons = metrics["constraints"]
+    req, others = cons["requirements"], cons["others"]
     exceeded = (clip.meta.get("velocity") or {}).get("exceeded", [])
     summary = {"duration": round(metrics["duration"], 3), "keys": metrics["key_count"],
-               "constraints": f"{cons['met']}/{cons['checked']}", "velocity_limited_spans": len(exceeded)}
+               "requirements": f"{req['met']}/{req['checked']}",
+               "constraints": f"{others['met']}/{others['checked']}",
+               "velocity_limit": limit_words(cons), "velocity_limited_spans": len(exceeded)}
     flags = []
     for key, label, bad_is_hit in (("bilabial_sealed", "P/B/M sealed", False),
                                    ("labiodental_tucked", "F/V tucked", False),
                                    ("vowel_sealed_midpoint", "vowels sealed", True)):
-        r = rates.get(key)
-        if not r:
-            continue
+        r = rates[key]
         summary[key] = f"{r['hits']}/{r['tags']}"
+        if "held_half" in r and r["tags"]:
+            summary[key.split("_")[0] + "_held"] = (f"{r['median_share']:.2f} "
+                                                   f"({r['held_half']['hits']}/{r['tags']} over half)")
         if r["tags"] and (r["hits"] if bad_is_hit else r["tags"] - r["hits"]):
             flags.append(f"{label} {r['hits']}/{r['tags']}")
+    if req["checked"] - req["met"]:
+        flags.append(f"requirements not met {req['checked'] - req['met']}")
     # Under a speed limit the solver trades constraints that are not requirements by design
     # (the seals and contacts above are); without one, every constraint should hold.
-    velocity_on = (clip.meta.get("velocity") or {}).get("mode", "off") != "off"
-    if cons["checked"] - cons["met"] and not velocity_on:
-        flags.append(f"constraints violated {cons['checked'] - cons['met']}")
+    if others["checked"] - others["met"] and cons["velocity_limit"] is None:
+        flags.append(f"constraints violated {others['checked'] - others['met']}")
     if exceeded:
         flags.append(f"velocity-limited spans {len(exceeded)}")
     a = metrics.get("alignment") or {}

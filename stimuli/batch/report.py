@@ -11,9 +11,9 @@ from pathlib import Path
 from lipsync_core.fileio import write_atomic
 
 COLUMNS = ("id", "line", "status", "reason", "duration", "seconds", "speaker", "confidence", "method",
-           "exports", "constraints",
-           "bilabial_sealed", "labiodental_tucked", "vowel_sealed_midpoint", "velocity_limited_spans",
-           "flags", "plot")
+           "exports", "requirements", "constraints", "velocity_limit",
+           "bilabial_sealed", "bilabial_held", "labiodental_tucked", "labiodental_held",
+           "vowel_sealed_midpoint", "velocity_limited_spans", "flags", "plot")
 
 
 def rows(outcomes: list) -> list[dict]:
@@ -26,8 +26,9 @@ def rows(outcomes: list) -> list[dict]:
             "duration": s.get("duration", ""), "seconds": "" if o.seconds is None else f"{o.seconds:.2f}",
             "speaker": o.line.speaker or "", "confidence": s.get("confidence", ""),
             "method": o.line.method, "exports": " ".join(o.line.exports),
-            "constraints": s.get("constraints", ""), "bilabial_sealed": s.get("bilabial_sealed", ""),
-            "labiodental_tucked": s.get("labiodental_tucked", ""),
+            **{k: s.get(k, "") for k in ("requirements", "constraints", "velocity_limit",
+                                         "bilabial_sealed", "bilabial_held", "labiodental_tucked",
+                                         "labiodental_held")},
             "vowel_sealed_midpoint": s.get("vowel_sealed_midpoint", ""),
             "velocity_limited_spans": s.get("velocity_limited_spans", ""),
             "flags": "; ".join(o.flags), "plot": f"{o.line.id}/{plot}" if plot else ""})
