@@ -101,8 +101,10 @@ def test_metrics_and_plot(tmp_path):
     r = run("metrics", tmp_path / "constraint.json", "--tags", EXAMPLE)
     assert r.returncode == 0, r.stderr
     # met over their spans (the solver's reading); the onset view is printed beside it
-    assert "constraints met      41/41 over their spans" in r.stdout and "at the tags' onsets" in r.stdout
-    assert "bilabial closure" in r.stdout and "within each sound" not in r.stdout  # tags without end
+    assert "requirements met     4/4" in r.stdout and "other constraints    37/37 over their spans" in r.stdout
+    assert "at the tags' onsets" in r.stdout and "(the paper's instants)" in r.stdout
+    # tags without end are scored over their sounds all the same, with how long each seal is held
+    assert "P/B/M sealed         1/1 (100%), held a median" in r.stdout
     m = json.loads((tmp_path / "constraint.metrics.json").read_text())
     assert m["format"] == "lipsync.metrics" and m["constraints"]["all_met"]
     r = run("plot", tmp_path / "constraint.json", tmp_path / "baseline.json", "--tags", EXAMPLE,
@@ -210,7 +212,9 @@ def test_animate_says_what_not_met_means(tmp_path):
     assert run("say", "Peter picked a peck of pickled peppers", "-o", wav, "--tags", tags).returncode == 0
     r = run("animate", tags, "--max-velocity", "5", "--velocity-mode", "paper", "-o", tmp_path / "c.json")
     assert r.returncode == 0, r.stderr
-    assert "not met (where the --max-velocity limit kept the curve" in r.stderr, r.stderr
+    # the paper's pass does not keep requirements: counted apart from what a limit may trade
+    assert "requirements (seals, contacts, openings) " in r.stderr, r.stderr
+    assert "traded by the --max-velocity limit" in r.stderr, r.stderr
     assert "meta.constraints.violations" in r.stderr and " violated" not in r.stderr
     clip = json.loads((tmp_path / "c.json").read_text())
     assert clip["meta"]["constraints"]["violations"]  # where the message sends the reader

@@ -65,7 +65,7 @@ def edit(old: str, new: str) -> str:
     ('phonemes = ["P", "B", "M"]', 'phonemes = ["P", "B", "M", "F"]', "already mapped"),
     ('phonemes = ["P", "B", "M"]', 'phonemes = ["P", "B"]', "not mapped to any viseme: M"),
     ('version = 1', 'version = 7', "unsupported version"),
-    ('version = 1', 'version = 1\nverison = 1', "line 34 verison: unknown key 'verison' in the top level (did you "
+    ('version = 1', 'version = 1\nverison = 1', "line 39 verison: unknown key 'verison' in the top level (did you "
                                                  "mean version?)"),
     ("constraints.jaw_down = { min = 0.55 }", "constraints.jaw_down = { min = 'x' }",
      "must be a finite number"),
@@ -165,7 +165,7 @@ def test_the_class_test_can_fail():
     assert _aperture(broken["RR"])[0] <= rig.CONTACTS["seal_max_aperture"]
 
 
-PP_SPAN = 'span = [0.2, 0.7]\nrequires = ["mouth_open", "jaw_down"]'
+PP_SPAN = 'span = [0.2, 1.0]\nhold = "release"\nrequires = ["mouth_open", "jaw_down"]'
 
 
 @pytest.mark.parametrize("new,needle", [
