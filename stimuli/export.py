@@ -131,14 +131,14 @@ def weight_keys(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
     # the articulators, and an expressive clip's blink, brows and cheeks
     driven = [(clip.curves[p], rig.parameter(p).positive, rig.parameter(p).negative) for p in rig.PARAMETERS]
     driven += [(clip.curves[c], pos, neg) for c, (pos, neg) in FACE_CHANNELS.items() if c in clip.curves]
-    times = sorted(
-        {float(t) for c, _, _ in driven for t in c.t}
-        | {t for c, _, _ in driven for t in _zero_crossings(c)}
-    )
+    keys = {float(t) for c, _, _ in driven for t in c.t}
+    times = sorted(keys | {t for c, _, _ in driven for t in _zero_crossings(c)})
     kept: list[float] = []
-    for t in times:  # float32 keys must strictly increase: merge times closer than 0.1 ms
-        if not kept or t - kept[-1] > 1e-4:
-            kept.append(t)
+    for t in times:  # float32 keys must strictly increase: merge times closer than 0.1 ms,
+        if not kept or t - kept[-1] > 1e-4:  # a clip's own key winning over a zero crossing
+            kept.append(t)            # beside it (its tangents are exact; a crossing's are not)
+        elif t in keys and kept[-1] not in keys:
+            kept[-1] = t
     times = np.array(kept if kept else [0.0])
     out = np.zeros((len(times), 3, len(TARGETS)))
     for curve, pos, neg in driven:

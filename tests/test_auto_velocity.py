@@ -51,6 +51,9 @@ def test_the_stimulus_set_records_each_phrases_limit(stimuli_set):
         assert "auto_velocity" not in ph["methods"]["baseline"]
         limits.append(auto["max_velocity"])
     assert len(set(limits)) > 1  # per phrase, not one limit for all
+    fine = next(p for p in manifest["phrases"] if p["id"] == "fine")["methods"]["constraint"]
+    # "Oh yeah, everything's fine." lost an F/V contact at 5/s; at its own limit it keeps both
+    assert fine["rates"]["labiodental_tucked"]["hits"] == fine["rates"]["labiodental_tucked"]["tags"] == 2
 
 
 def test_animate_instants_is_the_papers_reading(tmp_path, example_path, capsys):

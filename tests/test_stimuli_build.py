@@ -162,7 +162,7 @@ tags = "rec/hand.tags.json"
     (lambda s: s.replace('velocity_mode = "paper"', 'velocity_mode = "fast"'), "solver.constraint"),
     (lambda s: s.replace('spans = false', 'spanz = false'), "unknown key.*spanz"),
     (lambda s: s.replace('[render]', '[rendr]'), r"line \d+ rendr: unknown key 'rendr'.*did you mean render"),
-    (lambda s: s.replace('max_velocity = 5.0', 'max_velocty = 5.0'), "unknown key 'max_velocty'"),
+    (lambda s: s.replace('max_velocity = "auto"', 'max_velocty = "auto"'), "unknown key 'max_velocty'"),
     (lambda s: s.replace('lead_in = 0.4', 'lead_in = -1'), "silence.lead_in"),
     (lambda s: s.replace('lead_in = 0.4', 'leadin = 0.4'), "did you mean lead_in"),
     (lambda s: s.replace('methods = ["baseline", "constraint"]', 'methods = ["baseline", "mine"]'),
@@ -182,6 +182,8 @@ def test_each_method_has_its_own_solver_options(tmp_path):
     in one set; the manifest records each clip's solver, options and rates."""
     spec = default_spec_path().read_text().replace(
         'methods = ["baseline", "constraint"]', 'methods = ["baseline", "constraint", "constraint_contact"]')
+    # one limit for every phrase, as before "auto" (test_auto_velocity.py has the spec's own)
+    spec = spec.replace('max_velocity = "auto"', "max_velocity = 5.0")
     spec = spec.replace("[render]", '[solver.constraint_contact]\nmethod = "constraint"\n'
                                      'velocity_mode = "contact"\nspans = true\n\n[render]')
     (tmp_path / "spec.toml").write_text(spec)
@@ -192,12 +194,15 @@ def test_each_method_has_its_own_solver_options(tmp_path):
     assert fine["constraint"]["options"]["spans"] is False
     assert fine["constraint_contact"]["options"]["velocity_mode"] == "contact"
     assert fine["constraint_contact"]["options"]["max_velocity"]["jaw_down"] == 5.0  # shared [solver]
+    assert "auto_velocity" not in fine["constraint"]
     assert fine["baseline"]["solver"] == "baseline"
     clip = json.loads((tmp_path / "out" / fine["constraint_contact"]["clip"]).read_text())
     assert clip["meta"]["options"]["velocity_mode"] == "contact"
-    # the paper's method loses one of the two F/V contacts of "everything's fine"; ours keeps both
+    # at 5/s the paper's method loses one of the two F/V contacts of "everything's fine"; ours
+    # keeps both (at the phrase's own limit the paper's keeps both too: test_auto_velocity.py)
     assert fine["constraint"]["rates"]["labiodental_tucked"]["hits"] < 2
-    assert fine["constraint_contact"]["rates"]["labiodental_tucked"] == {"tags": 2, "hits": 2, "rate": 1.0}
+    tucked = fine["constraint_contact"]["rates"]["labiodental_tucked"]
+    assert (tucked["tags"], tucked["hits"]) == (2, 2)
     assert any(w.startswith("fine/constraint: F/V") for w in m["_warnings"])
     assert not any(w.startswith("fine/constraint_contact") for w in m["_warnings"])
     r = subprocess.run([LIPSYNC, "stimuli", "build", tmp_path / "spec.toml", "-o", tmp_path / "out",
