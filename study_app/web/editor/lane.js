@@ -40,7 +40,8 @@ export class Lane {
       if (e.shiftKey) { if (sel.has(i)) sel.delete(i); else sel.add(i); } else if (!sel.has(i)) { sel.clear(); sel.add(i); }
       this.drag = { kind: 'move', x0: e.offsetX, primary: i, before: structuredClone(this.ed.tags),
         orig: new Map([...sel].map((k) => [k, this.ed.tags[k].time])),
-        ends: new Map([...sel].map((k) => [k, this.ed.tags[k].end])), moved: false };
+        ends: new Map([...sel].map((k) => [k, this.ed.tags[k].end])),
+        releases: new Map([...sel].map((k) => [k, this.ed.tags[k].release])), moved: false };
     }
     this.ed.selectionChanged();
   }
@@ -57,7 +58,7 @@ export class Lane {
     }
     if (!d.moved && Math.abs(e.offsetX - d.x0) < 2) return;
     d.moved = true;
-    for (const [k, t] of d.orig) this.ed.moveTag(k, t, d.ends.get(k), dt);
+    for (const [k, t] of d.orig) this.ed.moveTag(k, t, d.ends.get(k), dt, d.releases.get(k));
     this.ed.changed({ live: true });
   }
 

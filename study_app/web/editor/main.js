@@ -51,7 +51,10 @@ class Editor {
   }
 
   doc() {
-    const tags = [...this.tags].sort((a, b) => a.time - b.time).map((t) => ({ ...t, time: Math.round(t.time * 1e4) / 1e4 }));
+    const tags = [...this.tags].sort((a, b) => a.time - b.time).map((t) => {
+      const time = Math.round(t.time * 1e4) / 1e4;
+      return t.release === undefined ? { ...t, time } : { ...t, time, release: Math.max(time, t.release) };
+    });
     return { format: 'lipsync.tags', version: 1, duration: this.duration, tags };
   }
 
@@ -80,6 +83,10 @@ class Editor {
       const tag = this.tags[i];
       const next = k + 1 < order.length ? this.tags[order[k + 1]].time : this.duration;
       if (tag.end !== undefined) tag.end = Math.max(tag.time, Math.min(tag.end, next));
+      // a stop's release (the burst the aligner found) stays inside its sound, or is dropped
+      if (tag.release !== undefined && !(tag.release >= tag.time && tag.release <= (tag.end ?? next))) {
+        delete tag.release;
+      }
     });
   }
 
@@ -125,17 +132,18 @@ class Editor {
     });
   }
 
-  // Tag k at `time + dt` (inside the line); a phone end it carries moves with it.
-  moveTag(k, time, end, dt) {
+  // Tag k at `time + dt` (inside the line); a phone end and a release it carries move with it.
+  moveTag(k, time, end, dt, release = this.tags[k].release) {
     const tag = this.tags[k];
     const t = Math.max(0, Math.min(this.duration, time + dt));
     tag.time = t;
     if (end !== undefined) tag.end = Math.max(t, Math.min(this.duration, end + (t - time)));
+    if (release !== undefined) tag.release = Math.max(t, Math.min(tag.end ?? this.duration, release + (t - time)));
   }
 
   nudge(dt) {
     if (!this.selected.size) return;
-    this.edit(() => { for (const i of this.selected) this.moveTag(i, this.tags[i].time, this.tags[i].end, dt); });
+    this.edit(() => { for (const i of this.selected) this.moveTag(i, this.tags[i].time, this.tags[i].end, dt, this.tags[i].release); });
   }
 
   undo() { const s = this.history.undo(this.tags); if (s) { this.tags = s; this.selected.clear(); this.changed(); this.selectionChanged(); } }
