@@ -14,7 +14,6 @@ rasteriser versions); their content is rebuilt from bit-stable inputs.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import platform
 import shutil
@@ -45,7 +44,7 @@ from stimuli import voice
 from stimuli.avatars.face import AvatarFace
 from stimuli.avatars.weights import FPS
 from stimuli.export import write_character
-from stimuli.pipeline import align, export, inputs_sha256, solve, speak, step_key
+from stimuli.pipeline import align, code_sha, export, inputs_sha256, sha256_file, solve, speak, step_key
 from stimuli.set_character import check_character, manifest_entry, retarget_of
 
 FORMAT = "lipsync.stimuli"
@@ -59,26 +58,6 @@ _PACKAGES = ("numpy", "scipy", "pyrender", "imageio-ffmpeg", "espeakng-loader", 
 
 def default_spec_path() -> Path:
     return Path(str(resources.files("stimuli").joinpath("paper.toml")))
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def code_sha() -> str:
-    """Hash of the kit's own source: a change of code rebuilds what it makes."""
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parent.parent
-    for pkg in ("lipsync_core", "stimuli"):
-        for p in sorted((root / pkg).rglob("*")):
-            if p.suffix in (".py", ".toml", ".mjs") and "__pycache__" not in p.parts:
-                h.update(p.relative_to(root).as_posix().encode())
-                h.update(p.read_bytes())
-    return h.hexdigest()
 
 
 _SOLVER_KEYS = ("max_velocity", "velocity_mode", "spans", "pause_threshold", "ramp")
@@ -300,7 +279,7 @@ class _Builder:
             self.char_sha = self.make("character.glb", "character", self.avatar_key,
                                       lambda p: write_atomic(p, src_avatar.read_bytes()))
             self.face = AvatarFace.open(self.out / "character.glb", retarget)
-            self.character = manifest_entry(spec, base, self.out / "character.glb", self.face, sha256_file)
+            self.character = manifest_entry(spec, base, self.out / "character.glb", self.face)
         else:
             self.char_sha = self.make("character.glb", "character", step_key("character", self.code),
                                       lambda p: write_character(p))

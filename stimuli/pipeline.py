@@ -38,6 +38,27 @@ from stimuli.avatars.weights import weights_document
 STEPS = ("audio", "tags", "clip", "exports")
 
 
+def sha256_file(path: Path) -> str:
+    """SHA-256 of a file's bytes (a recording, hand tags, an avatar: inputs of the steps)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def code_sha() -> str:
+    """Hash of the kit's own source: a change of code rebuilds what it makes."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent
+    for pkg in ("lipsync_core", "stimuli"):
+        for p in sorted((root / pkg).rglob("*")):
+            if p.suffix in (".py", ".toml", ".mjs") and "__pycache__" not in p.parts:
+                h.update(p.relative_to(root).as_posix().encode())
+                h.update(p.read_bytes())
+    return h.hexdigest()
+
+
 def inputs_sha256(*parts) -> str:
     """SHA-256 of ``parts`` as JSON (sorted keys; paths and other objects as their str)."""
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()

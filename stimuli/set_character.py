@@ -63,10 +63,11 @@ def retarget_of(spec: dict, base: Path):
     return load_table(base / spec["retarget"]) if "retarget" in spec else spec.get("convention")
 
 
-def manifest_entry(spec: dict, base: Path, copied: Path, face, sha256_file) -> dict:
+def manifest_entry(spec: dict, base: Path, copied: Path, face) -> dict:
     """The manifest's ``character``: source file and hash, convention, retarget, placement."""
     from stimuli.avatars.render import placement  # off start-up: 219 ms
     from stimuli.avatars.weights import FPS
+    from stimuli.pipeline import sha256_file
 
     table = spec.get("retarget")
     return {

@@ -24,7 +24,7 @@ from lipsync_core.fileio import write_atomic
 from stimuli.batch.line import Job, Result, process
 from stimuli.batch.manifest import Line, read_manifest
 from stimuli.batch.report import write_report
-from stimuli.build import code_sha, sha256_file
+from stimuli.pipeline import code_sha, sha256_file, step_key
 
 RESULT = "result.json"
 FORMAT = "lipsync.batch-line"
@@ -57,7 +57,7 @@ def line_key(line: Line, defaults: dict, code: str) -> str:
     for name in ("audio", "tags", "character"):
         path = getattr(line, name)
         parts[name] = sha256_file(path) if path else None
-    return _sha(json.dumps(parts, sort_keys=True, default=str).encode())
+    return step_key("line", parts)
 
 
 def up_to_date(folder: Path, key: str) -> dict | None:
