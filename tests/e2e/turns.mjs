@@ -5,8 +5,8 @@
 // the renderer's.
 // usage: node turns.mjs CHARACTER_WITH_ANIMATION.glb CLIP.json RIG.json T1,T2,...
 import { readFileSync } from 'node:fs';
-import * as THREE from 'three';
-import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
+import { AnimationMixer } from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 
 import { clipSampler } from '../../study_app/web/shared/clip.js';
 import { nodeTurner } from '../../study_app/web/shared/turns.js';
@@ -29,7 +29,7 @@ const sampler = clipSampler(clip, rig);
 const turn = nodeTurner(gltf.scene, rig);
 const client = times.map((t) => { const s = sampler(t); turn(s); return { t, sample: s, world: world(gltf.scene) }; });
 
-const mixer = new THREE.AnimationMixer(gltf.scene);
+const mixer = new AnimationMixer(gltf.scene);
 const action = mixer.clipAction(gltf.animations[0]);
 action.play();
 const engine = times.map((t) => { mixer.setTime(t); return { t, world: world(gltf.scene) }; });
