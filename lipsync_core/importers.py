@@ -176,12 +176,15 @@ def _build(entries: list[dict], duration: float, visemes: VisemeSet, source: str
 # --- Rhubarb Lip Sync ------------------------------------------------------------------------
 
 def parse_rhubarb(text: str, source: str = "cues.tsv", visemes: VisemeSet | None = None) -> TagTrack:
-    """Rhubarb cues, TSV (``0.00<TAB>X`` per line) or JSON (``mouthCues``), mapped to visemes
-    through `rhubarb_shapes` (approximate; see data/rhubarb_visemes.toml)."""
+    """Rhubarb cues, TSV (``0.00<TAB>X`` per line), XML (``<mouthCue start end>X``) or JSON
+    (``mouthCues``), as Rhubarb 1.13 writes them, mapped to visemes through `rhubarb_shapes`
+    (approximate; see data/rhubarb_visemes.toml)."""
     visemes = visemes or default_visemes()
     shapes = rhubarb_shapes()
     entries: list[dict] = []
     duration = 0.0
+    if text.lstrip().startswith("<"):
+        return _build(*_rhubarb_xml(text, source, shapes), visemes, source)
     if text.lstrip().startswith("{"):
         try:
             obj = json.loads(text)
@@ -218,6 +221,32 @@ def parse_rhubarb(text: str, source: str = "cues.tsv", visemes: VisemeSet | None
     for e in entries:
         e.pop("phoneme", None)
     return _build(entries, duration, visemes, source)
+
+
+def _rhubarb_xml(text: str, source: str, shapes: dict) -> tuple[list[dict], float]:
+    """Rhubarb's XML: (entries, duration) from its ``mouthCues``; errors name the cue."""
+    import xml.etree.ElementTree as ET  # off start-up: 3 ms, for XML files only
+
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as e:
+        raise InputError(f"invalid XML: {e}", source, f"line {e.position[0]}") from None
+    cues = root.find("mouthCues")
+    if root.tag != "rhubarbResult" or cues is None:
+        raise InputError("expected <rhubarbResult> with <mouthCues>", source, "rhubarbResult")
+    entries, duration = [], 0.0
+    for k, cue in enumerate(cues.findall("mouthCue")):
+        where = f"mouthCues[{k}]"
+        try:
+            start, end = float(cue.get("start", "")), float(cue.get("end", cue.get("start", "")))
+        except ValueError:
+            raise InputError("expected start and end seconds", source, where) from None
+        value = (cue.text or "").strip()
+        if value not in shapes:
+            raise InputError(f"unknown mouth shape {value!r} (expected A-H or X)", source, where)
+        entries.append({"time": start, "viseme": shapes[value]})
+        duration = max(duration, end)
+    return entries, duration
 
 
 # --- Audacity labels -------------------------------------------------------------------------

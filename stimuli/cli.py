@@ -13,6 +13,7 @@ from lipsync_core.cliargs import fail, progress
 from lipsync_core.clip import read_clip
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
+from lipsync_core.tags import read_tags
 from lipsync_core.visemes import load_visemes
 
 TITLE = "stimuli: the character, glTF and Live Link export, video, the stimulus set"
@@ -75,14 +76,29 @@ def cmd_visemes_sheet(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from stimuli.pipeline import export  # off start-up: 91 ms (the aligner, the avatar chain)
+    from stimuli.exporters import export, find, listing, print_loss  # off start-up: 91 ms
 
-    clips = [read_clip(p) for p in args.clips]
-    if args.output.lower().endswith(".csv"):
-        if len(clips) != 1:
-            raise InputError("a Live Link CSV holds one clip; give one", "-o")
-        export("livelink", clips[0], args.output, fps=args.fps)
+    if args.list:
+        print(listing())
         return 0
+    if not args.clips or not args.output:
+        raise InputError("give CLIP... -o OUT (the format by --format or the output's suffix), or --list",
+                         "clips")
+    fmt = find(args.format, args.output)
+    clips = [read_clip(p) for p in args.clips]
+    if fmt.name == "glb":
+        return _export_glb(args, clips, export)
+    if len(clips) != 1:
+        raise InputError(f"a {fmt.name} file holds one clip; give one", "clips")
+    visemes = load_visemes(None)
+    tags = read_tags(args.tags, visemes) if args.tags else None
+    export(fmt.name, clips[0], args.output, strict=args.strict, warn=print_loss, fps=args.fps, tags=tags,
+           visemes=visemes, audio_name=args.audio, wav=args.audio, size="1280x720")
+    return 0
+
+
+def _export_glb(args, clips: list, export) -> int:
+    """Clips into a character file, one animation each (our head, or the user's avatar)."""
     if not args.character:
         raise InputError("--character head.glb is needed for a glb (make one with `lipsync character`, "
                          "or give your avatar)", "--character")
@@ -279,9 +295,15 @@ def _register_visemes_sheet(commands) -> None:
 
 
 def _register_export(commands) -> None:
-    p = commands.add("export", "clips -> character glb with one animation per clip, or a "
-                               "Live Link Face CSV (-o x.csv)", cmd_export)
-    p.add_argument("clips", nargs="+")
+    p = commands.add("export", "clips -> any format of the exporters' table (--list): a character "
+                               "glb with one animation per clip, Live Link Face CSV, mouth cues, ...",
+                     cmd_export)
+    p.add_argument("clips", nargs="*")
+    p.add_argument("--format", help="a format of the table (default: by the output's suffix)")
+    p.add_argument("--list", action="store_true", help="print the table of formats and exit")
+    p.add_argument("--tags", help="the clip's tags: formats built on the sounds (mouth cues) need them")
+    p.add_argument("--strict", action="store_true",
+                   help="refuse a format that cannot show what the clip has (default: say it once)")
     p.add_argument("--character", help="the character glb (`lipsync character`) or your avatar "
                                        "(.glb/.vrm with ARKit, Oculus-viseme or VRM face shapes)")
     p.add_argument("--retarget", help="a lipsync.retarget TOML table: our blendshapes -> your "
@@ -290,7 +312,7 @@ def _register_export(commands) -> None:
     p.add_argument("--audio", help="audio file to reference in each animation's extras")
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of a Live Link CSV or of the "
                                                           "keys in an avatar")
-    p.add_argument("-o", "--output", required=True, help="anim.glb or livelink.csv")
+    p.add_argument("-o", "--output", help="anim.glb, livelink.csv, cues.rhubarb.tsv, ...")
 
 
 def _register_render(commands) -> None:

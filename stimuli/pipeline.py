@@ -14,25 +14,19 @@ import hashlib
 import json
 import subprocess
 import sys
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import soundfile as sf
 
-from lipsync_core.clip import Clip, write_clip
+from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
 from lipsync_core.expressive import animate_expressive
-from lipsync_core.fileio import write_atomic, write_json
 from lipsync_core.methods import SolverOptions, animate
 from lipsync_core.speech.align import align_file
 from lipsync_core.speech.alignment import Alignment
 from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE, mean_confidence
 from lipsync_core.tags import TagTrack
 from lipsync_core.visemes import VisemeSet
-from stimuli.arkit import livelink_csv
-from stimuli.avatars.export import export_to_character
-from stimuli.avatars.weights import weights_document
 
 #: The steps, in order.
 STEPS = ("audio", "tags", "clip", "exports")
@@ -123,76 +117,4 @@ def solve(tags: TagTrack, method: str, visemes: VisemeSet, options: SolverOption
                               expressive["style"], expressive["seed"])
 
 
-# --- exports ---------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Export:
-    """A named output of a clip: its file suffix and the function that writes it
-    (``write(clip, path, context)``; ``context`` holds what some formats need beyond the clip)."""
-
-    name: str
-    suffix: str
-    write: Callable[[Clip, Path, dict], None]
-    what: str
-
-
-def _write_clip(clip: Clip, path: Path, ctx: dict) -> None:
-    write_clip(path, clip)
-
-
-def _write_csv(clip: Clip, path: Path, ctx: dict) -> None:
-    write_clip(path, clip, ctx.get("fps", 60.0), weights=True)
-
-
-def _write_livelink(clip: Clip, path: Path, ctx: dict) -> None:
-    write_atomic(path, livelink_csv(clip, ctx.get("fps", 60.0)))
-
-
-def _write_glb(clip: Clip, path: Path, ctx: dict) -> None:
-    # our head gets the exact keys, a user's avatar the retargeted weights; ``clips``: several
-    # (name, clip) animations in one file, as `lipsync export` writes them
-    clips = ctx.get("clips") or [(ctx.get("name", clip.method), clip)]
-    summary = export_to_character(clips, ctx["character"], path,
-                                  retarget=ctx.get("retarget"), fps=ctx.get("fps", 60.0),
-                                  audio=ctx.get("audio_name"))
-    ctx["summary"] = summary
-
-
-def _write_weights(clip: Clip, path: Path, ctx: dict) -> None:
-    write_json(path, weights_document(clip, ctx["face"]))
-
-
-def _write_mp4(clip: Clip, path: Path, ctx: dict) -> None:
-    from stimuli.video import parse_size, render_video  # off start-up: 46 ms
-
-    size = parse_size(ctx["size"]) if isinstance(ctx["size"], str) else ctx["size"]
-    render_video(clip, ctx["wav"], path, size, ctx.get("video_fps", 30.0), msaa=ctx.get("msaa", 0),
-                 avatar=ctx.get("avatar"), retarget=ctx.get("retarget"), morphs=ctx.get("morphs"))
-
-
-def _write_plot(clip: Clip, path: Path, ctx: dict) -> None:
-    from lipsync_core.plot import figure_png, plot_curves  # off start-up: 578 ms (matplotlib)
-
-    write_atomic(path, figure_png(plot_curves([clip], ctx["tags"], ctx["visemes"]), **(
-        {"dpi": ctx["dpi"]} if "dpi" in ctx else {})))
-
-
-EXPORTS = {e.name: e for e in (
-    Export("clip", ".clip.json", _write_clip, "the clip (lipsync.clip JSON)"),
-    Export("csv", ".csv", _write_csv, "the clip sampled at fps, with blendshape weights"),
-    Export("livelink", ".livelink.csv", _write_livelink, "Live Link Face CSV (ARKit's 52 at fps)"),
-    Export("glb", ".glb", _write_glb, "the character with the clip as an animation"),
-    Export("weights", ".weights.json", _write_weights, "a user's avatar's morph weights at 60 fps"),
-    Export("mp4", ".mp4", _write_mp4, "a video of the character saying the line"),
-    Export("plot", ".curves.png", _write_plot, "the clip's curves over its tags"),
-)}
-
-
-def export(fmt: str, clip: Clip, path: str | Path, **context) -> dict:
-    """Write ``clip`` as export ``fmt`` (one of `EXPORTS`) to ``path``; returns the context,
-    with what the export reports (a retargeted glb's ``summary``)."""
-    if fmt not in EXPORTS:
-        raise InputError(f"unknown export {fmt!r} (expected one of {', '.join(EXPORTS)})", "exports")
-    EXPORTS[fmt].write(clip, Path(path), context)
-    return context
-
+# --- exports: the table of formats, `stimuli.exporters` -------------------------------------

@@ -191,13 +191,13 @@ class EditSession:
     def export(self, e: Export) -> Path:
         """The edited line's clip, glb or video beside its tags file (`stimuli.pipeline`'s
         exports, as `lipsync animate`, `export` and `render` write them)."""
-        from stimuli.pipeline import EXPORTS, export  # off start-up: 91 ms
+        from stimuli.exporters import EXPORTERS, export  # off start-up: 91 ms
 
         track = self.parse(e.tags)
         opts = SolverOptions(max_velocity=e.max_velocity or math.inf, velocity_mode=e.velocity_mode)
         clip = layered_clip(track, e.method, self.visemes, opts, e, self.voice if e.expressive else None)
         stem = self.tags_path.name.removesuffix(".json").removesuffix(".tags")
-        out = self.tags_path.with_name(f"{stem}.{e.method}{EXPORTS[e.kind].suffix}")
+        out = self.tags_path.with_name(f"{stem}.{e.method}{EXPORTERS[e.kind].suffix}")
         retarget = self.face.retarget if self.face is not None else None
         # a user's file with the clip added, or our head with the recording named
         character = self.character if self.face is not None else (

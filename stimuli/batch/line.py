@@ -26,7 +26,8 @@ from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
 from lipsync_core.tags import read_tags, write_tags
 from lipsync_core.visemes import default_visemes
 from stimuli.avatars.export import is_own_head
-from stimuli.pipeline import EXPORTS, align, alignment_summary, export, solve, speak
+from stimuli.exporters import EXPORTERS, export
+from stimuli.pipeline import align, alignment_summary, solve, speak
 
 #: A line is flagged when more of its phones than this sit at the aligner's 30 ms minimum.
 SQUEEZED_SHARE = 0.15
@@ -136,9 +137,8 @@ def _work(job: Job, tmp: Path) -> Result:
     context = {"fps": job.fps, "character": _character(job, tmp) if "glb" in job.exports else None,
                "audio_name": job.audio_name or f"{job.id}.wav", "wav": wav, "size": job.size,
                "avatar": avatar, "tags": tags, "visemes": visemes}
-    for name in ("clip", "csv", "livelink", "glb", "mp4"):
-        if name in job.exports:
-            export(name, clip, out / f"{job.id}{EXPORTS[name].suffix}", **context)
+    for name in job.exports:  # any of the exporters' table a line can make (`manifest.EXPORTS`)
+        export(name, clip, out / f"{job.id}{EXPORTERS[name].suffix}", **context)
     summary, flags = _qa(metrics, clip)
     if job.plots == "all" or (job.plots == "flagged" and flags):
         # the plot costs more than the rest of the line (0.35 s against 0.15): [batch] plots
