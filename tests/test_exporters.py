@@ -13,6 +13,7 @@ import pytest
 
 from conftest import EXAMPLE
 from lipsync_core.clip import write_clip
+from lipsync_core.errors import InputError
 from lipsync_core.importers import parse_rhubarb
 from lipsync_core.methods import animate
 from lipsync_core.speech.tts import say
@@ -108,3 +109,21 @@ def test_a_batch_line_asks_for_any_format_of_the_table():
     assert res.status == "ok", res.reason
     cues = json.loads(res.files["hi.rhubarb.json"])["mouthCues"]
     assert "A" in {c["value"] for c in cues} and "hi.rhubarb.tsv" in res.files and "hi.clip.json" in res.files
+
+
+def test_moho_switches_read_back_strictly_and_keep_every_seal(line, tmp_path):
+    from stimuli.exporters.moho import dat, read_dat, switches
+
+    tags, clip = line
+    rows = switches(tags, fps=24.0)
+    assert rows[0][0] == 1 and [f for f, _ in rows] == sorted({f for f, _ in rows})
+    assert read_dat(dat(rows)) == rows
+    bilabials = [t for t in tags.tags if t.viseme == "PP"]
+    assert sum(1 for _, n in rows if n == "MBP") >= len({round(t.time * 24) for t in bilabials}) - 1 > 0
+    export("moho-dat", clip, tmp_path / "s.dat", tags=tags, fps=24.0)
+    assert read_dat((tmp_path / "s.dat").read_text()) == rows
+    for bad, where in (("Moho\n1 rest\n", "line 1"), ("MohoSwitch1\n1 rest\n1 AI\n", "line 3"),
+                       ("MohoSwitch1\n1 yawn\n", "line 2")):
+        with pytest.raises(InputError) as e:
+            read_dat(bad, "x.dat")
+        assert e.value.where == where
