@@ -115,21 +115,27 @@ def method_options(spec: dict, method_id: str, src: str = "spec") -> tuple[str, 
     return method, opts
 
 
+def _solver_tables(spec: dict, method_id: str) -> tuple[dict, dict]:
+    """A method's own ``[solver.ID]`` table (empty when it has none, or it is not a table) and
+    the shared keys of ``[solver]``."""
+    solver = spec.get("solver", {})
+    own = solver.get(method_id, {})
+    return (own if isinstance(own, dict) else {},
+            {k: v for k, v in solver.items() if not isinstance(v, dict)})
+
+
 def auto_velocity(spec: dict, method_id: str) -> bool:
     """Whether the spec asks for method ``method_id``'s limit per phrase (``max_velocity =
     "auto"`` in ``[solver]`` or its own table): the lowest that keeps the phrase's requirements
     (`lipsync_core.methods.auto_velocity`)."""
-    solver = spec.get("solver", {})
-    own = solver.get(method_id, {}) if isinstance(solver.get(method_id, {}), dict) else {}
-    return own.get("max_velocity", solver.get("max_velocity")) == AUTO
+    own, shared = _solver_tables(spec, method_id)
+    return {**shared, **own}.get("max_velocity") == AUTO
 
 
 def expressive_options(spec: dict, method_id: str, src: str = "spec") -> dict | None:
     """The expressive layer's settings of one of the spec's methods (``expressive = true`` in
     ``[solver]`` or ``[solver.ID]``, with ``style`` and ``seed``), or None where it is off."""
-    solver = spec.get("solver", {})
-    own = solver.get(method_id, {}) if isinstance(solver.get(method_id, {}), dict) else {}
-    shared = {k: v for k, v in solver.items() if not isinstance(v, dict)}
+    own, shared = _solver_tables(spec, method_id)
     merged = {**shared, **own}
     where = f"solver.{method_id}" if any(k in own for k in _EXPRESSIVE_KEYS) else "solver"
     on = merged.get("expressive", False)
@@ -222,7 +228,11 @@ class _Builder:
         self.msaa = int(spec["render"].get("msaa", 0))
         self.progress = progress or (lambda done, total, label: None)
         old = out / "manifest.json"
-        self.old = json.loads(old.read_text())["files"] if old.exists() else {}
+        previous = json.loads(old.read_text()) if old.exists() else {}
+        self.old = previous.get("files", {})
+        # each phrase's auto limit and the key it was searched from, to skip an unchanged search
+        self.old_auto = {(ph["id"], m): f["auto_velocity"] for ph in previous.get("phrases", [])
+                         for m, f in ph.get("methods", {}).items() if "auto_velocity" in f}
         self.files: dict[str, dict] = {}
         self.code = code_sha()
         self.built = self.skipped = 0
@@ -231,6 +241,8 @@ class _Builder:
         self.done = 0
         phrases, methods = spec["phrases"], spec["methods"]
         self.steps = 1 + len(phrases) * (2 + len(methods) * (3 + (1 if render else 0)))
+        self.solvers = {m: method_options(spec, m) for m in methods}
+        self.layers = {m: expressive_options(spec, m) for m in methods}
         self.face = self.character = self.avatar_key = None
         self.char_sha = ""
 
@@ -345,11 +357,11 @@ class _Builder:
         wav_sha, tags_sha = shas
         wav_rel = f"{pid}/{pid}.wav"
         clip_rel = f"{pid}/{m}.clip.json"
-        solver, options = method_options(self.spec, m)
-        layer = expressive_options(self.spec, m)
-        chosen, auto = None, auto_velocity(self.spec, m) and solver in WITH_PASS
-        if auto:
-            chosen = self.auto_limit(pid, m, tags, solver, options)
+        (solver, options), layer = self.solvers[m], self.layers[m]
+        auto = None
+        if auto_velocity(self.spec, m) and solver in WITH_PASS:
+            auto = self.auto_limit(pid, m, tags, tags_sha, solver, options)
+            chosen = auto["max_velocity"]
             options = replace(options, max_velocity=chosen if chosen is not None else PHYSICAL_MAX_VELOCITY)
         clip_key = step_key("clip", tags_sha, solver, options.to_meta(), visemes.sha256, self.code,
                             layer, wav_sha if layer else None)
@@ -384,20 +396,27 @@ class _Builder:
         files |= {"plot": plot_rel, "solver": solver, "options": options.to_meta(), "rates": rates,
                   "expressive": layer}
         if auto:
-            files["auto_velocity"] = {"max_velocity": chosen, "step": AUTO_STEP,
-                                      "most": PHYSICAL_MAX_VELOCITY}
+            files["auto_velocity"] = auto
         if self.render:
             files["video"] = self.video(pid, m, clip, files, wav_sha, clip_sha, frame_size)
         return files
 
-    def auto_limit(self, pid: str, m: str, tags, solver: str, options) -> float | None:
-        """Phrase ``pid``'s own limit for method ``m``: the lowest that keeps every requirement
-        (None, with a warning, where none up to the rig's physical maximum does)."""
-        chosen = lowest_keeping_limit(tags, solver, self.visemes, options)
+    def auto_limit(self, pid: str, m: str, tags, tags_sha: str, solver: str, options) -> dict:
+        """Phrase ``pid``'s own limit for method ``m`` (``max_velocity``: the lowest that keeps
+        every requirement; None, with a warning, where none up to the rig's physical maximum
+        does), searched again only when what it is searched from changed."""
+        key = step_key("auto velocity", tags_sha, solver, options.to_meta(), self.visemes.sha256,
+                       self.code, AUTO_STEP, PHYSICAL_MAX_VELOCITY)
+        old = self.old_auto.get((pid, m))
+        if not self.force and old is not None and old.get("inputs_sha256") == key:
+            chosen = old["max_velocity"]
+        else:
+            chosen = lowest_keeping_limit(tags, solver, self.visemes, options)
         if chosen is None:
             self.warnings.append(f"{pid}/{m}: no velocity limit up to the rig's physical maximum "
                                  f"({PHYSICAL_MAX_VELOCITY:g}/s) keeps every requirement; built at it")
-        return chosen
+        return {"max_velocity": chosen, "step": AUTO_STEP, "most": PHYSICAL_MAX_VELOCITY,
+                "inputs_sha256": key}
 
     def video(self, pid: str, m: str, clip, files: dict, wav_sha: str, clip_sha: str, frame_size) -> str:
         """The stimulus's mp4: our head playing the clip, or the avatar playing the weights file

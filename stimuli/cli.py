@@ -76,7 +76,7 @@ def cmd_visemes_sheet(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from stimuli.exporters import export, find, listing, print_loss  # off start-up: 91 ms
+    from stimuli.exporters import export, find, listing, print_loss  # off start-up: 57 ms
 
     if args.list:
         print(listing())

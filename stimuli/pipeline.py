@@ -1,11 +1,11 @@
 """One line's pipeline, in named steps: audio (a recording, or text spoken) -> tags (hand-made,
 aligned, or the synthesizer's own) -> clip (a method, with or without the expressive layer) ->
-exports (each a named format written to a file).
+exports (each a format of the exporters' table, `stimuli.exporters`).
 
-The stimulus build (`stimuli.build`), `lipsync batch` (`stimuli.batch.line`) and `lipsync export`
-run these steps and nothing else of their own; `step_key` is the one place a step's inputs are
-hashed (the build's manifest records each file's key, a batch line its key), so a changed input
-re-makes exactly the steps it feeds.
+The stimulus build (`stimuli.build`) and `lipsync batch` (`stimuli.batch.line`) run these steps
+and nothing else of their own; `step_key` is the one place a step's inputs are hashed (the
+build's manifest records each file's key, a batch line its key), so a changed input re-makes
+exactly the steps it feeds.
 """
 
 from __future__ import annotations
@@ -27,9 +27,6 @@ from lipsync_core.speech.alignment import Alignment
 from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE, mean_confidence
 from lipsync_core.tags import TagTrack
 from lipsync_core.visemes import VisemeSet
-
-#: The steps, in order.
-STEPS = ("audio", "tags", "clip", "exports")
 
 
 def sha256_file(path: Path) -> str:
@@ -115,6 +112,3 @@ def solve(tags: TagTrack, method: str, visemes: VisemeSet, options: SolverOption
     audio, sr = sf.read(str(wav), dtype="float64", always_2d=True)
     return animate_expressive(tags, method, visemes, options, audio.mean(axis=1), sr,
                               expressive["style"], expressive["seed"])
-
-
-# --- exports: the table of formats, `stimuli.exporters` -------------------------------------

@@ -191,7 +191,7 @@ class EditSession:
     def export(self, e: Export) -> Path:
         """The edited line's clip, glb or video beside its tags file (`stimuli.pipeline`'s
         exports, as `lipsync animate`, `export` and `render` write them)."""
-        from stimuli.exporters import EXPORTERS, export  # off start-up: 91 ms
+        from stimuli.exporters import EXPORTERS, export  # off start-up: 43 ms
 
         track = self.parse(e.tags)
         opts = SolverOptions(max_velocity=e.max_velocity or math.inf, velocity_mode=e.velocity_mode)

@@ -5,23 +5,22 @@ sound."""
 
 from __future__ import annotations
 
-import tomllib
-from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
 from lipsync_core.tags import TagTrack
-from stimuli.exporters.base import Exporter
+from stimuli.exporters.base import Exporter, name_for, viseme_table
 
 HEADER = "MohoSwitch1"
 
 
-@lru_cache(maxsize=1)
+TABLE = "moho_phonemes.toml"
+
+
 def phoneme_table() -> dict[str, str]:
-    return tomllib.loads(resources.files("stimuli").joinpath("moho_phonemes.toml").read_text())["phonemes"]
+    return viseme_table(TABLE)["phonemes"]
 
 
 def switches(tags: TagTrack, fps: float = 24.0) -> list[tuple[int, str]]:
@@ -30,10 +29,7 @@ def switches(tags: TagTrack, fps: float = 24.0) -> list[tuple[int, str]]:
     table = phoneme_table()
     out: list[tuple[int, str]] = []
     for i, tag in enumerate(tags.tags):
-        name = table.get(tag.viseme)
-        if name is None:
-            raise InputError(f"viseme {tag.viseme!r} has no Preston Blair name in moho_phonemes.toml",
-                             "tags", f"tags[{i}]")
+        name = name_for(tag.viseme, table, i, TABLE)
         frame = int(round(tag.time * fps)) + 1
         if out and out[-1][0] >= frame:
             if name != "MBP" or out[-1][1] == "MBP":

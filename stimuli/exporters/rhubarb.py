@@ -5,37 +5,27 @@ on the curves: every P/B/M gets the closed shape A over its whole sound."""
 from __future__ import annotations
 
 import json
-import tomllib
-from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from xml.sax.saxutils import escape
 
 from lipsync_core.clip import Clip
-from lipsync_core.errors import InputError
 from lipsync_core.fileio import write_atomic
 from lipsync_core.tags import TagTrack
-from stimuli.exporters.base import Exporter
+from stimuli.exporters.base import Exporter, name_for, viseme_table
+
+TABLE = "rhubarb_shapes.toml"
 
 LOSES = ("the tongue, the jaw apart from the lips and every articulator's own timing (one drawn "
          "shape per sound)")
 
 
-@lru_cache(maxsize=1)
-def shape_table() -> dict:
-    return tomllib.loads(resources.files("stimuli").joinpath("rhubarb_shapes.toml").read_text())
-
-
 def mouth_cues(tags: TagTrack, extended: bool = True) -> list[tuple[float, float, str]]:
     """(start s, end s, shape) per run of sounds with the same shape, to the audio's end, times
     rounded to Rhubarb's hundredths; a tag whose viseme has no shape is an error naming it."""
-    table = shape_table()
+    table = viseme_table(TABLE)
     cues: list[tuple[float, float, str]] = []
     for i, tag in enumerate(tags.tags):
-        shape = table["shapes"].get(tag.viseme)
-        if shape is None:
-            raise InputError(f"viseme {tag.viseme!r} has no mouth shape in rhubarb_shapes.toml",
-                             "tags", f"tags[{i}]")
+        shape = name_for(tag.viseme, table["shapes"], i, TABLE)
         if not extended:
             shape = table["basic"].get(shape, shape)
         start = max(round(tag.time, 2), cues[-1][1] if cues else 0.0)
