@@ -480,7 +480,7 @@ def target_deltas(part: Part) -> dict[str, np.ndarray]:
         c = EYES[0] if part.side > 0 else EYES[1]
         d["blink"] = (v - c) @ _rot_x(BLINK_ANGLE).T + c - v
     if part.role == "face":
-        _cheek_deltas(d, v)
+        cheek_deltas(d, v)
     if part.name.startswith("brow_"):
         _brow_deltas(d, v)
     return d
@@ -546,7 +546,7 @@ def _tongue_deltas(d: dict[str, np.ndarray], v: np.ndarray) -> None:
     d["tongue_down"][:, 1] = -0.004 * (0.4 + 0.6 * tip)
 
 
-def _cheek_deltas(d: dict[str, np.ndarray], v: np.ndarray) -> None:
+def cheek_deltas(d: dict[str, np.ndarray], v: np.ndarray) -> None:
     sx = np.sign(v[:, 0])
     # The cheeks: a squint lifts the skin under the eyes (a felt smile), a puff pushes the
     # cheeks out beside the mouth. Both keep off the lips and the lids.
@@ -598,7 +598,16 @@ def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Character:
+    """A head: its parts, and what the exporters and renderers need beside them: the nodes'
+    pivots (`PIVOTS`), the eyes' centres, the materials, and where the geometry comes from
+    (``asset``: source, version, licence, recorded in the glb's ``asset.extras``)."""
+
     parts: list[Part]
+    name: str = "cartoon"
+    pivots: dict[str, np.ndarray] = field(default_factory=lambda: dict(PIVOTS))
+    eyes: tuple[np.ndarray, np.ndarray] = EYES
+    materials: dict[str, Material] = field(default_factory=lambda: dict(MATERIALS))
+    asset: dict = field(default_factory=dict)
 
     @property
     def triangles(self) -> int:
@@ -661,18 +670,19 @@ def expression_target_weights(clip, times) -> dict[str, np.ndarray]:
     return out
 
 
-def client_rig() -> dict:
+def client_rig(eyes: list[float] | None = None) -> dict:
     """What a browser needs to play a clip on this head (JSON-ready): each articulator's two
     blendshapes, each face channel's targets (`FACE_CHANNELS`), which channels turn which
     node (``head``; ``eyes``: ``eye_l`` and ``eye_r``, the axis conventions of
-    `lipsync_core.rotations`) and their ranges (degrees), and where the eyes are."""
+    `lipsync_core.rotations`) and their ranges (degrees), and where the eyes are (``eyes``: a
+    head's own, as its glb's ``extras.eyes`` holds them; default this head's)."""
     return {"parameters": rig.blendshape_table(),
             "face": {c: {"positive": p, "negative": n} for c, (p, n) in FACE_CHANNELS.items()},
             "rotations": {part: list(names) for part, names in rotations.PARTS.items()},
             "ranges": {n: list(rig.value_range(n)) for names in rotations.PARTS.values()
                        for n in names if n is not None},
             # between the eyes, in the glb's coordinates (m): where the gaze is aimed from
-            "eyes": [float(x) for x in (EYES[0] + EYES[1]) / 2]}
+            "eyes": list(eyes) if eyes is not None else [float(x) for x in (EYES[0] + EYES[1]) / 2]}
 
 
 def pose_vertices(part: Part, weights: dict[str, float]) -> np.ndarray:

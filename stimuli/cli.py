@@ -42,8 +42,10 @@ def avatar_retarget(args):
 
 def cmd_character(args) -> int:
     from stimuli.export import write_character  # off start-up: 19 ms
+    from stimuli.heads import build_head, check_kind
 
-    write_character(args.output)
+    check_kind(args.kind, "--kind")
+    write_character(args.output, build_head(args.kind))
     return 0
 
 
@@ -265,6 +267,8 @@ def register(commands) -> None:
 
 def _register_character(commands) -> None:
     p = commands.add("character", "write the character (glTF 2.0 binary with morph targets)", cmd_character)
+    p.add_argument("--kind", default="human", metavar="KIND",
+                   help="human (MakeHuman's CC0 head with our rig; the default) or cartoon (the procedural head)")
     p.add_argument("-o", "--output", required=True, help="head.glb")
 
 

@@ -20,8 +20,6 @@ from lipsync_core.curves import Curve, evaluate, sample_times
 from lipsync_core.errors import InputError
 from stimuli.character import (
     FACE_CHANNELS,
-    MATERIALS,
-    PIVOTS,
     TARGETS,
     Character,
     Part,
@@ -59,15 +57,20 @@ def character_builder(character: Character | None = None) -> GlbBuilder:
         meshes.setdefault(mesh.node, []).append(
             Primitive(mesh.vertices, mesh.normals, mesh.faces, mesh.material, targets, normal_deltas))
     b = GlbBuilder()
-    face = b.add_mesh("head", meshes["head"], MATERIALS, list(TARGETS))  # mesh 0: the morph targets
-    head = b.node("head", translation=PIVOTS["head"])
-    b.node("face", face, -PIVOTS["head"], parent=head)
+    pivots, materials = character.pivots, character.materials
+    face = b.add_mesh("head", meshes["head"], materials, list(TARGETS))  # mesh 0: the morph targets
+    head = b.node("head", translation=pivots["head"])
+    b.node("face", face, -pivots["head"], parent=head)
     for eye in ("eye_l", "eye_r"):
-        turn = b.node(eye, translation=PIVOTS[eye] - PIVOTS["head"], parent=head)
-        b.node(f"{eye}_mesh", b.add_mesh(eye, meshes[eye], MATERIALS, []), -PIVOTS[eye], parent=turn)
-    neck = b.node("neck", translation=PIVOTS["neck"])
-    b.node("neck_mesh", b.add_mesh("neck", meshes["neck"], MATERIALS, []), -PIVOTS["neck"], parent=neck)
+        turn = b.node(eye, translation=pivots[eye] - pivots["head"], parent=head)
+        b.node(f"{eye}_mesh", b.add_mesh(eye, meshes[eye], materials, []), -pivots[eye], parent=turn)
+    neck = b.node("neck", translation=pivots["neck"])
+    b.node("neck_mesh", b.add_mesh("neck", meshes["neck"], materials, []), -pivots["neck"], parent=neck)
+    if character.asset:  # where the geometry comes from, and under which licence
+        b.doc["asset"]["extras"] = {"source": dict(character.asset)}
     b.doc["extras"] = {"rig": list(rig.PARAMETERS), "units": "metres", "generator": "lipsync character",
+                       "head": character.name,
+                       "eyes": [float(x) for x in (character.eyes[0] + character.eyes[1]) / 2],
                        "rotations": {"head": list(rotations.PARTS["head"]),
                                      "eye_l": list(rotations.PARTS["eyes"][:2]),
                                      "eye_r": list(rotations.PARTS["eyes"][:2])}}

@@ -25,7 +25,6 @@ np.infty = np.inf  # pyrender 0.1.45 still uses the alias numpy 2 removed
 
 from lipsync_core import rotations  # noqa: E402
 from stimuli.character import (  # noqa: E402
-    MATERIALS,
     PIVOTS,
     TARGETS,
     Character,
@@ -189,15 +188,16 @@ def _about(pivot: np.ndarray, turn: np.ndarray) -> np.ndarray:
     return m
 
 
-def node_transforms(pose: dict[str, float]) -> dict[str, np.ndarray]:
+def node_transforms(pose: dict[str, float], pivots: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Node name -> its 4 x 4 transform for a pose's rotation channels (rig names, degrees;
     absent ones 0): the head turns about the top of the neck, each eye about its centre inside
     the turned head, the neck stays."""
-    head = _about(PIVOTS["head"], rotations.matrices(
+    pivots = PIVOTS if pivots is None else pivots
+    head = _about(pivots["head"], rotations.matrices(
         *(pose.get(n, 0.0) for n in rotations.PARTS["head"]))[0])
     gaze = rotations.matrices(pose.get("eye_yaw", 0.0), pose.get("eye_pitch", 0.0))[0]
     return {"head": head, "neck": np.eye(4),
-            "eye_l": head @ _about(PIVOTS["eye_l"], gaze), "eye_r": head @ _about(PIVOTS["eye_r"], gaze)}
+            "eye_l": head @ _about(pivots["eye_l"], gaze), "eye_r": head @ _about(pivots["eye_r"], gaze)}
 
 
 class OffscreenRenderer:
@@ -300,9 +300,11 @@ class FaceRenderer(OffscreenRenderer):
         self.gl = GL
         self.width, self.height, self.msaa = int(width), int(height), int(msaa)
         self.colors = dict(colors or {})
-        unknown = set(self.colors) - set(MATERIALS)
+        self.material_table = character.materials
+        self.pivots = character.pivots
+        unknown = set(self.colors) - set(self.material_table)
         if unknown:
-            raise ValueError(f"colors: no material {sorted(unknown)}; materials are {sorted(MATERIALS)}")
+            raise ValueError(f"colors: no material {sorted(unknown)}; materials are {sorted(self.material_table)}")
         _context()
         self.programs = {"matte": _program(GL, "matte.frag"), "glossy": _program(GL, "glossy.frag")}
         self._locations: dict[tuple[int, str], int] = {}
@@ -349,7 +351,7 @@ class FaceRenderer(OffscreenRenderer):
         per group that moves, and the nodes' transforms (`node_transforms`: ``weights`` may
         carry the rotation channels, degrees). Pure numpy, so it can run while the rasterizer
         draws."""
-        models = node_transforms(weights)
+        models = node_transforms(weights, self.pivots)
         key = tuple(float(weights.get(k, 0.0)) for k in TARGETS)
         if key == self._weights:
             return [], models
@@ -400,7 +402,7 @@ class FaceRenderer(OffscreenRenderer):
 
     def _material_uniforms(self, material: str) -> tuple[int, tuple]:
         """(program, (base colour, shininess, specular, depth shade)) of one material."""
-        m = MATERIALS[material]
+        m = self.material_table[material]
         rough = max(float(m.roughness), 0.05)
         shininess = 2.0 / rough**4 - 2.0
         color = np.asarray(self.colors.get(material, m.color[:3]), np.float32)

@@ -1,0 +1,449 @@
+"""The human character: the head, neck and shoulders of MakeHuman's hm08 base mesh, refined by
+Catmull-Clark, with our teeth, eyes and hair, and our rig on it as morph targets with the same
+names, meanings and signs as on the cartoon head (`stimuli.character.TARGETS`).
+
+What comes from where is data, in ``human.toml``: the crop, the jaw (a turn about the head of
+MakeHuman's jaw bone with that bone's skin weights), the expression units behind the lip, brow
+and lid targets, and the sizes of our own shaping (the lips' parting, seal and tuck; the tongue).
+Units are metres in the character's frame: +y up, the face along +z, the eyes' midpoint where
+the cartoon head has it.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from stimuli import character as cartoon
+from stimuli.character import TARGETS, Character, Part
+from stimuli.gltf import Material
+from stimuli.human import parts, source
+from stimuli.human.mouth import Mouth, edge_loop, find_mouth
+from stimuli.human.subdivide import catmull_clark, triangles
+
+SPEC_PATH = Path(__file__).with_name("human.toml")
+
+MATERIALS = {
+    "skin": Material("skin", (0.80, 0.58, 0.47, 1.0), 0.5),
+    "lips": Material("lips", (0.68, 0.42, 0.39, 1.0), 0.45),
+    "cavity": Material("cavity", (0.30, 0.08, 0.09, 1.0), 0.7),
+    "teeth": Material("teeth", (0.90, 0.87, 0.78, 1.0), 0.25),
+    "tongue": Material("tongue", (0.68, 0.30, 0.32, 1.0), 0.45),
+    "sclera": Material("sclera", (0.90, 0.88, 0.84, 1.0), 0.15),
+    "iris": Material("iris", (0.20, 0.26, 0.30, 1.0), 0.2),
+    "pupil": Material("pupil", (0.02, 0.02, 0.02, 1.0), 0.1),
+    "brows": Material("brows", (0.17, 0.11, 0.07, 1.0), 0.85),
+    "lashes": Material("lashes", (0.06, 0.04, 0.03, 1.0), 0.8),
+    "hair": Material("hair", (0.16, 0.10, 0.06, 1.0), 0.6),
+}
+
+
+def spec() -> dict:
+    data = tomllib.loads(SPEC_PATH.read_text())
+    if data.get("format") != "lipsync.human" or data.get("version") != 1:
+        raise ValueError(f"{SPEC_PATH}: expected format lipsync.human version 1")
+    return data
+
+
+def _smoothstep(e0, e1, x):
+    t = np.clip((np.asarray(x, dtype=float) - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+class _Frame:
+    """Source decimetres -> character metres."""
+
+    def __init__(self, mesh: source.BaseMesh, frame: dict):
+        self.scale = frame["scale"]
+        eyes = (mesh.centre("joint-l-eye") + mesh.centre("joint-r-eye")) / 2
+        self.offset = np.array(frame["eyes_at"]) - eyes * self.scale
+
+    def __call__(self, v_dm: np.ndarray) -> np.ndarray:
+        return v_dm * self.scale + self.offset
+
+
+class _Refined:
+    """The cropped skin before and after subdivision: ``apply`` carries any per-vertex data of
+    the whole source mesh onto the refined skin."""
+
+    def __init__(self, quads_src: np.ndarray, levels: int):
+        self.used = np.unique(quads_src)
+        remap = np.full(int(quads_src.max()) + 1, -1)
+        remap[self.used] = np.arange(len(self.used))
+        self.remap = remap
+        q = remap[quads_src]
+        self.steps = []
+        n = len(self.used)
+        for _ in range(levels):
+            s = catmull_clark(q, n)
+            self.steps.append(s)
+            q, n = s.quads, s.matrix.shape[0]
+        self.quads = q
+        self.n = n
+
+    def apply(self, values_src: np.ndarray) -> np.ndarray:
+        out = values_src[self.used]
+        for s in self.steps:
+            out = s.apply(out)
+        return out
+
+    def loop(self, loop_src: list[int]) -> list[int]:
+        """A closed edge loop of the source, as the refined mesh's loop (edge points between)."""
+        loop = [int(self.remap[v]) for v in loop_src]
+        for s, n in zip(self.steps, [len(self.used)] + [st.matrix.shape[0] for st in self.steps[:-1]],
+                        strict=True):
+            index = {(int(a), int(b)): k for k, (a, b) in enumerate(s.edges)}
+            out = []
+            for a, b in zip(loop, loop[1:] + loop[:1], strict=True):
+                out += [a, n + index[(min(a, b), max(a, b))]]
+            loop = out
+        return loop
+
+
+def _rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _turn(v: np.ndarray, pivot: np.ndarray, angle: float) -> np.ndarray:
+    return (v - pivot) @ _rot_x(angle).T + pivot - v
+
+
+def _unit_deltas(units: dict, n_src: int, frame: _Frame) -> dict[str, np.ndarray]:
+    """Each target's MakeHuman units summed with their weights, source vertices, metres."""
+    out = {}
+    for name, entries in units.items():
+        if name == "set":
+            continue
+        total = np.zeros((n_src, 3))
+        for unit, weight in entries:
+            if weight:
+                total += weight * source.target(f"expression/units/{units['set']}/{unit}", n_src)
+        out[name] = total * frame.scale
+    return out
+
+
+def _close_slit(v: np.ndarray, mouth: Mouth, rings: float) -> np.ndarray:
+    """The neutral expression's correction: the two halves of the lips' inner contour meet at
+    their middle (at the same x), fading out over ``rings`` hops on each lip."""
+    corr = np.zeros_like(v)
+    for mine, other in ((mouth.upper, mouth.lower), (mouth.lower, mouth.upper)):
+        order = np.argsort(v[other, 0])
+        xs = v[other[order], 0]
+        for axis in (1, 2):
+            partner = np.interp(v[mine, 0], xs, v[other[order], axis])
+            corr[mine, axis] = (partner - v[mine, axis]) / 2
+    near = np.isfinite(mouth.distance) & (mouth.distance <= 3 * rings)
+    fade = np.exp(-((mouth.distance[near] / rings) ** 2))
+    out = np.zeros_like(v)
+    out[near] = corr[mouth.origin[near]] * fade[:, None]
+    return out
+
+
+def _lip_fields(v: np.ndarray, mouth: Mouth, spread: float) -> dict[str, np.ndarray]:
+    """Weights over the skin: each lip's zone (1 at the contour, fading over ``spread`` hops),
+    the jaw-free middle of the mouth's width (1 at the midline, 0 at the corners)."""
+    corner = float(np.abs(v[mouth.contour, 0]).max())
+    zone = np.exp(-((np.minimum(mouth.distance, 1e3) / spread) ** 2))
+    lower = zone * mouth.lower_share
+    upper = zone * (1 - mouth.lower_share)
+    mid = np.clip(1 - (v[:, 0] / (corner * 1.05)) ** 2, 0, 1)
+    return {"lower": lower, "upper": upper, "mid": mid, "corner": corner, "zone": zone}
+
+
+def _incisors(upper_teeth: tuple[np.ndarray, np.ndarray], edge_y: float, coeffs) -> callable:
+    a, b, c = coeffs
+    return lambda x: np.stack([x, np.full_like(x, edge_y), a + b * x**2 + c * x**4], axis=1)
+
+
+class HumanBuild:
+    """The steps of `build_human`, each a method, their results kept for the tests' measures."""
+
+    def __init__(self):
+        self.spec = spec()
+        self.mesh = source.base_mesh()
+        self.frame = _Frame(self.mesh, self.spec["frame"])
+        self.n_src = len(self.mesh.vertices)
+        self.units = _unit_deltas(self.spec["units"], self.n_src, self.frame)
+        self.pivot = self.frame(self.mesh.centre(self.spec["jaw"]["pivot"]))
+        self.eyes = tuple(self.frame(self.mesh.centre(g)) for g in ("joint-l-eye", "joint-r-eye"))
+        self.head_pivot = self.frame(self.mesh.centre("joint-head") * np.array([1, 1, 1]))
+        self._teeth_arches()
+
+    # --- skin -----------------------------------------------------------------------------
+
+    def skin(self) -> tuple[Part, Part, Mouth]:
+        crop, mouth_spec = self.spec["crop"], self.spec["mouth"]
+        m = self.mesh
+        body = m.quads[m.quad_groups == "body"]
+        y, x = m.vertices[:, 1], m.vertices[:, 0]
+        keep = body[((y[body] > crop["min_y_dm"]) & (np.abs(x[body]) < crop["max_abs_x_dm"])).all(axis=1)]
+        refined = _Refined(keep, crop["subdivisions"])
+        self.refined = refined
+        h = 2 ** crop["subdivisions"]  # hops per source ring
+        v = self.frame(refined.apply(m.vertices))
+        src_loop = edge_loop(keep, self.n_src, *mouth_spec["contact_edge"])
+        mouth = find_mouth(v, refined.quads, refined.loop(src_loop))
+        v = v + _close_slit(v, mouth, mouth_spec["close_rings"] * h)
+        self.mouth = mouth
+        fields = _lip_fields(v, mouth, self.spec["lips"]["spread_rings"] * h)
+        self.fields = fields
+        deltas = self._skin_deltas(v, mouth, fields, refined)
+        self.skin_deltas = deltas
+        labels = self._labels(v, mouth, fields["corner"], h)
+        tri = triangles(refined.quads)
+        tri_label = labels[tri].max(axis=1)  # a triangle touching the cavity is cavity (0 skin, 1 lips, 2 cavity)
+        neck_cut = self.frame(np.array([0, self.spec["crop"]["neck_cut_dm"], 0]))[1]
+        overlap = self.spec["crop"]["neck_overlap_dm"] * self.frame.scale
+        tri_y = v[tri, 1].mean(axis=1)
+        self.skin_vertices = v
+        head_parts = []
+        for label, material in ((0, "skin"), (1, "lips"), (2, "cavity")):
+            f = tri[(tri_label == label) & (tri_y >= neck_cut)]
+            head_parts.append(self._part(f"human_{material}", v, f, material, "face", deltas))
+        neck_f = tri[(tri_label == 0) & (tri_y < neck_cut + overlap)]
+        neck_v = v.copy()
+        inset = self.spec["crop"]["neck_inset_mm"] / 1000
+        hidden = v[:, 1] >= neck_cut - 0.002
+        # drawn in along the surface's normal, under the head's skin, so the two never fight
+        normals = cartoon.vertex_normals(v, tri)
+        neck_v[hidden] -= inset * normals[hidden]
+        neck = self._part("neck", neck_v, neck_f, "skin", "fixed", None)
+        return head_parts, neck, mouth
+
+    def _labels(self, v: np.ndarray, mouth: Mouth, corner: float, h: int) -> np.ndarray:
+        m = self.spec["mouth"]
+        d = mouth.distance
+        lips = mouth.outside & (d <= m["lip_rings"] * h) & (np.abs(v[:, 0]) <= corner * 1.02)
+        inner = ~mouth.outside
+        label = np.zeros(len(v), np.int64)
+        label[lips | (inner & (d <= m["inner_lip_rings"] * h))] = 1
+        label[inner & (d > m["inner_lip_rings"] * h)] = 2
+        return label
+
+    def _jaw_weights(self, v: np.ndarray, refined: _Refined) -> np.ndarray:
+        dense = source.bone_weights(self.spec["jaw"]["bone"], self.n_src)
+        jw = np.clip(refined.apply(dense), 0, 1)
+        neck_cut = self.frame(np.array([0, self.spec["crop"]["neck_cut_dm"], 0]))[1]
+        # nothing moves at the neck's seam, so a jaw drop opens no gap there
+        return jw * _smoothstep(neck_cut + 0.004, neck_cut + 0.03, v[:, 1])
+
+    def _skin_deltas(self, v, mouth: Mouth, f: dict, refined: _Refined) -> dict[str, np.ndarray]:
+        jaw, lips = self.spec["jaw"], self.spec["lips"]
+        d = {name: np.zeros_like(v) for name in TARGETS}
+        jw = self._jaw_weights(v, refined)
+        self.jaw_weights = jw
+        for name, unit in self.units.items():
+            d[name] = refined.apply(unit)
+        open_ = _turn(v, self.pivot, jaw["open_rad"])
+        d["jaw_down"] = open_ * jw[:, None]
+        d["jaw_up"] = _turn(v, self.pivot, -jaw["clench_rad"]) * jw[:, None]
+        d["jaw_forward"][:, 2] = jaw["forward_mm"] / 1000 * jw
+        d["jaw_back"][:, 2] = -jaw["back_mm"] / 1000 * jw
+        mm = 1 / 1000
+        upper, lower, mid = f["upper"], f["lower"], f["mid"] ** 0.5
+        d["mouth_open"][:, 1] = lips["open_upper_mm"] * mm * upper * mid - lips["open_lower_mm"] * mm * lower * mid
+        # the seal: the lower lip back up by what the jaw took it down (exactly 1 on the contour)
+        seal = lower / np.maximum(f["zone"], 1e-12) * f["zone"] ** 0.5
+        seal[mouth.lower] = 1.0
+        d["mouth_close"] = -open_ * (jw * seal)[:, None]
+        d["mouth_close"][:, 1] += -lips["press_upper_mm"] * mm * upper * mid + lips["press_lower_mm"] * mm * lower * mid
+        for name, key, w in (("upper_lip_in", "upper_in_mm", upper), ("upper_lip_out", "upper_out_mm", upper),
+                             ("lower_lip_out", "lower_out_mm", lower)):
+            dy, dz = lips[key]
+            d[name][:, 1] = dy * mm * w * mid
+            d[name][:, 2] = dz * mm * w * mid
+        d["lower_lip_in"] = self._tuck(v, mouth, f)
+        cheeks = {k: np.zeros_like(v) for k in ("cheek_squint", "cheek_puff")}
+        cartoon.cheek_deltas(cheeks, v)
+        d.update(cheeks)
+        return d
+
+    def _tuck(self, v, mouth: Mouth, f: dict) -> np.ndarray:
+        """lower_lip_in: the lower lip's inner edge to the upper incisors' labial face."""
+        lips = self.spec["lips"]
+        edge = mouth.lower
+        face = self.incisor_face(v[edge, 0])
+        goal = face + np.array([0.0, lips["tuck_above_mm"] / 1000, 0.0])
+        step = np.zeros_like(v)
+        step[edge] = (goal - v[edge]) / lips["tuck_weight"]
+        step[edge] *= f["mid"][edge, None] ** 0.5
+        near = np.isfinite(mouth.distance)
+        out = np.zeros_like(v)
+        out[near] = step[mouth.origin[near]] * (f["lower"][near] ** 0.7)[:, None]
+        out[edge] = step[edge]
+        return out
+
+    # --- teeth, tongue, eyes, lashes, brows, hair -----------------------------------------
+
+    def _teeth_arches(self) -> None:
+        m = self.mesh
+        self.arches = {}
+        for name in ("upper", "lower"):
+            vv = self.frame(m.vertices[m.groups[f"helper-{name}-teeth"]])
+            front = []
+            for xb in np.linspace(0, vv[:, 0].max(), 8):
+                sel = vv[np.abs(vv[:, 0] - xb) < 0.004]
+                if len(sel):
+                    front.append(sel[np.argmax(sel[:, 2])])
+            front = np.array(front)
+            edge_y = vv[:, 1].min() if name == "upper" else vv[:, 1].max()
+            self.arches[name] = (parts.arch(front), float(edge_y))
+
+    def incisor_face(self, x: np.ndarray) -> np.ndarray:
+        """Points on the upper teeth's labial face at their biting edge, at ``x`` (m)."""
+        (a, b, c), edge_y = self.arches["upper"]
+        return np.stack([x, np.full_like(x, edge_y), a + b * x**2 + c * x**4], axis=1)
+
+    def teeth(self) -> list[Part]:
+        out = []
+        for name, up in (("upper", True), ("lower", False)):
+            coeffs, edge_y = self.arches[name]
+            v, f = parts.teeth_row(coeffs, edge_y, self.spec["teeth"][name], up)
+            role = f"{name}_teeth"
+            p = Part(role, v, f, "teeth", role)
+            p.deltas = self._rigid_jaw(v) if name == "lower" else {t: np.zeros_like(v) for t in TARGETS}
+            out.append(p)
+        return out
+
+    def _rigid_jaw(self, v: np.ndarray) -> dict[str, np.ndarray]:
+        jaw = self.spec["jaw"]
+        d = {t: np.zeros_like(v) for t in TARGETS}
+        d["jaw_down"] = _turn(v, self.pivot, jaw["open_rad"])
+        d["jaw_up"] = _turn(v, self.pivot, -jaw["clench_rad"])
+        d["jaw_forward"][:, 2] = jaw["forward_mm"] / 1000
+        d["jaw_back"][:, 2] = -jaw["back_mm"] / 1000
+        return d
+
+    def tongue(self) -> Part:
+        m = self.mesh
+        q = m.quads[m.quad_groups == "helper-tongue"]
+        r = _Refined(q, 2)
+        v = self.frame(r.apply(m.vertices))
+        p = Part("tongue", v, triangles(r.quads), "tongue", "tongue")
+        d = self._rigid_jaw(v)
+        tip_z = v[:, 2].max()
+        tip = _smoothstep(tip_z - 0.028, tip_z, v[:, 2]) ** 1.5
+        # the tip up to the alveolar ridge behind the upper incisors, the blade following
+        (a, _, _), edge_y = self.arches["upper"]
+        rise = (edge_y + 0.006) - v[:, 1][np.argmax(v[:, 2])]
+        d["tongue_up"][:, 1] = rise * tip
+        d["tongue_up"][:, 2] = 0.003 * tip
+        d["tongue_up"][:, 0] = -0.25 * v[:, 0] * tip
+        d["tongue_down"][:, 1] = -0.004 * (0.4 + 0.6 * tip)
+        p.deltas = d
+        return p
+
+    def eyes_parts(self) -> list[Part]:
+        e = self.spec["eyes"]
+        out = []
+        skin = self.skin_vertices
+        for side, c in ((1.0, self.eyes[0]), (-1.0, self.eyes[1])):
+            r = np.linalg.norm(skin - c, axis=1)
+            ahead = skin[:, 2] > c[2] + 0.004
+            radius = float(np.percentile(r[ahead & (r < 0.02)], 2)) - 0.0003 if np.any(ahead & (r < 0.02)) else 0.012
+            v, f, theta = parts.sphere(c, radius, 32, 48)
+            iris_a = np.arcsin(e["iris_radius_mm"] / 1000 / radius)
+            pupil_a = np.arcsin(e["pupil_radius_mm"] / 1000 / radius)
+            # the cornea's bulge over the iris (a clear dome drawn as the iris's own shape)
+            bulge = e["cornea_bulge_mm"] / 1000 * np.clip(1 - (theta / iris_a) ** 2, 0, 1)
+            v = v + (v - c) / radius * bulge[:, None]
+            tag = "l" if side > 0 else "r"
+            for name, material, lo, hi in (("sclera", "sclera", iris_a, np.pi + 1),
+                                           ("iris", "iris", pupil_a, iris_a), ("pupil", "pupil", -1, pupil_a)):
+                keep = (theta >= lo - 1e-9) & (theta <= hi + 1e-9)
+                pv, pf = parts.cap(v, f, keep)
+                p = Part(f"{name}_{tag}", pv, pf, material, "eye", side)
+                p.deltas = {t: np.zeros_like(pv) for t in TARGETS}
+                out.append(p)
+        self.eye_radius = radius
+        return out
+
+    def lashes(self) -> list[Part]:
+        m = self.mesh
+        out = []
+        for tag in ("l", "r"):
+            # the upper lashes (MakeHuman's second set); the lower ones read as a painted line
+            q = m.quads[m.quad_groups == f"helper-{tag}-eyelashes-2"]
+            used = np.unique(q)
+            remap = np.full(self.n_src, -1)
+            remap[used] = np.arange(len(used))
+            t = triangles(remap[q])
+            v = self.frame(m.vertices[used])
+            p = Part(f"lashes_{tag}", v, np.concatenate([t, t[:, ::-1]]), "lashes", "lid")
+            p.deltas = {k: np.zeros_like(v) for k in TARGETS}
+            for k, unit in self.units.items():
+                p.deltas[k] = unit[used]
+            out.append(p)
+        return out
+
+    def brows(self, skin: Part) -> list[Part]:
+        """Brows as a thin layer over the skin where they grow, moving with it."""
+        v = skin.vertices
+        out = []
+        for side, c in ((1.0, self.eyes[0]), (-1.0, self.eyes[1])):
+            rel = v - c
+            along = rel[:, 0] * side  # towards the temple
+            t = np.clip((along + 0.016) / 0.040, 0, 1)
+            centre_y = 0.0125 + 0.006 * np.sin(np.pi * np.clip(t * 1.1, 0, 1)) - 0.004 * t
+            half = 0.0038 * (1 - 0.65 * t)
+            inside = (along > -0.017) & (along < 0.025) & (np.abs(rel[:, 1] - centre_y) < half) & (rel[:, 2] > 0)
+            f = skin.faces[inside[skin.faces].all(axis=1)]
+            if not len(f):
+                continue
+            normals = cartoon.vertex_normals(v, skin.faces)
+            lifted = v + 0.0006 * normals
+            part = self._part(f"brow_{'l' if side > 0 else 'r'}", lifted, f, "brows", "face", skin.deltas)
+            out.append(part)
+        return out
+
+    def hair(self, skin: Part) -> Part:
+        h = self.spec["hair"]
+        v = skin.vertices
+        src = (v - self.frame.offset) / self.frame.scale  # back in the source's dm
+        front = _smoothstep(h["ear_front_z_dm"], h["ear_front_z_dm"] + 0.5, src[:, 2])
+        line = h["nape_y_dm"] + (h["temple_y_dm"] - h["nape_y_dm"]) * front
+        line = line + (h["front_y_dm"] - h["temple_y_dm"]) * front * _smoothstep(0.7, 0.2, np.abs(src[:, 0]))
+        above = src[:, 1] - line
+        # the shell runs on past the hairline, sinking under the skin, so the line the two
+        # surfaces cut is smooth, not the mesh's steps
+        inside = above > -0.12
+        f = skin.faces[inside[skin.faces].all(axis=1)]
+        normals = cartoon.vertex_normals(v, skin.faces)
+        grow = _smoothstep(0.0, 0.35, above)
+        thick = (h["edge_mm"] + (h["thickness_mm"] - h["edge_mm"]) * grow) / 1000
+        thick = np.where(above < 0, h["edge_mm"] / 1000 * (1 + above / 0.06), thick)
+        part = self._part("hair", v + normals * thick[:, None], f, "hair", "fixed", None)
+        return part
+
+    # --- assembly -------------------------------------------------------------------------
+
+    @staticmethod
+    def _part(name, v, f, material, role, deltas, side: float = 0.0) -> Part:
+        used = np.unique(f)
+        remap = np.full(len(v), -1)
+        remap[used] = np.arange(len(used))
+        p = Part(name, v[used], remap[f], material, role, side)
+        p.deltas = ({k: deltas[k][used] for k in TARGETS} if deltas is not None
+                    else {k: np.zeros((len(used), 3)) for k in TARGETS})
+        return p
+
+    def build(self) -> Character:
+        head_parts, neck, _ = self.skin()
+        # the brows and hair are layers over the whole head's skin
+        whole = self._part("whole", self.skin_vertices, triangles(self.refined.quads), "skin", "face",
+                           self.skin_deltas)
+        parts_ = [*head_parts, neck, *self.teeth(), self.tongue(), *self.eyes_parts(), *self.lashes(),
+                  *self.brows(whole), self.hair(whole)]
+        pivots = {"head": self.head_pivot, "neck": self.head_pivot, "eye_l": self.eyes[0], "eye_r": self.eyes[1]}
+        return Character(parts_, name="human", pivots=pivots, eyes=self.eyes, materials=MATERIALS,
+                         asset=dict(source.SOURCE))
+
+
+@lru_cache(maxsize=1)
+def build_human() -> Character:
+    """The human character (built once per process: about a second)."""
+    return HumanBuild().build()
