@@ -26,6 +26,12 @@ class Parameter:
     positive: str
     negative: str | None
     doc: str
+    #: the negative weight is at most this parameter's positive value; the rest drives ``press``
+    limit: str | None = None
+    press: str | None = None
+    #: its positive side drives the ``lift`` shape within what ``lifts``'s limit leaves
+    lifts: str | None = None
+    lift: str | None = None
 
 
 @dataclass(frozen=True)
@@ -49,7 +55,8 @@ def _load() -> tuple[dict[str, Parameter], dict[str, Channel], dict[str, dict[st
     raw = tomllib.loads(resources.files("lipsync_core").joinpath("data/rig.toml").read_text())
     params = {
         name: Parameter(name, float(p["range"][0]), float(p["range"][1]), p["positive"],
-                        p.get("negative"), p.get("doc", ""))
+                        p.get("negative"), p.get("doc", ""), p.get("limit"), p.get("press"),
+                        p.get("lifts"), p.get("lift"))
         for name, p in raw["parameters"].items()
     }
     channels = {
@@ -76,10 +83,12 @@ EXPRESSION: tuple[str, ...] = tuple(_CHANNELS)
 
 #: Parameter names in their canonical order (the order of CSV columns and plots).
 PARAMETERS: tuple[str, ...] = tuple(_PARAMS)
-#: Blendshape names in canonical order: each parameter's positive then negative target.
+#: Blendshape names in canonical order: each parameter's positive then negative target, then
+#: the press targets (``mouth_press``: what a seal presses beyond the jaw's opening) and the
+#: lifts (``lower_lip_lift``: a tucked lower lip held up at the teeth against the jaw).
 BLENDSHAPES: tuple[str, ...] = tuple(
     name for p in _PARAMS.values() for name in (p.positive, p.negative) if name
-)
+) + tuple(p.press for p in _PARAMS.values() if p.press) + tuple(p.lift for p in _PARAMS.values() if p.lift)
 
 
 def parameter(name: str) -> Parameter:
@@ -100,8 +109,11 @@ def channel(name: str) -> Channel:
 
 
 def blendshape_table() -> dict[str, dict[str, str | None]]:
-    """Parameter -> its ``positive`` and ``negative`` blendshape names (JSON-ready)."""
-    return {n: {"positive": p.positive, "negative": p.negative} for n, p in _PARAMS.items()}
+    """Parameter -> its ``positive`` and ``negative`` blendshape names, and for a limited one
+    its ``limit`` and ``press`` (JSON-ready; see `blendshape_weights`)."""
+    return {n: {"positive": p.positive, "negative": p.negative,
+                **({"limit": p.limit, "press": p.press} if p.press else {}),
+                **({"lifts": p.lifts, "lift": p.lift} if p.lifts else {})} for n, p in _PARAMS.items()}
 
 
 def split_weights(name: str, values: np.ndarray | float) -> dict[str, np.ndarray]:
@@ -120,19 +132,47 @@ def split_weights(name: str, values: np.ndarray | float) -> dict[str, np.ndarray
 
 
 def blendshape_weights(values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Blendshape weights (canonical order) for a mapping parameter name -> signed values."""
+    """Blendshape weights (canonical order) for a mapping parameter name -> signed values.
+
+    A parameter with a ``limit`` (``mouth_open``) drives its negative shape at most as far as
+    the limit's positive side goes (``mouth_close`` <= ``jaw_down``: the seal takes back the
+    jaw's opening), and what goes beyond drives its ``press`` shape: ``mouth_open = -0.25`` with
+    ``jaw_down = 0.1`` gives ``mouth_close`` 0.1 and ``mouth_press`` 0.15. A parameter that
+    ``lifts`` it (``lower_lip_in``) drives its ``lift`` shape (``lower_lip_lift``) with its
+    positive side, within the room the seal leaves under the limit: tucked, the lower lip
+    rides on the teeth, not the jaw."""
     out: dict[str, np.ndarray] = {}
     for name in PARAMETERS:
         out.update(split_weights(name, values[name]))
+    for p in _PARAMS.values():
+        if p.press:
+            reach = _reach(p, values)
+            closing = out[p.negative]
+            out[p.negative] = np.minimum(closing, reach)
+            out[p.press] = closing - out[p.negative]
+            room = reach - out[p.negative]
+            for q in _PARAMS.values():
+                if q.lifts == p.name:
+                    out[q.lift] = np.minimum(out[q.positive], room)
+                    room = room - out[q.lift]
     return out
 
 
+def _reach(p: Parameter, values: Mapping[str, np.ndarray]) -> np.ndarray:
+    """How far a limited parameter's negative shape may go: its limit's positive value."""
+    lim = _PARAMS[p.limit]
+    return np.maximum(np.clip(np.asarray(values[p.limit], dtype=float), lim.lo, lim.hi), 0.0)
+
+
 def combine_weights(weights: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Inverse of `blendshape_weights`: signed parameter values (positive minus negative)."""
+    """Inverse of `blendshape_weights`: signed parameter values (positive minus negative, and
+    minus a press; a lift follows from its parameter and is left out)."""
     out = {}
     for p in _PARAMS.values():
         v = np.asarray(weights[p.positive], dtype=float)
         out[p.name] = v - np.asarray(weights[p.negative], dtype=float) if p.negative else v
+        if p.press:
+            out[p.name] = out[p.name] - np.asarray(weights[p.press], dtype=float)
     return out
 
 

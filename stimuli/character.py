@@ -507,6 +507,12 @@ def _mouth_deltas(d: dict[str, np.ndarray], part: Part, w: dict[str, np.ndarray]
     d["mouth_close"] = -jaw_open * seal[:, None]
     d["mouth_close"][:, 1] -= 0.0012 * upper_lip
     d["mouth_close"][:, 1] += 0.0008 * lower_lip
+    # Pressed past the jaw's opening (rig.toml's mouth_open limit): squeezed, not pushed on through.
+    d["mouth_press"][:, 1] = -0.0012 * upper_lip + 0.0008 * lower_lip
+    # A tucked lower lip held at the teeth as the jaw opens (rig.toml's lower_lip_in lift): back up
+    # by the jaw's opening, the upper lip raised off the teeth.
+    d["lower_lip_lift"] = -jaw_open * seal[:, None]
+    d["lower_lip_lift"][:, 1] += 0.01 * upper_lip
     cw = w["corner"]
     d["mouth_wide"][:, 0] = 0.007 * cw * sx
     d["mouth_wide"][:, 2] = -0.002 * cw
@@ -608,6 +614,9 @@ class Character:
     eyes: tuple[np.ndarray, np.ndarray] = EYES
     materials: dict[str, Material] = field(default_factory=lambda: dict(MATERIALS))
     asset: dict = field(default_factory=dict)
+    #: where the contacts are measured (`stimuli.contacts`): ``upper_lip`` and ``lower_lip``,
+    #: each (part name, indices of its vertices on the lips' inner contour)
+    contours: dict[str, tuple[str, np.ndarray]] = field(default_factory=dict)
 
     @property
     def triangles(self) -> int:
@@ -653,7 +662,20 @@ def build_character(resolution: int = 1) -> Character:
     parts = build_parts(resolution)
     for p in parts:
         p.deltas = target_deltas(p)
-    return Character(parts)
+    return Character(parts, contours=_lip_contours())
+
+
+def _lip_contours() -> dict[str, tuple[str, np.ndarray]]:
+    """The lip tube's rows facing the opening: the upper lip's lowest, the lower lip's highest
+    (the tube's cross-section angle -pi/2 and +pi/2), as `_lips` numbers them."""
+    n_a, n_c = 96, 16
+    al = np.linspace(0, 2 * np.pi, n_a, endpoint=False)
+    a = np.arange(n_a)
+    upper = a[np.sin(al) > 0.05] * n_c + 3 * n_c // 4
+    lower = a[np.sin(al) < -0.05] * n_c + n_c // 4
+    # the lower lip's inner rim: the tube's two rows behind its top, facing the teeth
+    rim = np.concatenate([a[np.sin(al) < -0.05] * n_c + n_c // 4 + k for k in (1, 2)])
+    return {"upper_lip": ("lips", upper), "lower_lip": ("lips", lower), "lower_lip_rim": ("lips", rim)}
 
 
 def expression_target_weights(clip, times) -> dict[str, np.ndarray]:

@@ -48,7 +48,10 @@ def character_builder(character: Character | None = None) -> GlbBuilder:
     that moves it back from its pivot, so the vertices keep the character's own coordinates."""
     character = character or build_character()
     meshes: dict[str, list[Primitive]] = {}
+    contacts: dict[str, dict] = {}
     for mesh in by_material(character, nodes=True):
+        if mesh.node == "head":
+            contacts.update(_contact_places(character, mesh, len(meshes.get("head", []))))
         rest = [mesh.normals[a:b] for a, b in zip(mesh.offsets[:-1], mesh.offsets[1:], strict=True)]
         pairs = list(zip(mesh.parts, rest, strict=True))
         targets = [mesh.deltas[name] for name in TARGETS] if mesh.node == "head" else []
@@ -66,6 +69,8 @@ def character_builder(character: Character | None = None) -> GlbBuilder:
         b.node(f"{eye}_mesh", b.add_mesh(eye, meshes[eye], materials, []), -pivots[eye], parent=turn)
     neck = b.node("neck", translation=pivots["neck"])
     b.node("neck_mesh", b.add_mesh("neck", meshes["neck"], materials, []), -pivots["neck"], parent=neck)
+    if contacts:
+        b.doc["meshes"][face].setdefault("extras", {})["contacts"] = contacts
     if character.asset:  # where the geometry comes from, and under which licence
         b.doc["asset"]["extras"] = {"source": dict(character.asset)}
     b.doc["extras"] = {"rig": list(rig.PARAMETERS), "units": "metres", "generator": "lipsync character",
@@ -75,6 +80,20 @@ def character_builder(character: Character | None = None) -> GlbBuilder:
                                      "eye_l": list(rotations.PARTS["eyes"][:2]),
                                      "eye_r": list(rotations.PARTS["eyes"][:2])}}
     return b
+
+
+def _contact_places(character: Character, mesh, primitive: int) -> dict[str, dict]:
+    """Where in primitive ``primitive`` (one material's parts merged) the lips' inner contours
+    and the teeth are: vertex indices for a contour, the vertex range of a part."""
+    out = {}
+    starts = {p.name: int(o) for p, o in zip(mesh.parts, mesh.offsets, strict=False)}
+    for key, (part, idx) in character.contours.items():
+        if part in starts:
+            out[key] = {"primitive": primitive, "vertices": [int(i) + starts[part] for i in idx]}
+    for p, a, b in zip(mesh.parts, mesh.offsets[:-1], mesh.offsets[1:], strict=True):
+        if p.role in ("upper_teeth", "lower_teeth"):
+            out[p.role] = {"primitive": primitive, "first": int(a), "count": int(b - a)}
+    return out
 
 
 def write_character(path: str | Path, character: Character | None = None) -> None:
@@ -112,40 +131,140 @@ def _one_sided(curve: Curve, times: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return v, left, right
 
 
-def _split_keys(curve: Curve, times: np.ndarray, positive: int, negative: int | None,
-                out: np.ndarray) -> None:
-    """Fill ``out``'s columns of the targets a signed curve drives: on the positive side the
-    weight follows the curve; at a zero it follows whichever side turns positive; elsewhere 0."""
-    v, left, right = _one_sided(curve, times)
-    v = np.where(np.abs(v) < 1e-12, 0.0, v)
-    for sign, j in ((1.0, positive), (-1.0, negative)):
-        if j is None:
+#: Key times closer than this (s) are merged (float32 keys must strictly increase), so a value
+#: this close to a switch, at the speed it moves, counts as at the switch.
+MERGE_S = 1e-4
+
+
+def _near(gap: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """Where a switch (a zero of ``gap``) is within a merged key's reach of the key."""
+    return np.abs(gap) <= 1.5 * MERGE_S * speed + 1e-12
+
+
+def _relu(x: tuple) -> tuple:
+    """max(x, 0) of a (value, left, right derivative) triple, one-sided derivatives exact at 0
+    (and at a key that a zero crossing was merged into)."""
+    v, left, right = x
+    v = np.where(_near(v, np.maximum(np.abs(left), np.abs(right))), 0.0, v)
+    return (np.maximum(v, 0.0), np.where(v > 0, left, np.where(v == 0, np.minimum(left, 0.0), 0.0)),
+            np.where(v > 0, right, np.where(v == 0, np.maximum(right, 0.0), 0.0)))
+
+
+def _min(a: tuple, b: tuple) -> tuple:
+    """min(a, b) of two triples: at a tie, the left derivative is the larger, the right the smaller."""
+    tie = _near(a[0] - b[0], np.maximum(np.abs(a[1]) + np.abs(b[1]), np.abs(a[2]) + np.abs(b[2])))
+    first = a[0] < b[0]
+    pick = [np.where(first, x, y) for x, y in zip(a, b, strict=True)]
+    return (pick[0], np.where(tie, np.maximum(a[1], b[1]), pick[1]), np.where(tie, np.minimum(a[2], b[2]), pick[2]))
+
+
+def _neg(x: tuple) -> tuple:
+    return tuple(-c for c in x)
+
+
+def _sub(a: tuple, b: tuple) -> tuple:
+    return tuple(x - y for x, y in zip(a, b, strict=True))
+
+
+def _sum_curve(a: Curve, b: Curve, sign: float = 1.0) -> Curve:
+    """a + sign b as one Hermite curve on the union of their keys (exact: cubic between them)."""
+    t = np.union1d(a.t, b.t)
+    va, la, ra = _one_sided(a, t)
+    vb, lb, rb = _one_sided(b, t)
+    return Curve(t, va + sign * vb, la + sign * lb, ra + sign * rb)
+
+
+def _lifters(p: str) -> list[str]:
+    return [q for q in rig.PARAMETERS if rig.parameter(q).lifts == p]
+
+
+def _target_triples(clip: Clip, times: np.ndarray) -> dict[str, tuple]:
+    """Each driven target's (weight, left, right derivative) at ``times``, as
+    `lipsync_core.rig.blendshape_weights` splits the clip's parameters (and `FACE_CHANNELS`
+    an expressive clip's face channels)."""
+    out: dict[str, tuple] = {}
+    signals = {p: _one_sided(clip.curves[p], times) for p in rig.PARAMETERS}
+    for p in rig.PARAMETERS:
+        par = rig.parameter(p)
+        out[par.positive] = _relu(signals[p])
+        if par.negative:
+            out[par.negative] = _relu(_neg(signals[p]))
+        if par.press:
+            closing, reach = out[par.negative], _relu(signals[par.limit])
+            out[par.negative] = _min(closing, reach)
+            out[par.press] = _sub(closing, out[par.negative])
+            room = _sub(reach, out[par.negative])
+            for q in _lifters(p):
+                lift = rig.parameter(q).lift
+                out[lift] = _min(_relu(signals[q]), room)
+                room = _sub(room, out[lift])
+    for c, (pos, neg) in FACE_CHANNELS.items():
+        if c in clip.curves:
+            x = _one_sided(clip.curves[c], times)
+            out[pos] = _relu(x)
+            if neg is not None:
+                out[neg] = _relu(_neg(x))
+    return out
+
+
+def _saturations(clip: Clip, times: np.ndarray, limited: list[str]) -> list[float]:
+    """Where a lift reaches the room its seal leaves, between ``times`` (inside each interval
+    every piece is one cubic, so their difference is one too, and its roots are exact)."""
+    out: list[float] = []
+    if len(times) < 2:
+        return out
+    for p in limited:
+        par = rig.parameter(p)
+        if not _lifters(p):
             continue
-        sv, sl, sr = sign * v, sign * left, sign * right
-        win = np.where(sv > 0, sl, np.where((sv == 0) & (sl < 0), sl, 0.0))
-        wout = np.where(sv > 0, sr, np.where((sv == 0) & (sr > 0), sr, 0.0))
-        out[:, 0, j], out[:, 1, j], out[:, 2, j] = win, np.maximum(sv, 0.0), wout
+        sig = {q: _one_sided(clip.curves[q], times) for q in (p, par.limit, *_lifters(p))}
+        reach = _relu(sig[par.limit])
+        room = _sub(reach, _min(_relu(_neg(sig[p])), reach))
+        gs = []
+        for q in _lifters(p):
+            gs.append(_sub(_relu(sig[q]), room))
+            room = _sub(room, _min(_relu(sig[q]), room))
+        for g in gs:
+            out += _roots_between(times, g)
+    return out
+
+
+def _roots_between(times: np.ndarray, g: tuple) -> list[float]:
+    """The zeros of a function that is one cubic between consecutive ``times``, from its
+    (value, left, right derivative) there."""
+    out: list[float] = []
+    for i in range(len(times) - 1):
+        piece = Curve(times[i:i + 2], np.array([g[0][i], g[0][i + 1]]),
+                      np.array([0.0, g[1][i + 1]]), np.array([g[2][i], 0.0]))
+        out += _zero_crossings(piece)
+    return out
 
 
 def weight_keys(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
     """(times, values) of the clip's morph weights as glTF CUBICSPLINE keys: values is
-    (keys x 3 x targets) with in-tangent, value and out-tangent, targets in `TARGETS` order."""
+    (keys x 3 x targets) with in-tangent, value and out-tangent, targets in `TARGETS` order.
+    Keys sit at every key of the clip and wherever a weight's piece of cubic changes: a signed
+    curve's zero crossings, where a seal reaches its limit (``mouth_open + jaw_down = 0``), and
+    where a lift reaches the room the seal leaves it."""
     index = {name: i for i, name in enumerate(TARGETS)}
-    # the articulators, and an expressive clip's blink, brows and cheeks
-    driven = [(clip.curves[p], rig.parameter(p).positive, rig.parameter(p).negative) for p in rig.PARAMETERS]
-    driven += [(clip.curves[c], pos, neg) for c, (pos, neg) in FACE_CHANNELS.items() if c in clip.curves]
-    keys = {float(t) for c, _, _ in driven for t in c.t}
-    times = sorted(keys | {t for c, _, _ in driven for t in _zero_crossings(c)})
+    curves = [clip.curves[p] for p in rig.PARAMETERS]
+    curves += [clip.curves[c] for c in FACE_CHANNELS if c in clip.curves]
+    limited = [p for p in rig.PARAMETERS if rig.parameter(p).press]
+    switches = [_sum_curve(clip.curves[p], clip.curves[rig.parameter(p).limit]) for p in limited]
+    keys = {float(t) for c in curves for t in c.t}
+    times = sorted(keys | {t for c in curves + switches for t in _zero_crossings(c)})
+    times = sorted(set(times) | set(_saturations(clip, np.array(times), limited)))
     kept: list[float] = []
     for t in times:  # float32 keys must strictly increase: merge times closer than 0.1 ms,
-        if not kept or t - kept[-1] > 1e-4:  # a clip's own key winning over a zero crossing
+        if not kept or t - kept[-1] > MERGE_S:  # a clip's own key winning over a zero crossing
             kept.append(t)            # beside it (its tangents are exact; a crossing's are not)
         elif t in keys and kept[-1] not in keys:
             kept[-1] = t
     times = np.array(kept if kept else [0.0])
     out = np.zeros((len(times), 3, len(TARGETS)))
-    for curve, pos, neg in driven:
-        _split_keys(curve, times, index[pos], None if neg is None else index[neg], out)
+    for name, (v, left, right) in _target_triples(clip, times).items():
+        j = index[name]
+        out[:, 0, j], out[:, 1, j], out[:, 2, j] = left, v, right
     return times, out
 
 

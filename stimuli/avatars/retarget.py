@@ -28,7 +28,7 @@ from stimuli.avatars.conventions import conventions
 from stimuli.character import TARGETS
 
 #: Weight of each of our blendshapes in the viseme fit (the rest count 1): the contacts first.
-FIT_WEIGHTS = {"mouth_close": 4.0, "lower_lip_in": 3.0, "jaw_down": 2.0, "tongue_up": 1.5}
+FIT_WEIGHTS = {"mouth_close": 4.0, "mouth_press": 4.0, "lower_lip_in": 3.0, "jaw_down": 2.0, "tongue_up": 1.5}
 
 
 #: Weight of the lip aperture (rig.toml's measure) as one more row of the fit: a set with no
@@ -140,8 +140,9 @@ def _aperture_row() -> np.ndarray:
     table = rig.blendshape_table()
     for param, k in rig.MEASURES["lip_aperture"].items():
         row[TARGETS.index(table[param]["positive"])] += k
-        if table[param]["negative"]:
-            row[TARGETS.index(table[param]["negative"])] -= k
+        for side in ("negative", "press"):
+            if table[param].get(side):
+                row[TARGETS.index(table[param][side])] -= k
     return row
 
 

@@ -143,6 +143,33 @@ def _close_slit(v: np.ndarray, mouth: Mouth, rings: float) -> np.ndarray:
     return out
 
 
+def _same_height(v: np.ndarray, delta: np.ndarray, mouth: Mouth, rings: float) -> np.ndarray:
+    """The correction that makes ``delta`` move both lips' contours up or down alike (by their
+    mean at each x), fading out over ``rings`` hops, so the target cannot part sealed lips."""
+    corr = np.zeros_like(v)
+    for mine, other in ((mouth.upper, mouth.lower), (mouth.lower, mouth.upper)):
+        order = np.argsort(v[other, 0])
+        partner = np.interp(v[mine, 0], v[other[order], 0], delta[other[order], 1])
+        corr[mine, 1] = (partner - delta[mine, 1]) / 2
+    near = np.isfinite(mouth.distance) & (mouth.distance <= 3 * rings)
+    out = np.zeros_like(v)
+    out[near] = corr[mouth.origin[near]] * np.exp(-((mouth.distance[near] / rings) ** 2))[:, None]
+    return out
+
+
+def _upper_follows(v: np.ndarray, delta: np.ndarray, mouth: Mouth, rings: float) -> np.ndarray:
+    """The correction that makes the upper lip's contour rise as the lower's does under
+    ``delta``, fading out over ``rings`` hops on the upper lip."""
+    corr = np.zeros_like(v)
+    order = np.argsort(v[mouth.lower, 0])
+    partner = np.interp(v[mouth.upper, 0], v[mouth.lower[order], 0], delta[mouth.lower[order], 1])
+    corr[mouth.upper, 1] = partner - delta[mouth.upper, 1]
+    near = np.isfinite(mouth.distance) & (mouth.distance <= 3 * rings) & (mouth.lower_share < 0.5)
+    out = np.zeros_like(v)
+    out[near] = corr[mouth.origin[near]] * np.exp(-((mouth.distance[near] / rings) ** 2))[:, None]
+    return out
+
+
 def _lip_fields(v: np.ndarray, mouth: Mouth, spread: float) -> dict[str, np.ndarray]:
     """Weights over the skin: each lip's zone (1 at the contour, fading over ``spread`` hops),
     the jaw-free middle of the mouth's width (1 at the midline, 0 at the corners)."""
@@ -172,6 +199,8 @@ class HumanBuild:
         self.eyes = tuple(self.frame(self.mesh.centre(g)) for g in ("joint-l-eye", "joint-r-eye"))
         self.head_pivot = self.frame(self.mesh.centre("joint-head") * np.array([1, 1, 1]))
         self._teeth_arches()
+        coeffs, edge_y = self.arches["upper"]
+        self.upper_teeth_mesh = parts.teeth_row(coeffs, edge_y, self.spec["teeth"]["upper"], True)
 
     # --- skin -----------------------------------------------------------------------------
 
@@ -238,6 +267,8 @@ class HumanBuild:
         self.jaw_weights = jw
         for name, unit in self.units.items():
             d[name] = refined.apply(unit)
+        d["mouth_narrow"][:, 2] *= 1 - (1 - self.spec["shaping"]["narrow_lower_forward"]) * np.clip(
+            f["lower"] / max(float(f["lower"].max()), 1e-12) * 2, 0, 1)
         open_ = _turn(v, self.pivot, jaw["open_rad"])
         d["jaw_down"] = open_ * jw[:, None]
         d["jaw_up"] = _turn(v, self.pivot, -jaw["clench_rad"]) * jw[:, None]
@@ -250,32 +281,65 @@ class HumanBuild:
         seal = lower / np.maximum(f["zone"], 1e-12) * f["zone"] ** 0.5
         seal[mouth.lower] = 1.0
         d["mouth_close"] = -open_ * (jw * seal)[:, None]
+        d["lower_lip_lift"] = d["mouth_close"].copy()
+        d["lower_lip_lift"][:, 1] += lips["lift_upper_mm"] * mm * upper * mid
         d["mouth_close"][:, 1] += -lips["press_upper_mm"] * mm * upper * mid + lips["press_lower_mm"] * mm * lower * mid
         for name, key, w in (("upper_lip_in", "upper_in_mm", upper), ("upper_lip_out", "upper_out_mm", upper),
                              ("lower_lip_out", "lower_out_mm", lower)):
             dy, dz = lips[key]
             d[name][:, 1] = dy * mm * w * mid
             d[name][:, 2] = dz * mm * w * mid
-        d["lower_lip_in"] = self._tuck(v, mouth, f)
+        d["lower_lip_in"] = self._tuck(v, mouth, f, 2 ** self.spec["crop"]["subdivisions"])
         cheeks = {k: np.zeros_like(v) for k in ("cheek_squint", "cheek_puff")}
         cartoon.cheek_deltas(cheeks, v)
         d.update(cheeks)
+        for name in self.spec["mouth"]["keep_sealed"]:
+            d[name] = d[name] + _same_height(v, d[name], mouth, self.spec["mouth"]["close_rings"] * 2)
         return d
 
-    def _tuck(self, v, mouth: Mouth, f: dict) -> np.ndarray:
-        """lower_lip_in: the lower lip's inner edge to the upper incisors' labial face."""
+    def _rim(self, mouth: Mouth, h: int) -> np.ndarray:
+        """The lower lip's inner rim: the ring behind its contour, on the mouth's side."""
+        return np.flatnonzero(~mouth.outside & (mouth.distance >= 1) & (mouth.distance <= h)
+                              & (mouth.lower_share > 0.5))
+
+    def _face_line(self, x: float) -> tuple[float, float, float]:
+        """The upper teeth's labial face at ``x`` (m) as a line in (y, z): (edge height, z at the
+        edge, dz/dy), fitted to the teeth's frontmost vertices above their biting edge."""
+        tv = self.upper_teeth_mesh[0]
+        col = tv[np.abs(tv[:, 0] - x) < 0.0015]
+        y_e = float(col[:, 1].min())
+        ys, zs = [], []
+        for y0 in np.arange(y_e + 0.0005, y_e + 0.006, 0.0005):
+            band = col[np.abs(col[:, 1] - y0) < 0.00035]
+            if len(band):
+                ys.append(y0)
+                zs.append(band[:, 2].max())
+        k, z0 = np.polyfit(np.array(ys) - y_e, zs, 1)
+        return y_e, float(z0), float(k)
+
+    def _tuck(self, v, mouth: Mouth, f: dict, h: int) -> np.ndarray:
+        """lower_lip_in at full weight: the lower lip's inner rim slid up the upper incisors'
+        labial face, `tuck_height_mm` above their edge and `tuck_depth_mm` into it. The rim
+        travels a straight line that meets the face early (the F/V contact's weight) and then runs
+        along it, so every tuck from a contact's threshold to full keeps the rim at the teeth."""
         lips = self.spec["lips"]
-        edge = mouth.lower
-        face = self.incisor_face(v[edge, 0])
-        goal = face + np.array([0.0, lips["tuck_above_mm"] / 1000, 0.0])
+        rim = self._rim(mouth, h)
         step = np.zeros_like(v)
-        step[edge] = (goal - v[edge]) / lips["tuck_weight"]
-        step[edge] *= f["mid"][edge, None] ** 0.5
+        for i in mouth.lower:
+            mine = rim[mouth.origin[rim] == i]
+            start = v[mine].mean(axis=0) if len(mine) else v[i]
+            y_e, z0, k = self._face_line(float(v[i, 0]))
+            rise = lips["tuck_height_mm"] / 1000
+            goal = np.array([v[i, 0], y_e + rise, z0 + k * rise - lips["tuck_depth_mm"] / 1000])
+            step[i] = (goal - start) * f["mid"][i] ** 0.5
         near = np.isfinite(mouth.distance)
         out = np.zeros_like(v)
         out[near] = step[mouth.origin[near]] * (f["lower"][near] ** 0.7)[:, None]
-        out[edge] = step[edge]
-        return out
+        out[mouth.lower] = step[mouth.lower]
+        out[rim] = step[mouth.origin[rim]]
+        # the upper lip rides on the tucked lower lip: their contours rise together, so a tuck
+        # neither parts sealed lips nor pushes one lip through the other
+        return out + _upper_follows(v, out, mouth, self.spec["mouth"]["close_rings"] * h)
 
     # --- teeth, tongue, eyes, lashes, brows, hair -----------------------------------------
 
@@ -302,7 +366,8 @@ class HumanBuild:
         out = []
         for name, up in (("upper", True), ("lower", False)):
             coeffs, edge_y = self.arches[name]
-            v, f = parts.teeth_row(coeffs, edge_y, self.spec["teeth"][name], up)
+            v, f = (self.upper_teeth_mesh if up else
+                    parts.teeth_row(coeffs, edge_y, self.spec["teeth"][name], up))
             role = f"{name}_teeth"
             p = Part(role, v, f, "teeth", role)
             p.deltas = self._rigid_jaw(v) if name == "lower" else {t: np.zeros_like(v) for t in TARGETS}
@@ -421,9 +486,10 @@ class HumanBuild:
 
     # --- assembly -------------------------------------------------------------------------
 
-    @staticmethod
-    def _part(name, v, f, material, role, deltas, side: float = 0.0) -> Part:
+    def _part(self, name, v, f, material, role, deltas, side: float = 0.0) -> Part:
         used = np.unique(f)
+        self._kept = getattr(self, "_kept", {})
+        self._kept[name] = used
         remap = np.full(len(v), -1)
         remap[used] = np.arange(len(used))
         p = Part(name, v[used], remap[f], material, role, side)
@@ -439,8 +505,13 @@ class HumanBuild:
         parts_ = [*head_parts, neck, *self.teeth(), self.tongue(), *self.eyes_parts(), *self.lashes(),
                   *self.brows(whole), self.hair(whole)]
         pivots = {"head": self.head_pivot, "neck": self.head_pivot, "eye_l": self.eyes[0], "eye_r": self.eyes[1]}
+        index = {int(v): k for k, v in enumerate(self._kept["human_lips"])}
+        rim = self._rim(self.mouth, 2 ** self.spec["crop"]["subdivisions"])
+        contours = {name: ("human_lips", np.array([index[int(v)] for v in ring if int(v) in index]))
+                    for name, ring in (("upper_lip", self.mouth.upper), ("lower_lip", self.mouth.lower),
+                                       ("lower_lip_rim", rim))}
         return Character(parts_, name="human", pivots=pivots, eyes=self.eyes, materials=MATERIALS,
-                         asset=dict(source.SOURCE))
+                         asset=dict(source.SOURCE), contours=contours)
 
 
 @lru_cache(maxsize=1)

@@ -63,7 +63,9 @@ def teeth_row(coeffs: np.ndarray, edge_y: float, sizes_mm: list[list[float]], up
             ez = normal if side > 0 else np.array([-normal[0], 0, normal[2]])
             p = np.array([x0 * side, edge_y, z0])
             world = p + local[:, :1] * ex + local[:, 1:2] * np.array([0, 1.0, 0]) + local[:, 2:3] * ez
-            f = unit_f if (side > 0) == up else unit_f[:, ::-1]
+            # the left side's frame is a turn of the right's, not a mirror: only the lower row's
+            # flipped height turns the winding inside out
+            f = unit_f if up else unit_f[:, ::-1]
             faces.append(f + sum(len(x) for x in verts))
             verts.append(world)
             s += w

@@ -3,6 +3,8 @@
 // the same for every method, so the page holds nothing but the numbers that move the face.
 // Linear between frames, held at the ends, as `avatar.js` plays an avatar's weights.
 
+import { addWeights } from '../shared/clip.js';
+
 function reader(buffer, layout) {
   if (layout.format !== 'lipsync.frames' || layout.version !== 1) throw new Error('not a lipsync.frames layout');
   const w = new Float32Array(buffer); // little-endian on every browser that runs WebXR
@@ -25,22 +27,20 @@ function reader(buffer, layout) {
 export function headFrames(buffer, layout, rig) {
   const at = reader(buffer, layout);
   const turns = new Set(Object.values(rig.rotations || {}).flat().filter(Boolean));
+  const table = { ...rig.parameters, ...(rig.face || {}) };
   const values = new Float32Array(layout.channels.length);
-  const split = layout.channels.map((name) => {
-    const pair = rig.parameters[name] || (rig.face || {})[name];
-    if (pair) return { positive: pair.positive, negative: pair.negative };
-    if (turns.has(name)) return { turn: name };
-    throw new Error(`stimulus channel ${name} is not in the rig`);
+  layout.channels.forEach((name) => {
+    if (!table[name] && !turns.has(name)) throw new Error(`stimulus channel ${name} is not in the rig`);
   });
+  const byName = {};
   return (t) => {
     at(t, values);
     const out = {};
-    split.forEach((c, j) => {
-      const v = values[j];
-      if (c.turn) { out[c.turn] = v; return; }
-      out[c.positive] = (out[c.positive] || 0) + Math.max(v, 0);
-      if (c.negative) out[c.negative] = (out[c.negative] || 0) + Math.max(-v, 0);
+    layout.channels.forEach((name, j) => {
+      if (turns.has(name)) out[name] = values[j];
+      else byName[name] = values[j];
     });
+    addWeights(out, byName, table);
     return out;
   };
 }
