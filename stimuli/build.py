@@ -46,7 +46,8 @@ from stimuli.avatars.weights import FPS
 from stimuli.export import write_character
 from stimuli.exporters import export
 from stimuli.pipeline import align, code_sha, inputs_sha256, sha256_file, solve, speak, step_key
-from stimuli.set_character import check_character, manifest_entry, retarget_of
+from stimuli.heads import LEGACY, build_head
+from stimuli.set_character import check_character, head_entry, is_avatar, manifest_entry, retarget_of
 
 FORMAT = "lipsync.stimuli"
 #: ``max_velocity = "auto"``: each phrase's own limit, per method.
@@ -243,7 +244,7 @@ class _Builder:
         self.steps = 1 + len(phrases) * (2 + len(methods) * (3 + (1 if render else 0)))
         self.solvers = {m: method_options(spec, m) for m in methods}
         self.layers = {m: expressive_options(spec, m) for m in methods}
-        self.face = self.character = self.avatar_key = None
+        self.face = self.character = self.avatar_key = self.head = None
         self.char_sha = ""
 
     def tick(self, label: str) -> None:
@@ -284,7 +285,7 @@ class _Builder:
         """The character every stimulus plays on: our head, or the user's avatar copied as it
         is (each stimulus then gets its weights)."""
         spec, base = self.spec, self.base
-        if "character" in spec:
+        if is_avatar(spec):
             retarget = retarget_of(spec, base)
             src_avatar = base / spec["character"]
             self.avatar_key = step_key("avatar", sha256_file(src_avatar),
@@ -294,8 +295,11 @@ class _Builder:
             self.face = AvatarFace.open(self.out / "character.glb", retarget)
             self.character = manifest_entry(spec, base, self.out / "character.glb", self.face)
         else:
-            self.char_sha = self.make("character.glb", "character", step_key("character", self.code),
-                                      lambda p: write_character(p))
+            kind = spec.get("character", LEGACY)
+            self.head = build_head(kind)
+            self.char_sha = self.make("character.glb", "character", step_key("character", kind, self.code),
+                                      lambda p: write_character(p, self.head))
+            self.character = head_entry(self.head)
         self.tick("character")
 
     # --- per phrase: audio and tags ---------------------------------------------------------
@@ -425,8 +429,9 @@ class _Builder:
         mp4_rel, wav = f"{pid}/{m}.mp4", out / f"{pid}/{pid}.wav"
         context = {"wav": wav, "size": frame_size, "video_fps": self.fps}
         if self.face is None:
-            key = step_key("mp4", clip_sha, wav_sha, self.size, self.fps, self.msaa, self.code)
+            key = step_key("mp4", clip_sha, self.char_sha, wav_sha, self.size, self.fps, self.msaa, self.code)
             context["msaa"] = self.msaa
+            context["head"] = self.head
         else:
             weights_sha = self.sha(files["weights"])
             key = step_key("mp4", weights_sha, self.char_sha, wav_sha, self.size, self.fps, self.code)

@@ -42,7 +42,7 @@ def avatar_retarget(args):
 
 def cmd_character(args) -> int:
     from stimuli.export import write_character  # off start-up: 19 ms
-    from stimuli.heads import build_head, check_kind
+    from stimuli.heads import build_head, check_kind  # off start-up: 17 ms
 
     check_kind(args.kind, "--kind")
     write_character(args.output, build_head(args.kind))
@@ -65,15 +65,19 @@ def cmd_character_inspect(args) -> int:
 
 def cmd_character_sample(args) -> int:
     from stimuli.avatars.samples import write_sample_avatar  # off start-up: 52 ms
+    from stimuli.heads import build_head, check_kind  # off start-up: 17 ms
 
-    write_sample_avatar(args.convention, args.output, skinned=args.skinned, torso=args.torso)
+    head = build_head(check_kind(args.kind, "--kind"))
+    write_sample_avatar(args.convention, args.output, skinned=args.skinned, torso=args.torso, head=head)
     return 0
 
 
 def cmd_visemes_sheet(args) -> int:
+    from stimuli.heads import build_head, check_kind  # off start-up: 17 ms
     from stimuli.video import png_bytes, visemes_sheet  # off start-up: 103 ms
 
-    write_atomic(args.output, png_bytes(visemes_sheet(load_visemes(args.visemes), side=args.side)))
+    head = build_head(check_kind(args.kind, "--kind"))
+    write_atomic(args.output, png_bytes(visemes_sheet(load_visemes(args.visemes), side=args.side, character=head)))
     return 0
 
 
@@ -117,6 +121,7 @@ def _export_glb(args, clips: list, export) -> int:
 
 
 def cmd_render(args) -> int:
+    from stimuli.heads import build_head, check_kind  # off start-up: 17 ms
     from stimuli.video import EncodeError, parse_size, render_video  # off start-up: 92 ms
 
     clip = read_clip(args.clip)
@@ -126,10 +131,11 @@ def cmd_render(args) -> int:
     size = parse_size(args.size)
     retarget = avatar_retarget(args)
     notes: list[str] = []
+    head = None if args.character else build_head(check_kind(args.kind, "--kind"))
     try:
         with progress(f"render {Path(args.output).name}") as bar:
             n = render_video(clip, args.audio, args.output, size, args.fps, other,
-                             progress=bar, msaa=args.msaa, crf=args.crf, view=args.view,
+                             progress=bar, msaa=args.msaa, crf=args.crf, view=args.view, character=head,
                              avatar=args.character, retarget=retarget, notes=notes)
     except EncodeError as e:
         return fail("render", str(e))
@@ -265,10 +271,14 @@ def register(commands) -> None:
         add(commands)
 
 
+def _add_kind(p) -> None:
+    p.add_argument("--kind", default="human", metavar="KIND",
+                   help="our head: human (MakeHuman's CC0 head with our rig; the default) or cartoon")
+
+
 def _register_character(commands) -> None:
     p = commands.add("character", "write the character (glTF 2.0 binary with morph targets)", cmd_character)
-    p.add_argument("--kind", default="human", metavar="KIND",
-                   help="human (MakeHuman's CC0 head with our rig; the default) or cartoon (the procedural head)")
+    _add_kind(p)
     p.add_argument("-o", "--output", required=True, help="head.glb")
 
 
@@ -288,6 +298,7 @@ def _register_character_sample(commands) -> None:
     p.add_argument("--skinned", action="store_true", help="skinned (one joint, centimetres, Z up, a "
                                                           "bind pose far from identity) and textured")
     p.add_argument("--torso", action="store_true", help="with a torso under the head (a bust)")
+    _add_kind(p)
     p.add_argument("-o", "--output", required=True, help="AVATAR.glb or .vrm")
 
 
@@ -295,6 +306,7 @@ def _register_visemes_sheet(commands) -> None:
     p = commands.add("visemes-sheet", "contact sheet of every viseme's full pose", cmd_visemes_sheet)
     p.add_argument("--visemes")
     p.add_argument("--side", action="store_true", help="add a three-quarter close-up beside each front view")
+    _add_kind(p)
     p.add_argument("-o", "--output", required=True, help="PNG path")
 
 
@@ -335,6 +347,7 @@ def _register_render(commands) -> None:
                                        "framed from what its morph targets move (default: our head)")
     p.add_argument("--retarget", help="a lipsync.retarget table for --character (default: its convention's)")
     p.add_argument("--convention", choices=CONVENTION_NAMES, help=CONVENTION_HELP)
+    _add_kind(p)
     p.add_argument("--crf", type=int, default=18, choices=range(0, 52), metavar="0-51",
                    help="H.264 constant quality, lower is better (default 18, visually lossless)")
     p.add_argument("-o", "--output", required=True)

@@ -1,21 +1,35 @@
-"""A stimulus set's character when the spec names the user's avatar (``character = "x.glb"``,
-optionally ``retarget = "table.toml"``): checked when the spec is read, so a set never stops
-half-built over it, and described in the manifest (its hash, convention, retarget and where
-its face is, for the study client to place it)."""
+"""A stimulus set's character: one of our heads (``character = "human"`` or ``"cartoon"``; a
+spec without one keeps the cartoon every set had before), or the user's avatar
+(``character = "x.glb"``, optionally ``retarget = "table.toml"``). Checked when the spec is read,
+so a set never stops half-built over it, and described in the manifest (our head's kind and
+source; an avatar's hash, convention, retarget and where its face is, for the study client to
+place it)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from lipsync_core.errors import InputError
+from stimuli.heads import KINDS, check_kind
 
 #: Avatar files a set takes as they are (a .gltf with side files would need packing first).
 SUFFIXES = (".glb", ".vrm")
 
 
+def is_avatar(spec: dict) -> bool:
+    """Whether the spec's character is the user's avatar (not one of our heads)."""
+    return "character" in spec and spec["character"] not in KINDS
+
+
+def head_entry(head) -> dict:
+    """The manifest's ``character`` for one of our heads: its kind and where it comes from."""
+    return {"kind": "head", "head": head.name, **({"source": dict(head.asset)} if head.asset else {})}
+
+
 def check_character(spec: dict, base: Path, src: str) -> None:
     """Raise InputError (naming the spec and its key) unless the spec's character and retarget,
-    if given, are an avatar the set can play and render, and a table that drives it."""
+    if given, are one of our heads, or an avatar the set can play and render and a table that
+    drives it."""
     from stimuli.avatars.face import choose_retarget  # off start-up: 154 ms
     from stimuli.avatars.reading import avatar_meshes, check_decodable, read_avatar
 
@@ -27,9 +41,16 @@ def check_character(spec: dict, base: Path, src: str) -> None:
     if "character" not in spec:
         return
     rel = spec["character"]
+    if rel in KINDS:
+        for key in ("retarget", "convention"):
+            if key in spec:
+                raise InputError(f"{key} drives a user's avatar, not our {rel} head", src, key)
+        check_kind(rel, src, "character")
+        return
     if not isinstance(rel, str) or not rel.lower().endswith(SUFFIXES):
-        raise InputError(f"expected the path of a .glb or .vrm avatar, got {rel!r} (a .gltf: "
-                         "`npx @gltf-transform/cli copy in.gltf out.glb` packs it)", src, "character")
+        raise InputError(f"expected one of our heads ({', '.join(KINDS)}) or the path of a .glb or .vrm "
+                         f"avatar, got {rel!r} (a .gltf: `npx @gltf-transform/cli copy in.gltf out.glb` "
+                         "packs it)", src, "character")
     path = base / rel
     if not path.is_file():
         raise InputError(f"avatar file not found: {rel}", src, "character")

@@ -167,12 +167,13 @@ class EditSession:
         return state
 
     def character_glb(self) -> Path:
-        """--character, or `lipsync character`'s head, made once into the cache folder."""
-        path = Path(self.character) if self.character else self.cache / "character.glb"
+        """--character, or `lipsync character`'s head (the human), made once into the cache folder."""
+        path = Path(self.character) if self.character else self.cache / "human.glb"
         if not path.exists():
             from stimuli.export import write_character  # off start-up: 27 ms
+            from stimuli.heads import build_head  # off start-up: 17 ms
 
-            write_character(path)
+            write_character(path, build_head("human"))
         return path
 
     def parse(self, doc: dict):

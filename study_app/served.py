@@ -94,7 +94,7 @@ class Served:
     path and time whatever the method."""
 
     def __init__(self, stimuli: Path, manifest: dict):
-        avatar = bool(manifest.get("character"))
+        avatar = (manifest.get("character") or {}).get("kind") == "avatar"
         self.frames: dict[tuple[str, str], bytes] = {}
         self.audio: dict[str, bytes] = {}
         docs = {(ph["id"], m): json.loads((stimuli / f["weights"]).read_text()) if avatar

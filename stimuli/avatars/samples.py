@@ -20,7 +20,15 @@ from stimuli import arkit
 from stimuli.avatars.conventions import conventions
 from stimuli.avatars.reading import trs_matrix
 from stimuli.avatars.retarget import viseme_pose
-from stimuli.character import MATERIALS, TARGETS, _ellipsoid, build_character, by_material, vertex_normals
+from stimuli.character import (
+    MATERIALS,
+    TARGETS,
+    Character,
+    _ellipsoid,
+    build_character,
+    by_material,
+    vertex_normals,
+)
 from stimuli.export import _normal_delta
 from stimuli.gltf import _ARRAY_BUFFER, GlbBuilder, Material, Primitive
 
@@ -90,9 +98,10 @@ def _vrm_extension(convention: str, node: int, names: list[str]) -> dict:
             for i, p in enumerate(presets)]}}}
 
 
-def sample_avatar_builder(convention: str) -> GlbBuilder:
+def sample_avatar_builder(convention: str, head: Character | None = None) -> GlbBuilder:
+    """Our head (``head``, default the cartoon) with ``convention``'s shapes mixed from its targets."""
     names, mix = shape_mixes(convention)
-    character = build_character()
+    character = head or build_character()
     prims = []
     for mesh in by_material(character):
         rest = [mesh.normals[a:b] for a, b in zip(mesh.offsets[:-1], mesh.offsets[1:], strict=True)]
@@ -106,7 +115,7 @@ def sample_avatar_builder(convention: str) -> GlbBuilder:
         prims.append(Primitive(mesh.vertices, mesh.normals, mesh.faces, mesh.material,
                                list(pos), list(nrm)))
     b = GlbBuilder("lipsync sample avatar")
-    node = b.mesh("head", prims, MATERIALS, names)
+    node = b.mesh("head", prims, character.materials, names)
     b.doc["extras"] = {"convention": convention, "generator": "lipsync character sample"}
     if convention in ("vrm1", "vrm0"):
         ext = _vrm_extension(convention, node, names)
@@ -263,10 +272,11 @@ def add_torso(b: GlbBuilder) -> np.ndarray:
 
 
 def write_sample_avatar(convention: str, path: str | Path, skinned: bool = False,
-                        torso: bool = False) -> None:
-    """Write our head in ``convention`` (one of `CONVENTIONS`) to ``path`` (.glb or .vrm);
-    ``skinned``: the skinned, textured variant (`make_skinned`); ``torso``: with a bust."""
-    b = sample_avatar_builder(convention)
+                        torso: bool = False, head: Character | None = None) -> None:
+    """Write our head (``head``, default the cartoon) in ``convention`` (one of `CONVENTIONS`)
+    to ``path`` (.glb or .vrm); ``skinned``: the skinned, textured variant (`make_skinned`);
+    ``torso``: with a bust."""
+    b = sample_avatar_builder(convention, head)
     if skinned:
         make_skinned(b)
     if torso:

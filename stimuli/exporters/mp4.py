@@ -13,7 +13,8 @@ def _write(clip: Clip, path: Path, ctx: dict) -> None:
 
     size = parse_size(ctx["size"]) if isinstance(ctx["size"], str) else ctx["size"]
     render_video(clip, ctx["wav"], path, size, ctx.get("video_fps", 30.0), msaa=ctx.get("msaa", 0),
-                 avatar=ctx.get("avatar"), retarget=ctx.get("retarget"), morphs=ctx.get("morphs"))
+                 character=ctx.get("head"), avatar=ctx.get("avatar"), retarget=ctx.get("retarget"),
+                 morphs=ctx.get("morphs"))
 
 
 EXPORTERS = (Exporter("mp4", (".mp4",), _write, "a video of the character saying the line",

@@ -417,10 +417,11 @@ class HumanBuild:
             bulge = e["cornea_bulge_mm"] / 1000 * np.clip(1 - (theta / iris_a) ** 2, 0, 1)
             v = v + (v - c) / radius * bulge[:, None]
             tag = "l" if side > 0 else "r"
+            # each triangle to one part by its centre's angle, so the parts meet without a seam
+            tri_theta = theta[f].mean(axis=1)
             for name, material, lo, hi in (("sclera", "sclera", iris_a, np.pi + 1),
                                            ("iris", "iris", pupil_a, iris_a), ("pupil", "pupil", -1, pupil_a)):
-                keep = (theta >= lo - 1e-9) & (theta <= hi + 1e-9)
-                pv, pf = parts.cap(v, f, keep)
+                pv, pf = parts.cap(v, f, (tri_theta >= lo) & (tri_theta < hi))
                 p = Part(f"{name}_{tag}", pv, pf, material, "eye", side)
                 p.deltas = {t: np.zeros_like(pv) for t in TARGETS}
                 out.append(p)
@@ -454,7 +455,7 @@ class HumanBuild:
             along = rel[:, 0] * side  # towards the temple
             t = np.clip((along + 0.016) / 0.040, 0, 1)
             centre_y = 0.0125 + 0.006 * np.sin(np.pi * np.clip(t * 1.1, 0, 1)) - 0.004 * t
-            half = 0.0038 * (1 - 0.65 * t)
+            half = 0.0031 * (1 - 0.6 * t)
             inside = (along > -0.017) & (along < 0.025) & (np.abs(rel[:, 1] - centre_y) < half) & (rel[:, 2] > 0)
             f = skin.faces[inside[skin.faces].all(axis=1)]
             if not len(f):
@@ -473,6 +474,10 @@ class HumanBuild:
         line = h["nape_y_dm"] + (h["temple_y_dm"] - h["nape_y_dm"]) * front
         line = line + (h["front_y_dm"] - h["temple_y_dm"]) * front * _smoothstep(0.7, 0.2, np.abs(src[:, 0]))
         above = src[:, 1] - line
+        # the ears stay bare: an ellipse (y, z) around each, off the side of the head
+        (ey, ez), (ry, rz) = h["ear_centre_dm"], h["ear_radii_dm"]
+        ear = (np.abs(src[:, 0]) > h["ear_x_dm"]) & (((src[:, 1] - ey) / ry) ** 2 + ((src[:, 2] - ez) / rz) ** 2 < 1)
+        above = np.where(ear, -1.0, above)
         # the shell runs on past the hairline, sinking under the skin, so the line the two
         # surfaces cut is smooth, not the mesh's steps
         inside = above > -0.12

@@ -12,12 +12,11 @@ import numpy as np
 
 def neighbours(quads: np.ndarray, n: int) -> list[list[int]]:
     """Each vertex's edge neighbours."""
-    out: list[set[int]] = [set() for _ in range(n)]
-    for q in quads:
-        for a, b in zip(q, np.roll(q, -1), strict=True):
-            out[a].add(int(b))
-            out[b].add(int(a))
-    return [sorted(s) for s in out]
+    a, b = quads.reshape(-1), np.roll(quads, -1, axis=1).reshape(-1)
+    pairs = np.unique(np.concatenate([np.stack([a, b], 1), np.stack([b, a], 1)]), axis=0)
+    starts = np.searchsorted(pairs[:, 0], np.arange(n + 1))
+    second = pairs[:, 1].tolist()
+    return [second[starts[i]:starts[i + 1]] for i in range(n)]
 
 
 def edge_loop(quads: np.ndarray, n: int, a: int, b: int) -> list[int]:

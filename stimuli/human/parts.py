@@ -92,8 +92,9 @@ def sphere(center: np.ndarray, radius: float, rows: int = 24, cols: int = 32,
 
 
 def cap(vertices: np.ndarray, faces: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The triangles whose vertices are all ``keep``, compacted."""
-    f = faces[keep[faces].all(axis=1)]
+    """The triangles with a ``keep`` triangle mask, compacted (a per-vertex mask: those whose
+    vertices are all kept)."""
+    f = faces[keep[faces].all(axis=1)] if len(keep) != len(faces) else faces[keep]
     used = np.unique(f)
     remap = np.full(len(vertices), -1)
     remap[used] = np.arange(len(used))
