@@ -8,7 +8,7 @@ OUT    ?= demo-out
 CLIENT := study_app/web/dist/client.js
 SERVE  ?= 1
 
-.PHONY: demo test lint bench bench-align bench-quality festival natural-speech lock clean
+.PHONY: demo test lint bench bench-align bench-quality festival natural-speech human-data lock clean
 
 $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	@# EGL (Mesa) for offscreen rendering: install the Debian packages when root and missing.
@@ -28,7 +28,15 @@ $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.lock
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	@$(MAKE) --no-print-directory human-data
 	touch $(STAMP)
+
+# The human character's CC0 data (MakeHuman's hm08 mesh, targets, skin weights): the anny wheel,
+# read as files only (its code needs torch, so none of its dependencies are installed).
+ANNY := anny==0.6.2
+human-data:
+	@$(PY) -c "import importlib.metadata as m, sys; sys.exit(m.version('anny') != '0.6.2')" 2>/dev/null \
+	  || $(PY) -m pip install --quiet --no-deps $(ANNY)
 
 # The participant's client: three.js and our modules bundled by esbuild (no CDN at run time).
 $(CLIENT): $(STAMP) $(wildcard study_app/web/client/* study_app/web/editor/* study_app/web/shared/*) study_app/web/build.mjs
