@@ -22,6 +22,7 @@ async function measure(mode, token) {
   const page = context.pages()[0] || await context.newPage();
   await page.goto(`${base}/study/test.html#token=${token}`);
   await page.waitForFunction(() => window.__study && window.__study.ready, null, { timeout: 60000 });
+  const firstFrameMs = await page.evaluate(() => window.__study.firstFrameMs());
   if (mode === 'vr') {
     await page.click('#enter-vr');
     await page.waitForFunction(() => window.__study.state().mode === 'vr');
@@ -54,7 +55,7 @@ async function measure(mode, token) {
   }
   const stats = await page.evaluate(() => window.__study.stats());
   await context.close();
-  return { ...stats, rest };
+  return { ...stats, rest, firstFrameMs };
 }
 
 const rows = [['vr', await measure('vr', tokenVR)], ['desktop', await measure('desktop', tokenDesktop)]];
@@ -66,6 +67,8 @@ for (const [mode, s] of rows) {
     + `${String(s.max_triangles).padStart(9)}  ${String(s.max_calls).padStart(10)}   median < 2 ms, < 100k tris, < 50 calls: `
     + `${s.median_ms < 2 && s.max_triangles < 100000 && s.max_calls < 50 ? 'met' : 'NOT MET'}`);
 }
+console.log('\nFirst frame after the page asks for the character (ms; target <= 2000)');
+for (const [mode, s] of rows) console.log(`${mode.padEnd(8)}  ${f(s.firstFrameMs, 0).padStart(6)}  ${s.firstFrameMs <= 2000 ? 'met' : 'NOT MET'}`);
 console.log('\nWhole frame at rest (wall ms, software GL: the rasterizer runs on the CPU here)');
 console.log('mode      face still (the client)  face morphing (before)  ratio');
 for (const [mode, s] of rows) {

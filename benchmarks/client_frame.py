@@ -1,8 +1,10 @@
 """The study client's frame budget in headless Chromium (SwiftShader): builds a stimulus set
 without videos, starts `lipsync study serve`, enrols two participants, answers their steps up
 to the practice trial over the API, and runs benchmarks/client_frame.mjs (VR and desktop),
-which prints the table. With --avatar, the same again on a user's avatar in the same run:
-benchmarks/avatar.py's 50k-triangle skinned, textured ARKit head and torso (20 MB), or FILE.
+which prints the table: for the study's human head, then the cartoon head in the same run (with
+the first frame after the page asks for the character). With --avatar, the same again on a
+user's avatar: benchmarks/avatar.py's 50k-triangle skinned, textured ARKit head and torso
+(20 MB), or FILE.
 
     .venv/bin/python benchmarks/client_frame.py [SECONDS] [--avatar [FILE]]
 """
@@ -25,11 +27,12 @@ from stimuli.build import build_set, default_spec_path  # noqa: E402
 from study_app.sessions import Unit  # noqa: E402
 
 
-def spec_with(avatar: Path, folder: Path) -> Path:
-    """The paper's spec with ``character`` set to ``avatar``."""
-    lines = default_spec_path().read_text().splitlines()
+def spec_with(character: Path | str, folder: Path) -> Path:
+    """The paper's spec with ``character`` set to ``character`` (an avatar, or our head's kind)."""
+    value = character if isinstance(character, str) else str(character.resolve())
+    lines = [line for line in default_spec_path().read_text().splitlines() if not line.startswith("character")]
     at = next(i for i, line in enumerate(lines) if line.startswith("version"))
-    lines.insert(at + 1, f'character = "{avatar.resolve()}"')
+    lines.insert(at + 1, f'character = "{value}"')
     spec = folder / "spec.toml"
     spec.write_text("\n".join(lines) + "\n")
     return spec
@@ -62,8 +65,11 @@ def main() -> int:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        print("our head (the built-in character):", flush=True)
+        print("the human head (the study's):", flush=True)
         rc = measure(None, tmp / "head", args.seconds)
+        print("\nthe cartoon head:", flush=True)
+        (tmp / "cartoon").mkdir()
+        rc = rc or measure(spec_with("cartoon", tmp / "cartoon"), tmp / "cartoon", args.seconds)
         if args.avatar:
             avatar = Path(args.avatar)
             if args.avatar == "big":

@@ -512,7 +512,7 @@ def _mouth_deltas(d: dict[str, np.ndarray], part: Part, w: dict[str, np.ndarray]
     # A tucked lower lip held at the teeth as the jaw opens (rig.toml's lower_lip_in lift): back up
     # by the jaw's opening, the upper lip raised off the teeth.
     d["lower_lip_lift"] = -jaw_open * seal[:, None]
-    d["lower_lip_lift"][:, 1] += 0.01 * upper_lip
+    d["lower_lip_lift"][:, 1] += 0.025 * upper_lip
     cw = w["corner"]
     d["mouth_wide"][:, 0] = 0.007 * cw * sx
     d["mouth_wide"][:, 2] = -0.002 * cw
@@ -532,7 +532,7 @@ def _mouth_deltas(d: dict[str, np.ndarray], part: Part, w: dict[str, np.ndarray]
     # The lower lip rolls in under the upper incisors (/f/, /v/), which lifts the upper lip a
     # little off their edge: the teeth show resting on the lip.
     d["lower_lip_in"][:, 1] = 0.004 * lower_lip + 0.003 * upper_lip
-    d["lower_lip_in"][:, 2] = -0.0075 * lower_lip
+    d["lower_lip_in"][:, 2] = -0.0085 * lower_lip  # back past the jaw's own draw (the lift holds it)
     d["lower_lip_out"][:, 1] = -0.001 * lower_lip
     d["lower_lip_out"][:, 2] = 0.006 * lower_lip
     d["upper_lip_in"][:, 1] = -0.0015 * upper_lip

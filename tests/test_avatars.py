@@ -56,7 +56,7 @@ def both(tmp_path_factory):
 @pytest.fixture(scope="module")
 def skinned(tmp_path_factory):
     path = tmp_path_factory.mktemp("skinned") / "skinned.glb"
-    assert run("character", "sample", "arkit", "--skinned", "-o", path).returncode == 0
+    assert run("character", "sample", "arkit", "--skinned", "--kind", "cartoon", "-o", path).returncode == 0
     return path
 
 
@@ -159,10 +159,11 @@ def test_a_seal_survives_on_a_viseme_only_avatar(clips):
     t = np.arange(0, clip.duration, 1 / 120)
     ours = clip_blendshape_weights(clip, t)
     w, residual = retarget_weights(ours, viseme_retarget(conventions()["conventions"]["oculus"]["targets"], "oculus"))
-    pressed = (ours["mouth_close"] >= 0.2) & (rig.measure("lip_aperture", clip.evaluate(t)) <= rig.CONTACTS["seal_max_aperture"])
+    closing = ours["mouth_close"] + ours["mouth_press"]  # the seal, and what it presses past the jaw
+    pressed = (closing >= 0.2) & (rig.measure("lip_aperture", clip.evaluate(t)) <= rig.CONTACTS["seal_max_aperture"])
     assert pressed.sum() >= 5
     assert w["viseme_PP"][pressed].min() >= 0.8
-    assert w["viseme_PP"][~pressed & (ours["mouth_close"] < 0.05)].max() < 0.5
+    assert w["viseme_PP"][~pressed & (closing < 0.05)].max() < 0.5
     assert residual.shape == t.shape and np.all(residual >= 0)
 
 

@@ -38,7 +38,9 @@ def test_sampled_csv_with_weights(clip):
     assert len(rows) == 1 + 31  # 0 .. 1 s at 30 fps
     last = dict(zip(header, map(float, rows[25]), strict=True))  # t = 24 / 30
     assert last["time"] == pytest.approx(0.8)
-    assert last["w_mouth_close"] == pytest.approx(max(0, -last["mouth_open"]), abs=1e-6)
+    closing, jaw = max(0, -last["mouth_open"]), max(0, last["jaw_down"])
+    assert last["w_mouth_close"] == pytest.approx(min(closing, jaw), abs=1e-6)  # at most the jaw's opening
+    assert last["w_mouth_press"] == pytest.approx(closing - min(closing, jaw), abs=1e-6)
     assert last["w_mouth_open"] == 0.0
 
 

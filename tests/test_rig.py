@@ -4,11 +4,12 @@ import pytest
 from lipsync_core import rig
 
 
-def test_nine_parameters_seventeen_blendshapes():
+def test_nine_parameters_nineteen_blendshapes():
     assert rig.PARAMETERS == ("mouth_open", "mouth_wide", "mouth_up", "mouth_frown", "jaw_forward",
                               "jaw_down", "tongue_up", "lower_lip_in", "upper_lip_in")
-    assert len(rig.BLENDSHAPES) == 17
+    assert len(rig.BLENDSHAPES) == 19  # the 17 of the pairs, then the seal's press and the tuck's lift
     assert "mouth_close" in rig.BLENDSHAPES and "upper_lip_out" in rig.BLENDSHAPES
+    assert rig.BLENDSHAPES[-2:] == ("mouth_press", "lower_lip_lift")
     assert rig.value_range("mouth_frown") == (0.0, 1.0)
     assert rig.value_range("jaw_down") == (-1.0, 1.0)
 

@@ -175,6 +175,7 @@ def test_weight_keys_split_at_zero_crossings():
     from lipsync_core.curves import Curve
     curves = {p: Curve.from_keys([0.0], [0.0]) for p in rig.PARAMETERS}
     curves["mouth_open"] = Curve.from_keys([0.0, 1.0], [-0.5, 0.5])
+    curves["jaw_down"] = Curve.from_keys([0.0], [1.0])  # open, so the seal's side is mouth_close
     times, vals = weight_keys(Clip("x", 1.0, curves))
     assert np.any(np.isclose(times, 0.5))  # the crossing
     j_open, j_close = TARGETS.index("mouth_open"), TARGETS.index("mouth_close")

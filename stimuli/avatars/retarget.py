@@ -28,7 +28,13 @@ from stimuli.avatars.conventions import conventions
 from stimuli.character import TARGETS
 
 #: Weight of each of our blendshapes in the viseme fit (the rest count 1): the contacts first.
-FIT_WEIGHTS = {"mouth_close": 4.0, "mouth_press": 4.0, "lower_lip_in": 3.0, "jaw_down": 2.0, "tongue_up": 1.5}
+FIT_WEIGHTS = {"mouth_close": 1.0, "mouth_press": 1.0, "lower_lip_in": 3.0, "jaw_down": 2.0, "tongue_up": 1.5}
+
+
+#: Weight of the seal as one row of the fit: mouth_close and mouth_press together (how the two
+#: share a seal depends on the jaw, which a viseme's pose fixes and ours does not).
+SEAL_WEIGHT = 4.0
+SEAL = ("mouth_close", "mouth_press")
 
 
 #: Weight of the lip aperture (rig.toml's measure) as one more row of the fit: a set with no
@@ -181,8 +187,9 @@ def retarget_weights(ours: dict[str, np.ndarray], target: Retarget
     V = _viseme_matrix([target.visemes[k] for k in names])  # (k, T)
     scale = np.array([FIT_WEIGHTS.get(t, 1.0) for t in TARGETS])[:, None]
     ap = _aperture_row()
-    A = np.vstack([scale * V.T, APERTURE_WEIGHT * (ap @ V.T)[None, :]])
-    B = np.vstack([scale * w, APERTURE_WEIGHT * (ap @ w)[None, :]])
+    seal = np.array([1.0 if t in SEAL else 0.0 for t in TARGETS])
+    A = np.vstack([scale * V.T, APERTURE_WEIGHT * (ap @ V.T)[None, :], SEAL_WEIGHT * (seal @ V.T)[None, :]])
+    B = np.vstack([scale * w, APERTURE_WEIGHT * (ap @ w)[None, :], SEAL_WEIGHT * (seal @ w)[None, :]])
     x = np.clip(_nnls_rows(A, B), 0.0, 1.0)  # (k, n)
     residual = np.linalg.norm(V.T @ x - w, axis=0)
     return {name: x[i] for i, name in enumerate(names)}, residual

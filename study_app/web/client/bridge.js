@@ -8,6 +8,8 @@ function expose(client) {
   window.__study = {
     get frame() { return client.frame; },
     get ready() { return Boolean(client.view); },
+    // ms from the page's request for the character to the first frame that draws it
+    firstFrameMs: () => (client.timing?.firstFrame != null ? client.timing.firstFrame - client.timing.asked : null),
     state: () => ({
       unit: client.view?.unit.unit ?? null,
       kind: client.view?.unit.kind ?? null,

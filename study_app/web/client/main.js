@@ -48,6 +48,8 @@ class Client {
 
   async start() {
     await this.api.next(); // the token first: a bad link is refused here, and said plainly
+    // when the page asked for the character, and (in tick) when it was first drawn
+    this.timing = { asked: performance.now(), firstFrame: null };
     const [rig, info, gltf] = await Promise.all([
       this.api.rig(),
       this.api.characterInfo(),
@@ -250,6 +252,7 @@ class Client {
   // --- the frame ---------------------------------------------------------------------------
   tick(time) {
     const t0 = performance.now();
+    if (this.timing && this.timing.firstFrame === null) this.timing.firstFrame = t0;
     const dt = this.lastTime === undefined ? 0 : Math.min(0.1, (time - this.lastTime) / 1000);
     this.lastTime = time;
     this.input.update(dt);
