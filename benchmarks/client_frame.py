@@ -30,7 +30,8 @@ from study_app.sessions import Unit  # noqa: E402
 def spec_with(character: Path | str, folder: Path) -> Path:
     """The paper's spec with ``character`` set to ``character`` (an avatar, or our head's kind)."""
     value = character if isinstance(character, str) else str(character.resolve())
-    lines = [line for line in default_spec_path().read_text().splitlines() if not line.startswith("character")]
+    lines = [line for line in default_spec_path().read_text().splitlines()
+             if not line.startswith("character")]
     at = next(i for i, line in enumerate(lines) if line.startswith("version"))
     lines.insert(at + 1, f'character = "{value}"')
     spec = folder / "spec.toml"

@@ -45,8 +45,8 @@ from stimuli.avatars.face import AvatarFace
 from stimuli.avatars.weights import FPS
 from stimuli.export import write_character
 from stimuli.exporters import export
-from stimuli.pipeline import align, code_sha, inputs_sha256, sha256_file, solve, speak, step_key
 from stimuli.heads import LEGACY, build_head
+from stimuli.pipeline import align, code_sha, inputs_sha256, sha256_file, solve, speak, step_key
 from stimuli.set_character import check_character, head_entry, is_avatar, manifest_entry, retarget_of
 
 FORMAT = "lipsync.stimuli"

@@ -77,7 +77,8 @@ def cmd_visemes_sheet(args) -> int:
     from stimuli.video import png_bytes, visemes_sheet  # off start-up: 103 ms
 
     head = build_head(check_kind(args.kind, "--kind"))
-    write_atomic(args.output, png_bytes(visemes_sheet(load_visemes(args.visemes), side=args.side, character=head)))
+    sheet = visemes_sheet(load_visemes(args.visemes), side=args.side, character=head)
+    write_atomic(args.output, png_bytes(sheet))
     return 0
 
 

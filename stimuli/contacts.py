@@ -59,7 +59,8 @@ def read_mouth(path: str | Path) -> MouthGeometry:
     need = ("upper_lip", "lower_lip", "upper_teeth", "lower_teeth")
     if not places or any(k not in places for k in need):
         raise InputError("no extras.contacts naming the lips' contours and the teeth (a head made by "
-                         "`lipsync character` before they were recorded? make it again)", str(path), "meshes[0]")
+                         "`lipsync character` before they were recorded? make it again)", str(path),
+                         "meshes[0]")
     out = {}
     for key in (*need, "lower_lip_rim"):
         if key not in places:

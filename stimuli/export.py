@@ -155,7 +155,8 @@ def _min(a: tuple, b: tuple) -> tuple:
     tie = _near(a[0] - b[0], np.maximum(np.abs(a[1]) + np.abs(b[1]), np.abs(a[2]) + np.abs(b[2])))
     first = a[0] < b[0]
     pick = [np.where(first, x, y) for x, y in zip(a, b, strict=True)]
-    return (pick[0], np.where(tie, np.maximum(a[1], b[1]), pick[1]), np.where(tie, np.minimum(a[2], b[2]), pick[2]))
+    return (pick[0], np.where(tie, np.maximum(a[1], b[1]), pick[1]),
+            np.where(tie, np.minimum(a[2], b[2]), pick[2]))
 
 
 def _neg(x: tuple) -> tuple:

@@ -45,8 +45,9 @@ GLOSSY_BELOW = 0.52
 MOUTH_SHADE = (0.045, 0.08, 0.22)
 _INSIDE = ("cavity", "teeth", "tongue")
 FOV_Y = 24.0  # degrees
-# Big occluders first, so the rasterizer's early depth test skips what they hide.
-_DRAW_ORDER = ("skin", "hair", "lips", "sclera", "iris", "brows", "teeth", "tongue", "cavity")
+# Big occluders first, so the rasterizer's early depth test skips what they hide (the hair
+# before the scalp it covers).
+_DRAW_ORDER = ("hair", "skin", "lips", "sclera", "iris", "brows", "teeth", "tongue", "cavity")
 
 
 @functools.cache
@@ -188,7 +189,8 @@ def _about(pivot: np.ndarray, turn: np.ndarray) -> np.ndarray:
     return m
 
 
-def node_transforms(pose: dict[str, float], pivots: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+def node_transforms(pose: dict[str, float],
+                    pivots: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Node name -> its 4 x 4 transform for a pose's rotation channels (rig names, degrees;
     absent ones 0): the head turns about the top of the neck, each eye about its centre inside
     the turned head, the neck stays."""
@@ -304,7 +306,8 @@ class FaceRenderer(OffscreenRenderer):
         self.pivots = character.pivots
         unknown = set(self.colors) - set(self.material_table)
         if unknown:
-            raise ValueError(f"colors: no material {sorted(unknown)}; materials are {sorted(self.material_table)}")
+            raise ValueError(f"colors: no material {sorted(unknown)}; "
+                             f"materials are {sorted(self.material_table)}")
         _context()
         self.programs = {"matte": _program(GL, "matte.frag"), "glossy": _program(GL, "glossy.frag")}
         self._locations: dict[tuple[int, str], int] = {}

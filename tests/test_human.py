@@ -269,3 +269,17 @@ def test_the_paper_set_plays_the_human(stimuli_set):
     assert manifest["character"]["source"]["license"] == "CC0-1.0"
     doc = json.loads(_json_chunk(stimuli_set / "character.glb"))
     assert doc["extras"]["head"] == "human"
+
+
+def test_the_human_as_a_vrm_and_on_video(tmp_path):
+    """`character sample` and `render` take the human: a VRM 1.0 sample that inspects as VRM,
+    and a short video of it."""
+    vrm = tmp_path / "human.vrm"
+    assert run_lipsync("character", "sample", "vrm1", "--kind", "human", "-o", str(vrm)).returncode == 0
+    r = run_lipsync("character", "inspect", str(vrm), "--json", "--no-validate")
+    assert r.returncode == 0 and json.loads(r.stdout)["usable"], r.stderr
+    assert run_lipsync("say", "Bob", "-o", str(tmp_path / "b.wav"), "--tags", str(tmp_path / "b.tags")).returncode == 0
+    assert run_lipsync("animate", str(tmp_path / "b.tags"), "-q", "-o", str(tmp_path / "b.clip")).returncode == 0
+    r = run_lipsync("render", str(tmp_path / "b.clip"), "--audio", str(tmp_path / "b.wav"), "--size", "160x90",
+                    "--kind", "human", "-o", str(tmp_path / "b.mp4"))
+    assert r.returncode == 0 and (tmp_path / "b.mp4").stat().st_size > 1000, r.stderr

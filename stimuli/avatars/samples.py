@@ -21,7 +21,6 @@ from stimuli.avatars.conventions import conventions
 from stimuli.avatars.reading import trs_matrix
 from stimuli.avatars.retarget import viseme_pose
 from stimuli.character import (
-    MATERIALS,
     TARGETS,
     Character,
     _ellipsoid,

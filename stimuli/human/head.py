@@ -27,7 +27,7 @@ from stimuli.human.subdivide import catmull_clark, triangles
 SPEC_PATH = Path(__file__).with_name("human.toml")
 
 MATERIALS = {
-    "skin": Material("skin", (0.80, 0.58, 0.47, 1.0), 0.5),
+    "skin": Material("skin", (0.80, 0.58, 0.47, 1.0), 0.55),  # matte: lit per vertex, as fast as the cartoon
     "lips": Material("lips", (0.68, 0.42, 0.39, 1.0), 0.45),
     "cavity": Material("cavity", (0.30, 0.08, 0.09, 1.0), 0.7),
     "teeth": Material("teeth", (0.90, 0.87, 0.78, 1.0), 0.25),
@@ -36,7 +36,6 @@ MATERIALS = {
     "iris": Material("iris", (0.20, 0.26, 0.30, 1.0), 0.2),
     "pupil": Material("pupil", (0.02, 0.02, 0.02, 1.0), 0.1),
     "brows": Material("brows", (0.17, 0.11, 0.07, 1.0), 0.85),
-    "lashes": Material("lashes", (0.06, 0.04, 0.03, 1.0), 0.8),
     "hair": Material("hair", (0.16, 0.10, 0.06, 1.0), 0.6),
 }
 
@@ -143,6 +142,14 @@ def _close_slit(v: np.ndarray, mouth: Mouth, rings: float) -> np.ndarray:
     return out
 
 
+def _pruned(delta: np.ndarray, below_mm: float) -> np.ndarray:
+    """``delta`` with the moves shorter than ``below_mm`` set to zero: the fading tails of the
+    expression units and skin weights, which no one sees but every frame would pose and upload."""
+    out = delta.copy()
+    out[np.linalg.norm(delta, axis=1) < below_mm / 1000] = 0.0
+    return out
+
+
 def _same_height(v: np.ndarray, delta: np.ndarray, mouth: Mouth, rings: float) -> np.ndarray:
     """The correction that makes ``delta`` move both lips' contours up or down alike (by their
     mean at each x), fading out over ``rings`` hops, so the target cannot part sealed lips."""
@@ -224,7 +231,8 @@ class HumanBuild:
         self.skin_deltas = deltas
         labels = self._labels(v, mouth, fields["corner"], h)
         tri = triangles(refined.quads)
-        tri_label = labels[tri].max(axis=1)  # a triangle touching the cavity is cavity (0 skin, 1 lips, 2 cavity)
+        # a triangle touching the cavity is cavity (labels: 0 skin, 1 lips, 2 cavity)
+        tri_label = labels[tri].max(axis=1)
         neck_cut = self.frame(np.array([0, self.spec["crop"]["neck_cut_dm"], 0]))[1]
         overlap = self.spec["crop"]["neck_overlap_dm"] * self.frame.scale
         tri_y = v[tri, 1].mean(axis=1)
@@ -276,14 +284,14 @@ class HumanBuild:
         d["jaw_back"][:, 2] = -jaw["back_mm"] / 1000 * jw
         mm = 1 / 1000
         upper, lower, mid = f["upper"], f["lower"], f["mid"] ** 0.5
-        d["mouth_open"][:, 1] = lips["open_upper_mm"] * mm * upper * mid - lips["open_lower_mm"] * mm * lower * mid
+        d["mouth_open"][:, 1] = (lips["open_upper_mm"] * upper - lips["open_lower_mm"] * lower) * mm * mid
         # the seal: the lower lip back up by what the jaw took it down (exactly 1 on the contour)
         seal = lower / np.maximum(f["zone"], 1e-12) * f["zone"] ** 0.5
         seal[mouth.lower] = 1.0
         d["mouth_close"] = -open_ * (jw * seal)[:, None]
         d["lower_lip_lift"] = d["mouth_close"].copy()
         d["lower_lip_lift"][:, 1] += lips["lift_upper_mm"] * mm * upper * mid
-        d["mouth_close"][:, 1] += -lips["press_upper_mm"] * mm * upper * mid + lips["press_lower_mm"] * mm * lower * mid
+        d["mouth_close"][:, 1] += (lips["press_lower_mm"] * lower - lips["press_upper_mm"] * upper) * mm * mid
         for name, key, w in (("upper_lip_in", "upper_in_mm", upper), ("upper_lip_out", "upper_out_mm", upper),
                              ("lower_lip_out", "lower_out_mm", lower)):
             dy, dz = lips[key]
@@ -386,7 +394,7 @@ class HumanBuild:
     def tongue(self) -> Part:
         m = self.mesh
         q = m.quads[m.quad_groups == "helper-tongue"]
-        r = _Refined(q, 2)
+        r = _Refined(q, self.spec["tongue"]["subdivisions"])
         v = self.frame(r.apply(m.vertices))
         p = Part("tongue", v, triangles(r.quads), "tongue", "tongue")
         d = self._rigid_jaw(v)
@@ -409,8 +417,10 @@ class HumanBuild:
         for side, c in ((1.0, self.eyes[0]), (-1.0, self.eyes[1])):
             r = np.linalg.norm(skin - c, axis=1)
             ahead = skin[:, 2] > c[2] + 0.004
-            radius = float(np.percentile(r[ahead & (r < 0.02)], 2)) - 0.0003 if np.any(ahead & (r < 0.02)) else 0.012
-            v, f, theta = parts.sphere(c, radius, 32, 48)
+            # the lids' rims rest on the eyeball: its radius from the nearest skin in front
+            rim = r[ahead & (r < 0.02)]
+            radius = float(np.percentile(rim, 2)) - 0.0003 if len(rim) else 0.012
+            v, f, theta = parts.sphere(c, radius, *e["grid"])
             iris_a = np.arcsin(e["iris_radius_mm"] / 1000 / radius)
             pupil_a = np.arcsin(e["pupil_radius_mm"] / 1000 / radius)
             # the cornea's bulge over the iris (a clear dome drawn as the iris's own shape)
@@ -419,8 +429,9 @@ class HumanBuild:
             tag = "l" if side > 0 else "r"
             # each triangle to one part by its centre's angle, so the parts meet without a seam
             tri_theta = theta[f].mean(axis=1)
-            for name, material, lo, hi in (("sclera", "sclera", iris_a, np.pi + 1),
-                                           ("iris", "iris", pupil_a, iris_a), ("pupil", "pupil", -1, pupil_a)):
+            layers = (("sclera", "sclera", iris_a, np.pi + 1), ("iris", "iris", pupil_a, iris_a),
+                      ("pupil", "pupil", -1, pupil_a))
+            for name, material, lo, hi in layers:
                 pv, pf = parts.cap(v, f, (tri_theta >= lo) & (tri_theta < hi))
                 p = Part(f"{name}_{tag}", pv, pf, material, "eye", side)
                 p.deltas = {t: np.zeros_like(pv) for t in TARGETS}
@@ -439,7 +450,8 @@ class HumanBuild:
             remap[used] = np.arange(len(used))
             t = triangles(remap[q])
             v = self.frame(m.vertices[used])
-            p = Part(f"lashes_{tag}", v, np.concatenate([t, t[:, ::-1]]), "lashes", "lid")
+            # drawn with the brows' material: one draw call fewer per eye in VR
+            p = Part(f"lashes_{tag}", v, np.concatenate([t, t[:, ::-1]]), "brows", "lid")
             p.deltas = {k: np.zeros_like(v) for k in TARGETS}
             for k, unit in self.units.items():
                 p.deltas[k] = unit[used]
@@ -456,7 +468,8 @@ class HumanBuild:
             t = np.clip((along + 0.016) / 0.040, 0, 1)
             centre_y = 0.0125 + 0.006 * np.sin(np.pi * np.clip(t * 1.1, 0, 1)) - 0.004 * t
             half = 0.0031 * (1 - 0.6 * t)
-            inside = (along > -0.017) & (along < 0.025) & (np.abs(rel[:, 1] - centre_y) < half) & (rel[:, 2] > 0)
+            inside = ((along > -0.017) & (along < 0.025) & (np.abs(rel[:, 1] - centre_y) < half)
+                      & (rel[:, 2] > 0))
             f = skin.faces[inside[skin.faces].all(axis=1)]
             if not len(f):
                 continue
@@ -476,7 +489,8 @@ class HumanBuild:
         above = src[:, 1] - line
         # the ears stay bare: an ellipse (y, z) around each, off the side of the head
         (ey, ez), (ry, rz) = h["ear_centre_dm"], h["ear_radii_dm"]
-        ear = (np.abs(src[:, 0]) > h["ear_x_dm"]) & (((src[:, 1] - ey) / ry) ** 2 + ((src[:, 2] - ez) / rz) ** 2 < 1)
+        ear = (np.abs(src[:, 0]) > h["ear_x_dm"]) & (
+            ((src[:, 1] - ey) / ry) ** 2 + ((src[:, 2] - ez) / rz) ** 2 < 1)
         above = np.where(ear, -1.0, above)
         # the shell runs on past the hairline, sinking under the skin, so the line the two
         # surfaces cut is smooth, not the mesh's steps
@@ -498,8 +512,8 @@ class HumanBuild:
         remap = np.full(len(v), -1)
         remap[used] = np.arange(len(used))
         p = Part(name, v[used], remap[f], material, role, side)
-        p.deltas = ({k: deltas[k][used] for k in TARGETS} if deltas is not None
-                    else {k: np.zeros((len(used), 3)) for k in TARGETS})
+        p.deltas = ({k: _pruned(deltas[k][used], self.spec["crop"]["prune_mm"]) for k in TARGETS}
+                    if deltas is not None else {k: np.zeros((len(used), 3)) for k in TARGETS})
         return p
 
     def build(self) -> Character:
@@ -509,7 +523,8 @@ class HumanBuild:
                            self.skin_deltas)
         parts_ = [*head_parts, neck, *self.teeth(), self.tongue(), *self.eyes_parts(), *self.lashes(),
                   *self.brows(whole), self.hair(whole)]
-        pivots = {"head": self.head_pivot, "neck": self.head_pivot, "eye_l": self.eyes[0], "eye_r": self.eyes[1]}
+        pivots = {"head": self.head_pivot, "neck": self.head_pivot,
+                  "eye_l": self.eyes[0], "eye_r": self.eyes[1]}
         index = {int(v): k for k, v in enumerate(self._kept["human_lips"])}
         rim = self._rim(self.mouth, 2 ** self.spec["crop"]["subdivisions"])
         contours = {name: ("human_lips", np.array([index[int(v)] for v in ring if int(v) in index]))

@@ -40,7 +40,8 @@ def edge_loop(quads: np.ndarray, n: int, a: int, b: int) -> list[int]:
     return path
 
 
-def hops(nb: list[list[int]], sources: list[int], blocked: set[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def hops(nb: list[list[int]], sources: list[int],
+         blocked: set[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Breadth-first edge hops from ``sources`` (inf where unreachable) and, per vertex, the
     source it was reached from; ``blocked`` vertices are neither entered nor passed."""
     dist = np.full(len(nb), np.inf)

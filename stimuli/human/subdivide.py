@@ -46,7 +46,8 @@ def catmull_clark(quads: np.ndarray, n_vertices: int) -> Subdivision:
                              shape=(n_edges, n_vertices))
     edge_faces = sparse.csr_matrix((np.ones(4 * m), (edge_of, face_of)), shape=(n_edges, m))
     interior_w = np.where(boundary_edge, 0.5, 0.25)
-    ep = sparse.diags(interior_w) @ ends + sparse.diags(np.where(boundary_edge, 0.0, 0.25)) @ (edge_faces @ fp)
+    ep = (sparse.diags(interior_w) @ ends
+          + sparse.diags(np.where(boundary_edge, 0.0, 0.25)) @ (edge_faces @ fp))
 
     # vertex points
     on_boundary = np.zeros(n_vertices, bool)
@@ -55,8 +56,9 @@ def catmull_clark(quads: np.ndarray, n_vertices: int) -> Subdivision:
     vertex_faces = sparse.csr_matrix((np.ones(4 * m), (corners, face_of)), shape=(n_vertices, m))
     nf = np.maximum(np.asarray(vertex_faces.sum(axis=1)).ravel(), 1)
     f_avg = sparse.diags(1 / nf) @ (vertex_faces @ fp)
-    vertex_edges = sparse.csr_matrix((np.ones(2 * n_edges), (edges.reshape(-1), np.repeat(np.arange(n_edges), 2))),
-                                     shape=(n_vertices, n_edges))
+    vertex_edges = sparse.csr_matrix(
+        (np.ones(2 * n_edges), (edges.reshape(-1), np.repeat(np.arange(n_edges), 2))),
+        shape=(n_vertices, n_edges))
     k = np.maximum(valence, 1)
     r_avg = sparse.diags(1 / k) @ (vertex_edges @ (0.5 * ends))
     eye = sparse.identity(n_vertices, format="csr")
