@@ -1,6 +1,5 @@
 """Distances to triangle surfaces and whether points are inside them: plain numpy, for the
-contact measures (`stimuli.contacts`) and the human's tuck (`stimuli.human.head`). Lengths are
-in the points' own units."""
+contact measures (`stimuli.contacts`). Lengths are in the points' own units."""
 
 from __future__ import annotations
 
@@ -11,44 +10,6 @@ _CHUNK = 64
 #: How many triangles (the nearest by centre) `Surface` tries per point: far more than a point
 #: can be nearest to on a mesh of small, even triangles.
 CANDIDATES = 24
-
-
-def nearest_on_triangles(p: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For each point (k x 3), the nearest point on the triangles (m x 3 x 3): (distance (k,),
-    the nearest point (k x 3), the index of its triangle (k,))."""
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    ab, ac = b - a, c - a
-    dist = np.empty(len(p))
-    near = np.empty((len(p), 3))
-    which = np.empty(len(p), np.int64)
-    for i in range(0, len(p), _CHUNK):
-        q = p[i:i + _CHUNK, None, :]
-        ap = q - a
-        d00, d01, d11 = (ab * ab).sum(-1), (ab * ac).sum(-1), (ac * ac).sum(-1)
-        d20, d21 = np.einsum("mk,pmk->pm", ab, ap), np.einsum("mk,pmk->pm", ac, ap)
-        den = np.where(np.abs(d00 * d11 - d01 * d01) < 1e-30, 1e-30, d00 * d11 - d01 * d01)
-        v = (d11 * d20 - d01 * d21) / den
-        w = (d00 * d21 - d01 * d20) / den
-        best = a + v[..., None] * ab + w[..., None] * ac
-        # where the projection falls outside the face, the nearest point of its edges
-        outside = (v < 0) | (w < 0) | (v + w > 1)
-        if outside.any():
-            edge_best = np.full(best.shape, np.inf)
-            edge_d = np.full(v.shape, np.inf)
-            for e0, e1 in ((a, b), (b, c), (c, a)):
-                e = e1 - e0
-                t = np.clip(np.einsum("mk,pmk->pm", e, q - e0) / np.maximum((e * e).sum(-1), 1e-30), 0, 1)
-                on = e0 + t[..., None] * e
-                d = np.linalg.norm(q - on, axis=-1)
-                closer = d < edge_d
-                edge_d = np.where(closer, d, edge_d)
-                edge_best = np.where(closer[..., None], on, edge_best)
-            best = np.where(outside[..., None], edge_best, best)
-        d = np.linalg.norm(q - best, axis=-1)
-        j = d.argmin(axis=1)
-        rows = np.arange(len(j))
-        dist[i:i + _CHUNK], near[i:i + _CHUNK], which[i:i + _CHUNK] = d[rows, j], best[rows, j], j
-    return dist, near, which
 
 
 def _nearest_per_point(p: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -111,32 +72,10 @@ class Surface:
         return np.where(np.einsum("ij,ij->i", p - near, normal) < 0, dist, 0.0)
 
 
-def point_triangle_distance(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """Distance from each point (k x 3) to the nearest of the triangles (m x 3 x 3): (k,)."""
-    return nearest_on_triangles(p, tri)[0]
-
-
-def depth_inside(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """How deep each point is inside closed, outward-wound triangle surfaces (0 outside): the
-    distance to the nearest point, where the point lies behind that triangle's face."""
-    if not len(p) or not len(tri):
-        return np.zeros(len(p))
-    dist, near, which = nearest_on_triangles(p, tri)
-    normal = np.cross(tri[which, 1] - tri[which, 0], tri[which, 2] - tri[which, 0])
-    behind = np.einsum("ij,ij->i", p - near, normal) < 0
-    return np.where(behind, dist, 0.0)
-
-
-def winding_number(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """The generalized winding number of closed triangle surfaces about each point: ~1 inside."""
-    out = np.zeros(len(p))
-    for i in range(0, len(p), _CHUNK):
-        a = tri[None, :, 0] - p[i:i + _CHUNK, None]
-        b = tri[None, :, 1] - p[i:i + _CHUNK, None]
-        c = tri[None, :, 2] - p[i:i + _CHUNK, None]
-        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
-        num = np.einsum("pmk,pmk->pm", a, np.cross(b, c))
-        den = la * lb * lc + np.einsum("pmk,pmk->pm", a, b) * lc + np.einsum("pmk,pmk->pm", b, c) * la \
-            + np.einsum("pmk,pmk->pm", c, a) * lb
-        out[i:i + _CHUNK] = np.arctan2(num, den).sum(axis=1) / (2 * np.pi)
-    return np.abs(out)
+def nearest_on_triangles(p: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each point (k x 3), the nearest point on any of the triangles (m x 3 x 3), trying
+    them all: (distance (k,), the nearest point (k x 3), its triangle's index (k,)). The
+    reference `Surface` is held to."""
+    out = [_nearest_per_point(p[i:i + _CHUNK], np.broadcast_to(tri, (len(p[i:i + _CHUNK]), *tri.shape)))
+           for i in range(0, len(p), _CHUNK)]
+    return tuple(np.concatenate([o[k] for o in out]) for k in range(3))

@@ -283,3 +283,18 @@ def test_the_human_as_a_vrm_and_on_video(tmp_path):
     r = run_lipsync("render", str(tmp_path / "b.clip"), "--audio", str(tmp_path / "b.wav"), "--size", "160x90",
                     "--kind", "human", "-o", str(tmp_path / "b.mp4"))
     assert r.returncode == 0 and (tmp_path / "b.mp4").stat().st_size > 1000, r.stderr
+
+
+def test_the_indexed_surface_finds_what_trying_every_triangle_finds():
+    from stimuli.human.parts import rounded_box
+    from stimuli.surface import Surface, nearest_on_triangles
+
+    v, f = rounded_box(2)
+    tri = v[f]
+    p = np.random.default_rng(2).uniform(-0.8, 0.8, (400, 3))
+    s = Surface(tri)
+    want, _, _ = nearest_on_triangles(p, tri)
+    assert np.allclose(s.distance(p), want)
+    inside = np.abs(p).max(axis=1) < 0.3  # well inside the block: deep; well outside: 0
+    depth = s.depth(p)
+    assert np.all(depth[inside] > 0.15) and np.all(depth[np.abs(p).max(axis=1) > 0.55] == 0)
