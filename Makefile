@@ -21,6 +21,11 @@ $(STAMP): pyproject.toml requirements.lock package.json package-lock.json
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	    apt-get update -qq && apt-get install -y -qq chromium fonts-dejavu-core; \
 	  else echo "warning: chromium not found; the client's end-to-end tests need it"; fi; fi
+	@# Godot 3, headless: the engine that reads back the godot3-tres export in the tests.
+	@if ! command -v godot3-server >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && apt-get install -y -qq godot3-server; \
+	  else echo "warning: godot3-server not found; the Godot export's engine test is skipped"; fi; fi
 	@# Festival's voices: speech that is not espeak-ng's, for the speech tests and benchmarks.
 	@$(MAKE) --no-print-directory festival
 	npm ci --no-audit --no-fund --silent

@@ -100,7 +100,7 @@ def cmd_export(args) -> int:
     visemes = load_visemes(None)
     tags = read_tags(args.tags, visemes) if args.tags else None
     export(fmt.name, clips[0], args.output, strict=args.strict, warn=print_loss, fps=args.fps, tags=tags,
-           visemes=visemes, audio_name=args.audio, wav=args.audio, size="1280x720")
+           visemes=visemes, audio_name=args.audio, wav=args.audio, size="1280x720", node=args.node)
     return 0
 
 
@@ -329,6 +329,9 @@ def _register_export(commands) -> None:
     p.add_argument("--audio", help="audio file to reference in each animation's extras")
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of a Live Link CSV or of the "
                                                           "keys in an avatar")
+    p.add_argument("--node", help="an engine animation's target node: the MeshInstance's path from the "
+                                  "AnimationPlayer's root (godot3-tres; default head/face, our glb "
+                                  "as Godot imports it)")
     p.add_argument("-o", "--output", help="anim.glb, livelink.csv, cues.rhubarb.tsv, ...")
 
 

@@ -39,7 +39,7 @@ from lipsync_core.toml_schema import ANY, check_keys
 #: What a line may ask for: every format of the exporters' table a line's work can make (not a
 #: user avatar's weights, which a stimulus set holds, nor the plot, which [batch] plots decides).
 EXPORTS = ("clip", "csv", "glb", "livelink", "mp4", "rhubarb-tsv", "rhubarb-xml", "rhubarb-json",
-           "moho-dat")
+           "moho-dat", "godot3-tres")
 COLUMNS = ("id", "text", "audio", "tags", "language", "method", "velocity", "character", "exports",
            "speaker", "min_confidence", "doubtful")
 #: The [batch] table's keys: a default for each optional column, and the run's settings.

@@ -10,12 +10,12 @@ from pathlib import Path
 
 from lipsync_core.clip import Clip
 from lipsync_core.errors import InputError
-from stimuli.exporters import clip, glb, livelink, moho, mp4, plot, rhubarb, sampled, weights
+from stimuli.exporters import clip, glb, godot, livelink, moho, mp4, plot, rhubarb, sampled, weights
 from stimuli.exporters.base import Exporter
 
 #: Every format by name, in the order `--list` shows them.
 EXPORTERS: dict[str, Exporter] = {
-    e.name: e for module in (clip, sampled, livelink, glb, weights, mp4, plot, rhubarb, moho)
+    e.name: e for module in (clip, sampled, livelink, glb, weights, mp4, plot, rhubarb, moho, godot)
     for e in module.EXPORTERS}
 
 
