@@ -188,11 +188,6 @@ def _lip_fields(v: np.ndarray, mouth: Mouth, spread: float) -> dict[str, np.ndar
     return {"lower": lower, "upper": upper, "mid": mid, "corner": corner, "zone": zone}
 
 
-def _incisors(upper_teeth: tuple[np.ndarray, np.ndarray], edge_y: float, coeffs) -> callable:
-    a, b, c = coeffs
-    return lambda x: np.stack([x, np.full_like(x, edge_y), a + b * x**2 + c * x**4], axis=1)
-
-
 class HumanBuild:
     """The steps of `build_human`, each a method, their results kept for the tests' measures."""
 
@@ -204,7 +199,7 @@ class HumanBuild:
         self.units = _unit_deltas(self.spec["units"], self.n_src, self.frame)
         self.pivot = self.frame(self.mesh.centre(self.spec["jaw"]["pivot"]))
         self.eyes = tuple(self.frame(self.mesh.centre(g)) for g in ("joint-l-eye", "joint-r-eye"))
-        self.head_pivot = self.frame(self.mesh.centre("joint-head") * np.array([1, 1, 1]))
+        self.head_pivot = self.frame(self.mesh.centre("joint-head"))  # the head bone's own pivot
         self._teeth_arches()
         coeffs, edge_y = self.arches["upper"]
         self.upper_teeth_mesh = parts.teeth_row(coeffs, edge_y, self.spec["teeth"]["upper"], True)
@@ -364,11 +359,6 @@ class HumanBuild:
             front = np.array(front)
             edge_y = vv[:, 1].min() if name == "upper" else vv[:, 1].max()
             self.arches[name] = (parts.arch(front), float(edge_y))
-
-    def incisor_face(self, x: np.ndarray) -> np.ndarray:
-        """Points on the upper teeth's labial face at their biting edge, at ``x`` (m)."""
-        (a, b, c), edge_y = self.arches["upper"]
-        return np.stack([x, np.full_like(x, edge_y), a + b * x**2 + c * x**4], axis=1)
 
     def teeth(self) -> list[Part]:
         out = []
