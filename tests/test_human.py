@@ -298,3 +298,18 @@ def test_the_indexed_surface_finds_what_trying_every_triangle_finds():
     inside = np.abs(p).max(axis=1) < 0.3  # well inside the block: deep; well outside: 0
     depth = s.depth(p)
     assert np.all(depth[inside] > 0.15) and np.all(depth[np.abs(p).max(axis=1) > 0.55] == 0)
+
+
+def test_a_batch_line_plays_on_the_human(tmp_path):
+    """A batch line's character may name our head: its glb is the human, and so is its video;
+    a name that is neither a head nor a file is the line's error, naming both."""
+    (tmp_path / "lines.csv").write_text("id,text,character,exports\n"
+                                        "a,Bob met Fay,human,glb mp4\n"
+                                        "b,Bob met Fay,robot,clip\n")
+    r = run_lipsync("batch", str(tmp_path / "lines.csv"), "-o", str(tmp_path / "out"), "--jobs", "1")
+    assert r.returncode != 0  # line b failed
+    doc = json.loads(_json_chunk(tmp_path / "out" / "a" / "a.glb"))
+    assert doc["extras"]["head"] == "human"
+    assert (tmp_path / "out" / "a" / "a.mp4").stat().st_size > 1000
+    report = (tmp_path / "out" / "report.csv").read_text()
+    assert "robot" in report and "human, cartoon" in report

@@ -26,12 +26,14 @@ from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
 from lipsync_core.tags import read_tags, write_tags
 from lipsync_core.visemes import default_visemes
 from stimuli.avatars.export import is_own_head
+from stimuli.avatars.reading import read_avatar
 from stimuli.exporters import EXPORTERS, export
+from stimuli.heads import KINDS, LEGACY, build_head
 from stimuli.pipeline import align, alignment_summary, solve, speak
 
 #: A line is flagged when more of its phones than this sit at the aligner's 30 ms minimum.
 SQUEEZED_SHARE = 0.15
-_CHARACTER: dict[str, Path] = {}  # the built-in character, written once per worker process
+_CHARACTER: dict[str, Path] = {}  # our heads by kind, each written once per worker process
 
 
 @dataclass
@@ -53,6 +55,7 @@ class Job:
     voice: str | None = None
     size: str = "640x360"
     character: str | None = None
+    head: str | None = None         # our head by kind when no character file is given
     plots: str = "all"              # all, flagged (lines with a QA flag) or none
     min_confidence: float = MIN_CONFIDENCE  # the aligner's --min-confidence
     keep_doubtful: bool = False     # keep an alignment the checks doubt, flagged (--force)
@@ -88,7 +91,8 @@ def _synthesize(job: Job, tmp: Path) -> tuple[Path, Path]:
 def _character(job: Job, tmp: Path) -> Path:
     if job.character:
         return Path(job.character)
-    if "path" not in _CHARACTER:
+    kind = job.head or LEGACY
+    if kind not in _CHARACTER:
         from stimuli.export import write_character  # off start-up: 21 ms
 
         folder = tempfile.mkdtemp(prefix="lipsync-batch-character-")
@@ -96,9 +100,20 @@ def _character(job: Job, tmp: Path) -> Path:
         # unless the worker removes it when it exits
         atexit.register(shutil.rmtree, folder, ignore_errors=True)
         path = Path(folder) / "character.glb"
-        write_character(path)
-        _CHARACTER["path"] = path
-    return _CHARACTER["path"]
+        write_character(path, build_head(kind))
+        _CHARACTER[kind] = path
+    return _CHARACTER[kind]
+
+
+def _video_head(job: Job):
+    """Our head a line's video shows: its kind, or the one its character glb was made as (a
+    glb `lipsync character` wrote names its head); None for a user's avatar."""
+    if job.character:
+        if not is_own_head(job.character):
+            return None
+        doc = read_avatar(job.character).extras or {}
+        return build_head(doc.get("head", LEGACY) if doc.get("head") in KINDS else LEGACY)
+    return build_head(job.head or LEGACY)
 
 
 def _line_tags(job: Job, tmp: Path, visemes, out: Path) -> tuple[Path, object, dict]:
@@ -136,7 +151,8 @@ def _work(job: Job, tmp: Path) -> Result:
     avatar = job.character if job.character and not is_own_head(job.character) else None
     context = {"fps": job.fps, "character": _character(job, tmp) if "glb" in job.exports else None,
                "audio_name": job.audio_name or f"{job.id}.wav", "wav": wav, "size": job.size,
-               "avatar": avatar, "tags": tags, "visemes": visemes}
+               "avatar": avatar, "tags": tags, "visemes": visemes,
+               "head": _video_head(job) if "mp4" in job.exports and avatar is None else None}
     for name in job.exports:  # any of the exporters' table a line can make (`manifest.EXPORTS`)
         export(name, clip, out / f"{job.id}{EXPORTERS[name].suffix}", **context)
     summary, flags = _qa(metrics, clip)

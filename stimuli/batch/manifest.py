@@ -35,6 +35,7 @@ from lipsync_core.errors import InputError
 from lipsync_core.methods import METHODS
 from lipsync_core.speech.transcript_checks import MIN_CONFIDENCE
 from lipsync_core.toml_schema import ANY, check_keys
+from stimuli.heads import KINDS
 
 #: What a line may ask for: every format of the exporters' table a line's work can make (not a
 #: user avatar's weights, which a stimulus set holds, nor the plot, which [batch] plots decides).
@@ -67,6 +68,7 @@ class Line:
     method: str = "constraint"
     velocity: float = 5.0
     character: Path | None = None
+    head: str | None = None       # one of our heads by kind (character = human | cartoon)
     exports: tuple[str, ...] = ("clip",)
     speaker: str | None = None
     min_confidence: float = MIN_CONFIDENCE
@@ -203,10 +205,14 @@ def _check_line(n: int, row: dict, base: Path, d: dict) -> Line:
         return bad("text", "a transcript (or the text to speak) is required")
     for key in ("audio", "tags", "character"):
         value = str(row.get(key) or "").strip() or (str(d["character"] or "") if key == "character" else "")
+        if key == "character" and value in KINDS:
+            line.head = value
+            continue
         if value:
             path = Path(value) if Path(value).is_absolute() else base / value
             if not path.is_file():
-                return bad(key, f"file not found: {value}")
+                also = f" (or one of our heads: {', '.join(KINDS)})" if key == "character" else ""
+                return bad(key, f"file not found: {value}{also}")
             setattr(line, key, path)
     if line.tags is not None and line.audio is None:
         return bad("tags", "hand-corrected tags need the recording they time (an audio column)")

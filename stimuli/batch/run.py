@@ -57,6 +57,8 @@ def line_key(line: Line, defaults: dict, code: str) -> str:
     for name in ("audio", "tags", "character"):
         path = getattr(line, name)
         parts[name] = sha256_file(path) if path else None
+    if line.head:  # (absent for a line on the default head, so its key is as before)
+        parts["head"] = line.head
     return step_key("line", parts)
 
 
@@ -88,7 +90,7 @@ def line_job(line: Line, defaults: dict) -> Job:
                engine=defaults["engine"], voice=defaults["voice"], size=defaults["size"],
                plots=defaults["plots"], min_confidence=line.min_confidence,
                keep_doubtful=line.doubtful == "keep", pronunciations=defaults["pronunciations"],
-               character=str(line.character) if line.character else None)
+               character=str(line.character) if line.character else None, head=line.head)
 
 
 def _store(folder: Path, key: str, res: Result) -> None:
