@@ -156,6 +156,8 @@ def build_track(entries: list[dict], duration: float | None, visemes: VisemeSet 
         viseme = e.get("viseme") or None
         if phoneme is not None and not isinstance(phoneme, str):
             raise InputError(f"phoneme must be a string, got {phoneme!r}", source, where)
+        if viseme is not None and not isinstance(viseme, str):
+            raise InputError(f"viseme must be a string, got {viseme!r}", source, where)
         if viseme is None:
             if phoneme is None:
                 raise InputError("needs a viseme or a phoneme", source, where)

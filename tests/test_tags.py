@@ -121,3 +121,9 @@ def test_build_track_duration_defaults_to_last_end():
     tr = build_track([{"time": 0.0, "viseme": "sil", "end": 0.4}], None)
     assert tr.duration == 0.4
     assert json.loads(json.dumps(tr.to_json()))["tags"][0]["end"] == 0.4
+
+
+def test_a_viseme_that_is_not_a_string_is_an_input_error():
+    # found by the fuzz test above: a list as the viseme used to raise TypeError
+    with pytest.raises(InputError, match="viseme must be a string"):
+        parse_tags_json(doc([{"time": 0.1, "viseme": [None]}]))
