@@ -8,11 +8,12 @@ The glb names its lips' inner contours and its teeth in the head mesh's ``extras
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from lipsync_core import rig
 from lipsync_core.errors import InputError
 from stimuli.avatars.reading import accessor_data, binary_of, read_avatar
 from stimuli.surface import Surface
@@ -31,6 +32,7 @@ class Piece:
     rest: np.ndarray
     deltas: dict[str, np.ndarray]
     faces: np.ndarray | None = None
+    still_surface: Surface | None = field(default=None, repr=False)  # indexed once, if nothing moves it
 
     def posed(self, weights: dict[str, float]) -> np.ndarray:
         v = self.rest.copy()
@@ -98,12 +100,12 @@ def _front_teeth(piece: Piece, weights: dict[str, float], half_width: float) -> 
     """The teeth posed, as a `Surface` of the triangles within reach of the lips (m); teeth no
     target moves (the upper ones) are indexed once."""
     still = not any(np.any(d) for d in piece.deltas.values())
-    if still and getattr(piece, "_surface", None) is not None:
-        return piece._surface
+    if still and piece.still_surface is not None:
+        return piece.still_surface
     tri = (piece.rest if still else piece.posed(weights))[piece.faces]
     surface = Surface(tri[np.abs(tri[:, :, 0]).min(axis=1) <= half_width + 0.006])
     if still:
-        piece._surface = surface
+        piece.still_surface = surface
     return surface
 
 
@@ -134,8 +136,6 @@ def measure_pose(geom: MouthGeometry, weights: dict[str, float], tuck: bool = Tr
 
 def clip_weights(clip, fps: float = 60.0) -> tuple[np.ndarray, list[dict[str, float]], dict[str, np.ndarray]]:
     """A clip sampled at ``fps``: times (s), each frame's target weights, the rig values."""
-    from lipsync_core import rig  # off start-up: 0 ms (already loaded by the reading above)
-
     times = np.arange(0.0, clip.duration + 1e-9, 1.0 / fps)
     values = clip.evaluate(times)
     w = rig.blendshape_weights(values)
@@ -145,8 +145,6 @@ def clip_weights(clip, fps: float = 60.0) -> tuple[np.ndarray, list[dict[str, fl
 
 def classify(values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Which frames the rig calls sealed, and which an F/V contact (rig.toml's [contacts])."""
-    from lipsync_core import rig  # off start-up: 0 ms
-
     aperture = rig.measure("lip_aperture", values)
     c = rig.CONTACTS
     return {"sealed": aperture <= c["seal_max_aperture"],

@@ -26,25 +26,16 @@ from stimuli.human.subdivide import catmull_clark, triangles
 
 SPEC_PATH = Path(__file__).with_name("human.toml")
 
-MATERIALS = {
-    "skin": Material("skin", (0.80, 0.58, 0.47, 1.0), 0.55),  # matte: lit per vertex, as fast as the cartoon
-    "lips": Material("lips", (0.68, 0.42, 0.39, 1.0), 0.45),
-    "cavity": Material("cavity", (0.30, 0.08, 0.09, 1.0), 0.7),
-    "teeth": Material("teeth", (0.90, 0.87, 0.78, 1.0), 0.25),
-    "tongue": Material("tongue", (0.68, 0.30, 0.32, 1.0), 0.45),
-    "sclera": Material("sclera", (0.90, 0.88, 0.84, 1.0), 0.15),
-    "iris": Material("iris", (0.20, 0.26, 0.30, 1.0), 0.2),
-    "pupil": Material("pupil", (0.02, 0.02, 0.02, 1.0), 0.1),
-    "brows": Material("brows", (0.17, 0.11, 0.07, 1.0), 0.85),
-    "hair": Material("hair", (0.16, 0.10, 0.06, 1.0), 0.6),
-}
-
 
 def spec() -> dict:
     data = tomllib.loads(SPEC_PATH.read_text())
     if data.get("format") != "lipsync.human" or data.get("version") != 1:
         raise ValueError(f"{SPEC_PATH}: expected format lipsync.human version 1")
     return data
+
+
+MATERIALS = {name: Material(name, (*m["color"], 1.0), m["roughness"])
+             for name, m in spec()["materials"].items()}
 
 
 def _smoothstep(e0, e1, x):
@@ -125,21 +116,33 @@ def _unit_deltas(units: dict, n_src: int, frame: _Frame) -> dict[str, np.ndarray
     return out
 
 
+def _partner(v: np.ndarray, mine: np.ndarray, other: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` (per vertex) of the ``other`` half of the lips' contour, at the x of each vertex
+    of ``mine``: the point across the mouth from it."""
+    order = other[np.argsort(v[other, 0])]
+    if values.ndim == 1:
+        return np.interp(v[mine, 0], v[order, 0], values[order])
+    return np.stack([np.interp(v[mine, 0], v[order, 0], values[order, k]) for k in range(values.shape[1])], 1)
+
+
+def _spread(corr: np.ndarray, mouth: Mouth, rings: float, where: np.ndarray | None = None) -> np.ndarray:
+    """A correction set on the contour's vertices carried to every vertex near it (each takes
+    its nearest contour vertex's), fading out over ``rings`` hops; only ``where`` if given."""
+    near = np.isfinite(mouth.distance) & (mouth.distance <= 3 * rings)
+    if where is not None:
+        near &= where
+    out = np.zeros_like(corr)
+    out[near] = corr[mouth.origin[near]] * np.exp(-((mouth.distance[near] / rings) ** 2))[:, None]
+    return out
+
+
 def _close_slit(v: np.ndarray, mouth: Mouth, rings: float) -> np.ndarray:
     """The neutral expression's correction: the two halves of the lips' inner contour meet at
     their middle (at the same x), fading out over ``rings`` hops on each lip."""
     corr = np.zeros_like(v)
     for mine, other in ((mouth.upper, mouth.lower), (mouth.lower, mouth.upper)):
-        order = np.argsort(v[other, 0])
-        xs = v[other[order], 0]
-        for axis in (1, 2):
-            partner = np.interp(v[mine, 0], xs, v[other[order], axis])
-            corr[mine, axis] = (partner - v[mine, axis]) / 2
-    near = np.isfinite(mouth.distance) & (mouth.distance <= 3 * rings)
-    fade = np.exp(-((mouth.distance[near] / rings) ** 2))
-    out = np.zeros_like(v)
-    out[near] = corr[mouth.origin[near]] * fade[:, None]
-    return out
+        corr[mine, 1:] = (_partner(v, mine, other, v[:, 1:]) - v[mine, 1:]) / 2
+    return _spread(corr, mouth, rings)
 
 
 def _pruned(delta: np.ndarray, below_mm: float) -> np.ndarray:
@@ -155,26 +158,16 @@ def _same_height(v: np.ndarray, delta: np.ndarray, mouth: Mouth, rings: float) -
     mean at each x), fading out over ``rings`` hops, so the target cannot part sealed lips."""
     corr = np.zeros_like(v)
     for mine, other in ((mouth.upper, mouth.lower), (mouth.lower, mouth.upper)):
-        order = np.argsort(v[other, 0])
-        partner = np.interp(v[mine, 0], v[other[order], 0], delta[other[order], 1])
-        corr[mine, 1] = (partner - delta[mine, 1]) / 2
-    near = np.isfinite(mouth.distance) & (mouth.distance <= 3 * rings)
-    out = np.zeros_like(v)
-    out[near] = corr[mouth.origin[near]] * np.exp(-((mouth.distance[near] / rings) ** 2))[:, None]
-    return out
+        corr[mine, 1] = (_partner(v, mine, other, delta[:, 1]) - delta[mine, 1]) / 2
+    return _spread(corr, mouth, rings)
 
 
 def _upper_follows(v: np.ndarray, delta: np.ndarray, mouth: Mouth, rings: float) -> np.ndarray:
     """The correction that makes the upper lip's contour rise as the lower's does under
     ``delta``, fading out over ``rings`` hops on the upper lip."""
     corr = np.zeros_like(v)
-    order = np.argsort(v[mouth.lower, 0])
-    partner = np.interp(v[mouth.upper, 0], v[mouth.lower[order], 0], delta[mouth.lower[order], 1])
-    corr[mouth.upper, 1] = partner - delta[mouth.upper, 1]
-    near = np.isfinite(mouth.distance) & (mouth.distance <= 3 * rings) & (mouth.lower_share < 0.5)
-    out = np.zeros_like(v)
-    out[near] = corr[mouth.origin[near]] * np.exp(-((mouth.distance[near] / rings) ** 2))[:, None]
-    return out
+    corr[mouth.upper, 1] = _partner(v, mouth.upper, mouth.lower, delta[:, 1]) - delta[mouth.upper, 1]
+    return _spread(corr, mouth, rings, mouth.lower_share < 0.5)
 
 
 def _lip_fields(v: np.ndarray, mouth: Mouth, spread: float) -> dict[str, np.ndarray]:
