@@ -271,13 +271,15 @@ def test_the_paper_set_plays_the_human(stimuli_set):
     assert doc["extras"]["head"] == "human"
 
 
-def test_the_human_as_a_vrm_and_on_video(tmp_path):
-    """`character sample` and `render` take the human: a VRM 1.0 sample that inspects as VRM,
-    and a short video of it."""
-    vrm = tmp_path / "human.vrm"
-    assert run_lipsync("character", "sample", "vrm1", "--kind", "human", "-o", str(vrm)).returncode == 0
-    r = run_lipsync("character", "inspect", str(vrm), "--json", "--no-validate")
-    assert r.returncode == 0 and json.loads(r.stdout)["usable"], r.stderr
+def test_the_human_as_a_sample_avatar_and_on_video(tmp_path):
+    """`character sample` and `render` take the human: a sample in each convention that
+    `character inspect` can drive, and a short video of it."""
+    for convention in ("arkit", "oculus", "vrm1", "vrm0"):
+        sample = tmp_path / f"human-{convention}.{'vrm' if convention.startswith('vrm') else 'glb'}"
+        assert run_lipsync("character", "sample", convention, "--kind", "human", "-o", str(sample)).returncode == 0
+        r = run_lipsync("character", "inspect", str(sample), "--json", "--no-validate")
+        report = json.loads(r.stdout)
+        assert r.returncode == 0 and report["usable"], (convention, r.stderr)
     assert run_lipsync("say", "Bob", "-o", str(tmp_path / "b.wav"), "--tags", str(tmp_path / "b.tags")).returncode == 0
     assert run_lipsync("animate", str(tmp_path / "b.tags"), "-q", "-o", str(tmp_path / "b.clip")).returncode == 0
     r = run_lipsync("render", str(tmp_path / "b.clip"), "--audio", str(tmp_path / "b.wav"), "--size", "160x90",
@@ -313,3 +315,30 @@ def test_a_batch_line_plays_on_the_human(tmp_path):
     assert (tmp_path / "out" / "a" / "a.mp4").stat().st_size > 1000
     report = (tmp_path / "out" / "report.csv").read_text()
     assert "robot" in report and "human, cartoon" in report
+
+
+def test_the_expressive_layer_plays_on_the_human(heads, tmp_path):
+    """An expressive clip's head turn, gaze and blinks reach the human: its glb gets the turns
+    as rotations of head, eye_l and eye_r and the blinks as weights, and the renderer turns it."""
+    from stimuli.avatars.reading import read_avatar
+    from stimuli.render import FaceRenderer
+
+    assert run_lipsync("say", "Can you keep a secret? I can't believe it.", "-o", str(tmp_path / "s.wav"),
+                       "--tags", str(tmp_path / "s.tags")).returncode == 0
+    r = run_lipsync("animate", str(tmp_path / "s.tags"), "--expressive", "--audio", str(tmp_path / "s.wav"),
+                    "-q", "-o", str(tmp_path / "s.clip"))
+    assert r.returncode == 0, r.stderr
+    clip = read_clip(tmp_path / "s.clip")
+    export_clips([clip], heads / "human.glb", tmp_path / "anim.glb")
+    gltf = read_avatar(tmp_path / "anim.glb")
+    nodes = {gltf.nodes[c.target.node].name for c in gltf.animations[0].channels if c.target.path == "rotation"}
+    assert {"head", "eye_l", "eye_r"} <= nodes
+    _, keys = weight_keys(clip)  # the weights the glb's animation carries
+    assert keys[:, 1, TARGETS.index("blink")].max() > 0.05 and keys[:, 1, TARGETS.index("brow_inner_up")].max() > 0
+    renderer = FaceRenderer(build_head("human"), 160, 120)
+    try:
+        rest, turned = renderer.render({}), renderer.render({"head_yaw": 15.0})
+        blink = renderer.render({"blink": 1.0})
+    finally:
+        renderer.close()
+    assert np.abs(rest.astype(int) - turned).mean() > 2 and np.abs(rest.astype(int) - blink).sum() > 0
