@@ -342,3 +342,18 @@ def test_the_expressive_layer_plays_on_the_human(heads, tmp_path):
     finally:
         renderer.close()
     assert np.abs(rest.astype(int) - turned).mean() > 2 and np.abs(rest.astype(int) - blink).sum() > 0
+
+
+def test_a_spec_without_a_character_keeps_the_cartoon(tmp_path):
+    """Sets built before the human named no character: their spec still builds the cartoon, and
+    says so in the manifest."""
+    from stimuli.build import build_set
+
+    text = (ROOT / "stimuli" / "paper.toml").read_text()
+    head, _, _ = text.partition("[[phrases]]")
+    spec = tmp_path / "old.toml"
+    spec.write_text(head.replace('character = "human"\n', "")
+                    + '[[phrases]]\nid = "secret"\ntext = "Can you keep a secret?"\n')
+    manifest = build_set(spec, tmp_path / "set", render=False)
+    assert manifest["character"]["head"] == "cartoon"
+    assert json.loads(_json_chunk(tmp_path / "set" / "character.glb"))["extras"]["head"] == "cartoon"
